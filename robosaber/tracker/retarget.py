@@ -1,0 +1,224 @@
+"""Kinematic retargeting: full-body humanoid poses from 3p frames by damped least-squares IK.
+
+Targets per frame (TorchSaber frame, metres): the ``head_track`` site reaches the HMD pose and the
+two saber sites reach the controller poses (position and orientation); soft priors keep the pelvis
+under the head, the elbows low beside the body, both feet flat on the floor at a hip-wide stance under the pelvis, and the pose close
+to the previous frame's solution (sequences are solved warm-started, frame after frame). Joint
+limits are enforced by clipping after every iteration.
+
+The result gives initial states and reference poses for the tracking environment and, PD-tracked
+as is, the no-learning baseline policy (``robosaber.tracker.policy.IKBaseline``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from robosaber.errors import InputError
+from robosaber.motion.types import Motion3p, quat_to_matrix
+from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
+
+#: Weights of the IK residuals (position rows are metres, rotation rows radians).
+W_TRACK_POS = 1.0
+W_TRACK_ROT = 0.3
+W_PELVIS_XY = 0.4
+W_PELVIS_Z = 0.15
+W_FOOT_POS = 1.0
+W_FOOT_ROT = 0.3
+W_CHEST_ROT = 0.2  # the chest faces the head's heading unless the hands need a twist
+W_ELBOW = 0.15  # elbows hang down beside the body unless the hands need otherwise
+DAMPING = 1e-3  # Levenberg-Marquardt damping (also pulls toward the warm start)
+
+
+@dataclass
+class RetargetResult:
+    """``qpos`` ``(N, nq)`` and ``qvel`` ``(N, nv)`` (finite differences at ``fps``); ``err_pos``
+    ``(N, 3)`` metres and ``err_rot`` ``(N, 3)`` radians: remaining error of head, left, right."""
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    err_pos: np.ndarray
+    err_rot: np.ndarray
+    fps: float
+
+
+def _rot_err(r_target: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
+    """World-frame rotation vector taking ``r_cur`` to ``r_target``."""
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, (r_target @ r_cur.T).reshape(-1))
+    v = np.empty(3)
+    mujoco.mju_quat2Vel(v, q, 1.0)
+    return v
+
+
+def _heading(r_head: np.ndarray) -> np.ndarray:
+    """Unit forward direction in the floor plane of a head rotation (falls back to +x)."""
+    f = r_head[:, 0].copy()
+    f[2] = 0.0
+    n = np.linalg.norm(f)
+    return f / n if n > 1e-6 else np.array([1.0, 0.0, 0.0])
+
+
+class Retargeter:
+    """IK solver bound to one body; reuse it for many frames of the same body."""
+
+    def __init__(self, params: BodyParams | None = None):
+        self.params = params or BodyParams()
+        self.model = build_model(self.params, SimConfig())
+        self.data = mujoco.MjData(self.model)
+        self.ids = ids(self.model)
+        m, d = self.model, self.data
+        mujoco.mj_forward(m, d)
+        self.qpos0 = d.qpos.copy()
+        pelvis = self.ids["bodies"][0]
+        self._pelvis = pelvis
+        self._head_above_pelvis = d.site_xpos[self.ids["track_sites"][0]] - d.xpos[pelvis]
+        self._feet = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n) for n in ("L_Ankle", "R_Ankle")]
+        self._foot_rest = [d.xpos[b] - d.xpos[pelvis] for b in self._feet]
+        bid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n)  # noqa: E731
+        self._chest = bid("Chest")
+        # elbow targets in the chest frame: below the rest shoulder, a little out and back
+        self._elbows = []
+        for name, side in (("L", 1.0), ("R", -1.0)):
+            sh = d.xpos[bid(f"{name}_Shoulder")] - d.xpos[self._chest]
+            self._elbows.append((bid(f"{name}_Elbow"), sh + np.array([-0.03, 0.06 * side, -0.24]) * self.params.scale))
+        jr = m.jnt_range[1:]
+        self._lo, self._hi = jr[:, 0], jr[:, 1]
+
+    def _clip(self, q: np.ndarray) -> None:
+        q[7:] = np.clip(q[7:], self._lo, self._hi)
+
+    def solve_frame(self, pos: np.ndarray, rot: np.ndarray, q_init: np.ndarray, iters: int = 8) -> np.ndarray:
+        """One frame: ``pos`` ``(3, 3)`` and rotation matrices ``rot`` ``(3, 3, 3)`` of head, left,
+        right; returns the pose ``qpos`` warm-started from ``q_init``."""
+        m, d = self.model, self.data
+        q = q_init.copy()
+        fwd = _heading(rot[0])
+        yaw = np.array([[fwd[0], -fwd[1], 0.0], [fwd[1], fwd[0], 0.0], [0.0, 0.0, 1.0]])
+        pelvis_t = pos[0] - yaw @ self._head_above_pelvis
+        pelvis_t[2] = min(pelvis_t[2], self.qpos0[2])
+        foot_t = [yaw @ r for r in self._foot_rest]
+        jacp, jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+        for _ in range(iters):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            mujoco.mj_comPos(m, d)
+            rows, errs = [], []
+            for k, sid in enumerate(self.ids["track_sites"]):
+                mujoco.mj_jacSite(m, d, jacp, jacr, sid)
+                rows += [W_TRACK_POS * jacp.copy(), W_TRACK_ROT * jacr.copy()]
+                errs += [W_TRACK_POS * (pos[k] - d.site_xpos[sid]),
+                         W_TRACK_ROT * _rot_err(rot[k], d.site_xmat[sid].reshape(3, 3))]
+            mujoco.mj_jacBody(m, d, jacp, jacr, self._pelvis)
+            e = pelvis_t - d.xpos[self._pelvis]
+            rows += [W_PELVIS_XY * jacp[:2].copy(), W_PELVIS_Z * jacp[2:3].copy()]
+            errs += [W_PELVIS_XY * e[:2], W_PELVIS_Z * e[2:3]]
+            pel_xy = np.array([d.xpos[self._pelvis][0], d.xpos[self._pelvis][1], 0.0])
+            for b, rest in zip(self._feet, foot_t):
+                mujoco.mj_jacBody(m, d, jacp, jacr, b)
+                target = pel_xy + np.array([rest[0], rest[1], 0.0])
+                target[2] = self._foot_z
+                rows += [W_FOOT_POS * jacp.copy(), W_FOOT_ROT * jacr.copy()]
+                errs += [W_FOOT_POS * (target - d.xpos[b]),
+                         W_FOOT_ROT * _rot_err(yaw, d.xmat[b].reshape(3, 3))]
+            chest_r = d.xmat[self._chest].reshape(3, 3)
+            mujoco.mj_jacBody(m, d, jacp, jacr, self._chest)
+            rows.append(W_CHEST_ROT * jacr.copy())
+            errs.append(W_CHEST_ROT * _rot_err(yaw, chest_r))
+            for eb, rel in self._elbows:
+                # relative Jacobian (elbow minus the chest-fixed point under it): this prior bends
+                # the arm only and never turns the trunk
+                mujoco.mj_jacBody(m, d, jacp, jacr, eb)
+                j_elbow = jacp.copy()
+                mujoco.mj_jac(m, d, jacp, jacr, d.xpos[eb], self._chest)
+                target = d.xpos[self._chest] + chest_r @ rel
+                rows.append(W_ELBOW * (j_elbow - jacp))
+                errs.append(W_ELBOW * (target - d.xpos[eb]))
+            J = np.concatenate(rows, axis=0)
+            err = np.concatenate(errs)
+            A = J.T @ J
+            A[np.diag_indices_from(A)] += DAMPING
+            g = J.T @ err
+            dq = np.linalg.solve(A, g)
+            mujoco.mj_integratePos(m, q, dq, 1.0)
+            self._clip(q)
+        return q
+
+    @property
+    def _foot_z(self) -> float:
+        return float(self.qpos0[2] + self._foot_rest[0][2])
+
+    def standing_pose(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """Initial guess for a first frame: the T-pose moved under the head, turned to its heading."""
+        q = self.qpos0.copy()
+        fwd = _heading(rot[0])
+        yaw_angle = np.arctan2(fwd[1], fwd[0])
+        q[3:7] = [np.cos(yaw_angle / 2), 0.0, 0.0, np.sin(yaw_angle / 2)]
+        yaw = quat_to_matrix(np.array([0.0, 0.0, np.sin(yaw_angle / 2), np.cos(yaw_angle / 2)]))
+        q[:2] = (pos[0] - yaw @ self._head_above_pelvis)[:2]
+        # Arms down-forward is closer to any Beat Saber pose than the T-pose: start the IK there.
+        for name, sgn in (("L_Shoulder", 1.0), ("R_Shoulder", -1.0)):
+            j = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_x")
+            q[self.model.jnt_qposadr[j]] = -1.0 * sgn
+            jz = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_JOINT, f"{name}_z")
+            q[self.model.jnt_qposadr[jz]] = -0.6 * sgn
+        return q
+
+    def site_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tracked-site positions ``(3, 3)`` and rotation matrices ``(3, 3, 3)`` of pose ``q``."""
+        self.data.qpos[:] = q
+        mujoco.mj_kinematics(self.model, self.data)
+        s = self.ids["track_sites"]
+        return self.data.site_xpos[s].copy(), self.data.site_xmat[s].reshape(-1, 3, 3).copy()
+
+    def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
+              q_init: np.ndarray | None = None) -> RetargetResult:
+        """Retarget every frame of ``motion`` (warm-started frame to frame)."""
+        if len(motion) == 0:
+            raise InputError("retarget", "motion has no frames")
+        if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
+            raise InputError("retarget", "motion holds non-finite positions or quaternions")
+        pos = motion.pos.astype(np.float64)
+        rot = quat_to_matrix(motion.quat)
+        n = len(motion)
+        qpos = np.empty((n, self.model.nq))
+        q = self.standing_pose(pos[0], rot[0]) if q_init is None else q_init.copy()
+        err_p, err_r = np.empty((n, 3)), np.empty((n, 3))
+        for i in range(n):
+            q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters)
+            qpos[i] = q
+            sp, sr = self.site_poses(q)
+            err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
+            err_r[i] = [np.linalg.norm(_rot_err(rot[i, k], sr[k])) for k in range(3)]
+        qvel = np.zeros((n, self.model.nv))
+        for i in range(1, n):
+            mujoco.mj_differentiatePos(self.model, qvel[i], 1.0 / motion.fps, qpos[i - 1], qpos[i])
+        if n > 1:
+            qvel[0] = qvel[1]
+        return RetargetResult(qpos=qpos, qvel=qvel, err_pos=err_p, err_rot=err_r, fps=motion.fps)
+
+
+def resample(motion: Motion3p, hz: float) -> Motion3p:
+    """``motion`` resampled to ``hz`` frames per second (linear positions, normalised-lerp
+    quaternions with sign alignment), same start time."""
+    if hz <= 0:
+        raise InputError("resample", f"rate must be positive, got {hz}")
+    n_out = max(1, int(np.floor((len(motion) - 1) * hz / motion.fps)) + 1)
+    t = np.arange(n_out) * motion.fps / hz
+    i0 = np.clip(np.floor(t).astype(int), 0, len(motion) - 1)
+    i1 = np.clip(i0 + 1, 0, len(motion) - 1)
+    w = (t - i0)[:, None, None]
+    pos = (1 - w) * motion.pos[i0] + w * motion.pos[i1]
+    q0, q1 = motion.quat[i0].astype(np.float64), motion.quat[i1].astype(np.float64)
+    q1 = np.where(np.sum(q0 * q1, axis=-1, keepdims=True) < 0, -q1, q1)
+    q = (1 - w) * q0 + w * q1
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return Motion3p(pos=pos, quat=q, t0=motion.t0, fps=hz)
+
+
+def retarget(motion: Motion3p, params: BodyParams | None = None, iters: int = 6) -> RetargetResult:
+    """Full-body poses for every frame of ``motion`` (see :class:`Retargeter`)."""
+    return Retargeter(params).solve(motion, iters=iters)

@@ -1,0 +1,48 @@
+"""IK retargeting reaches the 3p targets and keeps the body plausible."""
+
+import mujoco
+import numpy as np
+
+from robosaber.motion.types import Motion3p
+from robosaber.tracker.motions import swing_motion
+from robosaber.tracker.retarget import Retargeter, resample
+
+
+def test_reaches_targets_and_feet_on_floor():
+    motion = resample(swing_motion(2.0, seed=3), 30.0)
+    rt = Retargeter()
+    res = rt.solve(motion)
+    assert res.qpos.shape == (len(motion), 76)
+    assert np.mean(res.err_pos) < 0.01 and np.max(res.err_pos[1:]) < 0.03  # metres
+    assert np.max(res.err_rot[1:]) < 0.15  # radians
+    d, m = rt.data, rt.model
+    for q in res.qpos[::10]:
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        for foot in ("L_Ankle", "R_Ankle"):
+            assert abs(d.body(foot).xpos[2] - rt._foot_z) < 0.02
+        assert d.body("Pelvis").xpos[2] > 0.8  # standing, not crouched
+        # elbows below the shoulders: no chicken wings
+        assert d.body("L_Elbow").xpos[2] < d.body("L_Shoulder").xpos[2]
+        assert d.body("R_Elbow").xpos[2] < d.body("R_Shoulder").xpos[2]
+    assert np.all(res.qpos[:, 7:] >= m.jnt_range[1:, 0] - 1e-9)
+    assert np.all(res.qpos[:, 7:] <= m.jnt_range[1:, 1] + 1e-9)
+
+
+def test_resample_keeps_endpoints():
+    motion = swing_motion(1.0, seed=0)
+    r = resample(motion, 30.0)
+    assert r.fps == 30.0 and len(r) == 30
+    np.testing.assert_allclose(r.pos[0], motion.pos[0])
+    np.testing.assert_allclose(r.pos[10], motion.pos[20], atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(r.quat, axis=-1), 1.0, atol=1e-5)
+
+
+def test_unreachable_target_degrades_gracefully():
+    motion = swing_motion(0.5, seed=1)
+    pos = motion.pos.copy()
+    pos[:, 1, 1] += 2.0  # left hand 2 m further left than any arm reaches
+    far = Motion3p(pos=pos, quat=motion.quat)
+    res = Retargeter().solve(resample(far, 30.0))
+    assert np.all(np.isfinite(res.qpos))
+    assert np.min(res.err_pos[:, 1]) > 1.0
