@@ -1,0 +1,1 @@
+"""Orchestration: config, lake, stage graph, Ray runtime, CLI."""

@@ -1,0 +1,321 @@
+"""The ``robosaber`` command line.
+
+Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
+Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
+later modules register (``score``, ``play``, ``track``, ``playtest``).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from pipeline.config import ConfigError, PipelineConfig, load_config
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="Robo-Saber: playtest Beat Saber maps with simulated players.")
+console = Console(stderr=True)
+out = Console()
+
+
+class State:
+    lake: Optional[str] = None
+
+
+state = State()
+
+
+@app.callback()
+def _global(
+    lake: Optional[str] = typer.Option(None, "--lake", envvar="ROBOSABER_LAKE", help="lake root: folder or URI"),
+) -> None:
+    state.lake = lake
+
+
+def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig:
+    try:
+        return load_config(config_file, overrides, lake=state.lake)
+    except ConfigError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+
+
+def _lake(cfg: PipelineConfig):
+    from pipeline.lake import Lake
+
+    return Lake(cfg.lake)
+
+
+def _print_outcomes(outcomes) -> None:
+    t = Table(title="stages")
+    for col in ("stage", "status", "rows in", "rows out", "quarantined", "time (s)", "note"):
+        t.add_column(col)
+    colour = {"succeeded": "green", "skipped": "yellow", "failed": "red"}
+    for o in outcomes:
+        note = o.message or ""
+        if o.error:
+            note = o.error.splitlines()[0]
+        t.add_row(
+            o.stage,
+            f"[{colour.get(o.status, 'white')}]{o.status}[/]",
+            str(o.rows_in),
+            str(o.rows_out),
+            str(o.rows_quarantined),
+            f"{o.wall_time_s:.2f}",
+            note,
+        )
+    out.print(t)
+
+
+def run_pipeline(cfg: PipelineConfig, only=None, until=None, force=False, address=None):
+    from pipeline.graph import default_graph
+    from pipeline.runner import Runner
+    from pipeline.runtime import Runtime
+
+    if address:
+        cfg.runtime.mode = "cluster"
+        cfg.runtime.address = address
+    lake = _lake(cfg)
+    with Runtime(cfg.runtime) as rt:
+        runner = Runner(cfg, default_graph(), lake, rt)
+        outcomes = runner.run(only=only, until=until, force=force)
+    return outcomes
+
+
+@app.command()
+def run(
+    only: list[str] = typer.Option([], "--only", help="run only this stage (repeatable)"),
+    until: Optional[str] = typer.Option(None, "--until", help="run this stage and everything it needs"),
+    force: bool = typer.Option(False, "--force", help="redo stages even if nothing changed"),
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML config file"),
+    set_: list[str] = typer.Option([], "--set", help="dotted override, e.g. ingest_maps.max_file_mb=5"),
+    address: Optional[str] = typer.Option(None, "--address", envvar="RAY_ADDRESS", help="Ray cluster address"),
+) -> None:
+    """Run the stage graph (all of it, or --only / --until a stage)."""
+    cfg = _config(config, set_)
+    try:
+        outcomes = run_pipeline(cfg, only=only or None, until=until, force=force, address=address)
+    except (KeyError, ValueError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    _print_outcomes(outcomes)
+    if any(o.status == "failed" for o in outcomes):
+        for o in outcomes:
+            if o.error:
+                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
+        raise typer.Exit(1)
+
+
+@app.command()
+def demo(
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML config file"),
+    set_: list[str] = typer.Option([], "--set", help="dotted override, e.g. demo.n_users=20"),
+    force: bool = typer.Option(False, "--force", help="redo stages even if nothing changed"),
+) -> None:
+    """Write the embedded demo corpus into the lake's inbox, then run the whole pipeline on it."""
+    from pipeline.demo import DemoConfig, write_demo_corpus
+
+    cfg = _config(config, set_)
+    lake = _lake(cfg)
+    demo_cfg = DemoConfig.model_validate(cfg.stages.get("demo", {}))
+    cfg.stages.pop("demo", None)
+    written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
+    console.print(f"demo corpus: {written}")
+    outcomes = run_pipeline(cfg, force=force)
+    _print_outcomes(outcomes)
+    if any(o.status == "failed" for o in outcomes):
+        for o in outcomes:
+            if o.error:
+                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
+        raise typer.Exit(1)
+    console.print(f"lake: {lake.uri}   try: robosaber --lake {lake.uri} sql \"SELECT * FROM runs\"")
+
+
+@app.command()
+def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bsor, .xror, BOXRR-23 tars or roots")) -> None:
+    """Put inputs into the lake's inbox by kind (detected from content)."""
+    from pipeline.inbox import add_inputs
+
+    cfg = _config(None, [])
+    lake = _lake(cfg)
+    results = add_inputs(lake.raw_dir, [str(p) for p in paths])
+    t = Table(title="added")
+    for col in ("input", "kind", "inbox path", "note"):
+        t.add_column(col)
+    bad = 0
+    for r in results:
+        if r.kind is None:
+            bad += 1
+        t.add_row(r.source, r.kind or "[red]rejected[/red]", r.dest or "", r.note)
+    out.print(t)
+    if bad:
+        console.print(f"[yellow]{bad} input(s) not added[/yellow]")
+        raise typer.Exit(1)
+
+
+@app.command()
+def sql(
+    query: Optional[str] = typer.Argument(None, help="SQL; omit for an interactive shell"),
+    format: str = typer.Option("table", "--format", help="table | csv | json | parquet"),
+    output: Optional[Path] = typer.Option(None, "--output", help="write the result to this file"),
+) -> None:
+    """Query the lake read-only with DuckDB (one view per table)."""
+    from pipeline.catalog import connect_read_only, query as run_query, refresh_catalog
+
+    cfg = _config(None, [])
+    lake = _lake(cfg)
+    refresh_catalog(lake)
+    if query is None:
+        _shell(lake)
+        return
+    import duckdb
+
+    try:
+        result = run_query(lake, query)
+    except duckdb.Error as exc:
+        console.print(f"[red]SQL error:[/red] {exc}")
+        raise typer.Exit(2)
+    _emit(result, format, output)
+
+
+def _emit(result, format: str, output: Optional[Path]) -> None:
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    if format == "parquet":
+        if output is None:
+            console.print("[red]error:[/red] --format parquet needs --output FILE")
+            raise typer.Exit(2)
+        pq.write_table(result, output)
+        return
+    if format == "csv":
+        if output:
+            pacsv.write_csv(result, output)
+        else:
+            import io
+
+            buf = io.BytesIO()
+            pacsv.write_csv(result, buf)
+            sys.stdout.write(buf.getvalue().decode())
+        return
+    if format == "json":
+        text = json.dumps(result.to_pylist(), default=str, indent=1)
+        if output:
+            output.write_text(text + "\n")
+        else:
+            print(text)
+        return
+    if format != "table":
+        console.print(f"[red]error:[/red] unknown format {format!r} (table, csv, json, parquet)")
+        raise typer.Exit(2)
+    t = Table(show_lines=False)
+    for name in result.column_names:
+        t.add_column(name)
+    for row in result.to_pylist():
+        t.add_row(*[_cell(row[n]) for n in result.column_names])
+    if output:
+        with open(output, "w") as fh:
+            Console(file=fh, width=200).print(t)
+    else:
+        out.print(t)
+        out.print(f"({result.num_rows} row{'s' if result.num_rows != 1 else ''})")
+
+
+def _cell(v) -> str:
+    if v is None:
+        return "NULL"
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    s = str(v)
+    return s if len(s) <= 80 else s[:77] + "..."
+
+
+def _shell(lake) -> None:
+    import duckdb
+
+    from pipeline.catalog import connect_read_only
+
+    con = connect_read_only(lake)
+    console.print("robosaber SQL shell (read-only). Tables: " + ", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall()))
+    console.print("End a statement with ';'. Ctrl-D quits.")
+    buf = ""
+    while True:
+        try:
+            line = input("sql> " if not buf else "...> ")
+        except EOFError:
+            break
+        buf += line + "\n"
+        if not buf.strip().endswith(";"):
+            continue
+        try:
+            rel = con.sql(buf)
+            if rel is not None:
+                _emit(rel.to_arrow_table(), "table", None)
+        except duckdb.Error as exc:
+            console.print(f"[red]SQL error:[/red] {exc}")
+        buf = ""
+    con.close()
+
+
+@app.command()
+def tables() -> None:
+    """List lake tables with row counts and schema versions."""
+    import schemas
+
+    cfg = _config(None, [])
+    lake = _lake(cfg)
+    t = Table(title=f"tables in {lake.uri}")
+    for col in ("table", "schema version", "rows", "files", "last commit", "description"):
+        t.add_column(col)
+    for name, spec in schemas.all_tables().items():
+        t.add_row(
+            name,
+            f"v{spec.version}",
+            str(lake.table_rows(name)),
+            str(len(lake.table_files(name))),
+            lake.table_version(name) or "-",
+            spec.description,
+        )
+    out.print(t)
+
+
+@app.command()
+def stages() -> None:
+    """List the stages of the graph in run order with their inputs and outputs."""
+    from pipeline.graph import default_graph
+
+    g = default_graph()
+    t = Table(title="stage graph")
+    for col in ("stage", "reads", "writes", "inbox kinds", "what"):
+        t.add_column(col)
+    for s in g.stages:
+        t.add_row(s.name, ", ".join(s.inputs), ", ".join(s.outputs), ", ".join(s.raw_kinds), s.summary)
+    out.print(t)
+
+
+def _register_domain_commands() -> None:
+    """Domain commands live in their own modules and attach themselves to ``app``."""
+    import importlib
+
+    for mod in ("pipeline.commands",):
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+
+
+def main() -> None:
+    os.environ.setdefault("RAY_DEDUP_LOGS", "0")
+    _register_domain_commands()
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,146 @@
+"""The Ray runtime stages run on: a local Ray sized to the machine, or an existing cluster.
+
+Stages never call Ray directly; they hand work to :meth:`Runtime.map`, which fans items out as Ray
+tasks (or runs them in-process when Ray is off), shows progress, and records which nodes did the work
+(the ``runs`` table keeps that list, and the cluster test checks it).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from typing import Any, Callable, Iterable, Sequence
+
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline.config import RuntimeConfig
+
+log = logging.getLogger(__name__)
+
+
+def _run_chunk(fn: Callable[[Any], Any], items: Sequence[Any]) -> tuple[str, list[Any]]:
+    import ray
+
+    node = ray.get_runtime_context().get_node_id()
+    return node, [fn(item) for item in items]
+
+
+class Runtime:
+    """Owns the Ray connection for one ``robosaber`` invocation (use as a context manager)."""
+
+    def __init__(self, config: RuntimeConfig, quiet: bool = False) -> None:
+        self.config = config
+        self.quiet = quiet
+        self._started = False
+        self.nodes_used: set[str] = set()
+        self._remote = None
+
+    # ------------------------------------------------------------------ lifecycle
+    def __enter__(self) -> "Runtime":
+        if not self.config.use_ray:
+            return self
+        import ray
+
+        if ray.is_initialized():
+            return self
+        address = self.config.address or os.environ.get("RAY_ADDRESS")
+        logging.getLogger("ray").setLevel(logging.WARNING)
+        if self.config.mode == "cluster" or address:
+            ray.init(address=address or "auto", log_to_driver=False, logging_level=logging.WARNING)
+        else:
+            ray.init(
+                num_cpus=self.config.num_cpus or os.cpu_count() or 1,
+                object_store_memory=self.config.object_store_mb * 1024 * 1024,
+                include_dashboard=False,
+                log_to_driver=False,
+                logging_level=logging.WARNING,
+            )
+            self._started = True
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._started:
+            import ray
+
+            ray.shutdown()
+            self._started = False
+
+    @property
+    def uses_ray(self) -> bool:
+        if not self.config.use_ray:
+            return False
+        import ray
+
+        return ray.is_initialized()
+
+    def cluster_nodes(self) -> list[str]:
+        if not self.uses_ray:
+            return []
+        import ray
+
+        return [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+
+    # ------------------------------------------------------------------ work
+    def map(
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        desc: str = "working",
+        chunk_size: int = 1,
+        num_cpus: float = 1.0,
+        max_in_flight: int | None = None,
+    ) -> list[Any]:
+        """Apply ``fn`` to every item (in parallel on Ray), returning results in input order.
+
+        ``fn`` must be a module-level function (picklable). At most ``max_in_flight`` chunks are
+        outstanding at once, so memory stays bounded however many items there are.
+        """
+        items = list(items)
+        chunks = [items[i : i + chunk_size] for i in range(0, len(items), max(1, chunk_size))]
+        results: list[list[Any] | None] = [None] * len(chunks)
+        with self._progress(desc, len(items)) as (progress, task):
+            if not self.uses_ray:
+                for i, chunk in enumerate(chunks):
+                    results[i] = [fn(it) for it in chunk]
+                    self.nodes_used.add("local")
+                    progress.advance(task, len(chunk))
+            else:
+                import ray
+
+                remote = ray.remote(num_cpus=num_cpus)(_run_chunk)
+                limit = max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+                pending: dict[Any, int] = {}
+                next_chunk = 0
+                while next_chunk < len(chunks) or pending:
+                    while next_chunk < len(chunks) and len(pending) < limit:
+                        ref = remote.remote(fn, chunks[next_chunk])
+                        pending[ref] = next_chunk
+                        next_chunk += 1
+                    done, _ = ray.wait(list(pending), num_returns=1)
+                    for ref in done:
+                        idx = pending.pop(ref)
+                        node, out = ray.get(ref)
+                        self.nodes_used.add(node)
+                        results[idx] = out
+                        progress.advance(task, len(chunks[idx]))
+        return [r for chunk in results for r in (chunk or [])]
+
+    def _progress(self, desc: str, total: int):
+        from contextlib import contextmanager
+
+        @contextmanager
+        def cm():
+            progress = Progress(
+                TextColumn("  {task.description}"),
+                BarColumn(),
+                MofNCompleteColumn(),
+                TimeElapsedColumn(),
+                disable=self.quiet or total == 0,
+                transient=True,
+            )
+            with progress:
+                task = progress.add_task(desc, total=total)
+                yield progress, task
+
+        return cm()

@@ -1,0 +1,10 @@
+"""Arrow schemas of every lake table, versioned (see ``schemas.registry``).
+
+Importing this package registers every table. Table modules that mirror a library reader's output
+import the reader's schema constants, so the reader and the lake cannot drift apart.
+"""
+
+from schemas import core  # noqa: F401  (registers runs, quarantine, inbox_files, ingested_inputs)
+from schemas.registry import SchemaMismatch, TableSchema, all_tables, get, register, validate
+
+__all__ = ["SchemaMismatch", "TableSchema", "all_tables", "get", "register", "validate"]

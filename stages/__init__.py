@@ -1,0 +1,9 @@
+"""Pipeline stages, one module each; thin: read lake tables, call ``robosaber``, write lake tables.
+
+A stage never imports another stage. ``ALL_STAGES`` lists them in declaration order; the graph orders
+them by the tables they read and write.
+"""
+
+from stages.scan_inbox import ScanInbox
+
+ALL_STAGES = [ScanInbox]
