@@ -1,0 +1,138 @@
+"""Training windows streamed from any iterable of ``(Motion3p, Difficulty)`` pairs.
+
+A window is a short rollout of ``R = rollout_chunks`` consecutive chunks anchored at frame ``f0``
+of one recording: the ``h`` history keyframes ending at ``f0`` (stride apart), then the ``R * K``
+keyframes of the chunks, plus the game features at every chunk's anchor time
+``t_k = t0 + (f0 + k * T) / fps``. Pairs are read one at a time and only a bounded shuffle buffer of
+windows is held, so a lake table can be streamed through without being loaded.
+
+Window arrays (numpy, float32 unless stated):
+
+* ``keyframes`` ``(h + R*K, 27)`` world poses (TorchSaber frame, metres, 6-D rotations)
+* ``notes`` ``(R, n, 14)``, ``bombs`` ``(R, n, 3)``, ``walls`` ``(R, n, 7)`` and their bool masks
+  ``notes_mask`` etc. ``(R, n)`` (see :mod:`robosaber.generator.features`)
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from typing import Any
+
+import numpy as np
+import torch
+
+from robosaber.errors import InputError
+from robosaber.game.objects import Difficulty
+from robosaber.generator.config import GeneratorConfig
+from robosaber.generator.features import game_features
+from robosaber.motion.types import Motion3p
+
+Window = dict[str, np.ndarray]
+Pair = tuple[Motion3p, Difficulty]
+
+WINDOW_KEYS = ("keyframes", "notes", "notes_mask", "bombs", "bombs_mask", "walls", "walls_mask")
+
+
+def windows_from_pair(
+    motion: Motion3p,
+    difficulty: Difficulty,
+    config: GeneratorConfig,
+    rng: np.random.Generator,
+    count: int | None = None,
+) -> list[Window]:
+    """Up to ``count`` (default ``config.windows_per_recording``) random windows of one recording.
+
+    A recording shorter than one window gives no windows. Frame rates other than ``config.fps``
+    raise :class:`InputError` (readers resample to 60 fps).
+    """
+    if abs(motion.fps - config.fps) > 1e-6:
+        raise InputError(difficulty.filename or "motion", f"motion at {motion.fps} fps, generator expects {config.fps}")
+    count = config.windows_per_recording if count is None else count
+    h, s, t_, r = config.history, config.stride, config.chunk_frames, config.rollout_chunks
+    lo = (h - 1) * s
+    hi = len(motion) - 1 - r * t_
+    if hi < lo or count <= 0:
+        return []
+    pose = motion.to_pose27()
+    anchors = rng.integers(lo, hi + 1, size=count)
+    out = []
+    for f0 in anchors:
+        keys = pose[f0 - lo : f0 + r * t_ + 1 : s]
+        times = motion.t0 + (f0 + np.arange(r) * t_) / motion.fps
+        g = game_features(
+            difficulty, times, n=config.n_objects, lookahead_s=config.lookahead_s, floor_s=config.floor_s
+        )
+        out.append(
+            {
+                "keyframes": keys.astype(np.float32),
+                "notes": g.notes,
+                "notes_mask": g.notes_mask,
+                "bombs": g.bombs,
+                "bombs_mask": g.bombs_mask,
+                "walls": g.walls,
+                "walls_mask": g.walls_mask,
+            }
+        )
+    return out
+
+
+class WindowStream:
+    """Re-iterable stream of shuffled training windows.
+
+    ``pairs`` is a re-iterable of ``(Motion3p, Difficulty)`` (a list, or an object whose ``__iter__``
+    restarts) or a zero-argument callable returning a fresh iterator. Every ``iter()`` replays the
+    same sequence for the same ``seed`` (what checkpoint resume relies on); ``epoch`` varies it.
+    """
+
+    def __init__(
+        self,
+        pairs: Iterable[Pair] | Callable[[], Iterable[Pair]],
+        config: GeneratorConfig,
+        seed: int = 0,
+        epoch: int = 0,
+    ) -> None:
+        self.pairs = pairs
+        self.config = config
+        self.seed = seed
+        self.epoch = epoch
+        self.skipped_short = 0
+
+    def with_epoch(self, epoch: int) -> "WindowStream":
+        return WindowStream(self.pairs, self.config, self.seed, epoch)
+
+    def _pairs(self) -> Iterable[Pair]:
+        return self.pairs() if callable(self.pairs) else self.pairs
+
+    def __iter__(self) -> Iterator[Window]:
+        rng = np.random.default_rng([self.seed, self.epoch])
+        buf: list[Window] = []
+        cap = max(self.config.shuffle_buffer, 1)
+        for motion, difficulty in self._pairs():
+            ws = windows_from_pair(motion, difficulty, self.config, rng)
+            if not ws:
+                self.skipped_short += 1
+            for w in ws:
+                if len(buf) < cap:
+                    buf.append(w)
+                    continue
+                j = int(rng.integers(len(buf)))
+                yield buf[j]
+                buf[j] = w
+        for j in rng.permutation(len(buf)):
+            yield buf[j]
+
+
+def collate(windows: list[Window], device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:
+    """Stack windows into batch tensors ``(B, ...)`` on ``device``."""
+    if not windows:
+        raise InputError("windows", "cannot collate an empty list of windows")
+    out: dict[str, Any] = {}
+    for key in WINDOW_KEYS:
+        try:
+            arr = np.stack([w[key] for w in windows])
+        except KeyError as e:
+            raise InputError("windows", f"window lacks {key!r}") from e
+        except ValueError as e:
+            raise InputError("windows", f"windows disagree in {key!r} shape: {e}") from e
+        out[key] = torch.from_numpy(arr).to(device)
+    return out

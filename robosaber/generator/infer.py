@@ -1,0 +1,207 @@
+"""Autoregressive play of whole maps with candidate selection (paper Sec. 4.2; released loop).
+
+Every ``T`` frames, for each rollout: game features at the anchor (the last executed frame) and the
+last ``h`` executed keyframes -> ``z_game`` -> ``N`` codes sampled by Gumbel-Softmax (or the single
+argmax code) -> decoded keyframes, expanded to ``T`` frames from the anchor -> scored by the
+:class:`~robosaber.generator.scorer.Scorer` -> the best candidate is executed whole (no
+re-planning inside a chunk) and the notes it cut are marked dead for later scoring.
+
+Rollouts (maps x seeds) run batched on one device; each rollout draws its Gumbel noise from its own
+CPU generator seeded by its seed, so a rollout's samples do not depend on what it is batched with.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from robosaber.errors import InputError
+from robosaber.game.objects import Difficulty
+from robosaber.generator.features import game_features, rest_pose
+from robosaber.generator.keyframes import expand, matrix_to_quat, sixd_to_matrix, subsample
+from robosaber.generator.model import GameBatch, Generator
+from robosaber.generator.scorer import CandidateBatch, ProximityScorer, Scorer
+from robosaber.motion.types import Motion3p
+
+#: Seconds played after the last object of a map.
+TAIL_S = 1.0
+
+
+@dataclass
+class PlayResult:
+    """One rollout: the executed motion and per-chunk information (arrays of length S chunks)."""
+
+    motion: Motion3p
+    chunk_t0_s: np.ndarray  # song time of each chunk's first frame (s)
+    chosen: np.ndarray  # index of the executed candidate
+    reward: np.ndarray  # its reward
+    reward_mean: np.ndarray  # mean reward over the candidates
+    notes_hit: np.ndarray  # notes the executed candidate cut in this chunk
+    note_dead: np.ndarray  # bool per note of difficulty.notes: cut by the executed motion
+    seed: int
+    lookahead_s: float
+    n_candidates: int
+    argmax: bool
+
+
+def map_end_s(d: Difficulty) -> float:
+    """Song time (s) of the last object's end in a difficulty (0 for an empty one)."""
+    ends = [0.0]
+    if len(d.notes):
+        ends.append(float(np.max(d.notes.time_s)))
+    if len(d.bombs):
+        ends.append(float(np.max(d.bombs.time_s)))
+    if len(d.walls):
+        ends.append(float(np.max(np.asarray(d.walls.time_s) + np.asarray(d.walls.duration_s))))
+    return max(ends)
+
+
+def _stack_features(fs: list, device: torch.device) -> dict[str, torch.Tensor]:
+    keys = ("notes", "notes_mask", "bombs", "bombs_mask", "walls", "walls_mask")
+    return {k: torch.from_numpy(np.concatenate([getattr(f, k) for f in fs])).to(device) for k in keys}
+
+
+def _motion_from_frames(frames: torch.Tensor, t0: float, fps: float) -> Motion3p:
+    p = frames.unflatten(-1, (3, 9))
+    quat = matrix_to_quat(sixd_to_matrix(p[..., 3:9].double()))
+    return Motion3p(pos=p[..., 0:3].cpu().numpy(), quat=quat.float().cpu().numpy(), t0=t0, fps=fps)
+
+
+@torch.no_grad()
+def play_many(
+    model: Generator,
+    difficulties: Sequence[Difficulty],
+    seeds: Sequence[int],
+    *,
+    lookahead_s: float = 2.0,
+    n_candidates: int = 64,
+    argmax: bool = False,
+    scorer: Scorer | None = None,
+    device: str | torch.device = "cpu",
+    start_s: float = 0.0,
+    end_s: float | Sequence[float] | None = None,
+    start_pose: np.ndarray | None = None,
+    context_frames: int = 24,
+) -> list[PlayResult]:
+    """Play ``difficulties[b]`` with seed ``seeds[b]`` for every ``b``, batched; see :func:`play`.
+
+    ``end_s`` defaults to each map's last object end plus ``TAIL_S``; ``start_pose`` ``(27,)`` is the
+    world pose held at ``start_s`` (default :func:`rest_pose`); ``context_frames`` executed frames are
+    passed to the scorer (for swing angles before a cut).
+    """
+    if len(difficulties) != len(seeds):
+        raise InputError("play", f"{len(difficulties)} difficulties but {len(seeds)} seeds")
+    if not difficulties:
+        return []
+    if n_candidates < 1:
+        raise InputError("play", f"n_candidates must be >= 1, got {n_candidates}")
+    cfg = model.cfg
+    dev = torch.device(device)
+    model = model.to(dev).eval()
+    scorer = scorer if scorer is not None else ProximityScorer(cfg.player_height_m, lambda_bomb=cfg.lambda_bomb)
+    scorer.prepare(difficulties, dev)
+
+    b = len(difficulties)
+    t_len, fps, h = cfg.chunk_frames, cfg.fps, cfg.history
+    ends = [map_end_s(d) + TAIL_S for d in difficulties] if end_s is None else (
+        [float(end_s)] * b if np.isscalar(end_s) else [float(e) for e in end_s]
+    )
+    n_steps = [max(1, math.ceil((e - start_s) * fps / t_len)) for e in ends]
+    s_max = max(n_steps)
+    n_cand = 1 if argmax else n_candidates
+    m = max([len(d.notes) for d in difficulties] + [1])
+
+    pose0 = torch.as_tensor(rest_pose(cfg.player_height_m) if start_pose is None else start_pose, dtype=torch.float32)
+    if pose0.shape != (27,):
+        raise InputError("play", f"start_pose must be (27,), got {tuple(pose0.shape)}")
+    pose0 = pose0.to(dev)
+    anchor = pose0.expand(b, 27).clone()
+    hist = pose0.expand(b, h, 27).clone()
+    context = pose0.expand(b, max(context_frames, 1), 27).clone()
+    dead = torch.zeros(b, m, dtype=torch.bool, device=dev)
+    gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
+    rows = torch.arange(b, device=dev)
+
+    executed = [anchor[:, None]]
+    info = {k: np.zeros((b, s_max)) for k in ("t0", "chosen", "reward", "mean", "hit")}
+    for step in range(s_max):
+        t_anchor = start_s + step * t_len / fps
+        feats = _stack_features(
+            [game_features(d, [t_anchor], n=cfg.n_objects, lookahead_s=lookahead_s, floor_s=cfg.floor_s) for d in difficulties],
+            dev,
+        )
+        z = model.game_logits(GameBatch(history=hist, **feats))
+        if argmax:
+            keys = model.sample_keys(z, 1, argmax=True)
+        else:
+            shape = (n_cand, cfg.channels, cfg.categories)
+            u = torch.stack([torch.rand(shape, generator=g) for g in gens]).to(dev)
+            keys = model.sample_keys(z, n_cand, uniform=u)
+        frames = expand(anchor[:, None].expand(b, n_cand, 27), keys, cfg.stride)  # (B, N, T, 27)
+        t0 = torch.full((b,), t_anchor + 1.0 / fps, dtype=torch.float64, device=dev)
+        sc = scorer(CandidateBatch(frames=frames, context=context, t0_s=t0, fps=fps, dead=dead))
+        best = sc.reward.argmax(-1)
+        chosen = frames[rows, best]  # (B, T, 27)
+        hit = sc.hit[rows, best]
+        dead |= hit
+        executed.append(chosen)
+        anchor = chosen[:, -1]
+        hist = torch.cat([hist, subsample(chosen, cfg.stride)], dim=1)[:, -h:]
+        context = torch.cat([context, chosen], dim=1)[:, -context.shape[1] :]
+        info["t0"][:, step] = t_anchor + 1.0 / fps
+        info["chosen"][:, step] = best.cpu().numpy()
+        info["reward"][:, step] = sc.reward[rows, best].cpu().numpy()
+        info["mean"][:, step] = sc.reward.mean(-1).cpu().numpy()
+        info["hit"][:, step] = hit.sum(-1).cpu().numpy()
+
+    allf = torch.cat(executed, dim=1)  # (B, 1 + S*T, 27)
+    out = []
+    for i, d in enumerate(difficulties):
+        s = n_steps[i]
+        out.append(
+            PlayResult(
+                motion=_motion_from_frames(allf[i, : 1 + s * t_len], start_s, fps),
+                chunk_t0_s=info["t0"][i, :s].copy(),
+                chosen=info["chosen"][i, :s].astype(np.int64),
+                reward=info["reward"][i, :s].copy(),
+                reward_mean=info["mean"][i, :s].copy(),
+                notes_hit=info["hit"][i, :s].astype(np.int64),
+                note_dead=dead[i, : len(d.notes)].cpu().numpy().copy(),
+                seed=int(seeds[i]),
+                lookahead_s=lookahead_s,
+                n_candidates=n_cand,
+                argmax=argmax,
+            )
+        )
+    return out
+
+
+def play(
+    model: Generator,
+    difficulty: Difficulty,
+    *,
+    lookahead_s: float = 2.0,
+    n_candidates: int = 64,
+    seed: int = 0,
+    argmax: bool = False,
+    scorer: Scorer | None = None,
+    device: str | torch.device = "cpu",
+    **kwargs,
+) -> PlayResult:
+    """Play one map: the motion (anchor frame at ``start_s`` then ``S`` chunks of ``T`` frames) and
+    per-chunk info. Keyword arguments as :func:`play_many`."""
+    return play_many(
+        model,
+        [difficulty],
+        [seed],
+        lookahead_s=lookahead_s,
+        n_candidates=n_candidates,
+        argmax=argmax,
+        scorer=scorer,
+        device=device,
+        **kwargs,
+    )[0]

@@ -1,0 +1,175 @@
+"""The candidate-scoring protocol of the inference loop, and a small geometric scorer.
+
+The loop (``robosaber.generator.infer``) hands a :class:`Scorer` every step a
+:class:`CandidateBatch`: ``N`` candidate chunks for each of ``B`` rollouts, the frames already
+executed before them and which notes are dead. The scorer returns a reward per candidate (eq. 8:
+higher is better) and which notes each candidate hits (good or bad), so that the chosen
+candidate's notes can be marked dead.
+
+:class:`ProximityScorer` is a simple, fully vectorised stand-in for TorchSaber, used by the tests
+and as a fallback: a note counts as cut when the blade of either saber passes within ``radius_m``
+of the note's centre at its hit frame; the cut is good when it is the note's colour and the tip
+moves along the cut direction (dots: any direction). Reward = good cuts / alive notes due in the
+chunk, minus ``lambda_bomb`` x the fraction of bombs in the chunk the blades touch. It ignores walls
+and swing angles. Geometry follows the ``torchsaber`` rule set at the hit moment (beatsaber.md
+section 2): note centre ``x = 0.9``, ``y = 0.6 (1.5 - lane)``, ``z = 0.525 layer + h/2``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+import torch
+
+from robosaber.game.objects import Difficulty
+from robosaber.generator.keyframes import DEVICES
+
+#: Cut-direction unit vectors in the TorchSaber (y, z) plane, codes 0-8 (8 = dot: zero vector).
+CUT_DIR_YZ = np.array(
+    [[0, 1], [0, -1], [1, 0], [-1, 0], [0.7071, 0.7071], [-0.7071, 0.7071], [0.7071, -0.7071], [-0.7071, -0.7071], [0, 0]],
+    dtype=np.float32,
+)
+
+
+@dataclass
+class CandidateBatch:
+    """Candidate chunks to score, all on one torch device.
+
+    ``frames`` ``(B, N, T, 27)`` world poses at ``fps`` (TorchSaber frame, metres, 6-D rotations);
+    frame ``i`` is at song time ``t0_s[b] + i / fps``. ``context`` ``(B, P, 27)`` the last ``P >= 1``
+    executed frames (the last one is the anchor, at ``t0_s - 1/fps``). ``dead`` ``(B, M)`` bool over
+    the rollout's notes (``difficulty.notes`` order, padded to the longest map) already consumed.
+    """
+
+    frames: torch.Tensor
+    context: torch.Tensor
+    t0_s: torch.Tensor
+    fps: float
+    dead: torch.Tensor
+
+
+@dataclass
+class CandidateScores:
+    """``reward`` ``(B, N)`` float; ``hit`` ``(B, N, M)`` bool: notes each candidate cuts (good or bad)."""
+
+    reward: torch.Tensor
+    hit: torch.Tensor
+
+
+class Scorer(Protocol):
+    """What the inference loop needs from a game simulator."""
+
+    def prepare(self, difficulties: Sequence[Difficulty], device: torch.device) -> None:
+        """Load the maps of the ``B`` rollouts (rollout ``b`` plays ``difficulties[b]``)."""
+
+    def __call__(self, batch: CandidateBatch) -> CandidateScores:
+        """Score ``N`` candidates per rollout."""
+
+
+def _pad(arrays: list[np.ndarray], fill: float, dtype) -> np.ndarray:
+    m = max([len(a) for a in arrays] + [1])
+    out = np.full((len(arrays), m), fill, dtype=dtype)
+    for i, a in enumerate(arrays):
+        out[i, : len(a)] = a
+    return out
+
+
+def blade(frames: torch.Tensor, saber_length_m: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Hilt and tip ``(..., 2, 3)`` of the left and right sabers from poses ``(..., 27)``.
+
+    The blade runs along the controller's local +x: the first column of its rotation, which is the
+    normalised first half of the 6-D rotation.
+    """
+    p = frames.unflatten(-1, (DEVICES, 9))[..., 1:3, :]
+    hilt = p[..., 0:3]
+    axis = torch.nn.functional.normalize(p[..., 3:6], dim=-1)
+    return hilt, hilt + saber_length_m * axis
+
+
+def _segment_distance(point: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    ab = b - a
+    t = ((point - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)
+    closest = a + t.clamp(0, 1)[..., None] * ab
+    return torch.linalg.vector_norm(point - closest, dim=-1)
+
+
+class ProximityScorer:
+    """Geometric stand-in for TorchSaber (see the module docstring)."""
+
+    def __init__(
+        self,
+        player_height_m: float = 1.5044,
+        radius_m: float = 0.35,
+        bomb_radius_m: float = 0.2,
+        saber_length_m: float = 1.0,
+        lambda_bomb: float = 1.0,
+    ) -> None:
+        self.h = player_height_m
+        self.radius = radius_m
+        self.bomb_radius = bomb_radius_m
+        self.saber_length = saber_length_m
+        self.lambda_bomb = lambda_bomb
+
+    def prepare(self, difficulties: Sequence[Difficulty], device: torch.device) -> None:
+        def centre(lane: np.ndarray, layer: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return 0.6 * (1.5 - lane.astype(np.float32)), 0.525 * layer.astype(np.float32) + self.h / 2
+
+        dev = torch.device(device)
+        nt = [d.notes for d in difficulties]
+        ny, nz = zip(*(centre(n.lane, n.layer) for n in nt)) if nt else ((), ())
+        self.n_time = torch.as_tensor(_pad([n.time_s for n in nt], np.inf, np.float64), device=dev)
+        self.n_y = torch.as_tensor(_pad(list(ny), 0.0, np.float32), device=dev)
+        self.n_z = torch.as_tensor(_pad(list(nz), 0.0, np.float32), device=dev)
+        self.n_col = torch.as_tensor(_pad([n.colour for n in nt], 0, np.int64), device=dev)
+        dirs = [CUT_DIR_YZ[n.direction] for n in nt]
+        self.n_dir = torch.zeros(self.n_time.shape + (2,), device=dev)
+        for i, d in enumerate(dirs):
+            self.n_dir[i, : len(d)] = torch.as_tensor(d, device=dev)
+        self.n_dot = torch.as_tensor(_pad([n.direction == 8 for n in nt], False, bool), device=dev)
+        bm = [d.bombs for d in difficulties]
+        by, bz = zip(*(centre(b.lane, b.layer) for b in bm)) if bm else ((), ())
+        self.b_time = torch.as_tensor(_pad([b.time_s for b in bm], np.inf, np.float64), device=dev)
+        self.b_y = torch.as_tensor(_pad(list(by), 0.0, np.float32), device=dev)
+        self.b_z = torch.as_tensor(_pad(list(bz), 0.0, np.float32), device=dev)
+
+    def _frame_of(self, times: torch.Tensor, t0: torch.Tensor, fps: float, t_len: int):
+        fi = torch.round((times - t0[:, None].double()) * fps)
+        inside = (fi >= 0) & (fi < t_len)
+        return fi.clamp(0, t_len - 1).long(), inside
+
+    def __call__(self, batch: CandidateBatch) -> CandidateScores:
+        b, n, t_len, _ = batch.frames.shape
+        seq = torch.cat([batch.context[:, None, -1:].expand(b, n, 1, -1), batch.frames], dim=2)
+        hilt, tip = blade(seq, self.saber_length)  # (B, N, T+1, 2, 3)
+
+        def at(x: torch.Tensor, fi: torch.Tensor) -> torch.Tensor:
+            """Values of ``x`` (B, N, T+1, 2, 3) at chunk frames ``fi`` (B, M) -> (B, N, M, 2, 3)."""
+            idx = (fi + 1)[:, None, :, None, None].expand(b, n, fi.shape[1], 2, 3)
+            return torch.gather(x, 2, idx)
+
+        # notes
+        fi, due = self._frame_of(self.n_time, batch.t0_s, batch.fps, t_len)
+        alive = due & ~batch.dead
+        centre = torch.stack([torch.full_like(self.n_y, 0.9), self.n_y, self.n_z], dim=-1)  # (B, M, 3)
+        h_at, t_at = at(hilt, fi), at(tip, fi)
+        dist = _segment_distance(centre[:, None, :, None, :], h_at, t_at)  # (B, N, M, 2)
+        touch = dist < self.radius
+        vel = t_at - at(tip, fi - 1)
+        along = (vel[..., 1:3] * self.n_dir[:, None, :, None, :]).sum(-1) > 0  # (B, N, M, 2)
+        ok_dir = along | self.n_dot[:, None, :, None]
+        own = torch.nn.functional.one_hot(self.n_col, 2).bool()[:, None]  # (B, 1, M, 2)
+        good = (touch & own & ok_dir).any(-1) & alive[:, None]
+        hit = touch.any(-1) & alive[:, None]
+        n_alive = alive.sum(-1, keepdim=True).clamp_min(1)
+        reward = good.sum(-1) / n_alive
+
+        # bombs
+        bfi, bdue = self._frame_of(self.b_time, batch.t0_s, batch.fps, t_len)
+        bcentre = torch.stack([torch.full_like(self.b_y, 0.9), self.b_y, self.b_z], dim=-1)
+        bdist = _segment_distance(bcentre[:, None, :, None, :], at(hilt, bfi), at(tip, bfi))
+        bhit = (bdist < self.bomb_radius).any(-1) & bdue[:, None]
+        r_bomb = bhit.sum(-1) / bdue.sum(-1, keepdim=True).clamp_min(1)
+        return CandidateScores(reward=(reward - self.lambda_bomb * r_bomb).float(), hit=hit)

@@ -1,0 +1,254 @@
+"""Training loop of the generator: batches of windows, scheduled sampling, checkpoints and resume.
+
+``train`` is library code with no Ray in it; the lead wraps it in a Ray Train stage. A checkpoint
+directory holds ``config.json`` (the resolved configuration), ``step_XXXXXXXX.pt`` files (model,
+optimiser, step, RNG states, windows consumed, metrics so far) and ``metrics.json``. Resuming
+rebuilds the data stream from its start and skips the windows already consumed, so the window
+iterable must replay the same sequence on every ``iter()`` (``WindowStream`` does).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from robosaber.errors import InputError
+from robosaber.generator.config import GeneratorConfig
+from robosaber.generator.dataset import Window, collate
+from robosaber.generator.keyframes import orthonormalise
+from robosaber.generator.model import GameBatch, Generator
+
+ValFn = Callable[[Generator, int], dict[str, float]]
+#: Fields that may change between a run and its resumption (they do not affect the numbers).
+_RESUMABLE_CHANGES = {"log_every", "val_every", "checkpoint_every", "keep_checkpoints"}
+
+
+@dataclass
+class TrainResult:
+    """What a training call ends with: the final step, the metric log and the last checkpoint."""
+
+    step: int
+    model: Generator
+    metrics: list[dict[str, float]] = field(default_factory=list)
+    checkpoint: Path | None = None
+
+    def last(self, key: str) -> float:
+        """The latest logged value of ``key``."""
+        for row in reversed(self.metrics):
+            if key in row:
+                return row[key]
+        raise KeyError(key)
+
+
+def _batches(windows: Iterable[Window], batch_size: int, skip: int) -> Iterator[list[Window]]:
+    """Endless batches; each pass re-iterates ``windows`` (a ``WindowStream`` gets a new epoch)."""
+    epoch = 0
+    seen = 0
+    buf: list[Window] = []
+    while True:
+        src = windows.with_epoch(epoch) if hasattr(windows, "with_epoch") else windows
+        got = 0
+        for w in src:
+            got += 1
+            seen += 1
+            if seen <= skip:
+                continue
+            buf.append(w)
+            if len(buf) == batch_size:
+                yield buf
+                buf = []
+        if got == 0:
+            raise InputError("train_windows", "the window stream yielded no windows")
+        epoch += 1
+
+
+def _game_batch(batch: dict[str, torch.Tensor], k: int, history: torch.Tensor) -> GameBatch:
+    return GameBatch(
+        batch["notes"][:, k],
+        batch["notes_mask"][:, k],
+        batch["bombs"][:, k],
+        batch["bombs_mask"][:, k],
+        batch["walls"][:, k],
+        batch["walls_mask"][:, k],
+        history,
+    )
+
+
+def rollout_loss(
+    model: Generator, batch: dict[str, torch.Tensor], ss_prob: float, generator: torch.Generator
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Mean loss over the ``R`` chunks of a window batch, with scheduled sampling of the history.
+
+    For chunk ``k >= 1`` each window independently takes, with probability ``ss_prob``, the last
+    ``h`` keyframes of the model's own previous chunk (decoded from a code sampled from ``z_game``,
+    as at inference) instead of the recorded ones.
+    """
+    cfg = model.cfg
+    h, kf, r = cfg.history, cfg.keyframes, cfg.rollout_chunks
+    keys = batch["keyframes"]
+    hist = keys[:, :h]
+    total = torch.zeros((), device=keys.device)
+    recon = match = 0.0
+    for k in range(r):
+        if k > 0:
+            true_hist = keys[:, k * kf : k * kf + h]
+            if ss_prob > 0:
+                use = torch.rand(keys.shape[0], generator=generator, device=keys.device) < ss_prob
+                hist = torch.where(use[:, None, None], pred_hist, true_hist)
+            else:
+                hist = true_hist
+        target = keys[:, h + k * kf : h + (k + 1) * kf]
+        loss, parts, zgame = model.chunk_loss(target, _game_batch(batch, k, hist), generator)
+        total = total + loss / r
+        recon += float(parts["recon"]) / r
+        match += float(parts["match"]) / r
+        if ss_prob > 0 and k < r - 1:
+            pred = orthonormalise(model.sample_keys(zgame.detach(), 1, generator)[:, 0])
+            pred_hist = torch.cat([hist, pred], dim=1)[:, -h:]
+    return total, {"loss": float(total.detach()), "recon": recon, "match": match}
+
+
+def _checkpoints(d: Path) -> list[Path]:
+    return sorted(d.glob("step_*.pt"))
+
+
+def _atomic_save(obj: Any, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def _check_config(saved: GeneratorConfig, given: GeneratorConfig, path: Path) -> None:
+    a, b = saved.to_dict(), given.to_dict()
+    diff = sorted(k for k in a if a[k] != b[k] and k not in _RESUMABLE_CHANGES)
+    if diff:
+        raise InputError(str(path), f"checkpoint config differs from the given one in {diff}")
+
+
+def train(
+    config: GeneratorConfig,
+    train_windows: Iterable[Window],
+    val_fn: ValFn | None = None,
+    checkpoint_dir: str | Path | None = None,
+    resume: bool = True,
+    max_steps: int = 1000,
+    device: str | torch.device = "cpu",
+    on_log: Callable[[dict[str, float]], None] | None = None,
+) -> TrainResult:
+    """Train a :class:`Generator` for ``max_steps`` optimiser steps (total, counting resumed ones).
+
+    ``train_windows`` yields windows (``robosaber.generator.dataset`` layout), batched here by
+    ``config.segments_per_batch``; it is re-iterated when exhausted. Every ``log_every`` steps a row
+    ``{step, loss, recon, match, ss_prob, windows, wall_s}`` is logged (and passed to ``on_log``);
+    every ``val_every`` steps ``val_fn(model, step)`` adds ``val_*`` keys (e.g. a held-out
+    TorchSaber score). With ``checkpoint_dir``, checkpoints are written every ``checkpoint_every``
+    steps and at the end; ``resume`` continues from the latest one there.
+    """
+    device = torch.device(device)
+    ckdir = Path(checkpoint_dir) if checkpoint_dir is not None else None
+    torch.manual_seed(config.seed)
+    model = Generator(config).to(device)
+    opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    gen = torch.Generator(device=device)
+    gen.manual_seed(config.seed + 1)
+    step, consumed = 0, 0
+    metrics: list[dict[str, float]] = []
+    last_ck: Path | None = None
+
+    if ckdir is not None:
+        ckdir.mkdir(parents=True, exist_ok=True)
+        cfg_path = ckdir / "config.json"
+        existing = _checkpoints(ckdir)
+        if resume and existing:
+            _check_config(GeneratorConfig.load(cfg_path), config, cfg_path)
+            state = torch.load(existing[-1], map_location=device, weights_only=False)
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            gen.set_state(state["generator"].cpu())
+            torch.random.set_rng_state(state["torch_rng"].cpu())
+            step, consumed, metrics = state["step"], state["windows"], list(state["metrics"])
+            last_ck = existing[-1]
+        config.save(cfg_path)
+
+    def save() -> Path:
+        assert ckdir is not None
+        path = ckdir / f"step_{step:08d}.pt"
+        _atomic_save(
+            {
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "generator": gen.get_state(),
+                "torch_rng": torch.random.get_rng_state(),
+                "step": step,
+                "windows": consumed,
+                "metrics": metrics,
+                "config": config.to_dict(),
+            },
+            path,
+        )
+        (ckdir / "metrics.json").write_text(json.dumps(metrics))
+        for old in _checkpoints(ckdir)[: -config.keep_checkpoints]:
+            old.unlink()
+        return path
+
+    bs = config.segments_per_batch
+    batches = _batches(train_windows, bs, consumed)
+    t_start = time.perf_counter()
+    model.train()
+    while step < max_steps:
+        batch = collate(next(batches), device)
+        p = config.ss_prob(step)
+        loss, parts = rollout_loss(model, batch, p, gen)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if config.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), config.grad_clip)
+        opt.step()
+        step += 1
+        consumed += bs
+        row: dict[str, float] | None = None
+        if step % config.log_every == 0 or step == max_steps:
+            row = {"step": step, **parts, "ss_prob": p, "windows": consumed, "wall_s": time.perf_counter() - t_start}
+        if val_fn is not None and step % config.val_every == 0:
+            model.eval()
+            with torch.no_grad():
+                vals = val_fn(model, step)
+            model.train()
+            row = row or {"step": step}
+            row.update({f"val_{k}": float(v) for k, v in vals.items()})
+        if row is not None:
+            metrics.append(row)
+            if on_log is not None:
+                on_log(row)
+        if ckdir is not None and (step % config.checkpoint_every == 0 or step == max_steps):
+            last_ck = save()
+    model.eval()
+    return TrainResult(step=step, model=model, metrics=metrics, checkpoint=last_ck)
+
+
+def load_generator(path: str | Path, device: str | torch.device = "cpu") -> Generator:
+    """A trained :class:`Generator` in eval mode from a checkpoint file or directory (its latest)."""
+    p = Path(path)
+    if p.is_dir():
+        cks = _checkpoints(p)
+        if not cks:
+            raise InputError(str(p), "no step_*.pt checkpoint in this directory")
+        p = cks[-1]
+    if not p.is_file():
+        raise InputError(str(p), "checkpoint file does not exist")
+    try:
+        state = torch.load(p, map_location=device, weights_only=False)
+        cfg = GeneratorConfig.from_dict(state["config"], source=str(p))
+    except (KeyError, RuntimeError, EOFError) as e:
+        raise InputError(str(p), f"not a generator checkpoint: {e}") from e
+    model = Generator(cfg).to(device)
+    model.load_state_dict(state["model"])
+    model.eval()
+    return model
