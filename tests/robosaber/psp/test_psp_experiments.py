@@ -1,0 +1,98 @@
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from robosaber.errors import InputError
+from robosaber.psp.data import select_agent_runs
+from robosaber.psp.experiments import (
+    RESULT_SCHEMA,
+    AblationStep,
+    baseline_comparison,
+    default_ablation_steps,
+    diversity_ablation,
+    embedding_sweep,
+    scatter_data,
+)
+from robosaber.psp.fit import FitConfig, fit
+from robosaber.psp.data import training_rows
+from robosaber.psp.plots import plot_ablation, plot_embedding_sweep, plot_scatter
+from robosaber.psp.profiles import predict_profiles, skill_profiles
+from robosaber.psp.synthetic import synthetic_psp
+
+QUICK = FitConfig(epochs=40, lr=1e-2)
+PNG = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def study():
+    return synthetic_psp(n_players=60, n_maps=24, n_human_maps=8, n_seeds=2, seed=2)
+
+
+def test_default_ablation_steps_select_the_paper_populations(study):
+    steps = default_ablation_steps(study.agents)
+    assert [s.name for s in steps] == ["1 kinematic", "+ lookahead", "+ physics", "+ hand mass", "+ seeds"]
+    selected = [select_agent_runs(study.agents, s.predicate) for s in steps]
+    variants = [len(set(t.column("agent_id").to_pylist())) for t in selected]
+    assert variants == [1, 4, 8, 12, 12]  # 4 kinematic + 4 physics + 4 heavy-hand physics
+    assert [t.num_rows for t in selected] == [1, 4, 8, 12, 24]  # first seed only until "+ seeds"
+    assert selected[0].column("agent_id").to_pylist() == ["kin-la2"]
+
+
+def test_ablation_rows(study):
+    table = diversity_ablation(study.human_scores, study.agent_scores, study.agents, study.split, QUICK, fit_seeds=(0, 1))
+    assert table.schema == RESULT_SCHEMA
+    rows = table.to_pylist()
+    assert [(r["configuration"], r["metric"]) for r in rows] == [
+        (c, m) for c in ["1 kinematic", "+ lookahead", "+ physics", "+ hand mass", "+ seeds"] for m in ("mse", "pearson_r")
+    ]
+    assert all(r["experiment"] == "diversity_ablation" and r["n_fits"] == 2 and r["n_pairs"] > 0 for r in rows)
+    assert all(np.isfinite(r["value"]) and r["standard_error"] >= 0 for r in rows)
+
+
+def test_ablation_step_that_selects_nothing_raises(study):
+    with pytest.raises(InputError, match="selects no agent runs"):
+        diversity_ablation(study.human_scores, study.agent_scores, study.agents, study.split, QUICK, fit_seeds=(0,),
+                           steps=[AblationStep("none", lambda r: False)])
+
+
+def test_sweep_baselines_scatter_and_plots(study, tmp_path):
+    sweep = embedding_sweep(study.human_scores, study.agent_scores, study.split, QUICK, sizes=(2, 8), fit_seeds=(0, 1))
+    assert sweep.column("configuration").to_pylist() == ["2", "2", "8", "8"]
+    base = baseline_comparison(study.human_scores, study.agent_scores, study.split, QUICK, fit_seeds=(0, 1))
+    configs = base.column("configuration").to_pylist()[::2]
+    assert configs == ["global mean", "per-player mean", "per-map agent mean", "DeepFM"]
+    gm = [r for r in base.to_pylist() if r["configuration"] == "global mean"]
+    assert gm[0]["standard_error"] == 0.0 and np.isnan(gm[1]["value"])  # constant prediction: r undefined
+    scatter = scatter_data(study.human_scores, study.agent_scores, study.split, QUICK)
+    assert scatter.column_names == ["player", "map", "predicted", "truth"]
+    assert scatter.num_rows == sweep.column("n_pairs")[0].as_py()
+    r = float(scatter.schema.metadata[b"pearson_r"])
+    assert -1 <= r <= 1
+    ablation = pa.table({"configuration": ["a", "b"], "metric": ["mse", "mse"], "value": [0.5, 0.4], "standard_error": [0.1, 0.05]})
+    for path in (plot_scatter(scatter, tmp_path / "fig5.png"), plot_ablation(ablation, tmp_path / "fig6.png"),
+                 plot_embedding_sweep(sweep, tmp_path / "fig13.png")):
+        data = path.read_bytes()
+        assert data.startswith(PNG) and len(data) > 5000
+    with pytest.raises(InputError, match="no rows with metric"):
+        plot_ablation(ablation, tmp_path / "x.png", metric="pearson_r")
+
+
+def test_profiles(study):
+    train = training_rows(study.human_scores, study.agent_scores, study.split)
+    model = fit(train, FitConfig(epochs=200, lr=1e-2), seed=0)
+    deciles = skill_profiles(model)
+    assert list(deciles) == [f"decile {i}" for i in range(1, 11)]
+    members = [p for ps in deciles.values() for p in ps]
+    assert len(members) == len(set(members)) == len({p for p in train.column("player").to_pylist() if p.startswith("human:")})
+    novel = sorted(study.split.novel_maps)[0]
+    table = predict_profiles(model, novel, {**deciles, "named": [deciles["decile 10"][0]]})
+    rows = table.to_pylist()
+    assert [r["profile"] for r in rows][-1] == "named" and rows[-1]["n_players"] == 1
+    # more skilled groups are predicted to score higher on a novel map
+    z = [r["predicted_z"] for r in rows[:10]]
+    assert z[-1] > z[0]
+    assert np.corrcoef(np.arange(10), z)[0, 1] > 0.8
+    lo, hi = train.column("score").to_numpy().min(), train.column("score").to_numpy().max()
+    assert all(lo <= r["predicted_score"] <= hi for r in rows)
+    with pytest.raises(InputError):
+        predict_profiles(model, novel, {"empty": []})
