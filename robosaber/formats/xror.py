@@ -464,7 +464,8 @@ def _f(x: Any) -> float:
     return float(np.float32(x))
 
 
-def _info(rec: Recording) -> dict:
+def xror_info(rec: Recording) -> dict:
+    """The XROR ``info`` object of a recording (as :func:`write_xror` stores it)."""
     info: dict[str, Any] = {}
     if rec.timestamp:
         info["timestamp"] = _dt.datetime.fromtimestamp(int(rec.timestamp), _dt.timezone.utc)
@@ -548,7 +549,7 @@ def write_xror(
     doc: dict[str, Any] = {"$schema": SCHEMA_URL}
     if include_id:
         doc["$id"] = rec.recording_id
-    doc["info"] = _info(rec)
+    doc["info"] = xror_info(rec)
     doc["frames"] = _binary(rec.frames)
 
     ev = rec.notes
