@@ -1,0 +1,120 @@
+"""Benchmark: time for the generator to play a whole map with candidate selection.
+
+Plays a procedurally generated 3-minute Expert map (``robosaber.formats.mapgen``; or a real map
+folder with ``--map``) with the default (Table 1) model, randomly initialised (timing does not
+depend on the weights), 64 candidates per chunk, and prints one row per setting: wall time, ms per
+chunk step and the real-time factor (song seconds played per wall second). ``--maps`` plays that
+many rollouts batched in one call (seeds 0..M-1). ``--scorer torchsaber`` scores with TorchSaber
+when ``robosaber.torchsaber`` is importable (needs warp-lang), else the proximity scorer is used.
+
+    python benchmarks/generator_play.py                     # CPU
+    python benchmarks/generator_play.py --device cuda --maps 1 8 32
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from robosaber.generator.config import GeneratorConfig
+from robosaber.generator.infer import map_end_s, play_many
+from robosaber.generator.model import Generator
+from robosaber.generator.scorer import ProximityScorer
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "robosaber/generator"], capture_output=True, text=True)
+        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _load_difficulty(map_path: str | None, duration_s: float, seed: int):
+    from robosaber.formats.maps.reader import read_map
+
+    if map_path:
+        bm = read_map(map_path)
+        return max(bm.difficulties, key=lambda d: len(d.notes)), f"{Path(map_path).name}"
+    from robosaber.formats.mapgen import generate_map, write_map_folder
+
+    files = generate_map(seed, difficulties=("Expert",), duration_s=duration_s)
+    with tempfile.TemporaryDirectory() as tmp:
+        write_map_folder(files, tmp)
+        bm = read_map(tmp)
+    return bm.difficulty("Expert"), f"mapgen seed {seed}, {duration_s:.0f} s Expert"
+
+
+def _make_scorer(kind: str, cfg: GeneratorConfig):
+    if kind == "torchsaber":
+        try:
+            from robosaber.generator.ts_scorer import TorchSaberScorer
+
+            return TorchSaberScorer.from_generator_config(cfg), "torchsaber"
+        except ImportError as e:
+            print(f"# torchsaber unavailable ({e}); using the proximity scorer", file=sys.stderr)
+    return ProximityScorer(cfg.player_height_m, lambda_bomb=cfg.lambda_bomb), "proximity"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--candidates", type=int, default=64)
+    ap.add_argument("--maps", type=int, nargs="+", default=[1], help="rollouts batched per call")
+    ap.add_argument("--duration", type=float, default=180.0, help="generated map length (s)")
+    ap.add_argument("--map", default=None, help="a map folder or zip instead of a generated map")
+    ap.add_argument("--scorer", choices=("proximity", "torchsaber"), default="proximity")
+    ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = leave)")
+    ap.add_argument("--repeat", type=int, default=1)
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+
+    dev = torch.device(args.device)
+    cfg = GeneratorConfig()
+    torch.manual_seed(0)
+    model = Generator(cfg).to(dev).eval()
+    diff, label = _load_difficulty(args.map, args.duration, seed=1)
+    scorer, scorer_name = _make_scorer(args.scorer, cfg)
+    song_s = map_end_s(diff) + 1.0
+    steps = int(np.ceil(song_s * cfg.fps / cfg.chunk_frames))
+
+    gpu = torch.cuda.get_device_name(dev) if dev.type == "cuda" else "-"
+    print(f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, torch threads {torch.get_num_threads()}, GPU {gpu}")
+    print(f"# versions: python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}")
+    print(f"# commit: {_git_commit()}")
+    print(f"# model: default config (T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
+          f"{sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters)")
+    print(f"# map: {label}: {len(diff.notes)} notes, {len(diff.bombs)} bombs, {len(diff.walls)} walls, {song_s:.1f} s played, {steps} chunk steps")
+    print()
+    print(f"| device | scorer | rollouts | candidates | wall s | ms / step | song s / wall s (all rollouts) | notes cut (rollout 0) |")
+    print("|---|---|---|---|---|---|---|---|")
+    # warm-up (kernel caches, allocator)
+    play_many(model, [diff], [0], n_candidates=args.candidates, scorer=scorer, device=dev, end_s=5.0)
+    for m in args.maps:
+        for _ in range(args.repeat):
+            if dev.type == "cuda":
+                torch.cuda.synchronize(dev)
+            t = time.perf_counter()
+            res = play_many(model, [diff] * m, list(range(m)), n_candidates=args.candidates, scorer=scorer, device=dev)
+            if dev.type == "cuda":
+                torch.cuda.synchronize(dev)
+            wall = time.perf_counter() - t
+            print(
+                f"| {args.device} | {scorer_name} | {m} | {args.candidates} | {wall:.2f} | {1000 * wall / steps:.1f} | "
+                f"{m * song_s / wall:.1f} | {int(res[0].note_dead.sum())}/{len(diff.notes)} |"
+            )
+
+
+if __name__ == "__main__":
+    main()
