@@ -136,9 +136,9 @@ def generate_difficulty_spec(
         if roll < 0.12 and section is None and target_nps >= 2.5:
             step = GRID if target_nps >= 4.5 else 2 * GRID
             run = int(rng.integers(4, 9))
-            for k in range(run):
+            for _ in range(run):
                 h = 0 if hands[0].last_beat <= hands[1].last_beat else 1
-                _swing(rng, hands, h, b, notes, section, spb, has_v3, crossover_ok=False)
+                _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, crossover_ok=False)
                 b += step
             gap_notes = 1.0
         elif roll < 0.12 + 0.22 * min(1.0, target_nps / 3):
