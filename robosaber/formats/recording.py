@@ -401,7 +401,7 @@ def make_synthetic_recording(
     from robosaber.game.replay_score import recompute_score
 
     rng = np.random.default_rng(seed)
-    n_frames = max(int(n_frames), 8)
+    n_frames = max(int(n_frames), 12)
     t = np.concatenate([np.zeros(3), 0.5 + np.arange(n_frames - 3) / 90.0])
     t[10] = t[9]  # a repeated timestamp
     frames = np.zeros((n_frames, 22), np.float64)
