@@ -46,6 +46,13 @@ def agent_key(agent_id: Any) -> str:
     return f"{AGENT}{agent_id}"
 
 
+def _member(values: np.ndarray, allowed: Iterable[str]) -> np.ndarray:
+    """Boolean mask of ``values`` (strings) found in ``allowed`` (hash lookups; ``np.isin`` sorts
+    object arrays, which is slow)."""
+    wanted = set(allowed)
+    return np.fromiter((v in wanted for v in values.tolist()), dtype=bool, count=len(values))
+
+
 def is_human_key(keys: np.ndarray) -> np.ndarray:
     """Boolean mask of the human player keys in ``keys``."""
     return np.asarray([str(k).startswith(HUMAN) for k in keys], dtype=bool)
@@ -129,10 +136,9 @@ def training_rows(
     if seeds not in ("average", "separate"):
         raise InputError("training_rows", f"seeds must be 'average' or 'separate', got {seeds!r}")
     h_maps = as_str(h["map_id"])
-    h_keep = np.isin(h_maps, np.asarray(sorted(split.human_maps), dtype=object))
+    h_keep = _member(h_maps, split.human_maps)
     a_maps = as_str(a["map_id"])
-    all_maps = np.asarray(sorted(split.human_maps | split.novel_maps), dtype=object)
-    a_keep = _filter_agent_scores(a, agent_runs) & np.isin(a_maps, all_maps)
+    a_keep = _filter_agent_scores(a, agent_runs) & _member(a_maps, split.human_maps | split.novel_maps)
     agent = pa.table(
         {
             "player": pa.array([agent_key(x) for x in as_str(a["agent_id"][a_keep]).tolist()], pa.string()),
@@ -166,8 +172,8 @@ def target_pairs(human_scores: TableLike, split: MapSplit, train_rows: pa.Table)
     h = columns(human_scores, ["player_id", "map_id", "score"], source="human_scores", numeric=["score"])
     maps = as_str(h["map_id"])
     players = np.asarray([human_key(x) for x in as_str(h["player_id"]).tolist()], dtype=object)
-    known = np.asarray(pc.unique(train_rows.column("player")).to_pylist(), dtype=object)
-    keep = np.isin(maps, np.asarray(sorted(split.novel_maps), dtype=object)) & np.isin(players, known)
+    known = pc.unique(train_rows.column("player")).to_pylist()
+    keep = _member(maps, split.novel_maps) & _member(players, known)
     return pa.table(
         {
             "player": pa.array(players[keep].tolist(), pa.string()),
