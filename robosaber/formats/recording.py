@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Optional, Union
 
 import numpy as np
+import pyarrow as pa
 
 from robosaber.errors import InputError
 from robosaber.game.objects import DIFFICULTY_RANKS, RANK_DIFFICULTIES
@@ -505,3 +506,228 @@ def make_synthetic_recording(
     )
     rec.stored_score = recompute_score(rec)
     return rec
+
+
+# ------------------------------------------------------------------------------- quality control
+
+#: Robo-Saber keeps replays with at least this many raw frames (replay-formats.md section 2).
+DEFAULT_MIN_FRAMES = 2048
+QC_UNREADABLE = "unreadable"
+QC_TOO_SHORT = "too_short"
+QC_NAN = "nan_or_inf"
+QC_NON_MONOTONIC = "non_monotonic_time"
+
+
+@dataclass
+class QCResult:
+    """Quality-control verdict: ``quarantine`` reasons make a recording unusable; ``soft`` flags
+    keep it but let filters decide (modifiers, non-Standard mode, reader repairs, missing score)."""
+
+    quarantine: list[str] = field(default_factory=list)
+    soft: list[str] = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return not self.quarantine
+
+
+def qc_check(rec: Recording, min_frames: int = DEFAULT_MIN_FRAMES) -> QCResult:
+    """Quarantine reasons and soft flags of a recording that was read successfully.
+
+    Quarantine: fewer than ``min_frames`` raw frames (``too_short:<n><<min>``), non-finite frame or
+    note-event values (``nan_or_inf``), frame time going backwards, or a t = 0 frame after the
+    leading placeholders (``non_monotonic_time``; runs of equal times are normal and not flagged).
+    Soft: ``modifiers:<codes>``, ``mode:<name>``, ``score_mismatch``, and the reader's ``qc_flags``.
+    """
+    from robosaber.game.replay_score import recompute_score
+
+    out = QCResult()
+    if rec.frame_count < min_frames:
+        out.quarantine.append(f"{QC_TOO_SHORT}:{rec.frame_count}<{min_frames}")
+    ev = rec.notes
+    if not np.isfinite(rec.frames).all() or not (
+        np.isfinite(ev.event_time).all() and np.isfinite(ev.spawn_time).all()
+    ):
+        out.quarantine.append(QC_NAN)
+    t = rec.frames[:, 0].astype(np.float64)
+    t = t[np.isfinite(t)]
+    first = int(np.argmax(t != 0)) if (t != 0).any() else len(t)
+    body = t[first:]
+    if len(body) > 1 and ((np.diff(body) < 0).any() or (body == 0).any()):
+        out.quarantine.append(QC_NON_MONOTONIC)
+    if rec.modifiers:
+        out.soft.append("modifiers:" + ",".join(rec.modifiers))
+    if rec.mode != "Standard":
+        out.soft.append(f"mode:{rec.mode}")
+    if rec.stored_score is not None and QC_NAN not in out.quarantine:
+        if recompute_score(rec) != rec.stored_score:
+            out.soft.append("score_mismatch")
+    out.soft.extend(f for f in rec.qc_flags if f not in out.soft)
+    return out
+
+
+def qc_read(
+    path_or_bytes: Union[str, Path, bytes],
+    source_name: Optional[str] = None,
+    min_frames: int = DEFAULT_MIN_FRAMES,
+) -> tuple[Optional[Recording], QCResult]:
+    """Read and check in one step: an unreadable input gives ``(None, quarantine=['unreadable: ...'])``
+    (a non-Beat-Saber recording included) instead of raising."""
+    try:
+        rec = read_recording(path_or_bytes, source_name)
+    except InputError as exc:
+        return None, QCResult(quarantine=[f"{QC_UNREADABLE}: {exc.problem}"])
+    return rec, qc_check(rec, min_frames=min_frames)
+
+
+# ----------------------------------------------------------------------------------- arrow tables
+
+
+def _schemas() -> tuple[pa.Schema, pa.Schema, pa.Schema]:
+    replays = pa.schema(
+        [
+            ("recording_id", pa.string()), ("user_id", pa.string()), ("source", pa.string()),
+            ("app_version", pa.string()), ("game_version", pa.string()), ("mod_version", pa.string()),
+            ("platform", pa.string()), ("tracking_system", pa.string()), ("headset", pa.string()),
+            ("controller", pa.string()), ("map_hash", pa.string()), ("difficulty", pa.string()),
+            ("difficulty_rank", pa.int8()), ("mode", pa.string()), ("modifiers", pa.list_(pa.string())),
+            ("left_handed", pa.bool_()), ("height", pa.float32()), ("stored_score", pa.int64()),
+            ("recomputed_score", pa.int64()), ("frame_count", pa.int32()), ("duration_s", pa.float64()),
+            ("fps", pa.float32()), ("n_good", pa.int32()), ("n_bad", pa.int32()), ("n_miss", pa.int32()),
+            ("n_bombs", pa.int32()), ("n_wall_hits", pa.int32()), ("qc_flags", pa.list_(pa.string())),
+            ("synthetic", pa.bool_()),
+        ]  # fmt: skip
+    )
+    f32 = pa.float32()
+    events = pa.schema(
+        [
+            ("recording_id", pa.string()), ("event_index", pa.int32()), ("order", pa.int32()),
+            ("note_id", pa.int32()), ("event_time", f32), ("spawn_time", f32), ("event_type", pa.int8()),
+            ("speed_ok", pa.bool_()), ("direction_ok", pa.bool_()), ("saber_type_ok", pa.bool_()),
+            ("was_cut_too_soon", pa.bool_()), ("saber_speed", f32), ("saber_dir_x", f32),
+            ("saber_dir_y", f32), ("saber_dir_z", f32), ("saber_type", pa.int8()),
+            ("time_deviation", f32), ("cut_dir_deviation", f32), ("cut_point_x", f32),
+            ("cut_point_y", f32), ("cut_point_z", f32), ("cut_normal_x", f32), ("cut_normal_y", f32),
+            ("cut_normal_z", f32), ("cut_distance_to_center", f32), ("cut_angle", f32),
+            ("before_cut_rating", f32), ("after_cut_rating", f32), ("cut_score", pa.int32()),
+            ("garbage", pa.bool_()), ("saber_speed_repaired", pa.bool_()),
+        ]  # fmt: skip
+    )
+    motion = pa.schema(
+        [
+            ("recording_id", pa.string()),
+            ("frame", pa.int32()),
+            ("t", pa.float64()),
+            ("pose", pa.list_(pa.float32(), 27)),
+        ]
+    )
+    return replays, events, motion
+
+
+#: ``replays``: one row per recording. ``replay_events``: one row per note event.
+#: ``replay_motion``: one row per resampled frame (see :func:`recording_tables`).
+REPLAYS_SCHEMA, REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA = _schemas()
+
+
+def frame_rate_stats(rec: Recording) -> tuple[float, float]:
+    """``(duration_s, fps)`` of the usable raw frames: last minus first kept time, 1 / median dt."""
+    from robosaber.motion.resample import clean_times
+
+    t = rec.frames[:, 0].astype(np.float64)
+    t = t[clean_times(t)]
+    if len(t) < 2:
+        return 0.0, 0.0
+    return float(t[-1] - t[0]), float(1.0 / np.median(np.diff(t)))
+
+
+def recording_tables(
+    rec: Recording,
+    fps: float = 60.0,
+    normalize_height: bool = False,
+    recenter: bool = False,
+) -> dict:
+    """The lake rows of one recording as pyarrow tables: ``replays``, ``replay_events``, ``replay_motion``.
+
+    ``replays``: one row (:data:`REPLAYS_SCHEMA`); ``recomputed_score`` from
+    :func:`robosaber.game.replay_score.recompute_score`; ``frame_count`` raw frames; ``duration_s`` and
+    ``fps`` of the usable raw frames. ``replay_events``: one row per note event in file order
+    (:data:`REPLAY_EVENTS_SCHEMA`); cut details are null for misses, bombs and garbage blocks, vectors
+    split into ``_x/_y/_z`` columns (Unity frame); ``cut_score`` is the points before the multiplier.
+    ``replay_motion`` (:data:`REPLAY_MOTION_SCHEMA`): the uniformly resampled motion, one row per
+    frame, ``t`` song time (s), ``pose`` a ``fixed_size_list<float32>[27]`` laid out as
+    :meth:`Motion3p.to_pose27 <robosaber.motion.types.Motion3p.to_pose27>`: for head, left, right in
+    turn, position xyz then the 6-D rotation (first two rotation-matrix columns), TorchSaber frame
+    (+x forward, +y left, +z up, metres); empty when fewer than two usable frames exist.
+    """
+    from robosaber.game.replay_score import note_cut_scores, recompute_score
+    from robosaber.motion.convert import recording_to_motion
+
+    replays_schema, events_schema, motion_schema = REPLAYS_SCHEMA, REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA
+    ev = rec.notes
+    duration, rate = frame_rate_stats(rec)
+    row = {
+        "recording_id": rec.recording_id, "user_id": rec.user_id, "source": rec.source,
+        "app_version": rec.app_version, "game_version": rec.game_version,
+        "mod_version": rec.mod_version, "platform": rec.platform,
+        "tracking_system": rec.tracking_system, "headset": rec.headset,
+        "controller": rec.controller, "map_hash": rec.map_hash, "difficulty": rec.difficulty,
+        "difficulty_rank": rec.difficulty_rank, "mode": rec.mode, "modifiers": list(rec.modifiers),
+        "left_handed": rec.left_handed, "height": rec.height, "stored_score": rec.stored_score,
+        "recomputed_score": recompute_score(rec), "frame_count": rec.frame_count,
+        "duration_s": duration, "fps": rate, "n_good": ev.count(EVENT_GOOD),
+        "n_bad": ev.count(EVENT_BAD), "n_miss": ev.count(EVENT_MISS), "n_bombs": ev.count(EVENT_BOMB),
+        "n_wall_hits": len(rec.walls), "qc_flags": list(rec.qc_flags), "synthetic": rec.synthetic,
+    }  # fmt: skip
+    replays = pa.Table.from_pylist([row], schema=replays_schema)
+
+    n = len(ev)
+    has_cut = np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD)) & ~ev.garbage
+    no_cut = ~has_cut
+
+    def cut_col(values: np.ndarray, typ):
+        return pa.array(values, type=typ, mask=no_cut)
+
+    cols = {
+        "recording_id": pa.array([rec.recording_id] * n, pa.string()),
+        "event_index": pa.array(np.arange(n, dtype=np.int32)),
+        "order": pa.array(ev.order.astype(np.int32)),
+        "note_id": pa.array(ev.note_id.astype(np.int32)),
+        "event_time": pa.array(ev.event_time.astype(np.float32)),
+        "spawn_time": pa.array(ev.spawn_time.astype(np.float32)),
+        "event_type": pa.array(ev.event_type.astype(np.int8)),
+    }
+    for name in ("speed_ok", "direction_ok", "saber_type_ok", "was_cut_too_soon"):
+        cols[name] = cut_col(getattr(ev, name), pa.bool_())
+    cols["saber_speed"] = cut_col(ev.saber_speed, pa.float32())
+    for k, axis in enumerate("xyz"):
+        cols[f"saber_dir_{axis}"] = cut_col(ev.saber_dir[:, k], pa.float32())
+    cols["saber_type"] = cut_col(ev.saber_type.astype(np.int8), pa.int8())
+    for name in ("time_deviation", "cut_dir_deviation"):
+        cols[name] = cut_col(getattr(ev, name), pa.float32())
+    for vec in ("cut_point", "cut_normal"):
+        for k, axis in enumerate("xyz"):
+            cols[f"{vec}_{axis}"] = cut_col(getattr(ev, vec)[:, k], pa.float32())
+    for name in ("cut_distance_to_center", "cut_angle", "before_cut_rating", "after_cut_rating"):
+        cols[name] = cut_col(getattr(ev, name), pa.float32())
+    cols["cut_score"] = pa.array(note_cut_scores(rec).astype(np.int32))
+    cols["garbage"] = pa.array(ev.garbage)
+    cols["saber_speed_repaired"] = pa.array(ev.saber_speed_repaired)
+    events = pa.Table.from_pydict(cols, schema=events_schema)
+
+    try:
+        motion = recording_to_motion(rec, fps=fps, normalize_height=normalize_height, recenter=recenter)
+    except InputError:
+        motion_table = motion_schema.empty_table()
+    else:
+        m = len(motion)
+        pose = motion.to_pose27().reshape(-1)
+        motion_table = pa.Table.from_arrays(
+            [
+                pa.array([rec.recording_id] * m, pa.string()),
+                pa.array(np.arange(m, dtype=np.int32)),
+                pa.array(motion.times),
+                pa.FixedSizeListArray.from_arrays(pa.array(pose, pa.float32()), 27),
+            ],
+            schema=motion_schema,
+        )
+    return {"replays": replays, "replay_events": events, "replay_motion": motion_table}
