@@ -1,0 +1,166 @@
+"""Rule-set configuration of TorchSaber (beatsaber.md sections 2-10).
+
+Two rule sets share one simulator:
+
+* ``torchsaber``: the Robo-Saber paper's simplified simulator with the values of the released code
+  (``namheegordonkim/robo-saber``, ``vendor/torch_saber/torch_saber.py``); paper values are options.
+* ``game``: the real game as far as it can be reconstructed (jump arc, jump offset, 0.18 m bomb
+  spheres, +-60 degree direction window, 2 m/s speed gate, accumulated swing angles, accuracy,
+  combo multiplier, energy).
+
+All lengths in metres, times in seconds, angles in degrees. Positions are in the TorchSaber frame
+(+x forward toward the incoming notes, +y left, +z up).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Literal
+
+from robosaber.motion.types import REFERENCE_HEIGHT_M
+
+Rules = Literal["torchsaber", "game"]
+
+
+@dataclass(frozen=True)
+class TorchSaberConfig:
+    """Every tunable of the simulator. Build with :meth:`torchsaber` or :meth:`game`, then ``with_``.
+
+    Geometry (TorchSaber frame, metres):
+
+    * ``lane_width`` lateral lane spacing; lane ``i`` sits at ``y = 1.5*lane_width - lane_width*i + y_offset``.
+    * ``layer_heights`` hit heights of layers 0-2 before ``layer_base`` is added; ``layer_base`` is
+      ``player_height/2`` (torchsaber) or ``jumpOffsetY(player_height)`` (game), see
+      :func:`robosaber.torchsaber.geometry.layer_base`. ``z_offset`` is an extra free offset.
+    * ``x_offset`` forward distance of the note centre from the origin at its hit time; a note is at
+      ``x = dt*NJS + x_offset`` where ``dt`` is its time to arrival. With ``x_follows_head`` the head's
+      x of that frame is added (the game moves notes toward the head).
+    * ``good_box_arrow`` / ``good_box_dot`` full edge lengths (forward, lateral, vertical) of the
+      good-cut box, shifted ``good_box_shift`` toward the player; ``bad_box`` the centred bad-cut cube.
+    * ``bomb_radius`` > 0: bombs are spheres; 0: bombs are ``bomb_box`` cubes.
+    * ``moving_boxes``: test each keypoint's motion relative to the moving object (game); otherwise
+      both segment ends are tested against the object at the later frame (released code).
+
+    Timing windows (seconds of time to arrival ``dt = t_object - t_frame``):
+
+    * ``appear_dt`` an object is "in purview" (appears, may collide, its angles count) while
+      ``appear_dt[0] < dt < appear_dt[1]``. The released candidate loop uses (-0.1, 2.0).
+    * ``collide_dt`` collisions are only tested inside this window (a cheap upper bound of where a
+      saber can reach the object); it is intersected with ``appear_dt``.
+    """
+
+    rules: Rules = "torchsaber"
+    device: str = "cpu"
+    fps: float = 60.0
+    # saber
+    saber_length: float = 1.0
+    n_keypoints: int = 5
+    # player and grid
+    player_height: float = REFERENCE_HEIGHT_M
+    lane_width: float = 0.6
+    layer_heights: tuple[float, float, float] = (0.0, 0.525, 1.05)
+    y_offset: float = 0.0
+    z_offset: float = 0.0
+    x_offset: float = 0.9
+    x_follows_head: bool = False
+    # jump (game): the note rises from the floor heights to the hit height with gravity
+    jump: bool = False
+    floor_heights: tuple[float, float, float] = (0.25, 0.85, 1.45)
+    # colliders, full edge lengths (forward, lateral, vertical)
+    good_box_arrow: tuple[float, float, float] = (1.0, 0.8, 0.5)
+    good_box_dot: tuple[float, float, float] = (1.0, 0.8, 0.5)
+    good_box_shift: float = 0.25
+    bad_box: tuple[float, float, float] = (0.4, 0.4, 0.4)
+    bomb_box: tuple[float, float, float] = (0.4, 0.4, 0.4)
+    bomb_radius: float = 0.0
+    moving_boxes: bool = False
+    # windows
+    appear_dt: tuple[float, float] = (-0.1, 2.0)
+    collide_dt: tuple[float, float] = (-0.5, 0.6)
+    # cut rules
+    direction_tolerance_deg: float = 90.0
+    stab_ratio: float = 0.0
+    min_speed: float = 0.0
+    velocity_sigma_frames: float = 2.0
+    use_angle_offset: bool = False
+    # swing score (torchsaber rules)
+    pre_frames: int = 24
+    post_frames: int = 24
+    pre_full_deg: float = 100.0
+    post_full_deg: float = 60.0
+    pre_weight: float = 0.7
+    post_weight: float = 0.3
+    angle_quantise: bool = True
+    # swing rating (game rules)
+    swing_window_s: float = 0.4
+    normal_full_deg: float = 75.0
+    normal_stop_deg: float = 90.0
+    accuracy_full_distance: float = 0.3
+    miss_delay_s: float = 0.15
+    # reward (eq. 8); released code: 1 + r_TS - 10 r_Bomb + 10 r_Obstacle
+    reward_constant: float = 1.0
+    lambda_bomb: float = 10.0
+    lambda_obstacle: float = 10.0
+    obstacle_default: float = 10.0
+    # energy (game)
+    energy_start: float = 0.5
+    no_fail: bool = False
+
+    @staticmethod
+    def torchsaber(**overrides: object) -> "TorchSaberConfig":
+        """The released Robo-Saber simulator (beatsaber.md section 9 'released code' column)."""
+        return replace(TorchSaberConfig(), **overrides)
+
+    @staticmethod
+    def torchsaber_paper(**overrides: object) -> "TorchSaberConfig":
+        """The paper's text: 1.2 m blade, grid offset 1.05 - h/2, 0.5/0.5 swing, lambdas 1, no constant."""
+        cfg = TorchSaberConfig(
+            saber_length=1.2,
+            z_offset=1.05 - REFERENCE_HEIGHT_M,  # 1.05 - h/2 in place of + h/2
+            pre_weight=0.5,
+            post_weight=0.5,
+            reward_constant=0.0,
+            lambda_bomb=1.0,
+            lambda_obstacle=1.0,
+        )
+        return replace(cfg, **overrides)
+
+    @staticmethod
+    def game(**overrides: object) -> "TorchSaberConfig":
+        """The real game's rules (beatsaber.md sections 2-8, 'game' columns)."""
+        cfg = TorchSaberConfig(
+            rules="game",
+            n_keypoints=11,
+            layer_heights=(0.85, 1.40, 1.90),
+            x_offset=0.9,
+            x_follows_head=True,
+            jump=True,
+            good_box_arrow=(1.0, 0.8, 0.5),
+            good_box_dot=(1.0, 0.8, 0.8),
+            bomb_radius=0.18,
+            moving_boxes=True,
+            appear_dt=(-0.6, 2.0),
+            collide_dt=(-0.6, 0.6),
+            direction_tolerance_deg=60.0,
+            stab_ratio=10.0,
+            min_speed=2.0,
+            velocity_sigma_frames=0.0,
+            use_angle_offset=True,
+        )
+        return replace(cfg, **overrides)
+
+    def with_(self, **overrides: object) -> "TorchSaberConfig":
+        """A copy with some fields changed."""
+        return replace(self, **overrides)
+
+    @property
+    def is_game(self) -> bool:
+        return self.rules == "game"
+
+    def __post_init__(self) -> None:
+        if self.rules not in ("torchsaber", "game"):
+            raise ValueError(f"rules must be 'torchsaber' or 'game', got {self.rules!r}")
+        if self.n_keypoints < 2:
+            raise ValueError("n_keypoints must be >= 2 (hilt and tip)")
+        if self.fps <= 0:
+            raise ValueError("fps must be positive")

@@ -1,0 +1,366 @@
+"""Warp kernels: saber-keypoint segments against note / bomb colliders, head against walls.
+
+The same kernels run on CPU and CUDA; the device follows the input tensors (chosen by the caller's
+config, never by editing code). Inputs and outputs are torch tensors shared with Warp through
+``wp.from_torch`` (no copies). Every scalar is a kernel argument, so changing the config never
+recompiles. Frame ``k`` of a trajectory is at song time ``t0 + k/fps``; collisions are tested on the
+segment from frame ``k - 1`` to frame ``k`` and attributed to frame ``k`` (``k >= 1``).
+
+Object layout (rows of ``obj_f`` float32, columns ``F_*``; ``obj_i`` int32 columns ``I_*``) is built by
+:mod:`robosaber.torchsaber.objects`; the per-(trajectory, object, window frame) result is an int32 bit
+set (``BIT_*``) that :mod:`robosaber.torchsaber.score` turns into outcomes.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from robosaber.torchsaber.warp_setup import init_warp, warp_device
+
+wp = init_warp()
+
+# obj_f columns
+F_TIME, F_Y, F_Z, F_G, F_COS, F_SIN = 0, 1, 2, 3, 4, 5
+F_GX, F_GY, F_GZ, F_BX, F_BY, F_BZ, F_RADIUS, F_NJS, F_REACH = 6, 7, 8, 9, 10, 11, 12, 13, 14
+N_OBJ_F = 15
+# obj_i columns
+I_KIND, I_COLOUR, I_ANYDIR = 0, 1, 2
+N_OBJ_I = 3
+KIND_NOTE, KIND_BOMB = 0, 1
+# wall_f columns
+W_TIME, W_DUR, W_YMIN, W_YMAX, W_ZMIN, W_ZMAX, W_NJS = 0, 1, 2, 3, 4, 5, 6
+N_WALL_F = 7
+
+# result bits
+BIT_APPEAR = 1
+BIT_GOOD0, BIT_GOOD1 = 2, 4
+BIT_BAD0, BIT_BAD1 = 8, 16
+BIT_DIROK0, BIT_DIROK1 = 32, 64
+BIT_SPEEDOK0, BIT_SPEEDOK1 = 128, 256
+BIT_BIG0, BIT_BIG1 = 512, 1024
+BIT_SMALL0, BIT_SMALL1 = 2048, 4096
+
+
+@wp.func
+def blade_dir(qx: float, qy: float, qz: float, qw: float) -> wp.vec3:
+    """Unit blade direction R(q) @ (1, 0, 0) of a (not necessarily unit) quaternion (x, y, z, w)."""
+    s = 2.0 / (qx * qx + qy * qy + qz * qz + qw * qw)
+    return wp.vec3(1.0 - s * (qy * qy + qz * qz), s * (qx * qy + qz * qw), s * (qx * qz - qy * qw))
+
+
+@wp.func
+def to_local(p: wp.vec3, c: float, s: float) -> wp.vec3:
+    """Point in an object frame rotated by (cos, sin) about +x: R^T p."""
+    return wp.vec3(p[0], c * p[1] + s * p[2], -s * p[1] + c * p[2])
+
+
+@wp.func
+def seg_box(p0: wp.vec3, p1: wp.vec3, h: wp.vec3) -> int:
+    """1 if the segment p0->p1 touches the closed box [-h, h] (slab method), else 0."""
+    d = p1 - p0
+    t_in = float(0.0)
+    t_out = float(1.0)
+    for a in range(3):
+        s = p0[a]
+        v = d[a]
+        if wp.abs(v) < 1.0e-12:
+            if s < -h[a] or s > h[a]:
+                return 0
+        else:
+            ta = (-h[a] - s) / v
+            tb = (h[a] - s) / v
+            lo = wp.min(ta, tb)
+            hi = wp.max(ta, tb)
+            t_in = wp.max(t_in, lo)
+            t_out = wp.min(t_out, hi)
+            if t_in > t_out:
+                return 0
+    return 1
+
+
+@wp.func
+def seg_sphere(p0: wp.vec3, p1: wp.vec3, r: float) -> int:
+    """1 if the segment p0->p1 comes within r of the origin, else 0."""
+    d = p1 - p0
+    dd = wp.dot(d, d)
+    t = float(0.0)
+    if dd > 1.0e-20:
+        t = wp.clamp(-wp.dot(p0, d) / dd, 0.0, 1.0)
+    q = p0 + t * d
+    if wp.dot(q, q) <= r * r:
+        return 1
+    return 0
+
+
+@wp.kernel
+def object_hits(
+    pos: wp.array4d(dtype=wp.float32),
+    quat: wp.array4d(dtype=wp.float32),
+    vel: wp.array4d(dtype=wp.float32),
+    t0: wp.array(dtype=wp.float32),
+    obj_f: wp.array2d(dtype=wp.float32),
+    obj_i: wp.array2d(dtype=wp.int32),
+    dead: wp.array2d(dtype=wp.uint8),
+    kstart: wp.array2d(dtype=wp.int32),
+    n_frames: int,
+    frame_dt: float,
+    saber_length: float,
+    n_kp: int,
+    appear_lo: float,
+    appear_hi: float,
+    coll_lo: float,
+    coll_hi: float,
+    x_offset: float,
+    follow_head: int,
+    moving: int,
+    good_shift: float,
+    cos_tol: float,
+    stab_ratio: float,
+    min_speed: float,
+    small_good: int,
+    codes: wp.array3d(dtype=wp.int32),
+):
+    b, n, j = wp.tid()
+    k = kstart[b, n] + j
+    if k < 1 or k >= n_frames:
+        return
+    t = t0[b] + float(k) * frame_dt
+    dt = obj_f[n, F_TIME] - t
+    code = int(0)
+    if dt > appear_lo and dt < appear_hi:
+        code = BIT_APPEAR
+    if code == 0 or dead[b, n] != wp.uint8(0) or dt < coll_lo or dt > coll_hi:
+        codes[b, n, j] = code
+        return
+
+    njs = obj_f[n, F_NJS]
+    g = obj_f[n, F_G]
+    cy = obj_f[n, F_Y]
+    zh = obj_f[n, F_Z]
+    cs = obj_f[n, F_COS]
+    sn = obj_f[n, F_SIN]
+    kind = obj_i[n, I_KIND]
+    colour = obj_i[n, I_COLOUR]
+    anydir = obj_i[n, I_ANYDIR]
+    reach = obj_f[n, F_REACH]
+    radius = obj_f[n, F_RADIUS]
+    hg = wp.vec3(obj_f[n, F_GX], obj_f[n, F_GY], obj_f[n, F_GZ])
+    hb = wp.vec3(obj_f[n, F_BX], obj_f[n, F_BY], obj_f[n, F_BZ])
+
+    hx1 = float(0.0)
+    hx0 = float(0.0)
+    if follow_head != 0:
+        hx1 = pos[b, k, 0, 0]
+        hx0 = pos[b, k - 1, 0, 0]
+    c1 = wp.vec3(dt * njs + x_offset + hx1, cy, zh - 0.5 * g * dt * dt)
+    c0 = c1
+    if moving != 0:
+        dtp = dt + frame_dt
+        c0 = wp.vec3(dtp * njs + x_offset + hx0, cy, zh - 0.5 * g * dtp * dtp)
+
+    a1 = wp.vec3(0.0, -sn, cs)
+    a2 = wp.vec3(0.0, cs, sn)
+    shift = wp.vec3(good_shift, 0.0, 0.0)
+
+    for s in range(2):
+        d = 1 + s
+        h0 = wp.vec3(pos[b, k - 1, d, 0], pos[b, k - 1, d, 1], pos[b, k - 1, d, 2])
+        h1 = wp.vec3(pos[b, k, d, 0], pos[b, k, d, 1], pos[b, k, d, 2])
+        if wp.length(c1 - h1) > wp.length(h1 - h0) + wp.length(c1 - c0) + saber_length + reach:
+            continue
+        u0 = blade_dir(quat[b, k - 1, d, 0], quat[b, k - 1, d, 1], quat[b, k - 1, d, 2], quat[b, k - 1, d, 3])
+        u1 = blade_dir(quat[b, k, d, 0], quat[b, k, d, 1], quat[b, k, d, 2], quat[b, k, d, 3])
+        big = int(0)
+        small = int(0)
+        for i in range(n_kp):
+            f = saber_length * float(i) / float(n_kp - 1)
+            p0 = to_local(h0 + f * u0 - c0, cs, sn)
+            p1 = to_local(h1 + f * u1 - c1, cs, sn)
+            if kind == KIND_NOTE and big == 0:
+                big = seg_box(p0 + shift, p1 + shift, hg)
+            if small == 0:
+                if radius > 0.0:
+                    small = seg_sphere(p0, p1, radius)
+                else:
+                    small = seg_box(p0, p1, hb)
+        if big == 0 and small == 0:
+            continue
+        if kind == KIND_BOMB:
+            if small != 0:
+                code = code | (BIT_BAD0 << s) | (BIT_SMALL0 << s)
+            continue
+        v = wp.vec3(vel[b, k, s, 0], vel[b, k, s, 1], vel[b, k, s, 2])
+        va = wp.dot(v, a1)
+        vb = wp.dot(v, a2)
+        inplane = wp.sqrt(va * va + vb * vb)
+        dir_ok = int(0)
+        if anydir != 0 or va > cos_tol * inplane:
+            dir_ok = 1
+        if stab_ratio > 0.0:
+            vf = wp.abs(v[0])
+            if vf > stab_ratio * wp.abs(va) and vf > stab_ratio * wp.abs(vb):
+                dir_ok = 0
+        speed_ok = int(0)
+        if wp.length(v) > min_speed:
+            speed_ok = 1
+        colour_ok = int(0)
+        if colour == s:
+            colour_ok = 1
+        all_ok = dir_ok * speed_ok * colour_ok
+        good = int(0)
+        bad = int(0)
+        if small_good != 0:
+            if (big != 0 or small != 0) and all_ok != 0:
+                good = 1
+            if small != 0 and all_ok == 0:
+                bad = 1
+        else:
+            if big != 0 and all_ok != 0:
+                good = 1
+            if small != 0 and all_ok == 0:
+                bad = 1
+        if big != 0:
+            code = code | (BIT_BIG0 << s)
+        if small != 0:
+            code = code | (BIT_SMALL0 << s)
+        if good != 0:
+            code = code | (BIT_GOOD0 << s)
+        if bad != 0:
+            code = code | (BIT_BAD0 << s)
+        if dir_ok != 0:
+            code = code | (BIT_DIROK0 << s)
+        if speed_ok != 0:
+            code = code | (BIT_SPEEDOK0 << s)
+    codes[b, n, j] = code
+
+
+@wp.kernel
+def wall_tests(
+    pos: wp.array4d(dtype=wp.float32),
+    t0: wp.array(dtype=wp.float32),
+    wall_f: wp.array2d(dtype=wp.float32),
+    n_frames: int,
+    frame_dt: float,
+    appear_lo: float,
+    appear_hi: float,
+    x_offset: float,
+    far_offset: float,
+    follow_head: int,
+    dist: wp.array3d(dtype=wp.float32),
+    inside: wp.array3d(dtype=wp.uint8),
+):
+    b, m, k = wp.tid()
+    if k < 1 or k >= n_frames:
+        return
+    t = t0[b] + float(k) * frame_dt
+    dt = wall_f[m, W_TIME] - t
+    dur = wall_f[m, W_DUR]
+    if not (dt < appear_hi and dt + dur > appear_lo):
+        return
+    njs = wall_f[m, W_NJS]
+    hx = pos[b, k, 0, 0]
+    hy = pos[b, k, 0, 1]
+    hz = pos[b, k, 0, 2]
+    shift = float(0.0)
+    if follow_head != 0:
+        shift = hx
+    x0 = dt * njs + x_offset + shift
+    x1 = (dt + dur) * njs + far_offset + shift
+    y0 = wall_f[m, W_YMIN]
+    y1 = wall_f[m, W_YMAX]
+    z0 = wall_f[m, W_ZMIN]
+    z1 = wall_f[m, W_ZMAX]
+    if hx > x0 and hx < x1 and hy > y0 and hy < y1 and hz > z0 and hz < z1:
+        inside[b, m, k] = wp.uint8(1)
+        dist[b, m, k] = 0.0
+    else:
+        dist[b, m, k] = wp.max(wp.abs(hy - 0.5 * (y0 + y1)), wp.abs(hz - 0.5 * (z0 + z1)))
+
+
+def load_module(device: torch.device | str = "cpu") -> None:
+    """Compile or load this module's kernels for ``device`` (no-op when already loaded)."""
+    wp.load_module(module=__name__, device=warp_device(device))
+
+
+def launch_object_hits(
+    pos: torch.Tensor,
+    quat: torch.Tensor,
+    vel: torch.Tensor,
+    t0: torch.Tensor,
+    obj_f: torch.Tensor,
+    obj_i: torch.Tensor,
+    dead: torch.Tensor,
+    kstart: torch.Tensor,
+    width: int,
+    params: dict,
+) -> torch.Tensor:
+    """Run :func:`object_hits`; returns the int32 bit sets ``(B, N, width)`` (0 outside the window)."""
+    B, N = int(pos.shape[0]), int(obj_f.shape[0])
+    codes = torch.zeros((B, N, width), dtype=torch.int32, device=pos.device)
+    if B == 0 or N == 0 or width == 0:
+        return codes
+    dev = warp_device(pos.device)
+    wp.launch(
+        object_hits,
+        dim=(B, N, width),
+        inputs=[
+            wp.from_torch(pos),
+            wp.from_torch(quat),
+            wp.from_torch(vel),
+            wp.from_torch(t0),
+            wp.from_torch(obj_f),
+            wp.from_torch(obj_i),
+            wp.from_torch(dead, dtype=wp.uint8),
+            wp.from_torch(kstart),
+            int(pos.shape[1]),
+            float(params["frame_dt"]),
+            float(params["saber_length"]),
+            int(params["n_kp"]),
+            float(params["appear_lo"]),
+            float(params["appear_hi"]),
+            float(params["coll_lo"]),
+            float(params["coll_hi"]),
+            float(params["x_offset"]),
+            int(params["follow_head"]),
+            int(params["moving"]),
+            float(params["good_shift"]),
+            float(params["cos_tol"]),
+            float(params["stab_ratio"]),
+            float(params["min_speed"]),
+            int(params["small_good"]),
+        ],
+        outputs=[wp.from_torch(codes)],
+        device=dev,
+    )
+    return codes
+
+
+def launch_wall_tests(
+    pos: torch.Tensor, t0: torch.Tensor, wall_f: torch.Tensor, params: dict
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Run :func:`wall_tests`; returns ``dist`` (B, M, F) float32 (NaN where the wall is out of range,
+    0 while the head is inside) and ``inside`` (B, M, F) uint8."""
+    B, F, M = int(pos.shape[0]), int(pos.shape[1]), int(wall_f.shape[0])
+    dist = torch.full((B, M, F), float("nan"), dtype=torch.float32, device=pos.device)
+    inside = torch.zeros((B, M, F), dtype=torch.uint8, device=pos.device)
+    if B == 0 or M == 0 or F == 0:
+        return dist, inside
+    wp.launch(
+        wall_tests,
+        dim=(B, M, F),
+        inputs=[
+            wp.from_torch(pos),
+            wp.from_torch(t0),
+            wp.from_torch(wall_f),
+            F,
+            float(params["frame_dt"]),
+            float(params["appear_lo"]),
+            float(params["appear_hi"]),
+            float(params["x_offset"]),
+            float(params["far_offset"]),
+            int(params["follow_head"]),
+        ],
+        outputs=[wp.from_torch(dist), wp.from_torch(inside, dtype=wp.uint8)],
+        device=warp_device(pos.device),
+    )
+    return dist, inside

@@ -1,0 +1,166 @@
+"""Plain torch reference of the Warp kernels (same inputs, outputs and rules, no Warp).
+
+It evaluates every (trajectory, object, window frame, saber, keypoint) at once by broadcasting, so
+it is memory-hungry: meant for tests (``kernel == reference`` on random inputs) and for the speed
+comparison in ``benchmarks/torchsaber_speed.py``. Select it with ``simulate(..., backend="reference")``.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from robosaber.torchsaber import kernels as K
+
+
+def _blade(q: torch.Tensor) -> torch.Tensor:
+    x, y, z, w = q.unbind(-1)
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    return torch.stack([1.0 - s * (y * y + z * z), s * (x * y + z * w), s * (x * z - y * w)], -1)
+
+
+def _slab(p0: torch.Tensor, p1: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """Closed box [-h, h] against segments p0->p1 (last dim 3), boolean."""
+    d = p1 - p0
+    flat = d.abs() < 1e-12
+    safe = torch.where(flat, torch.ones_like(d), d)
+    ta = (-h - p0) / safe
+    tb = (h - p0) / safe
+    lo = torch.minimum(ta, tb)
+    hi = torch.maximum(ta, tb)
+    inside_flat = (p0 >= -h) & (p0 <= h)
+    lo = torch.where(flat, torch.where(inside_flat, -torch.inf, torch.inf), lo)
+    hi = torch.where(flat, torch.where(inside_flat, torch.inf, -torch.inf), hi)
+    t_in = torch.clamp(lo.amax(-1), min=0.0)
+    t_out = torch.clamp(hi.amin(-1), max=1.0)
+    return t_in <= t_out
+
+
+def _sphere(p0: torch.Tensor, p1: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    d = p1 - p0
+    dd = (d * d).sum(-1)
+    t = torch.where(dd > 1e-20, (-(p0 * d).sum(-1) / dd.clamp_min(1e-20)).clamp(0.0, 1.0), torch.zeros_like(dd))
+    q = p0 + t[..., None] * d
+    return (q * q).sum(-1) <= r * r
+
+
+def object_hits(
+    pos: torch.Tensor,
+    quat: torch.Tensor,
+    vel: torch.Tensor,
+    t0: torch.Tensor,
+    obj_f: torch.Tensor,
+    obj_i: torch.Tensor,
+    dead: torch.Tensor,
+    kstart: torch.Tensor,
+    width: int,
+    params: dict,
+) -> torch.Tensor:
+    """Reference of :func:`robosaber.torchsaber.kernels.launch_object_hits`."""
+    B, F = pos.shape[:2]
+    N = obj_f.shape[0]
+    dev = pos.device
+    codes = torch.zeros((B, N, width), dtype=torch.int32, device=dev)
+    if B == 0 or N == 0 or width == 0:
+        return codes
+    fdt = params["frame_dt"]
+    k = kstart.long()[..., None] + torch.arange(width, device=dev)  # (B, N, W)
+    in_range = (k >= 1) & (k < F)
+    kc = k.clamp(1, F - 1)
+    t = t0.view(B, 1, 1) + kc.to(torch.float32) * fdt
+    dt = obj_f[:, K.F_TIME].view(1, N, 1) - t
+    appear = (dt > params["appear_lo"]) & (dt < params["appear_hi"]) & in_range
+    test = appear & (dead.view(B, N, 1) == 0) & (dt >= params["coll_lo"]) & (dt <= params["coll_hi"])
+
+    def col(c: int) -> torch.Tensor:
+        return obj_f[:, c].view(1, N, 1)
+
+    bidx = torch.arange(B, device=dev).view(B, 1, 1)
+    P1, P0 = pos[bidx, kc], pos[bidx, kc - 1]  # (B, N, W, 3, 3)
+    Q1, Q0 = quat[bidx, kc], quat[bidx, kc - 1]
+    V = vel[bidx, kc]  # (B, N, W, 2, 3)
+    njs, g = col(K.F_NJS), col(K.F_G)
+    hx1 = P1[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
+    hx0 = P0[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
+    ones = torch.ones_like(dt)
+    c1 = torch.stack([dt * njs + params["x_offset"] + hx1, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dt * dt], -1)
+    if params["moving"]:
+        dtp = dt + fdt
+        c0 = torch.stack([dtp * njs + params["x_offset"] + hx0, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
+    else:
+        c0 = c1
+    cs, sn = col(K.F_COS), col(K.F_SIN)
+    frac = params["saber_length"] * torch.arange(params["n_kp"], device=dev, dtype=torch.float32) / (params["n_kp"] - 1)
+
+    def local(p: torch.Tensor) -> torch.Tensor:
+        c_, s_ = cs[..., None], sn[..., None]
+        return torch.stack([p[..., 0], c_ * p[..., 1] + s_ * p[..., 2], -s_ * p[..., 1] + c_ * p[..., 2]], -1)
+
+    kind = obj_i[:, K.I_KIND].view(1, N, 1)
+    colour = obj_i[:, K.I_COLOUR].view(1, N, 1)
+    anydir = obj_i[:, K.I_ANYDIR].view(1, N, 1) != 0
+    hg = obj_f[:, K.F_GX:K.F_GZ + 1].view(1, N, 1, 1, 3)
+    hb = obj_f[:, K.F_BX:K.F_BZ + 1].view(1, N, 1, 1, 3)
+    radius = col(K.F_RADIUS)
+    shift = torch.tensor([params["good_shift"], 0.0, 0.0], device=dev)
+    code = torch.where(appear, K.BIT_APPEAR, 0).to(torch.int32)
+    a1 = torch.stack([torch.zeros_like(cs), -sn, cs], -1)
+    a2 = torch.stack([torch.zeros_like(cs), cs, sn], -1)
+    for s in range(2):
+        d = 1 + s
+        h0, h1 = P0[..., d, :], P1[..., d, :]
+        near = (c1 - h1).norm(dim=-1) <= (h1 - h0).norm(dim=-1) + (c1 - c0).norm(dim=-1) + params["saber_length"] + col(K.F_REACH)
+        u0, u1 = _blade(Q0[..., d, :]), _blade(Q1[..., d, :])
+        p0 = local(h0[..., None, :] + frac[:, None] * u0[..., None, :] - c0[..., None, :])  # (B, N, W, nk, 3)
+        p1 = local(h1[..., None, :] + frac[:, None] * u1[..., None, :] - c1[..., None, :])
+        big = _slab(p0 + shift, p1 + shift, hg).any(-1) & (kind == K.KIND_NOTE)
+        small = torch.where(radius > 0, _sphere(p0, p1, radius[..., None]).any(-1), _slab(p0, p1, hb).any(-1))
+        ok = test & near
+        big, small = big & ok, small & ok
+        is_bomb = kind == K.KIND_BOMB
+        v = V[..., s, :]
+        va = (v * a1).sum(-1)
+        vb = (v * a2).sum(-1)
+        inplane = torch.sqrt(va * va + vb * vb)
+        dir_ok = anydir | (va > params["cos_tol"] * inplane)
+        if params["stab_ratio"] > 0:
+            vf = v[..., 0].abs()
+            dir_ok = dir_ok & ~((vf > params["stab_ratio"] * va.abs()) & (vf > params["stab_ratio"] * vb.abs()))
+        speed_ok = v.norm(dim=-1) > params["min_speed"]
+        all_ok = dir_ok & speed_ok & (colour == s)
+        if params["small_good"]:
+            good = (big | small) & all_ok
+        else:
+            good = big & all_ok
+        bad = small & ~all_ok
+        touched = (big | small) & ~is_bomb
+        bomb = small & is_bomb
+        code = code | torch.where(bomb, (K.BIT_BAD0 | K.BIT_SMALL0) << s, 0)
+        code = code | torch.where(touched & big, K.BIT_BIG0 << s, 0) | torch.where(touched & small, K.BIT_SMALL0 << s, 0)
+        code = code | torch.where(touched & good, K.BIT_GOOD0 << s, 0) | torch.where(touched & bad, K.BIT_BAD0 << s, 0)
+        code = code | torch.where(touched & dir_ok, K.BIT_DIROK0 << s, 0) | torch.where(touched & speed_ok, K.BIT_SPEEDOK0 << s, 0)
+    return torch.where(in_range, code, 0).to(torch.int32)
+
+
+def wall_tests(pos: torch.Tensor, t0: torch.Tensor, wall_f: torch.Tensor, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Reference of :func:`robosaber.torchsaber.kernels.launch_wall_tests`."""
+    B, F = pos.shape[:2]
+    M = wall_f.shape[0]
+    dev = pos.device
+    t = t0.view(B, 1, 1) + torch.arange(F, device=dev, dtype=torch.float32).view(1, 1, F) * params["frame_dt"]
+    dt = wall_f[:, K.W_TIME].view(1, M, 1) - t
+    dur = wall_f[:, K.W_DUR].view(1, M, 1)
+    rng = (dt < params["appear_hi"]) & (dt + dur > params["appear_lo"])
+    rng = rng & (torch.arange(F, device=dev) >= 1).view(1, 1, F)
+    head = pos[:, :, 0, :].view(B, 1, F, 3)
+    hx, hy, hz = head[..., 0], head[..., 1], head[..., 2]
+    shift = hx if params["follow_head"] else torch.zeros_like(hx)
+    njs = wall_f[:, K.W_NJS].view(1, M, 1)
+    x0 = dt * njs + params["x_offset"] + shift
+    x1 = (dt + dur) * njs + params["far_offset"] + shift
+    y0, y1 = wall_f[:, K.W_YMIN].view(1, M, 1), wall_f[:, K.W_YMAX].view(1, M, 1)
+    z0, z1 = wall_f[:, K.W_ZMIN].view(1, M, 1), wall_f[:, K.W_ZMAX].view(1, M, 1)
+    ins = (hx > x0) & (hx < x1) & (hy > y0) & (hy < y1) & (hz > z0) & (hz < z1) & rng
+    d = torch.maximum((hy - 0.5 * (y0 + y1)).abs(), (hz - 0.5 * (z0 + z1)).abs())
+    d = torch.where(ins, 0.0, d)
+    d = torch.where(rng, d, torch.nan)
+    return d.to(torch.float32), ins.to(torch.uint8)

@@ -1,0 +1,228 @@
+"""Saber kinematics and swing ratings (torch, any device).
+
+* :func:`blade_frames` hilt positions and unit blade directions of both sabers, ``(B, F, 2, 3)``.
+* :func:`cut_velocity` the velocity (m/s) the direction and speed rules use: ``torchsaber`` takes
+  the released code's ``np.gradient(tip) * fps`` smoothed by a Gaussian (sigma 2 frames, 'nearest'
+  edges); ``game`` the tip's backward difference over the frame's segment (what the blade did as it
+  crossed the note).
+* :func:`torchsaber_swing` the released code's 0.7 pre + 0.3 post swing score from angles
+  theta = sign(q) acos(p / sqrt(p^2 + q^2)), p = blade . forward, q = blade . cut direction.
+* :func:`game_ratings` the game's before/after cut ratings from accumulated blade segment angles with
+  the normal tolerance (beatsaber.md section 6), plus the cut-plane distance for accuracy.
+
+TorchSaber frame: +x forward, +y left, +z up; angles in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as Fn
+
+from robosaber.torchsaber.config import TorchSaberConfig
+
+
+def blade_dirs(quat: torch.Tensor) -> torch.Tensor:
+    """Unit blade directions R(q) @ (1, 0, 0) for quaternions ``(..., 4)`` (x, y, z, w), any norm."""
+    x, y, z, w = quat.unbind(-1)
+    s = 2.0 / (x * x + y * y + z * z + w * w)
+    return torch.stack([1.0 - s * (y * y + z * z), s * (x * y + z * w), s * (x * z - y * w)], dim=-1)
+
+
+def blade_frames(pos: torch.Tensor, quat: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Hilts and unit blade directions of the left and right sabers: two ``(B, F, 2, 3)`` tensors."""
+    return pos[:, :, 1:3], blade_dirs(quat[:, :, 1:3])
+
+
+def gaussian_smooth(x: torch.Tensor, sigma: float, dim: int) -> torch.Tensor:
+    """1-D Gaussian filter along ``dim`` with 'nearest' edges and radius ``int(4 sigma + 0.5)``
+    (scipy.ndimage.gaussian_filter1d's defaults)."""
+    if sigma <= 0:
+        return x
+    radius = int(4.0 * sigma + 0.5)
+    k = torch.arange(-radius, radius + 1, dtype=torch.float64)
+    w = torch.exp(-0.5 * (k / sigma) ** 2)
+    w = (w / w.sum()).to(x.dtype).to(x.device)
+    xt = x.movedim(dim, -1)
+    shape = xt.shape
+    flat = xt.reshape(-1, 1, shape[-1])
+    flat = Fn.pad(flat, (radius, radius), mode="replicate")
+    out = Fn.conv1d(flat, w.view(1, 1, -1))
+    return out.reshape(shape).movedim(-1, dim)
+
+
+def gradient(x: torch.Tensor, dim: int) -> torch.Tensor:
+    """``np.gradient`` along ``dim`` (unit spacing, first-order edges); needs >= 2 samples."""
+    xt = x.movedim(dim, 0)
+    g = torch.empty_like(xt)
+    g[0] = xt[1] - xt[0]
+    g[-1] = xt[-1] - xt[-2]
+    if xt.shape[0] > 2:
+        g[1:-1] = 0.5 * (xt[2:] - xt[:-2])
+    return g.movedim(0, dim)
+
+
+def cut_velocity(pos: torch.Tensor, quat: torch.Tensor, cfg: TorchSaberConfig) -> torch.Tensor:
+    """Tip velocity (m/s) per frame and saber, ``(B, F, 2, 3)`` float32, used by the cut rules."""
+    hilt, u = blade_frames(pos, quat)
+    tip = hilt + cfg.saber_length * u
+    if cfg.is_game:
+        v = torch.zeros_like(tip)
+        v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) * cfg.fps
+        return v.contiguous()
+    v = gradient(tip, dim=1) * cfg.fps
+    return gaussian_smooth(v, cfg.velocity_sigma_frames, dim=1).contiguous()
+
+
+def cut_axes(cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
+    """Cut direction (0, -sin, cos) of notes rotated by (cos, sin) about +x: ``(..., 3)``."""
+    return torch.stack([torch.zeros_like(cos), -sin, cos], dim=-1)
+
+
+def _gather_frames(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+    """``x`` (B, F, ...) gathered at integer frames (B, N, W) -> (B, N, W, ...)."""
+    B, N, W = frames.shape
+    idx = frames.reshape(B, N * W)
+    out = torch.gather(x, 1, idx.view(B, N * W, *([1] * (x.dim() - 2))).expand(B, N * W, *x.shape[2:]))
+    return out.view(B, N, W, *x.shape[2:])
+
+
+def torchsaber_angles(u: torch.Tensor, cut_dir: torch.Tensor, quantise: bool) -> torch.Tensor:
+    """theta (deg) between blade ``u`` and the forward axis in the (forward, cut direction) plane.
+
+    With ``quantise`` the released code's storage is reproduced: float16, then truncation toward zero
+    to whole degrees, saturated to [-127, 127] (int8).
+    """
+    p = u[..., 0]
+    q = (u * cut_dir).sum(-1)
+    norm = torch.sqrt(p * p + q * q).clamp_min(1e-8)
+    theta = torch.sign(q) * torch.rad2deg(torch.acos((p / norm).clamp(-1.0, 1.0)))
+    if quantise:
+        theta = torch.trunc(theta.to(torch.float16).to(torch.float32)).clamp(-127.0, 127.0)
+    return theta
+
+
+def torchsaber_swing(
+    u: torch.Tensor,
+    cut_frame: torch.Tensor,
+    saber: torch.Tensor,
+    cut_dir: torch.Tensor,
+    note_dt0: torch.Tensor,
+    cfg: TorchSaberConfig,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Released-code pre and post terms and swing score per note.
+
+    ``u`` (B, F, 2, 3) blade directions; ``cut_frame`` (B, N) frame of the good cut (-1: none);
+    ``saber`` (B, N) saber of the note's colour; ``cut_dir`` (N, 3); ``note_dt0`` (B, N) time to
+    arrival at frame 0 (s). The pre window is the ``pre_frames`` frames before the cut, the post
+    window the cut frame and ``post_frames`` after, both clamped to frames 1..F-1 and restricted to
+    frames where the note is in purview (``appear_dt``). A window with no such frame gives a NaN
+    term and a swing of 0, as in the released code. Returns ``(pre, post, swing)`` (B, N) in [0, 1].
+    """
+    B, F = u.shape[:2]
+    N = cut_frame.shape[1]
+    dev = u.device
+    lo, hi = cfg.appear_dt
+    offs = torch.cat([
+        torch.arange(-cfg.pre_frames, 0, device=dev), torch.arange(0, cfg.post_frames + 1, device=dev)
+    ])
+    frames = (cut_frame.clamp_min(1)[..., None] + offs).clamp(1, F - 1)  # (B, N, W)
+    us = _gather_frames(u, frames)  # (B, N, W, 2, 3)
+    s_idx = saber.clamp(0, 1).long()[..., None, None, None].expand(B, N, frames.shape[-1], 1, 3)
+    us = torch.gather(us, 3, s_idx).squeeze(3)
+    theta = torchsaber_angles(us, cut_dir.view(1, N, 1, 3), cfg.angle_quantise)
+    dt = note_dt0[..., None] - frames.to(note_dt0.dtype) / cfg.fps
+    valid = (dt > lo) & (dt < hi)
+    npre = cfg.pre_frames
+    big = torch.tensor(float("inf"), device=dev)
+    pre_min = torch.where(valid[..., :npre], theta[..., :npre], big).amin(-1)
+    post_max = torch.where(valid[..., npre:], theta[..., npre:], -big).amax(-1)
+    pre = (pre_min.clamp(min=-cfg.pre_full_deg) / -cfg.pre_full_deg).clamp(0.0, 1.0)
+    post = (post_max.clamp(max=cfg.post_full_deg) / cfg.post_full_deg).clamp(0.0, 1.0)
+    # the released code marks frames out of purview with int8 max (127) before the min, so a window
+    # whose every angle saturates at +127 also reads as empty
+    empty_pre = torch.isinf(pre_min) | (cfg.angle_quantise & (pre_min >= 127.0))
+    pre = torch.where(empty_pre, torch.nan, pre)
+    post = torch.where(torch.isinf(post_max), torch.nan, post)
+    swing = (cfg.pre_weight * pre + cfg.post_weight * post).nan_to_num(0.0)
+    has = cut_frame >= 0
+    return torch.where(has, pre, torch.nan), torch.where(has, post, torch.nan), torch.where(has, swing, 0.0)
+
+
+def segment_angles_normals(hilt: torch.Tensor, u: torch.Tensor, length: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per frame and saber: angle (deg) between this and the previous blade direction, and the unit
+    blade-plane normal ``(tip - hilt) x (previous blade midpoint - hilt)``; frame 0 gets 0 / NaN."""
+    tip = hilt + length * u
+    ang = torch.zeros(u.shape[:-1], dtype=u.dtype, device=u.device)
+    cosang = (u[:, 1:] * u[:, :-1]).sum(-1).clamp(-1.0, 1.0)
+    ang[:, 1:] = torch.rad2deg(torch.acos(cosang))
+    nrm = torch.full_like(u, float("nan"))
+    mid_prev = 0.5 * (hilt[:, :-1] + tip[:, :-1])
+    n = torch.linalg.cross(tip[:, 1:] - hilt[:, 1:], mid_prev - hilt[:, 1:], dim=-1)
+    nrm[:, 1:] = n / n.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    return ang, nrm
+
+
+def _normal_weight(diff_deg: torch.Tensor, cfg: TorchSaberConfig) -> torch.Tensor:
+    span = cfg.normal_stop_deg - cfg.normal_full_deg
+    return (1.0 - (diff_deg - cfg.normal_full_deg) / span).clamp(0.0, 1.0)
+
+
+def game_ratings(
+    hilt: torch.Tensor,
+    u: torch.Tensor,
+    cut_frame: torch.Tensor,
+    saber: torch.Tensor,
+    note_centre: torch.Tensor,
+    cfg: TorchSaberConfig,
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The game's unclamped before / after cut ratings and the cut distance to the note centre.
+
+    Walking back from the cut frame (included) over ``swing_window_s``, blade segment angles are
+    summed with weight 1 while the segment's plane normal is within ``normal_full_deg`` of the cut
+    plane's normal, falling linearly to 0 at ``normal_stop_deg``, where the walk stops; divided by
+    ``pre_full_deg`` (100). The after-cut rating walks forward from the next frame the same way and
+    is divided by ``post_full_deg`` (60). ``note_centre`` (B, N, 3) is the note centre at the cut
+    frame; the distance (m) is from it to the cut plane through the hilt. NaN where no cut.
+    """
+    B, F = u.shape[:2]
+    N = cut_frame.shape[1]
+    dev = u.device
+    ang, nrm = segment_angles_normals(hilt, u, cfg.saber_length)  # (B, F, 2), (B, F, 2, 3)
+    win = max(int(round(cfg.swing_window_s * cfg.fps)), 1)
+    c = cut_frame.clamp(1, F - 1)
+    s_idx = saber.clamp(0, 1).long()
+
+    def pick(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        g = _gather_frames(x, frames.clamp(0, F - 1))  # (B, N, W, 2, ...)
+        idx = s_idx.view(B, N, 1, 1, *([1] * (x.dim() - 3))).expand(B, N, frames.shape[-1], 1, *x.shape[3:])
+        return torch.gather(g, 3, idx).squeeze(3)
+
+    n_cut = pick(nrm, c[..., None])[:, :, 0]  # (B, N, 3)
+    back = c[..., None] - torch.arange(0, win, device=dev)  # cut frame and earlier
+    fwd = c[..., None] + torch.arange(1, win + 1, device=dev)
+
+    def accumulate(frames: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
+        a = pick(ang, frames)
+        n = pick(nrm, frames)
+        cosd = (n * n_cut[:, :, None]).sum(-1).clamp(-1.0, 1.0)
+        diff = torch.rad2deg(torch.acos(cosd))
+        ok = inside & (diff < cfg.normal_stop_deg) & ~torch.isnan(diff)
+        ok = torch.cumprod(ok.to(torch.int8), dim=-1).bool()
+        return torch.where(ok, a * _normal_weight(diff.nan_to_num(180.0), cfg), 0.0).sum(-1)
+
+    before = accumulate(back, back >= 1) / cfg.pre_full_deg
+    after = accumulate(fwd, fwd <= F - 1) / cfg.post_full_deg
+    h_cut = pick(hilt, c[..., None])[:, :, 0]
+    dist = ((note_centre - h_cut) * n_cut).sum(-1).abs()
+    has = cut_frame >= 0
+    nan = torch.tensor(float("nan"), device=dev)
+    return torch.where(has, before, nan), torch.where(has, after, nan), torch.where(has, dist, nan)
+
+
+def cos_tolerance(cfg: TorchSaberConfig) -> float:
+    """cos of the direction tolerance; exactly 0 for 90 degrees (the released ``dot > 0`` rule)."""
+    if abs(cfg.direction_tolerance_deg - 90.0) < 1e-12:
+        return 0.0
+    return math.cos(math.radians(cfg.direction_tolerance_deg))

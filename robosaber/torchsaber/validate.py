@@ -1,0 +1,246 @@
+"""Compare TorchSaber with what the real game recorded in a replay (per note and in total).
+
+:func:`compare_with_recording` runs the replay's own motion through the simulator and matches each
+simulated note to the replay's note event with the same BSOR note id (nearest scheduled time).
+
+Motion: the recording's raw Unity frames are cleaned (t = 0 placeholders and repeated times
+dropped), converted to the TorchSaber frame and resampled to ``config.fps`` (linear positions,
+slerp rotations) with :mod:`robosaber.motion`. The ``torchsaber`` rule set then normalises the player
+as the paper's pipeline does (median head height 1.5044 m, median head x/y removed); the ``game``
+rule set keeps the motion as recorded and takes the player height from BSOR ``info.height`` (or the
+median of the height events when it is 0 = automatic; 1.8 m, i.e. no jump offset, when neither
+exists). A left-handed replay is compared against the mirrored difficulty.
+
+Free geometry (``x_offset``, ``z_offset``) of the ``game`` rule set is tuned only by the procedure
+in ``benchmarks/torchsaber_validation.py --tune`` (a grid search maximising the three-way note
+agreement summed over the four MetaGuard/SimSaber replays; see that script's docstring). The
+defaults in :meth:`TorchSaberConfig.game` are the result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from robosaber.formats.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, Recording
+from robosaber.game.mirror import mirror_difficulty
+from robosaber.game.objects import Difficulty
+from robosaber.game.replay_score import recompute_score, scoring_type_of
+from robosaber.game.scoring import score_def
+from robosaber.motion.frames import split_frames, unity_to_ts_pos, unity_to_ts_quat
+from robosaber.motion.normalize import normalize_height, recenter
+from robosaber.motion.resample import clean_times, resample_poses
+from robosaber.motion.types import Motion3p
+from robosaber.torchsaber import score as S
+from robosaber.torchsaber.config import TorchSaberConfig
+from robosaber.torchsaber.objects import prepare_objects
+from robosaber.torchsaber.simulate import score_motion
+
+RECORDED_NAMES = {EVENT_GOOD: "good", EVENT_BAD: "bad", EVENT_MISS: "miss"}
+
+
+def motion_from_recording(rec: Recording, fps: float, normalise: bool) -> Motion3p:
+    """The recording's motion in the TorchSaber frame at ``fps`` (optionally paper-normalised)."""
+    t, pos_u, quat_u = split_frames(rec.frames)
+    keep = clean_times(t)
+    t, pos_u, quat_u = t[keep].astype(np.float64), pos_u[keep], quat_u[keep]
+    if len(t) < 2:
+        raise ValueError(f"{rec.recording_id}: fewer than 2 usable frames")
+    pos, quat = unity_to_ts_pos(pos_u), unity_to_ts_quat(quat_u)
+    n = int(np.floor((t[-1] - t[0]) * fps)) + 1
+    grid = t[0] + np.arange(n) / fps
+    p, q = resample_poses(t, pos, quat, grid)
+    m = Motion3p(pos=p, quat=q, t0=float(grid[0]), fps=fps)
+    if normalise:
+        m = recenter(normalize_height(m))
+    return m
+
+
+def player_height(rec: Recording) -> float:
+    """Player height (m) the game used: ``info.height``, else the median height event, else 1.8."""
+    if rec.height and rec.height > 0:
+        return float(rec.height)
+    if len(rec.heights):
+        return float(np.median(rec.heights.height))
+    return 1.8
+
+
+def config_for(rec: Recording, config: TorchSaberConfig) -> TorchSaberConfig:
+    """The config with the recording's player height for the ``game`` rule set."""
+    if config.is_game:
+        return replace(config, player_height=player_height(rec))
+    return config
+
+
+def _match(map_ids: np.ndarray, map_t: np.ndarray, ev_ids: np.ndarray, ev_t: np.ndarray) -> np.ndarray:
+    """For each event the index of the map note with the same id and nearest time (-1: none)."""
+    out = np.full(len(ev_ids), -1, dtype=np.int64)
+    by_id: dict[int, list[int]] = {}
+    for i, nid in enumerate(map_ids):
+        by_id.setdefault(int(nid), []).append(i)
+    used = np.zeros(len(map_ids), dtype=bool)
+    for e in np.argsort(ev_t, kind="stable"):
+        cands = [i for i in by_id.get(int(ev_ids[e]), []) if not used[i]]
+        if not cands:
+            continue
+        best = min(cands, key=lambda i: abs(map_t[i] - ev_t[e]))
+        if abs(map_t[best] - ev_t[e]) < 0.05:
+            out[e] = best
+            used[best] = True
+    return out
+
+
+def _points(scoring: int, before: float, after: float, dist: float) -> tuple[int, int, int]:
+    sd = score_def(scoring)
+    pre = min(max(int(np.rint(70.0 * before)), sd.pre_min), sd.pre_max)
+    post = min(max(int(np.rint(30.0 * after)), sd.post_min), sd.post_max)
+    acc = int(np.rint(15.0 * (1.0 - min(max(dist / 0.3, 0.0), 1.0)))) if sd.acc else 0
+    return pre, post, acc
+
+
+def _corr(a: np.ndarray, b: np.ndarray) -> float | None:
+    ok = np.isfinite(a) & np.isfinite(b)
+    if ok.sum() < 3 or np.std(a[ok]) == 0 or np.std(b[ok]) == 0:
+        return None
+    return float(np.corrcoef(a[ok], b[ok])[0, 1])
+
+
+def compare_with_recording(recording: Recording, difficulty: Difficulty, config: TorchSaberConfig) -> dict[str, Any]:
+    """Simulate the recording's motion and compare per note with the recorded events.
+
+    Returns a JSON-ready dict: ``rules``, ``ts_score`` (r_TS of this run), ``simulated_score`` (game
+    score with the multiplier; ``None`` for ``torchsaber``), ``stored_score``, ``recomputed_score``
+    (from the recorded events), ``note_agreement`` (fraction of recorded notes whose good/bad/miss
+    outcome the simulator reproduces; a pending note counts as a miss), ``confusion``
+    (recorded -> simulated counts), ``mistakes`` / ``mistakes_caught`` (recorded bad or miss notes the
+    simulator also did not cut well), ``good_flagged`` (recorded good cuts simulated as bad/miss),
+    ``cut_time_error_s`` (median and 95th percentile of |simulated - recorded| cut time over notes
+    both cut), ``rating_corr_pre`` / ``rating_corr_post`` (Pearson r of simulated and recorded
+    ratings; recorded ones clamped to [0, 1] for ``torchsaber``), ``points_exact`` (``game``: fraction
+    of recorded good cuts whose pre, post and accuracy points the simulator reproduces, together and
+    each), ``sim_seconds`` and ``notes`` (one dict per recorded note event).
+    """
+    t_start = time.perf_counter()
+    cfg = config_for(recording, config)
+    diff = mirror_difficulty(difficulty) if recording.left_handed else difficulty
+    motion = motion_from_recording(recording, cfg.fps, normalise=not cfg.is_game)
+    objs = prepare_objects(diff, cfg)
+    t_sim = time.perf_counter()
+    res = score_motion(motion, diff, cfg, objects=objs).to_numpy()
+    sim_s = time.perf_counter() - t_sim
+    win_start = res_slice_start = 0
+    # score_motion windows the objects by the motion's span: map window rows back to difficulty rows
+    w = objs.window(motion.t0, motion.t0 + (len(motion) - 1) / motion.fps)
+    res_slice_start = w.note_slice.start or 0
+    n_win = w.n_notes
+    del win_start
+
+    ev = recording.notes
+    is_note = np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD, EVENT_MISS))
+    ev_idx = np.flatnonzero(is_note)
+    match = _match(diff.notes.note_id, diff.notes.time_s, ev.note_id[ev_idx], ev.spawn_time[ev_idx].astype(np.float64))
+    notes: list[dict[str, Any]] = []
+    rec_out, sim_out = [], []
+    cut_err, pre_sim, pre_rec, post_sim, post_rec = [], [], [], [], []
+    exact_all = exact_pre = exact_post = exact_acc = 0
+    n_rec_good = 0
+    for e, m in zip(ev_idx, match):
+        rec_o = RECORDED_NAMES[int(ev.event_type[e])]
+        j = m - res_slice_start
+        if m < 0 or j < 0 or j >= n_win:
+            sim_o, row = "unmatched", None
+        else:
+            row = j
+            o = int(res["outcome"][0, j])
+            sim_o = {S.GOOD: "good", S.BAD: "bad", S.MISS: "miss", S.PENDING: "miss"}.get(o, "miss")
+        d: dict[str, Any] = {
+            "note_id": int(ev.note_id[e]),
+            "time_s": float(ev.spawn_time[e]),
+            "recorded": rec_o,
+            "simulated": sim_o,
+        }
+        rec_out.append(rec_o)
+        sim_out.append(sim_o)
+        if row is not None:
+            ht = float(res["hit_time"][0, row])
+            if rec_o != "miss" and sim_o in ("good", "bad"):
+                d["cut_time_error_s"] = ht - float(ev.event_time[e])
+                cut_err.append(abs(d["cut_time_error_s"]))
+            d["sim_pre_rating"] = _f(res["pre_rating"][0, row])
+            d["sim_post_rating"] = _f(res["post_rating"][0, row])
+            d["sim_saber"] = int(res["saber"][0, row])
+        if rec_o != "miss":
+            d["rec_pre_rating"] = float(ev.before_cut_rating[e])
+            d["rec_post_rating"] = float(ev.after_cut_rating[e])
+            d["rec_cut_distance"] = float(ev.cut_distance_to_center[e])
+        if rec_o == "good":
+            n_rec_good += 1
+            st = scoring_type_of(int(ev.note_id[e]))
+            rp = _points(st, float(ev.before_cut_rating[e]), float(ev.after_cut_rating[e]), float(ev.cut_distance_to_center[e]))
+            d["rec_points"] = list(rp)
+            if row is not None and sim_o == "good":
+                pre_sim.append(d["sim_pre_rating"])
+                post_sim.append(d["sim_post_rating"])
+                rb, ra = float(ev.before_cut_rating[e]), float(ev.after_cut_rating[e])
+                pre_rec.append(rb if cfg.is_game else min(max(rb, 0.0), 1.0))
+                post_rec.append(ra if cfg.is_game else min(max(ra, 0.0), 1.0))
+                if cfg.is_game:
+                    sp = (int(res["pre_points"][0, row]), int(res["post_points"][0, row]), int(res["acc_points"][0, row]))
+                    d["sim_points"] = list(sp)
+                    d["sim_cut_distance"] = _f(res["cut_distance"][0, row])
+                    exact_pre += sp[0] == rp[0]
+                    exact_post += sp[1] == rp[1]
+                    exact_acc += sp[2] == rp[2]
+                    exact_all += sp == rp
+        notes.append(d)
+
+    rec_a, sim_a = np.array(rec_out), np.array(sim_out)
+    agree = float(np.mean(rec_a == sim_a)) if len(rec_a) else None
+    mistakes = rec_a != "good"
+    confusion = {r: {s: int(np.sum((rec_a == r) & (sim_a == s))) for s in ("good", "bad", "miss", "unmatched")} for r in ("good", "bad", "miss")}
+    err = np.array(cut_err)
+    out: dict[str, Any] = {
+        "recording_id": recording.recording_id,
+        "map_hash": recording.map_hash,
+        "difficulty": recording.difficulty,
+        "rules": cfg.rules,
+        "fps": cfg.fps,
+        "player_height": cfg.player_height,
+        "ts_score": float(res["r_ts"][0]),
+        "simulated_score": int(res["score"][0]) if cfg.is_game else None,
+        "simulated_max_score": res["max_score"] if cfg.is_game else None,
+        "stored_score": recording.stored_score,
+        "recomputed_score": int(recompute_score(recording)),
+        "n_notes": int(len(rec_a)),
+        "note_agreement": agree,
+        "confusion": confusion,
+        "mistakes": int(mistakes.sum()),
+        "mistakes_caught": int(np.sum(mistakes & (sim_a != "good"))),
+        "good_recorded": int(np.sum(rec_a == "good")),
+        "good_flagged": int(np.sum((rec_a == "good") & (sim_a != "good"))),
+        "cut_time_error_s": {"median": _f(np.median(err)) if len(err) else None, "p95": _f(np.percentile(err, 95)) if len(err) else None},
+        "rating_corr_pre": _corr(np.array(pre_sim, dtype=float), np.array(pre_rec, dtype=float)),
+        "rating_corr_post": _corr(np.array(post_sim, dtype=float), np.array(post_rec, dtype=float)),
+        "points_exact": (
+            {
+                "all": exact_all / max(n_rec_good, 1),
+                "pre": exact_pre / max(n_rec_good, 1),
+                "post": exact_post / max(n_rec_good, 1),
+                "acc": exact_acc / max(n_rec_good, 1),
+            }
+            if cfg.is_game
+            else None
+        ),
+        "sim_seconds": sim_s,
+        "total_seconds": time.perf_counter() - t_start,
+        "notes": notes,
+    }
+    return out
+
+
+def _f(x: Any) -> float | None:
+    x = float(x)
+    return None if not np.isfinite(x) else x

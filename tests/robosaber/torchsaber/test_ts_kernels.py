@@ -1,0 +1,61 @@
+"""Warp kernels against the plain torch reference on random inputs (both rule sets)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate
+from robosaber.torchsaber import kernels as K
+
+
+@pytest.mark.parametrize("rules", ["torchsaber", "game"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_kernel_matches_reference(helpers, rules, seed):
+    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game(player_height=1.6 + 0.1 * seed)
+    diff = helpers.random_difficulty(seed, n_notes=40, n_bombs=10, n_walls=6)
+    objs = prepare_objects(diff, cfg)
+    pos, quat = helpers.random_motion(seed, B=6, F=240)
+    t0 = torch.tensor([0.0, 0.5, 1.0, 1.5, 2.0, 2.5], dtype=torch.float64)
+    dead = torch.rand(6, objs.n_notes, generator=torch.Generator().manual_seed(seed)) < 0.1
+    a = simulate(pos, quat, t0, objs, cfg, dead=dead, backend="warp")
+    b = simulate(pos, quat, t0, objs, cfg, dead=dead, backend="reference")
+    # every bit of every (trajectory, note, frame): contacts, good/bad, direction and speed flags
+    assert torch.equal(a.codes, b.codes)
+    touched = (a.codes & (K.BIT_BIG0 | K.BIT_BIG1 | K.BIT_SMALL0 | K.BIT_SMALL1)) != 0
+    assert touched.sum() > 20, "random inputs should produce contacts"
+    assert torch.equal(a.outcome, b.outcome)
+    assert torch.equal(a.hit_frame, b.hit_frame)
+    assert torch.equal(a.bomb_hit, b.bomb_hit)
+    assert torch.equal(a.wall_head_inside, b.wall_head_inside)
+    torch.testing.assert_close(a.wall_distance, b.wall_distance, equal_nan=True)
+    torch.testing.assert_close(a.r_obstacle, b.r_obstacle)
+    torch.testing.assert_close(a.r_bomb, b.r_bomb)
+    torch.testing.assert_close(a.reward, b.reward)
+    torch.testing.assert_close(a.swing, b.swing)
+
+
+def test_dead_notes_are_never_cut(helpers):
+    cfg = TorchSaberConfig.torchsaber()
+    objs = prepare_objects(helpers.random_difficulty(3), cfg)
+    pos, quat = helpers.random_motion(3, B=4, F=300)
+    free = simulate(pos, quat, 0.0, objs, cfg)
+    assert free.cut.any()
+    dead = free.cut.clone()
+    again = simulate(pos, quat, 0.0, objs, cfg, dead=dead)
+    assert not (again.cut & dead).any()
+    assert (again.n_opportunities == free.n_opportunities - dead.sum(-1)).all()
+
+
+def test_chunks_equal_whole_run(helpers):
+    """A window of objects gives the same per-note decisions as the whole map."""
+    cfg = TorchSaberConfig.torchsaber()
+    objs = prepare_objects(helpers.random_difficulty(4, n_notes=60, t_max=10.0), cfg)
+    pos, quat = helpers.random_motion(4, B=64, F=17)
+    t0 = 3.0
+    full = simulate(pos, quat, t0, objs, cfg)
+    w = objs.window(t0, t0 + 16 / 60)
+    assert 0 < w.n_notes < objs.n_notes
+    part = simulate(pos, quat, t0, w, cfg)
+    assert torch.equal(full.outcome[:, w.note_slice], part.outcome)
+    torch.testing.assert_close(full.r_ts * 0 + full.swing.sum(-1), part.swing.sum(-1))
