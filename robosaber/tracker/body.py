@@ -80,24 +80,25 @@ DEFAULT_MASSES: dict[str, float] = {
     "L_Wrist": 0.40, "R_Wrist": 0.40, "L_Hand": 0.160, "R_Hand": 0.165,
 }
 
-# Per-joint-group PD gains (kp N m/rad, kd N m s/rad), torque limit (N m) and hinge range (deg,
-# per local axis x, y, z, for the left side; the right side mirrors the x and z ranges). Gains were tuned in MuJoCo (implicitfast, 240 Hz) so the PD-tracked
-# retargeted pose stands and the hands follow 30 Hz targets; PhysX gains are not portable.
+# Per-joint-group PD gains (kp N m/rad, kd N m s/rad), torque limit (N m) and hinge range (deg, per
+# local axis x, y, z, for the left side; the right side mirrors the x and z ranges). PhysX gains are
+# not portable: these are PHC's PhysX kp doubled, kd kept, which in MuJoCo (implicitfast, 240 Hz)
+# halved the PD-tracked retarget's error on swing motions; 4-8x stiffer gave no further gain.
 _GROUPS: dict[str, dict] = {
-    "Hip": dict(kp=800, kd=80, tau=600, rng=((-30, 70), (-120, 45), (-60, 60))),
-    "Knee": dict(kp=800, kd=80, tau=600, rng=((-10, 10), (-5, 150), (-10, 10))),
-    "Ankle": dict(kp=800, kd=80, tau=400, rng=((-30, 30), (-50, 50), (-30, 30))),
-    "Toe": dict(kp=500, kd=50, tau=200, rng=((-10, 10), (-45, 45), (-10, 10))),
-    "Torso": dict(kp=1000, kd=100, tau=800, rng=((-40, 40), (-40, 60), (-40, 40))),
-    "Spine": dict(kp=1000, kd=100, tau=800, rng=((-40, 40), (-40, 60), (-40, 40))),
-    "Chest": dict(kp=1000, kd=100, tau=800, rng=((-40, 40), (-40, 60), (-40, 40))),
-    "Neck": dict(kp=500, kd=50, tau=200, rng=((-45, 45), (-45, 60), (-60, 60))),
-    "Head": dict(kp=500, kd=50, tau=200, rng=((-45, 45), (-45, 60), (-60, 60))),
-    "Thorax": dict(kp=500, kd=50, tau=300, rng=((-30, 30), (-30, 30), (-30, 30))),
-    "Shoulder": dict(kp=500, kd=50, tau=300, rng=((-180, 180), (-180, 180), (-180, 180))),
-    "Elbow": dict(kp=300, kd=30, tau=200, rng=((-90, 90), (-10, 10), (-160, 5))),
-    "Wrist": dict(kp=100, kd=10, tau=80, rng=((-90, 90), (-80, 80), (-80, 80))),
-    "Hand": dict(kp=100, kd=10, tau=80, rng=((-30, 30), (-30, 30), (-30, 30))),
+    "Hip": dict(kp=1600, kd=80, tau=900, rng=((-30, 70), (-120, 45), (-60, 60))),
+    "Knee": dict(kp=1600, kd=80, tau=900, rng=((-10, 10), (-5, 150), (-10, 10))),
+    "Ankle": dict(kp=1600, kd=80, tau=600, rng=((-30, 30), (-50, 50), (-30, 30))),
+    "Toe": dict(kp=1000, kd=50, tau=300, rng=((-10, 10), (-45, 45), (-10, 10))),
+    "Torso": dict(kp=2000, kd=100, tau=1200, rng=((-40, 40), (-40, 60), (-40, 40))),
+    "Spine": dict(kp=2000, kd=100, tau=1200, rng=((-40, 40), (-40, 60), (-40, 40))),
+    "Chest": dict(kp=2000, kd=100, tau=1200, rng=((-40, 40), (-40, 60), (-40, 40))),
+    "Neck": dict(kp=1000, kd=50, tau=300, rng=((-45, 45), (-45, 60), (-60, 60))),
+    "Head": dict(kp=1000, kd=50, tau=300, rng=((-45, 45), (-45, 60), (-60, 60))),
+    "Thorax": dict(kp=1000, kd=50, tau=450, rng=((-30, 30), (-30, 30), (-30, 30))),
+    "Shoulder": dict(kp=1000, kd=50, tau=450, rng=((-180, 180), (-180, 180), (-180, 180))),
+    "Elbow": dict(kp=600, kd=30, tau=300, rng=((-90, 90), (-10, 10), (-160, 5))),
+    "Wrist": dict(kp=200, kd=10, tau=120, rng=((-90, 90), (-80, 80), (-80, 80))),
+    "Hand": dict(kp=200, kd=10, tau=120, rng=((-30, 30), (-30, 30), (-30, 30))),
 }
 
 

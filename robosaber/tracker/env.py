@@ -1,0 +1,349 @@
+"""Vectorised 3p tracking environment (PHC's 3p task on our MuJoCo humanoid), in torch.
+
+Each of ``W`` worlds plays a 3p motion resampled to the control rate (30 Hz by default). At control
+frame ``f`` the policy sees its body state and the targets of frame ``f + 1``, outputs 69 actions in
+[-1, 1], and the PD targets become ``q_ref(f + 1) + action_scale * a`` (clipped to the joint
+ranges), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
+a residual on the kinematic retarget, so a zero action is the no-learning baseline and learning
+starts from a body that already stands and reaches.
+
+Observation (430 floats, PHC ``obs_v 6`` layout, everything in the root heading frame: yaw of the
+pelvis, z up, metres, radians, per second):
+  self 358 = root height 1, 23 body positions relative to the root 69, 24 body rotations as 6-D 144,
+  24 linear 72 and 24 angular velocities 72 (finite differences over one control step);
+  task 72 = per tracked point (head, left saber, right saber): position difference 3, rotation
+  difference 6-D 6, velocity difference 3, angular-velocity difference 3, target position relative
+  to the root 3, target rotation 6-D 6.
+
+Reward per control step::
+
+    w_track * [0.5 exp(-100 mean|dp|^2) + 0.3 exp(-10 mean dth^2) + 0.1 exp(-0.1 mean|dv|^2)
+               + 0.1 exp(-0.1 mean|dw|^2)]            (the 3 tracked points)
+    + w_prior * exp(-10 mean|x_body - x_ref|^2)        (24 bodies vs the retargeted body)
+    - w_power * sum|tau * qdot| - w_action_rate * sum (a - a_prev)^2
+
+Termination: any tracked point farther than ``term_dist_m`` (0.25 m) from its target, or a fall
+(head below ``fall_head_frac`` of standing head height). Truncation at the end of the motion or
+after ``max_episode_steps``. In ``mode='train'`` a finished world restarts at a random frame of a
+random motion; in ``mode='track'`` it resets to the retargeted pose of its current frame and goes
+on (``falls`` and ``resets`` count these), and stops at the motion's end.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import mujoco
+import numpy as np
+import torch
+
+from robosaber.errors import InputError
+from robosaber.motion.types import Motion3p, quat_to_matrix
+from robosaber.tracker.backends import make_backend
+from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids, set_hand_mass_scale
+from robosaber.tracker.retarget import Retargeter, resample
+
+OBS_DIM = 430
+ACT_DIM = 69
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Task settings (see the module docstring for the terms)."""
+
+    action_scale: float = 0.5
+    term_dist_m: float = 0.25
+    fall_head_frac: float = 0.6
+    max_episode_steps: int = 300
+    w_track: float = 1.0
+    w_prior: float = 0.2
+    # PHC uses 0.0005 with PhysX gains; our gains are twice as stiff, so the same exploration noise
+    # costs more power: 0.0002 keeps the penalty near 0.1 per step under the initial noise.
+    w_power: float = 0.0002
+    w_action_rate: float = 0.01
+    ik_iters: int = 6
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _heading_inv(root_mat: torch.Tensor) -> torch.Tensor:
+    """``(W, 3, 3)`` rotation taking world vectors into the root heading frame (yaw only)."""
+    fwd = root_mat[..., :, 0]
+    yaw = torch.atan2(fwd[..., 1], fwd[..., 0])
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    z, o = torch.zeros_like(c), torch.ones_like(c)
+    return torch.stack([torch.stack([c, s, z], -1), torch.stack([-s, c, z], -1), torch.stack([z, z, o], -1)], -2)
+
+
+def _sixd(m: torch.Tensor) -> torch.Tensor:
+    return torch.cat([m[..., :, 0], m[..., :, 1]], dim=-1)
+
+
+def _vee_small(dr: torch.Tensor) -> torch.Tensor:
+    """Rotation vector of a small rotation matrix (``sin(th) ~ th``): angular velocity * dt."""
+    return 0.5 * torch.stack([dr[..., 2, 1] - dr[..., 1, 2], dr[..., 0, 2] - dr[..., 2, 0],
+                              dr[..., 1, 0] - dr[..., 0, 1]], dim=-1)
+
+
+def _angle(dr: torch.Tensor) -> torch.Tensor:
+    tr = dr[..., 0, 0] + dr[..., 1, 1] + dr[..., 2, 2]
+    return torch.arccos(torch.clamp((tr - 1.0) * 0.5, -1.0 + 1e-7, 1.0 - 1e-7))
+
+
+class MotionBank:
+    """Motions at the control rate with their IK references, flattened into device tensors.
+
+    Frames of all motions are concatenated (``start[i]``, ``length[i]``); references exist per body
+    geometry (``geo`` index) because the IK depends on segment lengths, not on masses."""
+
+    def __init__(self, motions: list[Motion3p], geometries: list[BodyParams], control_hz: float,
+                 device: torch.device, ik_iters: int = 6):
+        if not motions:
+            raise InputError("MotionBank", "no motions given")
+        ms = [resample(m, control_hz) for m in motions]
+        if any(len(m) < 3 for m in ms):
+            raise InputError("MotionBank", "every motion needs at least 3 frames at the control rate")
+        self.lengths = np.array([len(m) for m in ms])
+        self.starts = np.concatenate([[0], np.cumsum(self.lengths)[:-1]])
+        pos = np.concatenate([m.pos for m in ms]).astype(np.float64)
+        mat = quat_to_matrix(np.concatenate([m.quat for m in ms]))
+        dt = 1.0 / control_hz
+        vel, ang = np.zeros_like(pos), np.zeros_like(pos)
+        for s, n in zip(self.starts, self.lengths):
+            sl = slice(s, s + n)
+            vel[sl][1:] = np.diff(pos[sl], axis=0) / dt
+            vel[sl][0] = vel[sl][1]
+            dr = mat[sl][1:] @ np.swapaxes(mat[sl][:-1], -1, -2)
+            w = 0.5 * np.stack([dr[..., 2, 1] - dr[..., 1, 2], dr[..., 0, 2] - dr[..., 2, 0],
+                                dr[..., 1, 0] - dr[..., 0, 1]], -1) / dt
+            ang[sl][1:] = w
+            ang[sl][0] = w[0]
+        f32 = dict(device=device, dtype=torch.float32)
+        self.pos, self.mat = torch.tensor(pos, **f32), torch.tensor(mat, **f32)
+        self.vel, self.ang = torch.tensor(vel, **f32), torch.tensor(ang, **f32)
+        ref_q, ref_v, ref_x = [], [], []
+        for g in geometries:
+            rt = Retargeter(g)
+            qs, vs, xs = [], [], []
+            for m in ms:
+                r = rt.solve(m, iters=ik_iters)
+                qs.append(r.qpos)
+                vs.append(r.qvel)
+                xs.append(_body_positions(rt, r.qpos))
+            ref_q.append(np.concatenate(qs))
+            ref_v.append(np.concatenate(vs))
+            ref_x.append(np.concatenate(xs))
+        self.ref_qpos = torch.tensor(np.stack(ref_q), device=device, dtype=torch.float64)
+        self.ref_qvel = torch.tensor(np.stack(ref_v), device=device, dtype=torch.float64)
+        self.ref_xpos = torch.tensor(np.stack(ref_x), **f32)
+        self.starts_t = torch.as_tensor(self.starts, device=device)
+        self.lengths_t = torch.as_tensor(self.lengths, device=device)
+        self.motions = ms
+
+
+def _body_positions(rt: Retargeter, qpos: np.ndarray) -> np.ndarray:
+    out = np.empty((len(qpos), 24, 3))
+    b = rt.ids["bodies"]
+    for i, q in enumerate(qpos):
+        rt.data.qpos[:] = q
+        mujoco.mj_kinematics(rt.model, rt.data)
+        out[i] = rt.data.xpos[b]
+    return out
+
+
+class TrackingEnv:
+    """``W`` worlds tracking 3p motions; see the module docstring.
+
+    ``body_params``: one per world, or one for all. Worlds sharing a geometry (height, saber length)
+    share IK references; hand-mass variants differ only in masses. ``backend``/``device`` as in
+    :func:`robosaber.tracker.backends.make_backend`."""
+
+    def __init__(self, motions: list[Motion3p], nworld: int, body_params: BodyParams | list[BodyParams] | None = None,
+                 backend: str = "mujoco", device: str = "cpu", sim: SimConfig | None = None,
+                 cfg: EnvConfig | None = None, mode: str = "train", seed: int = 0,
+                 assignment: np.ndarray | None = None):
+        if mode not in ("train", "track"):
+            raise InputError("TrackingEnv", f"mode must be 'train' or 'track', got {mode!r}")
+        self.sim, self.cfg, self.mode = sim or SimConfig(), cfg or EnvConfig(), mode
+        self.nworld = int(nworld)
+        params = body_params if isinstance(body_params, list) else [body_params or BodyParams()] * self.nworld
+        if len(params) != self.nworld:
+            raise InputError("TrackingEnv", f"need one BodyParams per world ({self.nworld}), got {len(params)}")
+        self.params = params
+        geo_keys = sorted({p.geometry_key() for p in params})
+        if backend == "mujoco_warp" and len(geo_keys) > 1:
+            raise InputError("TrackingEnv", "mujoco_warp worlds must share height and saber length; "
+                             "split them into groups (robosaber.tracker.track does)")
+        geo_params = [next(p for p in params if p.geometry_key() == k).with_(hand_mass_scale=1.0) for k in geo_keys]
+        self.geo = np.array([geo_keys.index(p.geometry_key()) for p in params])
+        models = []
+        cache: dict = {}
+        for p in params:
+            key = (p.geometry_key(), p.hand_mass_scale)
+            if key not in cache:
+                g = geo_params[geo_keys.index(p.geometry_key())]
+                m = build_model(g, self.sim)
+                set_hand_mass_scale(m, g, p.hand_mass_scale)
+                cache[key] = m
+            models.append(cache[key])
+        self.device = torch.device(device)
+        self.backend = make_backend(models, self.sim.substeps, backend=backend, device=device)
+        self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters)
+        self.dt = 1.0 / self.sim.control_hz
+        m0 = models[0]
+        d0 = mujoco.MjData(m0)
+        mujoco.mj_forward(m0, d0)
+        self._head_h = torch.tensor([p.height_m for p in params], device=self.device)
+        self._lo = torch.tensor(m0.jnt_range[1:, 0], device=self.device, dtype=torch.float32)
+        self._hi = torch.tensor(m0.jnt_range[1:, 1], device=self.device, dtype=torch.float32)
+        self._geo_t = torch.as_tensor(self.geo, device=self.device)
+        self.gen = torch.Generator(device="cpu").manual_seed(seed)
+        W = self.nworld
+        z = lambda *s, dt=torch.float32: torch.zeros(*s, device=self.device, dtype=dt)  # noqa: E731
+        self.motion_id = z(W, dt=torch.long)
+        self.frame = z(W, dt=torch.long)  # frame index within the motion
+        self.ep_steps = z(W, dt=torch.long)
+        self.prev_action = z(W, ACT_DIM)
+        self.falls, self.resets = z(W, dt=torch.long), z(W, dt=torch.long)
+        self.finished = z(W, dt=torch.bool)
+        self._prev_xpos, self._prev_xmat = z(W, 24, 3), z(W, 24, 3, 3)
+        self._prev_spos, self._prev_smat = z(W, 3, 3), z(W, 3, 3, 3)
+        all_w = torch.arange(W, device=self.device)
+        if mode == "track":
+            a = np.arange(W) % len(motions) if assignment is None else np.asarray(assignment)
+            self.motion_id[:] = torch.as_tensor(a, device=self.device)
+            self._reset_to(all_w, torch.zeros(W, dtype=torch.long, device=self.device))
+        else:
+            self._reset_random(all_w)
+
+    # ----- indexing helpers
+    def _flat(self, motion_id: torch.Tensor, frame: torch.Tensor) -> torch.Tensor:
+        last = self.bank.lengths_t[motion_id] - 1
+        return self.bank.starts_t[motion_id] + torch.minimum(frame, last)
+
+    def _reset_to(self, worlds: torch.Tensor, frame: torch.Tensor) -> None:
+        self.frame[worlds] = frame
+        f = self._flat(self.motion_id[worlds], frame)
+        g = self._geo_t[worlds]
+        self.backend.set_state(worlds, self.bank.ref_qpos[g, f], self.bank.ref_qvel[g, f])
+        self.ep_steps[worlds] = 0
+        self.prev_action[worlds] = 0.0
+        st = self.backend.state()
+        self._prev_xpos[worlds] = st["xpos"][worlds].float()
+        self._prev_xmat[worlds] = st["xmat"][worlds].float()
+        self._prev_spos[worlds] = st["site_pos"][worlds].float()
+        self._prev_smat[worlds] = st["site_mat"][worlds].float()
+
+    def _reset_random(self, worlds: torch.Tensor) -> None:
+        n = len(worlds)
+        if n == 0:
+            return
+        mid = torch.randint(len(self.bank.lengths), (n,), generator=self.gen).to(self.device)
+        self.motion_id[worlds] = mid
+        span = (self.bank.lengths_t[mid] - 2).clamp(min=1).cpu()
+        frame = (torch.rand(n, generator=self.gen) * span).long().to(self.device)
+        self._reset_to(worlds, frame)
+
+    # ----- observation and reward
+    def _targets(self, frame: torch.Tensor):
+        f = self._flat(self.motion_id, frame)
+        b = self.bank
+        return b.pos[f], b.mat[f], b.vel[f], b.ang[f], f
+
+    def observe(self) -> torch.Tensor:
+        """``(W, 430)`` observation for the current state and the targets of the next frame."""
+        st = self.backend.state()
+        xpos, xmat = st["xpos"].float(), st["xmat"].float()
+        spos, smat = st["site_pos"].float(), st["site_mat"].float()
+        hinv = _heading_inv(xmat[:, 0])
+        root = xpos[:, 0]
+        rel = torch.einsum("wij,wbj->wbi", hinv, xpos[:, 1:] - root[:, None])
+        rot = _sixd(hinv[:, None] @ xmat).reshape(self.nworld, -1)
+        lin = torch.einsum("wij,wbj->wbi", hinv, (xpos - self._prev_xpos) / self.dt)
+        ang = torch.einsum("wij,wbj->wbi", hinv, _vee_small(xmat @ self._prev_xmat.transpose(-1, -2)) / self.dt)
+        svel = (spos - self._prev_spos) / self.dt
+        sang = _vee_small(smat @ self._prev_smat.transpose(-1, -2)) / self.dt
+        tpos, tmat, tvel, tang, _ = self._targets(self.frame + 1)
+        h = hinv[:, None]
+        dpos = torch.einsum("wij,wbj->wbi", hinv, tpos - spos)
+        drot = _sixd(h @ (tmat @ smat.transpose(-1, -2)) @ h.transpose(-1, -2))
+        dvel = torch.einsum("wij,wbj->wbi", hinv, tvel - svel)
+        dang = torch.einsum("wij,wbj->wbi", hinv, tang - sang)
+        trel = torch.einsum("wij,wbj->wbi", hinv, tpos - root[:, None])
+        trot = _sixd(h @ tmat)
+        task = torch.cat([dpos, drot, dvel, dang, trel, trot], dim=-1).reshape(self.nworld, -1)
+        obs = torch.cat([root[:, 2:3], rel.reshape(self.nworld, -1), rot,
+                         lin.reshape(self.nworld, -1), ang.reshape(self.nworld, -1), task], dim=-1)
+        return obs
+
+    def tracking_errors(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Position (m) and rotation (rad) errors ``(W, 3)`` of the tracked points at the current frame."""
+        st = self.backend.state()
+        tpos, tmat, _, _, _ = self._targets(self.frame)
+        spos, smat = st["site_pos"].float(), st["site_mat"].float()
+        return (tpos - spos).norm(dim=-1), _angle(tmat @ smat.transpose(-1, -2))
+
+    def step(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor, dict]:
+        """Apply ``action`` ``(W, 69)``; returns ``obs, reward, terminated, truncated, info``.
+
+        ``info``: ``pos_err`` ``(W, 3)`` m and ``rot_err`` ``(W, 3)`` rad of the tracked points after
+        the step (before any reset), ``fell`` ``(W,)``, ``active`` (worlds that were still playing),
+        ``site_pos``/``site_mat`` (tracked points after the step), ``qpos``, reward terms, and in
+        train mode ``terminal_obs`` (the observation before any reset)."""
+        a = action.to(self.device, torch.float32).clamp(-1.0, 1.0)
+        active = ~self.finished
+        nxt = self.frame + 1
+        f = self._flat(self.motion_id, nxt)
+        ref = self.bank.ref_qpos[self._geo_t, f, 7:].float()
+        ctrl = torch.clamp(ref + self.cfg.action_scale * a, self._lo, self._hi)
+        st = self.backend.state()
+        prev = (st["xpos"].float().clone(), st["xmat"].float().clone(),
+                st["site_pos"].float().clone(), st["site_mat"].float().clone())
+        self.backend.step(ctrl)
+        self._prev_xpos, self._prev_xmat, self._prev_spos, self._prev_smat = prev
+        self.frame = torch.where(active, nxt, self.frame)
+        self.ep_steps += 1
+        st = self.backend.state()
+        xpos, spos, smat = st["xpos"].float(), st["site_pos"].float(), st["site_mat"].float()
+        tpos, tmat, tvel, tang, fl = self._targets(self.frame)
+        dp = tpos - spos
+        pos_err = dp.norm(dim=-1)
+        dth = _angle(tmat @ smat.transpose(-1, -2))
+        svel = (spos - self._prev_spos) / self.dt
+        sang = _vee_small(smat @ self._prev_smat.transpose(-1, -2)) / self.dt
+        c = self.cfg
+        r_track = (0.5 * torch.exp(-100.0 * (pos_err ** 2).mean(-1)) + 0.3 * torch.exp(-10.0 * (dth ** 2).mean(-1))
+                   + 0.1 * torch.exp(-0.1 * ((tvel - svel) ** 2).sum(-1).mean(-1))
+                   + 0.1 * torch.exp(-0.1 * ((tang - sang) ** 2).sum(-1).mean(-1)))
+        ref_x = self.bank.ref_xpos[self._geo_t, fl]
+        r_prior = torch.exp(-10.0 * ((xpos - ref_x) ** 2).sum(-1).mean(-1))
+        power = (st["actuator_force"].float() * st["qvel"][:, 6:].float()).abs().sum(-1)
+        rate = ((a - self.prev_action) ** 2).sum(-1)
+        reward = c.w_track * r_track + c.w_prior * r_prior - c.w_power * power - c.w_action_rate * rate
+        self.prev_action = a
+        fell = spos[:, 0, 2] < c.fall_head_frac * self._head_h
+        lost = (pos_err > c.term_dist_m).any(-1)
+        terminated = (fell | lost) & active
+        at_end = self.frame >= self.bank.lengths_t[self.motion_id] - 1
+        truncated = (~terminated) & active & (at_end | (self.ep_steps >= c.max_episode_steps))
+        info = {"pos_err": pos_err, "rot_err": dth, "fell": fell & active, "lost": lost & active,
+                "active": active, "site_pos": spos.clone(), "site_mat": smat.clone(), "qpos": st["qpos"].clone(),
+                "reward_track": r_track, "reward_prior": r_prior, "power": power}
+        if self.mode == "train":  # for bootstrapping the value of truncated episodes
+            info["terminal_obs"] = self.observe()
+        self._after_step(terminated, truncated, fell & active, at_end & active)
+        return self.observe(), reward, terminated, truncated, info
+
+    def _after_step(self, terminated, truncated, fell, at_end) -> None:
+        if self.mode == "train":
+            done = torch.nonzero(terminated | truncated).flatten()
+            self._reset_random(done)
+            return
+        self.finished |= at_end
+        redo = torch.nonzero(terminated & ~at_end).flatten()
+        if len(redo):
+            self.resets[redo] += 1
+            self.falls[redo] += fell[redo].long()
+            self._reset_to(redo, self.frame[redo])
+        self.ep_steps[self.ep_steps >= self.cfg.max_episode_steps] = 0

@@ -1,0 +1,121 @@
+"""Public API: physically simulate a humanoid following 3p motions.
+
+``track`` runs one world per motion in the tracking environment (``mode='track'``): the policy (or,
+with ``policy=None``, the IK baseline) drives the body at the control rate; a world that falls or
+loses a tracked point by more than ``reset_dist_m`` is reset to the retargeted pose of its current
+frame and counted. Outputs are at the control rate (30 Hz by default) in the TorchSaber frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from robosaber.errors import InputError
+from robosaber.motion.types import Motion3p, matrix_to_quat
+from robosaber.tracker.body import BodyParams, SimConfig
+from robosaber.tracker.env import EnvConfig, TrackingEnv
+from robosaber.tracker.policy import ActorCritic, IKBaseline
+
+
+@dataclass
+class TrackResult:
+    """Per input motion ``i`` (lists in input order), at the control rate ``fps``:
+
+    ``qpos[i]`` ``(n_i, 76)`` simulated full-body state (MuJoCo layout, root quaternion w-first);
+    ``motion[i]``: the simulated head and saber poses as a ``Motion3p`` (saber sites, so
+    ``motion[i].blade(L)`` gives the simulated blades); ``target[i]``: the input resampled to
+    ``fps``; ``pos_err[i]`` ``(n_i, 3)`` metres and ``rot_err[i]`` ``(n_i, 3)`` radians per tracked
+    point (head, left, right); ``falls[i]``, ``resets[i]`` counts (every fall is also a reset);
+    ``reset_frames[i]``: frames at which a reset happened."""
+
+    qpos: list[np.ndarray]
+    motion: list[Motion3p]
+    target: list[Motion3p]
+    pos_err: list[np.ndarray]
+    rot_err: list[np.ndarray]
+    falls: np.ndarray
+    resets: np.ndarray
+    reset_frames: list[np.ndarray]
+    fps: float
+
+
+def _params_per_world(body_params, n: int) -> list[BodyParams]:
+    if body_params is None:
+        return [BodyParams()] * n
+    if isinstance(body_params, BodyParams):
+        return [body_params] * n
+    ps = list(body_params)
+    if len(ps) != n:
+        raise InputError("track", f"body_params: need one per motion ({n}), got {len(ps)}")
+    return ps
+
+
+def _load_policy(policy, device):
+    if policy is None:
+        return IKBaseline()
+    if isinstance(policy, (str, Path)):
+        return ActorCritic.load(policy, device=device).eval()
+    return policy.to(device)
+
+
+def track(motions: list[Motion3p] | Motion3p, body_params: BodyParams | list[BodyParams] | None = None,
+          policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
+          device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5) -> TrackResult:
+    """Simulate each motion with its body (``body_params``: one for all or one per motion; worlds are
+    grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
+    or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``."""
+    ms = [motions] if isinstance(motions, Motion3p) else list(motions)
+    if not ms:
+        raise InputError("track", "no motions given")
+    params = _params_per_world(body_params, len(ms))
+    sim = sim or SimConfig()
+    pol = _load_policy(policy, device)
+    groups: dict = {}
+    for i, p in enumerate(params):
+        key = p.geometry_key() if backend == "mujoco_warp" else 0
+        groups.setdefault(key, []).append(i)
+    n = len(ms)
+    out_q, out_m, out_t = [None] * n, [None] * n, [None] * n
+    out_pe, out_re, out_rf = [None] * n, [None] * n, [None] * n
+    falls, resets = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
+    for idx in groups.values():
+        env = TrackingEnv([ms[i] for i in idx], len(idx), [params[i] for i in idx], backend=backend,
+                          device=device, sim=sim, cfg=EnvConfig(term_dist_m=reset_dist_m, max_episode_steps=10 ** 9),
+                          mode="track", assignment=np.arange(len(idx)))
+        lengths = env.bank.lengths
+        L = int(lengths.max())
+        W = len(idx)
+        st = env.backend.state()
+        q = np.zeros((L, W, st["qpos"].shape[1]))
+        sp, sm = np.zeros((L, W, 3, 3)), np.zeros((L, W, 3, 3, 3))
+        pe, re = np.zeros((L, W, 3)), np.zeros((L, W, 3))
+        resets_at = [[] for _ in range(W)]
+        q[0], sp[0], sm[0] = st["qpos"].cpu().numpy(), st["site_pos"].cpu().numpy(), st["site_mat"].cpu().numpy()
+        e_pos, e_rot = env.tracking_errors()
+        pe[0], re[0] = e_pos.cpu().numpy(), e_rot.cpu().numpy()
+        obs = env.observe()
+        for k in range(1, L):
+            before = env.resets.clone()
+            obs, _, _, _, info = env.step(pol.act(obs))
+            q[k] = info["qpos"].cpu().numpy()
+            sp[k], sm[k] = info["site_pos"].cpu().numpy(), info["site_mat"].cpu().numpy()
+            pe[k], re[k] = info["pos_err"].cpu().numpy(), info["rot_err"].cpu().numpy()
+            for w in torch.nonzero(env.resets != before).flatten().tolist():
+                resets_at[w].append(k)
+            if bool(env.finished.all()):
+                break
+        for j, i in enumerate(idx):
+            nf = int(lengths[j])
+            out_q[i] = q[:nf, j]
+            out_m[i] = Motion3p(pos=sp[:nf, j], quat=matrix_to_quat(sm[:nf, j]), t0=ms[i].t0, fps=sim.control_hz)
+            out_t[i] = env.bank.motions[j]
+            out_pe[i], out_re[i] = pe[:nf, j], re[:nf, j]
+            out_rf[i] = np.array(resets_at[j], dtype=int)
+            falls[i], resets[i] = int(env.falls[j]), int(env.resets[j])
+        env.backend.close()
+    return TrackResult(qpos=out_q, motion=out_m, target=out_t, pos_err=out_pe, rot_err=out_re,
+                       falls=falls, resets=resets, reset_frames=out_rf, fps=sim.control_hz)

@@ -1,0 +1,33 @@
+"""Public track API and evaluation metrics."""
+
+import numpy as np
+import pytest
+
+from robosaber.tracker.body import BodyParams
+from robosaber.tracker.evaluate import evaluate
+from robosaber.tracker.motions import swing_motion, swing_motions
+from robosaber.tracker.track import track
+
+
+def test_track_outputs_and_metrics():
+    ms = swing_motions(2, 1.5) + [swing_motion(1.0, seed=7, intensity=0.0, height_m=1.7)]
+    params = [BodyParams(), BodyParams(hand_mass_scale=20.0), BodyParams(height_m=1.7)]
+    res = track(ms, params)
+    for i, m in enumerate(ms):
+        n = len(res.target[i])
+        assert n == int(round(m.duration_s * 30)) or n == int(np.floor((len(m) - 1) * 0.5)) + 1
+        assert res.qpos[i].shape == (n, 76)
+        assert len(res.motion[i]) == n and res.motion[i].fps == 30.0
+        assert res.pos_err[i].shape == (n, 3)
+        np.testing.assert_allclose(res.pos_err[i][1:], np.linalg.norm(
+            res.motion[i].pos[1:] - res.target[i].pos[1:], axis=-1), atol=1e-4)
+    # the still motion is tracked closely by the IK baseline, with the taller body
+    assert res.pos_err[2].max() < 0.1
+    assert res.motion[2].pos[:, 0, 2].mean() == pytest.approx(1.7, abs=0.08)
+    met = evaluate(res)
+    pe = np.concatenate(res.pos_err)
+    assert met.pos_mean_m["left"] == pytest.approx(pe[:, 1].mean())
+    assert met.pos_p95_m["head"] == pytest.approx(np.percentile(pe[:, 0], 95))
+    assert met.frames == pe.shape[0] and met.minutes == pytest.approx(pe.shape[0] / 30 / 60)
+    assert met.resets == int(res.resets.sum()) and met.resets_per_min == pytest.approx(met.resets / met.minutes)
+    assert "head" in met.table()
