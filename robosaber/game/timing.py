@@ -61,6 +61,8 @@ class BeatTimer:
         order = sorted(range(len(pairs)), key=lambda k: pairs[k][0])
         beats = np.array([pairs[k][0] for k in order], dtype=np.float64)
         spb = np.array([60.0 / pairs[k][1] for k in order], dtype=np.float64)
+        if not np.all(np.isfinite(spb)):
+            raise ValueError("a BPM event is too close to 0 to convert beats to seconds")
         starts = np.zeros_like(beats)
         if len(beats) > 1:
             starts[1:] = np.cumsum(np.diff(beats) * spb[:-1])
@@ -97,7 +99,9 @@ class BeatTimer:
         b = np.asarray(beats, dtype=np.float64)
         k = np.searchsorted(self.start_beats, b, side="right") - 1
         k = np.clip(k, 0, len(self.start_beats) - 1)
-        return self.start_s[k] + (b - self.start_beats[k]) * self.s_per_beat[k]
+        # Absurd inputs may overflow to inf; callers that need finite times check for it.
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self.start_s[k] + (b - self.start_beats[k]) * self.s_per_beat[k]
 
     def second(self, beat: float) -> float:
         """Song time (s) of one beat."""

@@ -34,6 +34,8 @@ from robosaber.game.timing import BeatTimer
 
 #: Tolerance (beats) when matching an arc or chain end to a colour note.
 MATCH_BEATS = 1e-3
+#: No song is this many beats long (hours at any tempo); larger values are corrupt.
+MAX_ABS_BEAT = 1e6
 ANY_DIRECTION = 8
 
 
@@ -44,8 +46,30 @@ def _check_range(source: str, what: str, beats: list[float], values: list[int], 
             raise InputError(source, f"{what} {k} at beat {beats[k]:g} has {field} {v}, outside {lo}-{hi}{extra}")
 
 
+def _check_beats(source: str, raw: RawDifficulty) -> None:
+    groups = (
+        ("note", [o.beat for o in raw.notes]),
+        ("bomb", [o.beat for o in raw.bombs]),
+        ("wall", [o.beat for o in raw.walls]),
+        ("wall duration", [o.duration for o in raw.walls]),
+        ("arc", [v for o in raw.arcs for v in (o.beat, o.tail_beat)]),
+        ("chain", [v for o in raw.chains for v in (o.beat, o.tail_beat)]),
+        ("BPM event", [b for b, _ in raw.bpm_events or []]),
+    )
+    for what, beats in groups:
+        for v in beats:
+            if abs(v) > MAX_ABS_BEAT:
+                raise InputError(source, f"{what} beat {v:g} is beyond {MAX_ABS_BEAT:g} beats")
+
+
+def _check_times(source: str, what: str, times: np.ndarray) -> None:
+    if times.size and not np.all(np.isfinite(times)):
+        raise InputError(source, f"{what} times are not finite after tempo conversion (BPM data out of range)")
+
+
 def _validate(raw: RawDifficulty, source: str) -> list[str]:
     warnings: list[str] = []
+    _check_beats(source, raw)
     n = raw.notes
     nb = [o.beat for o in n]
     _check_range(source, "note", nb, [o.x for o in n], "lane", 0, 3)
@@ -155,15 +179,21 @@ def build_difficulty(
     chain_head = np.zeros(n, dtype=bool)
     arc_head = np.zeros(n, dtype=bool)
     arc_tail = np.zeros(n, dtype=bool)
+    chain_tails = {(ch.tx, ch.ty, ch.c): [] for ch in raw.chains}
+    for ch in raw.chains:
+        chain_tails[(ch.tx, ch.ty, ch.c)].append(ch.tail_beat)
     unmatched = 0
     for a in raw.arcs:
         h = index.find(a.x, a.y, a.c, a.beat)
         t = index.find(a.tx, a.ty, a.c, a.tail_beat)
         if h >= 0:
             arc_head[h] = True
+        elif not any(abs(b - a.beat) <= MATCH_BEATS for b in chain_tails.get((a.x, a.y, a.c), [])):
+            unmatched += 1  # an arc may also start on a chain's last link (ChainLinkArcHead)
         if t >= 0:
             arc_tail[t] = True
-        unmatched += (h < 0) + (t < 0)
+        else:
+            unmatched += 1
     arc_heads = {(a.x, a.y, a.c): [] for a in raw.arcs}
     for a in raw.arcs:
         arc_heads[(a.x, a.y, a.c)].append(a.beat)
@@ -215,6 +245,7 @@ def build_difficulty(
 
     beat_a = np.asarray(beats, dtype=np.float64)
     time_a = np.concatenate([timer.seconds(beat_a[:n]), np.asarray(link_times, dtype=np.float64)])
+    _check_times(source, "note", time_a)
     order = np.argsort(time_a, kind="stable")
     lane_a = np.asarray(lanes, dtype=np.int32)[order]
     layer_a = np.asarray(layers, dtype=np.int32)[order]
@@ -240,6 +271,7 @@ def build_difficulty(
 
     bb = np.array([o.beat for o in raw.bombs], dtype=np.float64)
     bt = timer.seconds(bb)
+    _check_times(source, "bomb", bt)
     bo = np.argsort(bt, kind="stable")
     bombs = Bombs(
         time_s=bt[bo],
@@ -251,6 +283,7 @@ def build_difficulty(
     wb = np.array([o.beat for o in raw.walls], dtype=np.float64)
     wd = np.array([o.duration for o in raw.walls], dtype=np.float64)
     wt = timer.seconds(wb)
+    _check_times(source, "wall", np.concatenate([wt, timer.seconds(wb + wd)]))
     wo = np.argsort(wt, kind="stable")
     walls = Walls(
         time_s=wt[wo],
@@ -267,6 +300,7 @@ def build_difficulty(
         Arc(a.c, a.beat, timer.second(a.beat), a.x, a.y, a.d, a.tail_beat, timer.second(a.tail_beat), a.tx, a.ty, a.td, a.mid_anchor)
         for a in raw.arcs
     ]
+    _check_times(source, "arc and chain", np.array([t for o in [*arcs, *chains] for t in (o.head_time_s, o.tail_time_s)]))
     arcs.sort(key=lambda a: a.head_time_s)
     chains.sort(key=lambda c: c.head_time_s)
 
