@@ -202,9 +202,21 @@ class WarpBackend:
         self._site_ids = torch.as_tensor(self._ids["track_sites"], device=self.device)
         self.kinematics()
 
+    # torch and warp run on different CUDA streams; these host-side fences order their work on the
+    # shared buffers (a few microseconds per control step, next to milliseconds of physics).
+    def _torch_done(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.current_stream(self.device).synchronize()
+
+    def _warp_done(self) -> None:
+        if self.device.type == "cuda":
+            self._wp.synchronize_device(self._wpdev)
+
     def kinematics(self) -> None:
+        self._torch_done()
         with self._wp.ScopedDevice(self._wpdev):
             self._mjw.kinematics(self.m, self.d)
+        self._warp_done()
 
     def _substeps(self) -> None:
         for _ in range(self.substeps):
@@ -214,17 +226,18 @@ class WarpBackend:
     def step(self, ctrl: torch.Tensor) -> None:
         wp = self._wp
         self._ctrl.copy_(ctrl.to(self.device, self._ctrl.dtype))
+        self._torch_done()
         with wp.ScopedDevice(self._wpdev):
             if self.device.type != "cuda":
                 self._substeps()
-                return
-            if self._graph is None:
+            elif self._graph is None:
                 self._substeps()  # compile every kernel before capture
                 with wp.ScopedCapture() as cap:
                     self._substeps()
                 self._graph = cap.graph  # capture records without running: one step was taken
-                return
-            wp.capture_launch(self._graph)
+            else:
+                wp.capture_launch(self._graph)
+        self._warp_done()
 
     def set_state(self, worlds: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         w = worlds.to(self.device)
