@@ -108,13 +108,22 @@ class Runtime:
             else:
                 import ray
 
+                from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
+
                 remote = ray.remote(num_cpus=num_cpus)(_run_chunk)
+                # Deal chunks round-robin over the nodes that have CPUs (soft affinity: a busy or
+                # dead node's chunk runs elsewhere), so short tasks do not all pile onto the head.
+                cpu_nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n["Resources"].get("CPU", 0) > 0]
                 limit = max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
                 pending: dict[Any, int] = {}
                 next_chunk = 0
                 while next_chunk < len(chunks) or pending:
                     while next_chunk < len(chunks) and len(pending) < limit:
-                        ref = remote.remote(fn, chunks[next_chunk])
+                        opts = {}
+                        if len(cpu_nodes) > 1:
+                            node = cpu_nodes[next_chunk % len(cpu_nodes)]
+                            opts["scheduling_strategy"] = NodeAffinitySchedulingStrategy(node, soft=True)
+                        ref = remote.options(**opts).remote(fn, chunks[next_chunk])
                         pending[ref] = next_chunk
                         next_chunk += 1
                     done, _ = ray.wait(list(pending), num_returns=1)
