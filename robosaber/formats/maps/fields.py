@@ -15,6 +15,16 @@ from typing import Any
 from robosaber.errors import InputError
 
 
+_BIG = 2**53
+_INT_LIMIT = 2**31
+
+
+def _short(v: Any) -> str:
+    """A value for an error message, cut to a readable length."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
 def _reject_constant(name: str) -> Any:
     raise ValueError(f"non-finite number {name} is not valid JSON")
 
@@ -62,24 +72,36 @@ class Fields:
 
     def num(self, o: dict[str, Any], key: str, where: str, default: float = 0.0) -> float:
         """A finite number; missing -> ``default`` (counted)."""
-        if key not in o or o[key] is None:
+        v = o.get(key)
+        t = type(v)
+        # Fast paths for the common cases; everything else goes through the careful checks.
+        if t is float and v - v == 0.0:
+            return v
+        if t is int and -_BIG < v < _BIG:
+            return float(v)
+        if v is None:
             self.defaulted[key] += 1
             return default
-        v = o[key]
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise self.fail(f"{where}: {key} is {v!r}, expected a number")
-        f = float(v)
+            raise self.fail(f"{where}: {key} is {_short(v)}, expected a number")
+        try:
+            f = float(v)
+        except OverflowError:
+            f = math.inf
         if not math.isfinite(f):
-            raise self.fail(f"{where}: {key} is {v!r}, not a finite number")
+            raise self.fail(f"{where}: {key} is {_short(v)}, not a finite number")
         return f
 
     def int(self, o: dict[str, Any], key: str, where: str, default: int = 0) -> int:
-        """An integral number (``2.0`` is accepted as 2); missing -> ``default`` (counted)."""
+        """An integral number (``2.0`` is accepted as 2) within +-2**31; missing -> ``default`` (counted)."""
+        v = o.get(key)
+        if type(v) is int and -_INT_LIMIT <= v <= _INT_LIMIT:
+            return v
         f = self.num(o, key, where, float(default))
         if f != int(f):
-            raise self.fail(f"{where}: {key} is {o[key]!r}, expected an integer")
-        if abs(f) > 2**31:
-            raise self.fail(f"{where}: {key} is {o[key]!r}, out of range")
+            raise self.fail(f"{where}: {key} is {_short(o[key])}, expected an integer")
+        if abs(f) > _INT_LIMIT:
+            raise self.fail(f"{where}: {key} is {_short(o[key])}, out of range")
         return int(f)
 
     def opt_num(self, o: dict[str, Any], key: str, where: str) -> float | None:
@@ -93,7 +115,7 @@ class Fields:
         if v is None:
             return default
         if not isinstance(v, str):
-            raise self.fail(f"{where}: {key} is {v!r}, expected a string")
+            raise self.fail(f"{where}: {key} is {_short(v)}, expected a string")
         return v
 
     def warnings(self, what: str) -> list[str]:
@@ -107,11 +129,11 @@ def version_of(doc: dict[str, Any], source: str) -> tuple[str, tuple[int, int]]:
     if v is None:
         raise InputError(source, "no _version or version field")
     if not isinstance(v, str):
-        raise InputError(source, f"version is {v!r}, expected a string like '2.0.0'")
+        raise InputError(source, f"version is {_short(v)}, expected a string like '2.0.0'")
     parts = v.strip().split(".")
     try:
         major = int(parts[0])
         minor = int(parts[1]) if len(parts) > 1 else 0
     except ValueError:
-        raise InputError(source, f"unparseable version {v!r}") from None
+        raise InputError(source, f"unparseable version {_short(v)}") from None
     return v, (major, minor)

@@ -221,8 +221,9 @@ def build_difficulty(
     link_times: list[float] = []
 
     chains: list[Chain] = []
-    for ch in raw.chains:
-        t_head, t_tail = timer.second(ch.beat), timer.second(ch.tail_beat)
+    ch_head_t = timer.seconds([ch.beat for ch in raw.chains]).tolist()
+    ch_tail_t = timer.seconds([ch.tail_beat for ch in raw.chains]).tolist()
+    for ch, t_head, t_tail in zip(raw.chains, ch_head_t, ch_tail_t):
         chains.append(
             Chain(ch.c, ch.beat, t_head, ch.x, ch.y, ch.d, ch.tail_beat, t_tail, ch.tx, ch.ty, ch.slices, ch.squish)
         )
@@ -296,9 +297,11 @@ def build_difficulty(
         height=np.array([o.h for o in raw.walls], dtype=np.int32)[wo],
     )
 
+    arc_head_t = timer.seconds([a.beat for a in raw.arcs]).tolist()
+    arc_tail_t = timer.seconds([a.tail_beat for a in raw.arcs]).tolist()
     arcs = [
-        Arc(a.c, a.beat, timer.second(a.beat), a.x, a.y, a.d, a.tail_beat, timer.second(a.tail_beat), a.tx, a.ty, a.td, a.mid_anchor)
-        for a in raw.arcs
+        Arc(a.c, a.beat, th, a.x, a.y, a.d, a.tail_beat, tt, a.tx, a.ty, a.td, a.mid_anchor)
+        for a, th, tt in zip(raw.arcs, arc_head_t, arc_tail_t)
     ]
     _check_times(source, "arc and chain", np.array([t for o in [*arcs, *chains] for t in (o.head_time_s, o.tail_time_s)]))
     arcs.sort(key=lambda a: a.head_time_s)

@@ -34,16 +34,18 @@ def parse_v4(doc: dict[str, Any], source: str, version: str) -> RawDifficulty:
         rows = f.array(doc, key)
         out = []
         for k, o in enumerate(rows):
-            o = f.obj(o, f"{key}[{k}]")
-            check_custom_data(o, source, f"{key}[{k}]", "customData")
+            if type(o) is not dict:
+                f.obj(o, f"{key}[{k}]")  # raises with the position
+            if "customData" in o:
+                check_custom_data(o, source, f"{key}[{k}]", "customData")
             out.append(o)
         return out
 
-    def row(rows: list[dict[str, Any]], key: str, o: dict[str, Any], ikey: str, where: str) -> dict[str, Any]:
+    def row(rows: list[dict[str, Any]], key: str, o: dict[str, Any], ikey: str, where: str) -> tuple[int, dict[str, Any]]:
         i = f.int(o, ikey, where)
         if not 0 <= i < len(rows):
             raise f.fail(f"{where}: {ikey} = {i} points outside {key} ({len(rows)} rows)")
-        return rows[i]
+        return i, rows[i]
 
     notes_data = table("colorNotesData")
     bombs_data = table("bombNotesData")
@@ -51,46 +53,54 @@ def parse_v4(doc: dict[str, Any], source: str, version: str) -> RawDifficulty:
     arcs_data = table("arcsData")
     chains_data = table("chainsData")
 
+    # Each shared data row is decoded once, however many objects point at it.
+    note_rows: dict[int, tuple[int, int, int, int, float]] = {}
+
+    def note_row(o: dict[str, Any], ikey: str, where: str) -> tuple[int, int, int, int, float]:
+        i, r = row(notes_data, "colorNotesData", o, ikey, where)
+        if i not in note_rows:
+            wr = f"colorNotesData[{i}] (used by {where})"
+            note_rows[i] = (f.int(r, "x", wr), f.int(r, "y", wr), f.int(r, "c", wr), f.int(r, "d", wr), f.num(r, "a", wr))
+        return note_rows[i]
+
+    def cached(cache: dict[int, tuple], rows: list[dict[str, Any]], key: str, o: dict[str, Any], ikey: str, where: str, decode) -> tuple:
+        i, r = row(rows, key, o, ikey, where)
+        if i not in cache:
+            cache[i] = decode(r, f"{key}[{i}] (used by {where})")
+        return cache[i]
+
+    bomb_rows: dict[int, tuple] = {}
+    wall_rows: dict[int, tuple] = {}
+    arc_rows: dict[int, tuple] = {}
+    chain_rows: dict[int, tuple] = {}
     for k, o in enumerate(table("colorNotes")):
         w = f"colorNotes[{k}]"
-        r = row(notes_data, "colorNotesData", o, "i", w)
-        wr = f"colorNotesData[{o.get('i')}] (used by {w})"
-        raw.notes.append(RawNote(f.num(o, "b", w), f.int(r, "x", wr), f.int(r, "y", wr), f.int(r, "c", wr), f.int(r, "d", wr), f.num(r, "a", wr)))
+        raw.notes.append(RawNote(f.num(o, "b", w), *note_row(o, "i", w)))
     for k, o in enumerate(table("bombNotes")):
         w = f"bombNotes[{k}]"
-        r = row(bombs_data, "bombNotesData", o, "i", w)
-        wr = f"bombNotesData[{o.get('i')}] (used by {w})"
-        raw.bombs.append(RawBomb(f.num(o, "b", w), f.int(r, "x", wr), f.int(r, "y", wr)))
+        x, y = cached(bomb_rows, bombs_data, "bombNotesData", o, "i", w, lambda r, wr: (f.int(r, "x", wr), f.int(r, "y", wr)))
+        raw.bombs.append(RawBomb(f.num(o, "b", w), x, y))
     for k, o in enumerate(table("obstacles")):
         w = f"obstacles[{k}]"
-        r = row(walls_data, "obstaclesData", o, "i", w)
-        wr = f"obstaclesData[{o.get('i')}] (used by {w})"
-        raw.walls.append(RawWall(f.num(o, "b", w), f.num(r, "d", wr), f.int(r, "x", wr), f.int(r, "y", wr), f.int(r, "w", wr), f.int(r, "h", wr)))
+        d, x, y, ww, h = cached(
+            wall_rows, walls_data, "obstaclesData", o, "i", w,
+            lambda r, wr: (f.num(r, "d", wr), f.int(r, "x", wr), f.int(r, "y", wr), f.int(r, "w", wr), f.int(r, "h", wr)),
+        )
+        raw.walls.append(RawWall(f.num(o, "b", w), d, x, y, ww, h))
     for k, o in enumerate(table("arcs")):
         w = f"arcs[{k}]"
-        h = row(notes_data, "colorNotesData", o, "hi", w)
-        t = row(notes_data, "colorNotesData", o, "ti", w)
-        a = row(arcs_data, "arcsData", o, "ai", w)
-        wh, wt, wa = f"colorNotesData[{o.get('hi')}] (head of {w})", f"colorNotesData[{o.get('ti')}] (tail of {w})", f"arcsData[{o.get('ai')}]"
-        raw.arcs.append(
-            RawArc(
-                c=f.int(h, "c", wh), beat=f.num(o, "hb", w), x=f.int(h, "x", wh), y=f.int(h, "y", wh), d=f.int(h, "d", wh),
-                tail_beat=f.num(o, "tb", w), tx=f.int(t, "x", wt), ty=f.int(t, "y", wt), td=f.int(t, "d", wt),
-                mid_anchor=f.int(a, "a", wa), mu=f.num(a, "m", wa), tmu=f.num(a, "tm", wa),
-            )
-        )
+        hx, hy, hc, hd, _ = note_row(o, "hi", f"head of {w}")
+        tx, ty, _, td, _ = note_row(o, "ti", f"tail of {w}")
+        mu, tmu, mid = cached(arc_rows, arcs_data, "arcsData", o, "ai", w, lambda r, wr: (f.num(r, "m", wr), f.num(r, "tm", wr), f.int(r, "a", wr)))
+        raw.arcs.append(RawArc(hc, f.num(o, "hb", w), hx, hy, hd, f.num(o, "tb", w), tx, ty, td, mid, mu, tmu))
     for k, o in enumerate(table("chains")):
         w = f"chains[{k}]"
-        h = row(notes_data, "colorNotesData", o, "i", w)
-        c = row(chains_data, "chainsData", o, "ci", w)
-        wh, wc = f"colorNotesData[{o.get('i')}] (head of {w})", f"chainsData[{o.get('ci')}]"
-        raw.chains.append(
-            RawChain(
-                c=f.int(h, "c", wh), beat=f.num(o, "hb", w), x=f.int(h, "x", wh), y=f.int(h, "y", wh), d=f.int(h, "d", wh),
-                tail_beat=f.num(o, "tb", w), tx=f.int(c, "tx", wc), ty=f.int(c, "ty", wc),
-                slices=f.int(c, "c", wc), squish=f.num(c, "s", wc),
-            )
+        hx, hy, hc, hd, _ = note_row(o, "i", f"head of {w}")
+        tx, ty, sc, sq = cached(
+            chain_rows, chains_data, "chainsData", o, "ci", w,
+            lambda r, wr: (f.int(r, "tx", wr), f.int(r, "ty", wr), f.int(r, "c", wr), f.num(r, "s", wr)),
         )
+        raw.chains.append(RawChain(hc, f.num(o, "hb", w), hx, hy, hd, f.num(o, "tb", w), tx, ty, sc, sq))
     if f.array(doc, "njsEvents"):
         raw.warnings.append(f"{source}: njsEvents present; NJS changes over time are not applied (Info NJS used)")
     raw.warnings.extend(f.warnings("objects"))

@@ -61,6 +61,8 @@ def _fails(path, *fragments, **kw):
         (b'{"_version": "2.2.0", "_notes": [{"_time": Infinity}]}', ("E.dat", "Infinity")),
         (b'{"_version": "2.2.0", "_notes": [{"_time": 1e400, "_type": 0}]}', ("E.dat", "_time", "not a finite")),
         (b"[1, 2]", ("E.dat", "top level is a JSON list")),
+        (b'{"_version": "2.2.0", "_notes": [{"_time": 1' + b"0" * 400 + b', "_type": 0}]}', ("_time", "not a finite number")),
+        (b'{"_version": "2.2.0", "_notes": [{"_time": 1, "_type": 0, "_lineIndex": 1' + b"0" * 20 + b"}]}", ("out of range",)),
         (b"\xff\xfe\x00garbage", ("E.dat",)),
         (json.dumps({"_version": "2.9.0"}).encode(), ("E.dat", "unsupported difficulty version '2.9.0'")),
         (json.dumps({"version": "5.0.0"}).encode(), ("unsupported difficulty version '5.0.0'",)),
