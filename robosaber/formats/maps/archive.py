@@ -80,7 +80,8 @@ class MapFiles:
         at_root = [i for i in files if "/" not in i.filename.rstrip("/")]
         prefix = ""
         if not any(i.filename.lower() == "info.dat" for i in at_root):
-            tops = {i.filename.split("/", 1)[0] for i in files}
+            # macOS archivers add a __MACOSX/ folder of resource forks beside the real one.
+            tops = {i.filename.split("/", 1)[0] for i in files} - {"__MACOSX"}
             if len(tops) == 1 and not at_root:
                 top = next(iter(tops))
                 if any(i.filename.lower() == f"{top}/info.dat".lower() for i in files):

@@ -4,10 +4,12 @@
   (>= 1000) are named as such. Walls: left lane 0-3, bottom layer 0-2, width 0-4, height 0-5.
 * Arcs and chains set the scoring type of the colour note at each end, matched on beat (within
   ``MATCH_BEATS``), lane, layer and colour (beatsaber.md s7, map-formats.md s10).
-* Chains add ``slices - 1`` link rows (kind CHAIN_LINK) at times ``lerp(t_head, t_tail, i/(slices-1))``;
-  like the game's ``CreateBurstSliderNoteData`` a link carries the head's lane and layer and cut
-  direction 8 (any), which is what its BSOR note id encodes. The links' drawn positions along the
-  head->tail path follow from the :class:`Chain` kept in ``Difficulty.chains``.
+* Chains add ``slices - 1`` link rows (kind CHAIN_LINK) at times ``lerp(t_head, t_tail, i/(slices-1))``
+  (interpolated in seconds, as the game does). Like the game's conversion into
+  ``NoteData.CreateBurstSliderNoteData`` (decompiled ``BeatmapDataLoader``), the last link carries
+  the tail's lane and layer, the others the head's, all with cut direction 8 (any): that is what
+  their BSOR note ids encode. The links' drawn positions along the head->tail path follow from
+  the :class:`Chain` kept in ``Difficulty.chains``.
 """
 
 from __future__ import annotations
@@ -234,8 +236,10 @@ def build_difficulty(
                 abs(b - ch.tail_beat) <= MATCH_BEATS for b in arc_heads.get((ch.tx, ch.ty, ch.c), [])
             )
             beats.append(beat)
-            lanes.append(ch.x)
-            layers.append(ch.y)
+            # As the game's BurstSlider conversion does: the last link sits at the tail, the others
+            # carry the head's lane and layer (their drawn positions come from the Chain).
+            lanes.append(ch.tx if i == ch.slices - 1 else ch.x)
+            layers.append(ch.ty if i == ch.slices - 1 else ch.y)
             colours.append(ch.c)
             dirs.append(ANY_DIRECTION)
             angles.append(0.0)

@@ -128,6 +128,7 @@ def test_v2_hash_rule_with_zip_in_single_folder_and_lowercase_info(tmp_path):
     with zipfile.ZipFile(zp, "w") as zf:
         zf.writestr("Song Folder/info.dat", info)
         zf.writestr("Song Folder/EXPERT.DAT", diff)  # name differs in case from Info's
+        zf.writestr("__MACOSX/Song Folder/._info.dat", b"\x00\x05")
     m = read_map(zp)
     assert m.hash == hashlib.sha1(info + diff).hexdigest().upper()
     assert len(m.difficulty("Expert").notes) == 1
@@ -171,8 +172,10 @@ def test_combined_scoring_types_v3(tmp_path):
     assert links.sum() == 2 + 1 + 1 + 2
     link_rows = sorted(zip(n.beat[links].tolist(), n.scoring_type[links].tolist(), n.note_id[links].tolist()))
     assert link_rows[0] == (1.25, ScoringType.CHAIN_LINK, note_id(7, 1, 0, 0, 8))
-    assert link_rows[-1] == (10.5, ScoringType.CHAIN_LINK_ARC_HEAD, note_id(10, 0, 0, 1, 8))
-    assert link_rows[-2][1] == ScoringType.CHAIN_LINK
+    # the last link sits at the chain's tail (lane 3), the others at its head (lane 0)
+    assert link_rows[-1] == (10.5, ScoringType.CHAIN_LINK_ARC_HEAD, note_id(10, 3, 0, 1, 8))
+    assert link_rows[-2] == (10.25, ScoringType.CHAIN_LINK, note_id(7, 0, 0, 1, 8))
+    assert (1.5, ScoringType.CHAIN_LINK, note_id(7, 1, 1, 0, 8)) in link_rows
     assert all("match no colour note" not in w for w in d.warnings)
     assert d.difficulty == "Expert" and len(d.arcs) == 5 and len(d.chains) == 4
 
