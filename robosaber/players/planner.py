@@ -1,0 +1,264 @@
+"""Per-hand swing targets: which notes one cut takes, its direction, where the hand and blade are at the hit.
+
+TorchSaber frame (+x forward, +y left, +z up), metres, seconds. A *swing* is one cut of one saber; it
+may take several *elements* (notes hit at distinct times): a stack (notes at the same time, merged into
+one element aimed at their centre), a slider (same-direction notes a few frames apart) or a chain (head
+plus links), all swept by one motion.
+
+At an element's hit time the hand is at the swing's *anchor* and the blade points from the anchor to
+the (noisy) aim point, so the blade passes through the note centre at the hit. The blade's frame has
+its local z along the swing axis (``blade x cut direction``, sign chosen so the wrist roll stays within
+90 degrees between cut directions), and the cut is a rotation about that axis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from robosaber.game.objects import NoteKind, Notes
+from robosaber.players import geometry as geo
+from robosaber.players.rot import frame_from, matrix_to_quat, normalize
+
+#: Notes of one saber closer than this (s) are one element (a stack) aimed at their centre.
+STACK_DT_S = 0.02
+#: Same-direction notes of one saber closer than this (s) are swept by one swing (sliders, chains).
+SLIDER_DT_S = 0.1
+#: Least time (s) kept between consecutive swings of one hand after timing noise.
+MIN_SWING_GAP_S = 0.05
+#: Hand position at the hit, forward of the head (m).
+HAND_FORWARD_M = 0.35
+#: Shoulder offsets from the neutral head: lateral (m, toward the hand's side) and down (m).
+SHOULDER_SIDE_M = 0.18
+SHOULDER_DROP_M = 0.22
+#: Fraction of the shoulder-to-note offset the hand covers along / across the cut direction.
+REACH_ALONG = 0.8
+REACH_ACROSS = 0.55
+#: The note sits at most this far along the blade from the hilt (m).
+MAX_NOTE_ON_BLADE_M = 0.85
+#: Reference palm normal that fixes the sign of the swing axis (see module doc).
+_Z_REF = normalize(np.array([0.0, 1.0, 0.5]))
+#: A previous cut within this time (s) sets a dot's direction by flow.
+FLOW_MEMORY_S = 1.2
+
+
+@dataclass
+class HandPlan:
+    """Swings of one hand. ``G`` swings, ``E`` elements; element arrays are in time order.
+
+    * ``device``: 1 left or 2 right (motion device order); ``colour`` 0 or 1.
+    * ``g_t0`` / ``g_t1``: hit time (s, noise included) of the first / last element of each swing.
+    * ``g_dir``: ``(G, 3)`` unit cut direction (x = 0); ``g_is_dot``: every note of the swing is a dot.
+    * ``g_anchor``: ``(G, 3)`` hand position at the hits (m).
+    * ``g_first`` / ``g_last``: element index of the first / last element.
+    * ``e_group``, ``e_t`` (s), ``e_note`` ``(E, 3)`` true note centre, ``e_aim`` ``(E, 3)`` aim point.
+    * ``e_quat``: ``(E, 4)`` blade frame at the hit; ``e_sign``: +-1, a rotation of ``sign * phi`` about
+      local z moves the blade by ``phi`` along the cut direction; ``e_b0``/``e_u``: blade direction and
+      in-plane swing direction at the hit (for the angle mapping of :func:`phi_for_theta`).
+    * ``e_note_index``: for every element, the row of the first note it takes in the input ``Notes``.
+    """
+
+    device: int
+    colour: int
+    g_t0: np.ndarray
+    g_t1: np.ndarray
+    g_dir: np.ndarray
+    g_is_dot: np.ndarray
+    g_anchor: np.ndarray
+    g_first: np.ndarray
+    g_last: np.ndarray
+    e_group: np.ndarray
+    e_t: np.ndarray
+    e_note: np.ndarray
+    e_aim: np.ndarray
+    e_quat: np.ndarray
+    e_sign: np.ndarray
+    e_b0: np.ndarray
+    e_u: np.ndarray
+    e_note_index: np.ndarray
+
+    @property
+    def n_swings(self) -> int:
+        return int(self.g_t0.shape[0])
+
+
+def shoulder(device: int, head_h: float) -> np.ndarray:
+    """Neutral shoulder position (m) of a hand, for a neutral head height ``head_h`` (m)."""
+    side = 1.0 if device == 1 else -1.0
+    return np.array([0.0, side * SHOULDER_SIDE_M, head_h - SHOULDER_DROP_M])
+
+
+def phi_for_theta(b0: np.ndarray, u: np.ndarray, d: np.ndarray, theta_deg: np.ndarray) -> np.ndarray:
+    """Rotation (rad) about the swing axis that brings the TorchSaber angle to ``theta_deg``.
+
+    The blade at rotation ``phi`` is ``cos(phi) b0 + sin(phi) u``; the angle is
+    ``atan2(blade . d, blade . x)`` (beatsaber.md section 9). Solved in closed form; of the two roots the
+    one with the blade on the ``theta`` side is taken. ``theta`` must lie in (-180, 180).
+    """
+    th = np.deg2rad(np.asarray(theta_deg, dtype=np.float64))
+    c, s = np.cos(th), np.sin(th)
+    b0x, ux = b0[..., 0], u[..., 0]
+    b0d = np.sum(b0 * d, axis=-1)
+    ud = np.sum(u * d, axis=-1)
+    a = b0d * c - b0x * s
+    b = ud * c - ux * s
+    phi = np.arctan2(-a, b)
+    p = np.cos(phi) * b0x + np.sin(phi) * ux
+    q = np.cos(phi) * b0d + np.sin(phi) * ud
+    wrong = (p * c + q * s) < 0
+    phi = np.where(wrong, phi + np.pi, phi)
+    # Keep the root on the same side as theta (wind-ups negative, follow-throughs positive).
+    phi = np.where((phi > np.pi), phi - 2 * np.pi, phi)
+    phi = np.where((phi < -np.pi), phi + 2 * np.pi, phi)
+    return phi
+
+
+def _elements(notes: Notes, rows: np.ndarray) -> list[list[int]]:
+    """Cluster rows (time-sorted) of one colour into stacks closer than :data:`STACK_DT_S`."""
+    out: list[list[int]] = []
+    t = notes.time_s
+    for r in rows:
+        if out and t[r] - t[out[-1][0]] < STACK_DT_S:
+            out[-1].append(int(r))
+        else:
+            out.append([int(r)])
+    return out
+
+
+def plan_hand(
+    notes: Notes,
+    colour: int,
+    height: float,
+    rng: np.random.Generator,
+    *,
+    timing_noise_s: Callable[[np.ndarray], np.ndarray],
+    timing_bias_s: float,
+    aim_noise_m: Callable[[np.ndarray], np.ndarray],
+    torso_offset: Callable[[np.ndarray], np.ndarray],
+) -> HandPlan:
+    """Plan the swings of the hand holding saber ``colour`` (0 left, 1 right).
+
+    ``timing_noise_s(t)`` and ``aim_noise_m(t)`` give the noise standard deviations at song times ``t``
+    (fatigue grows them); ``torso_offset(t)`` gives ``(N, 3)`` displacements of the upper body (leaning
+    and ducking) that the shoulders follow.
+    """
+    device = 1 + int(colour)
+    rows = np.nonzero(notes.colour == colour)[0]
+    rows = rows[np.argsort(notes.time_s[rows], kind="stable")]
+    head_h = geo.head_height(height)
+    pos_all = geo.note_positions(notes.lane[rows], notes.layer[rows], height) if len(rows) else np.zeros((0, 3))
+    dir_all = geo.cut_directions(notes.direction[rows], notes.angle[rows]) if len(rows) else np.zeros((0, 3))
+    row_pos = {int(r): pos_all[i] for i, r in enumerate(rows)}
+    row_dir = {int(r): dir_all[i] for i, r in enumerate(rows)}
+
+    elems = _elements(notes, rows)
+    # Element direction: the first arrow of the stack; zero for all-dot stacks.
+    e_dir = []
+    for el in elems:
+        d = next((row_dir[r] for r in el if np.any(row_dir[r])), np.zeros(3))
+        e_dir.append(d)
+    # Group elements into swings.
+    groups: list[list[int]] = []
+    g_dir: list[np.ndarray] = []
+    for i, el in enumerate(elems):
+        t = notes.time_s[el[0]]
+        is_link = any(int(notes.kind[r]) == NoteKind.CHAIN_LINK for r in el)
+        if groups:
+            last = groups[-1][-1]
+            dt = t - notes.time_s[elems[last][0]]
+            gd = g_dir[-1]
+            compatible = not np.any(gd) or not np.any(e_dir[i]) or float(np.dot(gd, e_dir[i])) > 0.5
+            if is_link or (dt < SLIDER_DT_S and compatible):
+                groups[-1].append(i)
+                if not np.any(gd) and np.any(e_dir[i]):
+                    g_dir[-1] = e_dir[i]
+                continue
+        groups.append([i])
+        g_dir.append(e_dir[i].copy())
+
+    n_g = len(groups)
+    e_t_true = np.array([notes.time_s[el[0]] for el in elems], dtype=np.float64)
+    e_note = np.array([np.mean([row_pos[r] for r in el], axis=0) for el in elems]).reshape(-1, 3)
+    e_group = np.zeros(len(elems), dtype=np.int64)
+    for gi, g in enumerate(groups):
+        e_group[g] = gi
+    g_first = np.array([g[0] for g in groups], dtype=np.int64)
+    g_last = np.array([g[-1] for g in groups], dtype=np.int64)
+
+    # Dots take the direction of the flow: opposite to the previous cut of this hand if it was recent,
+    # else down from the middle and top layers and up from the bottom layer.
+    g_is_dot = np.array([not np.any(d) for d in g_dir], dtype=bool)
+    g_dir_arr = np.array(g_dir).reshape(-1, 3)
+    for gi in range(n_g):
+        if not g_is_dot[gi]:
+            continue
+        t0 = e_t_true[g_first[gi]]
+        if gi > 0 and t0 - e_t_true[g_last[gi - 1]] < FLOW_MEMORY_S:
+            g_dir_arr[gi] = -g_dir_arr[gi - 1]
+        elif gi + 1 < n_g and not g_is_dot[gi + 1] and e_t_true[g_first[gi + 1]] - t0 < FLOW_MEMORY_S:
+            g_dir_arr[gi] = -g_dir_arr[gi + 1]
+        else:
+            low = e_note[g_first[gi], 2] < geo.layer_z(np.array([0.5]), height)[0]
+            g_dir_arr[gi] = np.array([0.0, 0.0, 1.0 if low else -1.0])
+
+    # Timing noise: one offset per swing, then keep swings in order.
+    t0_true = e_t_true[g_first] if n_g else np.zeros(0)
+    sd_t = timing_noise_s(t0_true) if n_g else np.zeros(0)
+    dt_noise = timing_bias_s + rng.standard_normal(n_g) * sd_t
+    e_t = e_t_true + dt_noise[e_group]
+    for gi in range(1, n_g):
+        lo = e_t[g_last[gi - 1]] + MIN_SWING_GAP_S
+        if e_t[g_first[gi]] < lo:
+            e_t[e_group == gi] += lo - e_t[g_first[gi]]
+
+    # Aim: one 2-D error (in y, z) per element.
+    sd_a = aim_noise_m(e_t_true) if len(elems) else np.zeros(0)
+    aim = e_note.copy()
+    aim[:, 1:] += rng.standard_normal((len(elems), 2)) * sd_a[:, None]
+
+    # Anchor: the shoulder reaches toward the swing's centre, mostly along the cut direction.
+    g_centre = np.array([e_note[g].mean(axis=0) for g in groups]).reshape(-1, 3)
+    g_t0 = e_t[g_first]
+    sh = shoulder(device, head_h)[None, :] + torso_offset(g_t0)
+    q = g_centre - sh
+    q[:, 0] = 0.0
+    along = np.sum(q * g_dir_arr, axis=1, keepdims=True)
+    across = q - along * g_dir_arr
+    anchor = sh + REACH_ALONG * along * g_dir_arr + REACH_ACROSS * across
+    anchor[:, 0] = HAND_FORWARD_M + sh[:, 0]
+    # Keep the note within the inner part of the blade.
+    to_note = g_centre - anchor
+    dist = np.linalg.norm(to_note, axis=1, keepdims=True)
+    excess = np.maximum(dist - MAX_NOTE_ON_BLADE_M, 0.0)
+    anchor = anchor + to_note / np.maximum(dist, 1e-9) * excess
+
+    # Blade frames at each element's hit.
+    d_e = g_dir_arr[e_group]
+    b0 = normalize(aim - anchor[e_group])
+    axis = normalize(np.cross(b0, d_e))
+    u = np.cross(axis, b0)
+    sign = np.where(axis @ _Z_REF < -1e-9, -1.0, 1.0)
+    quat = matrix_to_quat(frame_from(b0, axis * sign[:, None])) if len(elems) else np.zeros((0, 4))
+
+    return HandPlan(
+        device=device,
+        colour=int(colour),
+        g_t0=g_t0,
+        g_t1=e_t[g_last],
+        g_dir=g_dir_arr,
+        g_is_dot=g_is_dot,
+        g_anchor=anchor,
+        g_first=g_first,
+        g_last=g_last,
+        e_group=e_group,
+        e_t=e_t,
+        e_note=e_note,
+        e_aim=aim,
+        e_quat=quat,
+        e_sign=sign,
+        e_b0=b0,
+        e_u=u,
+        e_note_index=np.array([el[0] for el in elems], dtype=np.int64),
+    )
