@@ -200,10 +200,10 @@ def _read_notes(r: _Reader, platform: str) -> NoteEvents:
     data = r.data
     for i in range(count):
         note_id, ev_time, spawn, etype = r.unpack(head, "note event")
+        if not 0 <= etype <= 3:
+            raise r.fail(f"bad note event type {etype} in event {i}", r.pos - 4)
         ev.note_id[i], ev.event_time[i], ev.spawn_time[i], ev.event_type[i] = note_id, ev_time, spawn, etype
         if etype not in (EVENT_GOOD, EVENT_BAD):
-            if not 0 <= etype <= 3:
-                raise r.fail(f"bad note event type {etype} in event {i}", r.pos - 4)
             continue
         block_at = r.pos
         c = r.unpack(cut, "cut block")

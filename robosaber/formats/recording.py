@@ -178,7 +178,7 @@ class NoteEvents:
             was_cut_too_soon=np.zeros(n, bool),
             saber_speed=_f32(n),
             saber_dir=_f32(n, width=3),
-            saber_type=np.full(n, -1, np.int8),
+            saber_type=np.full(n, -1, np.int32),
             time_deviation=_f32(n),
             cut_dir_deviation=_f32(n),
             cut_point=_f32(n, width=3),
@@ -204,8 +204,10 @@ class NoteEvents:
         """Rows ``index`` (in that order); ``raw_blocks`` follow their rows."""
         index = np.asarray(index, dtype=np.int64)
         cols = {c: getattr(self, c)[index] for c in self.COLUMNS}
-        where = {int(old): new for new, old in enumerate(index)}
-        raw = {where[k]: v for k, v in self.raw_blocks.items() if k in where}
+        raw: dict[int, bytes] = {}
+        if self.raw_blocks:
+            where = {int(old): new for new, old in enumerate(index)}
+            raw = {where[k]: v for k, v in self.raw_blocks.items() if k in where}
         return NoteEvents(**cols, raw_blocks=raw)
 
     @classmethod
@@ -605,7 +607,7 @@ def _schemas() -> tuple[pa.Schema, pa.Schema, pa.Schema]:
             ("note_id", pa.int32()), ("event_time", f32), ("spawn_time", f32), ("event_type", pa.int8()),
             ("speed_ok", pa.bool_()), ("direction_ok", pa.bool_()), ("saber_type_ok", pa.bool_()),
             ("was_cut_too_soon", pa.bool_()), ("saber_speed", f32), ("saber_dir_x", f32),
-            ("saber_dir_y", f32), ("saber_dir_z", f32), ("saber_type", pa.int8()),
+            ("saber_dir_y", f32), ("saber_dir_z", f32), ("saber_type", pa.int32()),
             ("time_deviation", f32), ("cut_dir_deviation", f32), ("cut_point_x", f32),
             ("cut_point_y", f32), ("cut_point_z", f32), ("cut_normal_x", f32), ("cut_normal_y", f32),
             ("cut_normal_z", f32), ("cut_distance_to_center", f32), ("cut_angle", f32),
@@ -701,7 +703,7 @@ def recording_tables(
     cols["saber_speed"] = cut_col(ev.saber_speed, pa.float32())
     for k, axis in enumerate("xyz"):
         cols[f"saber_dir_{axis}"] = cut_col(ev.saber_dir[:, k], pa.float32())
-    cols["saber_type"] = cut_col(ev.saber_type.astype(np.int8), pa.int8())
+    cols["saber_type"] = cut_col(ev.saber_type.astype(np.int32), pa.int32())
     for name in ("time_deviation", "cut_dir_deviation"):
         cols[name] = cut_col(getattr(ev, name), pa.float32())
     for vec in ("cut_point", "cut_normal"):

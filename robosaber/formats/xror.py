@@ -19,6 +19,10 @@ from __future__ import annotations
 
 import ctypes
 import datetime as _dt
+import faulthandler
+import math
+import mmap
+import os
 from typing import Any, Optional
 
 import bson
@@ -98,26 +102,24 @@ def _load_fpzip_c() -> Optional[ctypes.CDLL]:
 
 _FPZIP_C = _load_fpzip_c()
 _HEADER_SLACK = 64
-# fpzip decodes a float32 from at most one model symbol (<= 2 bytes) plus 32 raw bits: padding the
-# stream with 8 zero bytes per value keeps a corrupt stream's reads inside our buffer.
+# Decoding from a zero-padded copy keeps a truncated stream's reads inside our buffer (fpzip's C
+# API takes no length); a float32 costs the decoder at most a few bytes even on garbage.
 _PAD_BYTES_PER_VALUE = 8
-_MAX_VALUES = 1 << 28
+# Bounds on what a header may claim: 32 Mi values (a 30-minute 90 Hz recording has ~3.5 Mi), and
+# no more than fpzip's best ratio on constant data (~15000x) allows for the stream's size.
+_MAX_VALUES = 1 << 25
+_MAX_RATIO = 16384
+#: Decode in a forked child by default: fpzip's decoder can crash the process on a corrupt stream
+#: body (a single flipped byte is enough), which no check before decoding can rule out.
+ISOLATE_FPZIP = hasattr(os, "fork")
 
 
-def fpzip_decompress_checked(blob: bytes, source: str, what: str) -> np.ndarray:
-    """Decompress an fpzip float32 stream to ``(nf, nz, ny, nx)`` without trusting it.
-
-    ``fpzip.decompress`` reads past the end of a truncated or corrupt stream and can crash the
-    process, so this drives the C API directly: it reads the header from a padded copy, bounds the
-    array size, decodes from a buffer padded far enough that any decode stays inside it, and checks
-    that the decoder consumed no more bytes than the stream holds. Bad streams raise
-    :class:`InputError`.
-    """
-    if _FPZIP_C is None:  # pragma: no cover - only without the exported C symbols
-        try:
-            return np.asarray(fpzip.decompress(blob), dtype=np.float32)
-        except Exception as exc:
-            raise InputError(source, f"{what}: corrupt fpzip stream ({exc})") from exc
+def _fpzip_header(blob: bytes, source: str, what: str) -> tuple[int, int, int, int]:
+    """``(nf, nz, ny, nx)`` from a stream's header, bounded; bad headers raise InputError."""
+    if not isinstance(blob, (bytes, bytearray)):
+        raise InputError(source, f"{what} is {type(blob).__name__}, not fpzip binary data")
+    if bytes(blob[:4]) != b"fpy)":
+        raise InputError(source, f"{what} is not an fpzip stream (no 'fpy)' header)")
     lib = _FPZIP_C
     head = bytearray(blob[:_HEADER_SLACK]) + bytes(_HEADER_SLACK)
     buf = (ctypes.c_char * len(head)).from_buffer(head)
@@ -132,35 +134,105 @@ def fpzip_decompress_checked(blob: bytes, source: str, what: str) -> np.ndarray:
         ftype, prec = h.type, h.prec
     finally:
         lib.fpzip_read_close(fpz)
-    total = int(np.prod(np.asarray(dims, dtype=np.int64)))
-    if ftype != 0 or not 0 <= prec <= 32 or min(dims) < 1 or total > _MAX_VALUES:
+    total = math.prod(dims)  # Python ints: four 31-bit dims overflow int64
+    too_big = total > _MAX_VALUES or 4 * total > _MAX_RATIO * len(blob) + 4096
+    if ftype != 0 or not 0 <= prec <= 32 or min(dims) < 1 or too_big:
         raise InputError(source, f"{what}: implausible fpzip header (type {ftype}, prec {prec}, dims {dims})")
-    # np.zeros maps fresh zero pages lazily: the padding costs nothing unless a bad stream reads it.
-    data = np.zeros(len(blob) + _PAD_BYTES_PER_VALUE * total + 4096, np.uint8)
-    data[: len(blob)] = np.frombuffer(blob, np.uint8)
-    out = np.empty(total, np.float32)
-    fpz = lib.fpzip_read_from_buffer(data.ctypes.data)
+    return dims
+
+
+def _decode_into(padded: np.ndarray, out_addr: int) -> int:
+    """Run fpzip's decoder on a padded stream; returns the compressed bytes it consumed (0 = error)."""
+    lib = _FPZIP_C
+    fpz = lib.fpzip_read_from_buffer(padded.ctypes.data)
+    if not fpz:
+        return 0
     try:
-        if not fpz or not lib.fpzip_read_header(fpz):
-            raise InputError(source, f"{what}: bad fpzip header")
-        used = lib.fpzip_read(fpz, out.ctypes.data)
+        if not lib.fpzip_read_header(fpz):
+            return 0
+        return int(lib.fpzip_read(fpz, out_addr))
     finally:
-        if fpz:
-            lib.fpzip_read_close(fpz)
-    if used == 0 or used > len(blob):
-        raise InputError(
-            source, f"{what}: corrupt or truncated fpzip stream (decoder needed {used} of {len(blob)} bytes)"
-        )
-    return out.reshape(dims)
+        lib.fpzip_read_close(fpz)
 
 
-def _decompress(blob: Any, source: str, what: str) -> np.ndarray:
-    """fpzip stream -> 2-D float32 matrix (the ``[0][0]`` of the ``(1, 1, N, C)`` array)."""
-    if not isinstance(blob, (bytes, bytearray)):
-        raise InputError(source, f"{what} is {type(blob).__name__}, not fpzip binary data")
-    if bytes(blob[:4]) != b"fpy)":
-        raise InputError(source, f"{what} is not an fpzip stream (no 'fpy)' header)")
-    arr = fpzip_decompress_checked(bytes(blob), source, what)
+def fpzip_decompress_many(
+    blobs: list[tuple[str, bytes]], source: str, isolate: Optional[bool] = None
+) -> list[np.ndarray]:
+    """Decompress fpzip float32 streams ``[(what, blob), ...]`` to ``(nf, nz, ny, nx)`` arrays, safely.
+
+    ``fpzip.decompress`` trusts its input: it reads past the end of a truncated stream and can crash
+    the process on a corrupt one. This drives the C API directly: headers are read from padded
+    copies and bounded, each stream is decoded from a zero-padded buffer, and a decoder that
+    consumed more bytes than the stream holds means truncation. With ``isolate`` (default
+    :data:`ISOLATE_FPZIP`) all streams of the call are decoded in one forked child writing to
+    shared memory, so a crash becomes an :class:`InputError` instead of killing the caller.
+    """
+    if _FPZIP_C is None:  # pragma: no cover - only without the exported C symbols
+        out = []
+        for what, blob in blobs:
+            try:
+                out.append(np.asarray(fpzip.decompress(bytes(blob)), dtype=np.float32))
+            except Exception as exc:
+                raise InputError(source, f"{what}: corrupt fpzip stream ({exc})") from exc
+        return out
+    isolate = ISOLATE_FPZIP if isolate is None else isolate
+    dims = [_fpzip_header(blob, source, what) for what, blob in blobs]
+    totals = [math.prod(d) for d in dims]
+    offsets = np.concatenate([[0], np.cumsum(totals)]).astype(np.int64)
+    n_blobs = len(blobs)
+    if isolate:
+        shm = mmap.mmap(-1, 8 * n_blobs + 4 * int(offsets[-1]) + 8)
+        results = np.frombuffer(shm, np.uint64, count=n_blobs)
+        values = np.frombuffer(shm, np.float32, count=int(offsets[-1]), offset=8 * n_blobs)
+    else:
+        results = np.zeros(n_blobs, np.uint64)
+        values = np.empty(int(offsets[-1]), np.float32)
+
+    def run_all() -> None:
+        for k, (_, blob) in enumerate(blobs):
+            # np.zeros maps fresh zero pages lazily: the padding costs nothing unless it is read.
+            padded = np.zeros(len(blob) + _PAD_BYTES_PER_VALUE * totals[k] + 4096, np.uint8)
+            padded[: len(blob)] = np.frombuffer(bytes(blob), np.uint8)
+            used = _decode_into(padded, values.ctypes.data + 4 * int(offsets[k]))
+            results[k] = used
+            if used == 0 or used > len(blob):
+                return
+
+    if isolate:
+        pid = os.fork()
+        if pid == 0:  # child: decode, report through shared memory, never return into Python code
+            code = 0
+            try:
+                faulthandler.disable()  # an expected crash needs no traceback on stderr
+                run_all()
+            except BaseException:
+                code = 1
+            os._exit(code)
+        _, status = os.waitpid(pid, 0)
+        if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
+            failed = next((k for k in range(n_blobs) if results[k] == 0), n_blobs - 1)
+            why = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else "an error"
+            raise InputError(source, f"{blobs[failed][0]}: fpzip decoder died with {why} on a corrupt stream")
+    else:
+        run_all()
+    out = []
+    for k, (what, blob) in enumerate(blobs):
+        used = int(results[k])
+        if used == 0 or used > len(blob):
+            raise InputError(
+                source, f"{what}: corrupt or truncated fpzip stream (decoder needed {used} of {len(blob)} bytes)"
+            )
+        out.append(np.array(values[offsets[k] : offsets[k + 1]]).reshape(dims[k]))
+    return out
+
+
+def fpzip_decompress_checked(blob: bytes, source: str, what: str, isolate: Optional[bool] = None) -> np.ndarray:
+    """One stream through :func:`fpzip_decompress_many`."""
+    return fpzip_decompress_many([(what, blob)], source, isolate)[0]
+
+
+def _as_matrix(arr: np.ndarray, source: str, what: str) -> np.ndarray:
+    """The ``[0][0]`` of a ``(1, 1, N, C)`` array as a contiguous float32 matrix."""
     if arr.shape[0] != 1 or arr.shape[1] != 1:
         raise InputError(source, f"{what}: fpzip array has shape {arr.shape}, expected (1, 1, N, C)")
     return np.ascontiguousarray(arr[0, 0])
@@ -178,15 +250,12 @@ def _classify_runtime_api(runtime: str, api: str) -> tuple[str, str, bool]:
 class _EventTable:
     """One ``events[k]`` entry as named columns (time column included), -1 time rows dropped."""
 
-    def __init__(self, ev: dict, source: str) -> None:
+    def __init__(self, ev: dict, source: str, floats: Optional[np.ndarray]) -> None:
         self.id = str(ev.get("id", ""))
         attr = [str(a) for a in ev.get("attr", [])]
         self.attr = attr
         self.columns: dict[str, Any] = {}
         self.dropped = 0
-        floats = None
-        if "floatData" in ev:
-            floats = _decompress(ev["floatData"], source, f"events[{self.id}].floatData")
         other = ev.get("otherData")
         if floats is None:
             self.n = 0
@@ -222,6 +291,12 @@ class _EventTable:
 
     def f32(self, name: str) -> np.ndarray:
         return np.asarray(self.columns[name], dtype=np.float32)
+
+
+def _to_int32(values: np.ndarray) -> np.ndarray:
+    """Integers stored as floats (fps, wall ids) back to int32; non-finite -> 0, clipped to range."""
+    v = np.nan_to_num(np.asarray(values, np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    return np.rint(np.clip(v, -(2**31), 2**31 - 1)).astype(np.int32)
 
 
 def _notes_from_table(tab: _EventTable, etype: int, garbage_form: bool) -> NoteEvents:
@@ -317,13 +392,28 @@ def read_xror(
     source: str = "<bytes>",
     recording_id: Optional[str] = None,
     user_id: Optional[str] = None,
+    isolate_fpzip: Optional[bool] = None,
 ) -> Recording:
     """Parse a Beat Saber XROR file into a :class:`Recording` (raw frames, all events).
 
     ``recording_id`` defaults to ``$id``, else the file name without extension (BOXRR names files by
-    recording UUID); ``user_id`` to ``info.user.id``.
+    recording UUID); ``user_id`` to ``info.user.id``. ``isolate_fpzip`` (default
+    :data:`ISOLATE_FPZIP`): decode the float tables in a forked child so a corrupt stream cannot
+    crash the caller (about 4 ms per file); see :func:`fpzip_decompress_many`.
     """
     doc = decode_document(data, source)
+    try:
+        return _read_document(doc, source, recording_id, user_id, isolate_fpzip)
+    except InputError:
+        raise
+    except (TypeError, ValueError, AttributeError, KeyError, IndexError) as exc:
+        # A well-formed BSON document with the wrong shapes inside (a string where an object belongs).
+        raise InputError(source, f"malformed XROR document ({type(exc).__name__}: {exc})") from exc
+
+
+def _read_document(
+    doc: dict, source: str, recording_id: Optional[str], user_id: Optional[str], isolate_fpzip: Optional[bool]
+) -> Recording:
     info = doc["info"]
     check_beat_saber(info, source)
     flags: list[str] = []
@@ -335,7 +425,11 @@ def read_xror(
 
     if "frames" not in doc:
         raise InputError(source, "XROR document has no 'frames'")
-    frames = _decompress(doc["frames"], source, "frames")
+    events = [ev for ev in (doc.get("events") or []) if isinstance(ev, dict) and ev.get("id")]
+    blobs = [("frames", doc["frames"])]
+    blobs += [(f"events[{ev['id']}].floatData", ev["floatData"]) for ev in events if "floatData" in ev]
+    decoded = iter(fpzip_decompress_many(blobs, source, isolate_fpzip))
+    frames = _as_matrix(next(decoded), source, "frames")
     if frames.shape[1] != 22:
         raise InputError(source, f"frames have {frames.shape[1]} columns, Beat Saber has 22")
     keep = frames[:, 0] != -1
@@ -343,11 +437,12 @@ def read_xror(
     frames = frames[keep]
 
     tables: dict[str, _EventTable] = {}
-    for ev in doc.get("events") or []:
-        if isinstance(ev, dict) and ev.get("id"):
-            tab = _EventTable(ev, source)
-            tables[tab.id] = tab
-            dropped += tab.dropped
+    for ev in events:
+        what = f"events[{ev['id']}].floatData"
+        floats = _as_matrix(next(decoded), source, what) if "floatData" in ev else None
+        tab = _EventTable(ev, source, floats)
+        tables[tab.id] = tab
+        dropped += tab.dropped
     if dropped:
         flags.append(FLAG_FPZIP_FALLBACK_ROWS)
 
@@ -384,7 +479,7 @@ def read_xror(
     if "wh" in tables and tables["wh"].n:
         t = tables["wh"]
         walls = WallHits(
-            np.rint(t.f32("wallID")).astype(np.int32), t.f32("energy"), t.f32("time"), t.f32("spawnTime")
+            _to_int32(t.f32("wallID")), t.f32("energy"), t.f32("time"), t.f32("spawnTime")
         )
     heights = Heights.empty()
     if "h" in tables and tables["h"].n:
@@ -394,7 +489,7 @@ def read_xror(
         pauses = Pauses(np.asarray(tables["p"].columns["duration"], np.int64), tables["p"].f32("time"))
     frame_fps = None
     if "f" in tables and tables["f"].n == len(frames):
-        frame_fps = np.rint(tables["f"].f32("fps")).astype(np.int32)
+        frame_fps = _to_int32(tables["f"].f32("fps"))
 
     score = _activity_score(activity.get("score"))
     if score is None:

@@ -183,3 +183,21 @@ def test_corrupt_inputs_raise_input_error_with_offset():
     with pytest.raises(InputError) as err:
         read_bsor(data[:-7], "cut.bsor")
     assert err.value.source == "cut.bsor" and "offset" in err.value.problem
+
+
+def test_mutated_files_raise_only_input_error():
+    """Truncations and random byte changes give InputError or a recording, never another error."""
+    data = write_bsor(make_synthetic_recording(seed=13, n_frames=60, n_notes=10))
+    rng = np.random.default_rng(0)
+    cuts = sorted(set(rng.integers(0, len(data), 150).tolist()) | set(range(0, 400, 3)))
+    for cut in cuts:
+        with pytest.raises(InputError):
+            read_bsor(data[:cut], "t")
+    for _ in range(300):
+        buf = bytearray(data)
+        for pos in rng.integers(0, len(buf), int(rng.integers(1, 6))):
+            buf[pos] = int(rng.integers(0, 256))
+        try:
+            read_bsor(bytes(buf), "m")
+        except InputError:
+            pass

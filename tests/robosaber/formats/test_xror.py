@@ -179,3 +179,62 @@ def test_checked_decompress_matches_fpzip():
     arr = np.random.default_rng(1).normal(size=(333, 22)).astype(np.float32)
     blob = fpzip.compress(arr)
     np.testing.assert_array_equal(fpzip_decompress_checked(blob, "x", "y")[0, 0], arr)
+
+
+def test_mutated_documents_raise_only_input_error():
+    """Random structural damage gives InputError or a recording, never another error or a crash."""
+    rec = make_synthetic_recording(seed=14, n_frames=60, n_notes=10)
+    rng = np.random.default_rng(1)
+    base = bson.decode(write_xror(rec))
+    junk = ["x", 7, None, [1], {"a": 1}, b"fpy)\x00", 2.5, True]
+    paths = [("info",), ("info", "software"), ("info", "software", "app"), ("info", "software", "activity"),
+             ("info", "hardware", "devices"), ("info", "user"), ("events",), ("frames",),
+             ("info", "software", "activity", "difficulty"), ("info", "software", "activity", "score")]
+    for path in paths:
+        for value in junk:
+            doc = bson.decode(bson.encode(base))
+            node = doc
+            for key in path[:-1]:
+                node = node[key]
+            node[path[-1]] = value
+            try:
+                read_xror(bson.encode(doc), "j")
+            except InputError:
+                pass
+    for k in range(len(base["events"])):
+        for field in ("attr", "floatData", "otherData"):
+            for value in junk:
+                doc = bson.decode(bson.encode(base))
+                doc["events"][k][field] = value
+                try:
+                    read_xror(bson.encode(doc), "e")
+                except InputError:
+                    pass
+    data = write_xror(rec)
+    for _ in range(200):
+        buf = bytearray(data)
+        for pos in rng.integers(0, len(buf), int(rng.integers(1, 4))):
+            buf[pos] = int(rng.integers(0, 256))
+        try:
+            read_xror(bytes(buf), "m")
+        except InputError:
+            pass
+
+
+def test_decoder_crash_is_contained(monkeypatch):
+    """A decoder that kills its process (fpzip does on some corrupt bodies) becomes an InputError."""
+    import os
+    import signal
+
+    import robosaber.formats.xror as xror_mod
+
+    if not xror_mod.ISOLATE_FPZIP:
+        pytest.skip("no fork on this platform")
+    blob = fpzip.compress(np.ones((10, 22), np.float32))
+    monkeypatch.setattr(xror_mod, "_decode_into", lambda padded, out: os.kill(os.getpid(), signal.SIGSEGV))
+    with pytest.raises(InputError, match="decoder died with signal 11"):
+        xror_mod.fpzip_decompress_checked(blob, "crash.xror", "frames", isolate=True)
+    monkeypatch.undo()
+    out = xror_mod.fpzip_decompress_checked(blob, "ok.xror", "frames", isolate=True)
+    np.testing.assert_array_equal(out[0, 0], np.ones((10, 22), np.float32))
+    np.testing.assert_array_equal(xror_mod.fpzip_decompress_checked(blob, "ok", "f", isolate=False), out)
