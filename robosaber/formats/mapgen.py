@@ -62,6 +62,8 @@ class DifficultySpec:
     njs_offset: float
     raw: RawDifficulty
     filename: str = ""
+    #: BPM events ``(beat, bpm)`` of the tempo map (v4 writes them as AudioData regions).
+    tempo: list[tuple[float, float]] = field(default_factory=list)
 
 
 @dataclass
@@ -175,6 +177,7 @@ def generate_difficulty_spec(
         njs_offset=0.0,
         raw=raw,
         filename=f"{difficulty}{characteristic}.dat",
+        tempo=list(tempo),
     )
 
 
@@ -460,7 +463,7 @@ def generate_map(
     defaults (``DEFAULT_NPS``, ``DEFAULT_NJS``).
     """
     specs = generate_specs(seed, difficulties=difficulties, version=version, bpm=bpm, duration_s=duration_s, nps=nps, njs=njs, bpm_change=bpm_change)
-    return write_map_files(specs, version=version, bpm=bpm, duration_s=duration_s, bpm_change=bpm_change, song_name=song_name or f"Robo-Saber demo {seed}")
+    return write_map_files(specs, version=version, bpm=bpm, duration_s=duration_s, song_name=song_name or f"Robo-Saber demo {seed}")
 
 
 def generate_specs(
@@ -487,11 +490,18 @@ def generate_specs(
 
 
 def write_map_files(
-    specs: list[DifficultySpec], *, version: str, bpm: float, duration_s: float, bpm_change: bool = True, song_name: str = "Robo-Saber demo"
+    specs: list[DifficultySpec], *, version: str, bpm: float, duration_s: float, song_name: str = "Robo-Saber demo"
 ) -> dict[str, bytes]:
-    """Serialise difficulty specs and an Info.dat of the matching version into ``{file name: bytes}``."""
+    """Serialise difficulty specs and an Info.dat of the matching version into ``{file name: bytes}``.
+
+    All specs share one tempo map (v4 stores it once, in AudioData.dat); ``bpm`` is the Info BPM.
+    """
+    if not specs:
+        raise ValueError("a map needs at least one difficulty")
+    tempo = specs[0].tempo
+    if any(s.tempo != tempo for s in specs):
+        raise ValueError("all difficulties of one map must share the tempo map")
     files: dict[str, bytes] = {}
-    tempo = tempo_events(bpm, duration_s, bpm_change)
     writer = {"2": _difficulty_v2, "3": _difficulty_v3, "4": _difficulty_v4}[version]
     for s in specs:
         files[s.filename] = _dump(writer(s.raw))

@@ -185,3 +185,19 @@ def test_patterns_are_playable(seed):
                 assert all(n.x != w.x for n in during)
         spans = sorted((w.beat, w.beat + w.duration) for w in raw.walls)
         assert all(b0 >= a1 for (_, a1), (b0, _) in zip(spans, spans[1:]))
+
+
+@pytest.mark.parametrize("version", mapgen.VERSIONS)
+def test_custom_tempo_round_trip(tmp_path, version):
+    tempo = [(8.0, 90.0), (40.0, 180.0)]
+    spec = mapgen.generate_difficulty_spec(2, "Hard", version=version, bpm=120.0, duration_s=30.0, tempo=tempo)
+    files = mapgen.write_map_files([spec], version=version, bpm=120.0, duration_s=30.0)
+    d = read_map(mapgen.write_map_folder(files, tmp_path / "m")).difficulty("Hard")
+    ref = BeatTimer.from_bpm_events(120.0, tempo)
+    # v4 regions are rounded to whole samples at 44.1 kHz
+    np.testing.assert_allclose(d.notes.time_s, ref.seconds(d.notes.beat), rtol=0, atol=1 / 44_100)
+    assert (d.notes.beat > 40).any() and (d.notes.beat < 8).any()
+    if version == "4":
+        assert len(json.loads(files["AudioData.dat"])["bpmData"]) == 3
+    no_change = mapgen.generate_map(2, difficulties=("Hard",), version="4", duration_s=30.0, bpm_change=False)
+    assert len(json.loads(no_change["AudioData.dat"])["bpmData"]) == 1
