@@ -150,12 +150,15 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
         t.add_column(col)
     bad = 0
     for r in results:
-        if r.kind is None:
+        if r.kind is None and r.top_level:
             bad += 1
         t.add_row(r.source, r.kind or "[red]rejected[/red]", r.dest or "", r.note)
     out.print(t)
-    if bad:
-        console.print(f"[yellow]{bad} input(s) not added[/yellow]")
+    skipped = sum(1 for r in results if r.kind is None and not r.top_level)
+    if skipped:
+        console.print(f"[yellow]{skipped} file(s) inside folders are not inputs and were left out[/yellow]")
+    if bad or not any(r.kind for r in results):
+        console.print(f"[red]{bad} input(s) could not be added[/red]")
         raise typer.Exit(1)
 
 

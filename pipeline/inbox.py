@@ -97,9 +97,15 @@ class Added:
     kind: str | None
     dest: str | None
     note: str = ""
+    #: Named on the command line (a rejected top-level input is an error; a stray file inside a
+    #: walked folder, e.g. a LICENSE, is only reported).
+    top_level: bool = True
 
 
-def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike]) -> list[Added]:
+GENERIC_NAMES = {"map", "replay", "recording", "song", "level"}
+
+
+def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike], _top: bool = True) -> list[Added]:
     """Copy inputs into the inbox by kind; returns one entry per input found (kind None = rejected)."""
     raw = Path(raw_dir)
     out: list[Added] = []
@@ -117,9 +123,9 @@ def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike]) -> li
             entries = sorted(p.iterdir())
             if not entries:
                 out.append(Added(str(p), None, None, "empty folder"))
-            out.extend(add_inputs(raw, entries))
+            out.extend(add_inputs(raw, entries, _top=False))
         else:
-            out.append(Added(str(p), None, None, "not a map, replay, BOXRR-23 tar or metadata stream"))
+            out.append(Added(str(p), None, None, "not a map, replay, BOXRR-23 tar or metadata stream", _top))
     return out
 
 
@@ -142,7 +148,12 @@ def _add_boxrr_root(raw: Path, root: Path) -> list[Added]:
 def _copy(raw: Path, src: Path, kind: str) -> Added:
     dest_dir = raw / KIND_DIRS[kind]
     dest_dir.mkdir(parents=True, exist_ok=True)
-    dest = dest_dir / src.name
+    name = src.name
+    if src.stem.lower() in GENERIC_NAMES and src.resolve().parent.name:
+        # "king-for-a-day/replay.bsor" -> "king-for-a-day-replay.bsor": the id readers derive from
+        # the file name should say which recording it is
+        name = f"{src.resolve().parent.name}-{src.name}"
+    dest = dest_dir / name
     if dest.exists():
         if _same(src, dest):
             return Added(str(src), kind, str(dest.relative_to(raw)), "already in the inbox")

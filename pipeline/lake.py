@@ -289,6 +289,14 @@ class Transaction:
         tc.rows += table.num_rows
         return written
 
+    def add_files(self, name: str, files: list[str], rows: int, mode: Literal["append", "overwrite"] = "append") -> None:
+        """Adopt data files a worker wrote with :func:`write_part` (validated there) into this commit."""
+        tc = self.tables.get(name)
+        if tc is None:
+            tc = self.tables[name] = TableCommit(mode=mode, files=[], rows=0)
+        tc.files.extend(files)
+        tc.rows += rows
+
     def commit(self) -> Commit:
         if self.committed:
             raise LakeError("transaction already committed")
@@ -327,3 +335,15 @@ def _split_partitions(table: pa.Table, cols: tuple[str, ...]):
             m = pc.is_null(table[c]) if row[c] is None else pc.equal(table[c], row[c])
             mask = m if mask is None else pc.and_(mask, m)
         yield tuple((c, row[c]) for c in cols), table.filter(mask)
+
+
+def write_part(lake_root: str, name: str, table: pa.Table, run_id: str, stage: str, tag: str) -> tuple[list[str], int]:
+    """Write one validated part of table ``name`` from a worker; returns (lake-relative files, rows).
+
+    The files stay invisible until the driver adopts them with :meth:`Transaction.add_files` and
+    commits, so parallel workers write their own data while the run stays atomic.
+    """
+    lake = Lake(lake_root)
+    txn = Transaction(lake, run_id, f"{stage}-{tag}")
+    files = txn.write(name, table)
+    return files, table.num_rows

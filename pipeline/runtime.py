@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import logging
 import os
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -91,49 +91,67 @@ class Runtime:
         num_cpus: float = 1.0,
         max_in_flight: int | None = None,
     ) -> list[Any]:
-        """Apply ``fn`` to every item (in parallel on Ray), returning results in input order.
+        """Apply ``fn`` to every item (in parallel on Ray), returning results in input order."""
+        items = list(items)
+        results: list[Any] = [None] * len(items)
+        for i, r in self.imap_unordered(
+            fn, items, desc=desc, chunk_size=chunk_size, num_cpus=num_cpus, max_in_flight=max_in_flight
+        ):
+            results[i] = r
+        return results
 
-        ``fn`` must be a module-level function (picklable). At most ``max_in_flight`` chunks are
-        outstanding at once, so memory stays bounded however many items there are.
+    def imap_unordered(
+        self,
+        fn: Callable[[Any], Any],
+        items: Iterable[Any],
+        *,
+        desc: str = "working",
+        chunk_size: int = 1,
+        num_cpus: float = 1.0,
+        max_in_flight: int | None = None,
+    ) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, fn(item))`` as results complete, with at most ``max_in_flight`` chunks out.
+
+        ``fn`` must be a module-level function (picklable). The driver holds only the results in
+        flight, so memory stays bounded however many items there are.
         """
         items = list(items)
-        chunks = [items[i : i + chunk_size] for i in range(0, len(items), max(1, chunk_size))]
-        results: list[list[Any] | None] = [None] * len(chunks)
+        chunks = [list(range(i, min(i + chunk_size, len(items)))) for i in range(0, len(items), max(1, chunk_size))]
         with self._progress(desc, len(items)) as (progress, task):
             if not self.uses_ray:
-                for i, chunk in enumerate(chunks):
-                    results[i] = [fn(it) for it in chunk]
+                for chunk in chunks:
+                    for i in chunk:
+                        yield i, fn(items[i])
                     self.nodes_used.add("local")
                     progress.advance(task, len(chunk))
-            else:
-                import ray
+                return
+            import ray
+            from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-                from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
-
-                remote = ray.remote(num_cpus=num_cpus)(_run_chunk)
-                # Deal chunks round-robin over the nodes that have CPUs (soft affinity: a busy or
-                # dead node's chunk runs elsewhere), so short tasks do not all pile onto the head.
-                cpu_nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n["Resources"].get("CPU", 0) > 0]
-                limit = max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
-                pending: dict[Any, int] = {}
-                next_chunk = 0
-                while next_chunk < len(chunks) or pending:
-                    while next_chunk < len(chunks) and len(pending) < limit:
-                        opts = {}
-                        if len(cpu_nodes) > 1:
-                            node = cpu_nodes[next_chunk % len(cpu_nodes)]
-                            opts["scheduling_strategy"] = NodeAffinitySchedulingStrategy(node, soft=True)
-                        ref = remote.options(**opts).remote(fn, chunks[next_chunk])
-                        pending[ref] = next_chunk
-                        next_chunk += 1
-                    done, _ = ray.wait(list(pending), num_returns=1)
-                    for ref in done:
-                        idx = pending.pop(ref)
-                        node, out = ray.get(ref)
-                        self.nodes_used.add(node)
-                        results[idx] = out
-                        progress.advance(task, len(chunks[idx]))
-        return [r for chunk in results for r in (chunk or [])]
+            remote = ray.remote(num_cpus=num_cpus)(_run_chunk)
+            # Deal chunks round-robin over the nodes that have CPUs (soft affinity: a busy or dead
+            # node's chunk runs elsewhere), so short tasks do not all pile onto the head node.
+            cpu_nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n["Resources"].get("CPU", 0) > 0]
+            limit = max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
+            pending: dict[Any, int] = {}
+            next_chunk = 0
+            while next_chunk < len(chunks) or pending:
+                while next_chunk < len(chunks) and len(pending) < limit:
+                    opts = {}
+                    if len(cpu_nodes) > 1:
+                        node = cpu_nodes[next_chunk % len(cpu_nodes)]
+                        opts["scheduling_strategy"] = NodeAffinitySchedulingStrategy(node, soft=True)
+                    ref = remote.options(**opts).remote(fn, [items[i] for i in chunks[next_chunk]])
+                    pending[ref] = next_chunk
+                    next_chunk += 1
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    idx = pending.pop(ref)
+                    node, out = ray.get(ref)
+                    self.nodes_used.add(node)
+                    for i, r in zip(chunks[idx], out):
+                        yield i, r
+                    progress.advance(task, len(chunks[idx]))
 
     def _progress(self, desc: str, total: int):
         from contextlib import contextmanager

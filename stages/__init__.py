@@ -4,6 +4,9 @@ A stage never imports another stage. ``ALL_STAGES`` lists them in declaration or
 them by the tables they read and write.
 """
 
+from stages.ingest_maps import IngestMaps
+from stages.ingest_replays import IngestReplays
+from stages.link_replays import LinkReplays
 from stages.scan_inbox import ScanInbox
 
-ALL_STAGES = [ScanInbox]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, LinkReplays]
