@@ -38,6 +38,8 @@ from robosaber.game.timing import BeatTimer
 MATCH_BEATS = 1e-3
 #: No song is this many beats long (hours at any tempo); larger values are corrupt.
 MAX_ABS_BEAT = 1e6
+#: Upper bound on expanded chain links per difficulty (a guard against tiny files that explode).
+MAX_CHAIN_LINKS = 1_000_000
 ANY_DIRECTION = 8
 
 
@@ -106,6 +108,9 @@ def _validate(raw: RawDifficulty, source: str) -> list[str]:
     _check_range(source, "arc", ab, [o.mid_anchor for o in raw.arcs], "mid-anchor mode", 0, 2)
     cb = [o.beat for o in raw.chains]
     _check_range(source, "chain", cb, [o.slices for o in raw.chains], "slice count", 1, 10_000)
+    n_links = sum(ch.slices - 1 for ch in raw.chains)
+    if n_links > MAX_CHAIN_LINKS:
+        raise InputError(source, f"chains expand to {n_links} links (more than {MAX_CHAIN_LINKS})")
     for k, ch in enumerate(raw.chains):
         if ch.squish == 0:
             raise InputError(source, f"chain {k} at beat {ch.beat:g} has squish 0 (crashes the game)")

@@ -208,3 +208,8 @@ def test_corrupt_member_data(tmp_path):
 )
 def test_absurd_beats_and_tempo(tmp_path, diff, fragment):
     _fails(_folder(tmp_path, _info(), diff), "E.dat", fragment)
+
+
+def test_chain_link_explosion_rejected(tmp_path):
+    chain = {"c": 0, "b": 1, "x": 0, "y": 0, "d": 1, "tb": 2, "tx": 0, "ty": 1, "sc": 10_000, "s": 1}
+    _fails(_folder(tmp_path, _info(), {"version": "3.0.0", "burstSliders": [chain] * 101}), "links (more than 1000000)")
