@@ -1,4 +1,5 @@
-"""Recompute a replay's stored (unmodified) score from its note events (replay-formats.md s4.2).
+"""Recompute a replay's stored (unmodified) score from its note events (replay-formats.md s4.2),
+and join a replay's note events to its map's notes (s4.1).
 
 The game's rule, as :mod:`robosaber.game.scoring` implements it: every note event (at its event
 time) and every wall hit (at its hit time) is replayed in time order (stable: file order breaks
@@ -9,7 +10,7 @@ ties, note events before wall hits) through the combo multiplier; a good cut add
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
 
@@ -18,6 +19,7 @@ from robosaber.game.scoring import SCORE_DEFS, ComboMultiplier, cut_score
 
 if TYPE_CHECKING:
     from robosaber.formats.recording import Recording
+    from robosaber.game.objects import Difficulty
 
 _EVENT_GOOD = 0
 
@@ -64,3 +66,74 @@ def recompute_score(rec: "Recording") -> int:
         else:
             combo.negative()
     return total
+
+
+def decode_note_id(note_id: int, event_type: int = 0, long_form: Optional[bool] = None) -> tuple[int, int, int, int, int]:
+    """``(scoring_type, lane, layer, colour, direction)`` of a BSOR note id (replay-formats.md s3.4).
+
+    ``long_form`` None picks by value (>= 100000 is the extended form); force it to retry the other
+    reading when a decoded id matches no map note. Bombs (``event_type`` 3) carry odd ids: with a
+    colour digit of 3 (Quest, ``20039``) the digits are read as they are; otherwise an old mod wrote
+    colour -1 (``19999`` = lane 0, layer 0) and the digits of ``id + 1`` give the position. Bombs
+    decode with colour -1 and direction 9.
+    """
+    nid = int(note_id)
+    if event_type == 3:
+        base = nid if (nid // 10) % 10 == 3 else nid + 1
+        s, lane, layer, _, _ = decode_note_id(base, 0, long_form)
+        return s, lane, layer, -1, 9
+    if long_form is None:
+        long_form = nid >= 100_000
+    if long_form:
+        return nid // 10_000_000, (nid // 1_000_000) % 10, (nid // 100_000) % 10, (nid // 10) % 10, nid % 10
+    return nid // 10_000, (nid // 1000) % 10, (nid // 100) % 10, (nid // 10) % 10, nid % 10
+
+
+def match_map_notes(rec: "Recording", difficulty: "Difficulty", max_dt_s: float = 0.05) -> np.ndarray:
+    """Index of the map note each note event belongs to, ``-1`` for bombs and unmatched events.
+
+    The join of replay-formats.md s4.1: the difficulty is mirrored first for a left-handed replay;
+    an event matches the not yet taken map note with the same id whose time is nearest its
+    ``spawn_time`` (within ``max_dt_s``). Ids that match nothing are retried by position, colour
+    and direction only (old mods record scoring type 0; codes >= 10 overflow the short form), in
+    both id forms. On real replays every colour note appears exactly once.
+    """
+    if rec.left_handed:
+        from robosaber.game.mirror import mirror_difficulty
+
+        difficulty = mirror_difficulty(difficulty)
+    notes = difficulty.notes
+    times = np.asarray(notes.time_s, np.float64)
+    by_id: dict[int, list[int]] = {}
+    by_pos: dict[tuple[int, int, int, int], list[int]] = {}
+    for j, nid in enumerate(np.asarray(notes.note_id).tolist()):
+        by_id.setdefault(int(nid), []).append(j)
+        key = (int(notes.lane[j]), int(notes.layer[j]), int(notes.colour[j]), int(notes.direction[j]))
+        by_pos.setdefault(key, []).append(j)
+    taken = np.zeros(len(notes), bool)
+    out = np.full(len(rec.notes), -1, np.int64)
+
+    def nearest(cands: list[int], t: float) -> int:
+        free = [j for j in cands if not taken[j]]
+        if not free:
+            return -1
+        j = min(free, key=lambda k: abs(times[k] - t))
+        return j if abs(times[j] - t) <= max_dt_s else -1
+
+    ev = rec.notes
+    for i in range(len(ev)):
+        etype = int(ev.event_type[i])
+        if etype == 3:
+            continue
+        nid, t = int(ev.note_id[i]), float(ev.spawn_time[i])
+        j = nearest(by_id.get(nid, []), t)
+        if j < 0:
+            for form in (nid >= 100_000, nid < 100_000):
+                _, lane, layer, colour, direction = decode_note_id(nid, etype, form)
+                j = nearest(by_pos.get((lane, layer, colour, direction), []), t)
+                if j >= 0:
+                    break
+        if j >= 0:
+            taken[j] = True
+            out[i] = j
+    return out

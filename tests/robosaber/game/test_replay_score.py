@@ -5,8 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robosaber.formats.recording import EVENT_GOOD, EVENT_MISS, make_synthetic_recording, read_recording
-from robosaber.game.replay_score import note_cut_scores, recompute_score, scoring_type_of
+from robosaber.formats.recording import EVENT_BOMB, EVENT_GOOD, EVENT_MISS, make_synthetic_recording, read_recording
+from robosaber.game.replay_score import (
+    decode_note_id,
+    match_map_notes,
+    note_cut_scores,
+    recompute_score,
+    scoring_type_of,
+)
 
 REAL_SCORES = {
     "metaguard-xror/sample1.bsor": 1406415,
@@ -62,3 +68,51 @@ def test_multiplier_rule_on_synthetic_events():
     ev.was_cut_too_soon[0] = True
     assert note_cut_scores(rec)[0] == 0
     assert np.isclose(recompute_score(rec), expected - 115 * 8 + 115 * 4 - 115)
+
+
+SIMSABER = ["naughty-little-demon", "as-it-was", "king-for-a-day", "bang"]
+
+
+@pytest.mark.parametrize("name", SIMSABER)
+def test_replay_joins_its_map(real_data, name):
+    from robosaber.formats.maps.reader import read_map
+
+    folder = real_data / "metaguard-simsaber" / name
+    rec = read_recording(folder / "replay.bsor")
+    bm = read_map(folder / "map")
+    assert bm.hash == rec.map_hash
+    diff = bm.difficulty(rec.difficulty, rec.mode)
+    idx = match_map_notes(rec, diff)
+    colour_events = rec.notes.event_type != EVENT_BOMB
+    # every colour note appears exactly once as a good cut, bad cut or miss
+    assert (idx[colour_events] >= 0).all() and (idx[~colour_events] == -1).all()
+    assert sorted(idx[colour_events].tolist()) == list(range(len(diff.notes)))
+    np.testing.assert_allclose(diff.notes.time_s[idx[colour_events]], rec.notes.spawn_time[colour_events], atol=1e-4)
+
+
+def test_join_left_handed_and_old_mod_ids(real_data):
+    from robosaber.formats.maps.reader import read_map
+    from robosaber.game.mirror import mirror_difficulty
+
+    folder = real_data / "metaguard-simsaber" / "as-it-was"
+    rec = read_recording(folder / "replay.bsor")
+    diff = read_map(folder / "map").difficulty(rec.difficulty, rec.mode)
+    direct = match_map_notes(rec, diff)
+    # the same play as seen by a left-handed player: ids of the mirrored map, leftHanded set
+    mirrored = mirror_difficulty(diff)
+    rec.notes.note_id[:] = mirrored.notes.note_id[direct]
+    rec.left_handed = True
+    np.testing.assert_array_equal(match_map_notes(rec, diff), direct)
+    # an old mod (scoring type digit 0) still joins by position, colour and direction
+    rec.left_handed = False
+    rec.notes.note_id[:] = diff.notes.note_id[direct] % 10000
+    np.testing.assert_array_equal(match_map_notes(rec, diff), direct)
+
+
+def test_decode_note_id():
+    assert decode_note_id(31016) == (3, 1, 0, 1, 6)
+    assert decode_note_id(121200013) == (12, 1, 2, 1, 3)
+    assert decode_note_id(100213, long_form=False) == (10, 0, 2, 1, 3)
+    assert decode_note_id(19999, 3) == (2, 0, 0, -1, 9)
+    assert decode_note_id(22999, 3) == (2, 3, 0, -1, 9)
+    assert decode_note_id(21039, 3) == (2, 1, 0, -1, 9)
