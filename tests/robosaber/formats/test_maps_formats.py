@@ -251,3 +251,18 @@ def test_njs_fallback_and_non_standard(tmp_path):
     d = m.difficulty("ExpertPlus", "OneSaber")
     assert d.njs == 16 and not d.is_standard
     assert any("fallback" in w for w in d.warnings)
+
+
+def test_folder_with_single_inner_folder_and_table_schemas(tmp_path):
+    from robosaber.formats.maps import DIFFICULTIES_SCHEMA, MAP_OBJECTS_SCHEMA, MAPS_SCHEMA, map_tables
+
+    diff = _dump({"_version": "2.2.0", "_notes": [{"_time": 1, "_lineIndex": 0, "_lineLayer": 0, "_type": 0, "_cutDirection": 1}],
+                  "_obstacles": [{"_time": 2, "_lineIndex": 3, "_type": 0, "_duration": 1, "_width": 1}]})
+    outer = tmp_path / "outer"
+    _write(outer.parent, {}, name="outer")
+    _write(outer, {"info.DAT": _info_v2({"Expert": "E.dat"}), "E.dat": diff}, name="Song (Mapper)")
+    m = read_map(outer)
+    t = map_tables(m)
+    assert t["maps"].schema == MAPS_SCHEMA and t["difficulties"].schema == DIFFICULTIES_SCHEMA
+    assert t["map_objects"].schema == MAP_OBJECTS_SCHEMA
+    assert t["map_objects"]["kind"].to_pylist() == ["note", "wall"]
