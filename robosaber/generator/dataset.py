@@ -55,24 +55,21 @@ def windows_from_pair(
         return []
     pose = motion.to_pose27()
     anchors = rng.integers(lo, hi + 1, size=count)
+    # One feature query for every chunk anchor of every window.
+    times = motion.t0 + (anchors[:, None] + np.arange(r)[None, :] * t_) / motion.fps
+    g = game_features(
+        difficulty, times.reshape(-1), n=config.n_objects, lookahead_s=config.lookahead_s, floor_s=config.floor_s
+    )
+
+    def per_window(a: np.ndarray) -> np.ndarray:
+        return a.reshape(count, r, *a.shape[1:])
+
+    feats = {k: per_window(getattr(g, k)) for k in WINDOW_KEYS[1:]}
     out = []
-    for f0 in anchors:
-        keys = pose[f0 - lo : f0 + r * t_ + 1 : s]
-        times = motion.t0 + (f0 + np.arange(r) * t_) / motion.fps
-        g = game_features(
-            difficulty, times, n=config.n_objects, lookahead_s=config.lookahead_s, floor_s=config.floor_s
-        )
-        out.append(
-            {
-                "keyframes": keys.astype(np.float32),
-                "notes": g.notes,
-                "notes_mask": g.notes_mask,
-                "bombs": g.bombs,
-                "bombs_mask": g.bombs_mask,
-                "walls": g.walls,
-                "walls_mask": g.walls_mask,
-            }
-        )
+    for i, f0 in enumerate(anchors):
+        w = {"keyframes": pose[f0 - lo : f0 + r * t_ + 1 : s].astype(np.float32)}
+        w.update({k: v[i] for k, v in feats.items()})
+        out.append(w)
     return out
 
 

@@ -81,7 +81,7 @@ def play_many(
     n_candidates: int = 64,
     argmax: bool = False,
     scorer: Scorer | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
     start_s: float = 0.0,
     end_s: float | Sequence[float] | None = None,
     start_pose: np.ndarray | None = None,
@@ -91,7 +91,8 @@ def play_many(
 
     ``end_s`` defaults to each map's last object end plus ``TAIL_S``; ``start_pose`` ``(27,)`` is the
     world pose held at ``start_s`` (default :func:`rest_pose`); ``context_frames`` executed frames are
-    passed to the scorer (for swing angles before a cut).
+    passed to the scorer (for swing angles before a cut). ``device`` defaults to the model's; a
+    different one moves the model there (in place). ``scorer`` defaults to :class:`ProximityScorer`.
     """
     if len(difficulties) != len(seeds):
         raise InputError("play", f"{len(difficulties)} difficulties but {len(seeds)} seeds")
@@ -100,7 +101,7 @@ def play_many(
     if n_candidates < 1:
         raise InputError("play", f"n_candidates must be >= 1, got {n_candidates}")
     cfg = model.cfg
-    dev = torch.device(device)
+    dev = torch.device(device) if device is not None else next(model.parameters()).device
     model = model.to(dev).eval()
     scorer = scorer if scorer is not None else ProximityScorer(cfg.player_height_m, lambda_bomb=cfg.lambda_bomb)
     scorer.prepare(difficulties, dev)
@@ -189,7 +190,7 @@ def play(
     seed: int = 0,
     argmax: bool = False,
     scorer: Scorer | None = None,
-    device: str | torch.device = "cpu",
+    device: str | torch.device | None = None,
     **kwargs,
 ) -> PlayResult:
     """Play one map: the motion (anchor frame at ``start_s`` then ``S`` chunks of ``T`` frames) and

@@ -145,3 +145,14 @@ def test_proximity_scorer_rewards_a_good_cut_only():
     batch.dead[:] = True
     out = sc(batch)
     assert out.reward[0].tolist() == [0.0, 0.0, 0.0] and not out.hit.any()
+
+
+def test_play_metrics_average_the_rollouts(model):
+    from robosaber.generator.evaluate import make_val_fn, play_metrics
+
+    ds = [make_difficulty(duration_s=1.0), make_difficulty(duration_s=1.0, seed=2)]
+    m = play_metrics(model, ds, n_candidates=4)
+    singles = [play(model, d, n_candidates=4, seed=0) for d in ds]
+    assert m["reward"] == pytest.approx(np.mean([r.reward.mean() for r in singles]), abs=1e-6)
+    assert m["cut"] == pytest.approx(np.mean([r.note_dead.mean() for r in singles]))
+    assert make_val_fn(ds, n_candidates=4)(model, 0) == m

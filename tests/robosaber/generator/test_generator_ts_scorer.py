@@ -62,3 +62,13 @@ def test_play_with_torchsaber_marks_only_cut_notes_dead():
     assert res.note_dead.shape == (len(d.notes),)
     assert int(res.note_dead.sum()) == int(res.notes_hit.sum())
     assert np.all(np.isfinite(res.reward))
+
+
+def test_play_metrics_reports_the_whole_play_torchsaber_score():
+    from robosaber.generator.evaluate import play_metrics
+    from robosaber.torchsaber.config import TorchSaberConfig
+
+    torch.manual_seed(0)
+    model = Generator(tiny()).eval()
+    m = play_metrics(model, [make_difficulty(duration_s=1.0)], n_candidates=2, ts_config=TorchSaberConfig.torchsaber())
+    assert 0.0 <= m["ts"] <= 1.0 and set(m) == {"reward", "cut", "ts"}

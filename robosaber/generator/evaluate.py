@@ -1,0 +1,76 @@
+"""Held-out evaluation of a generator by playing maps, usable as ``train(..., val_fn=...)``.
+
+:func:`play_metrics` plays every held-out difficulty (batched) and reports the mean executed
+chunk reward, the fraction of notes the motion cut, and, when a TorchSaber config is given, the
+whole-play TorchSaber score ``r_TS`` (paper eq. 13 over the entire generated motion, the held-out
+metric of the paper's Fig. 12).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import torch
+
+from robosaber.game.objects import Difficulty
+from robosaber.generator.infer import PlayResult, play_many
+from robosaber.generator.model import Generator
+from robosaber.generator.scorer import Scorer
+
+
+def whole_play_ts_score(results: Sequence[PlayResult], difficulties: Sequence[Difficulty], ts_config) -> list[float]:
+    """TorchSaber ``r_TS`` of each played motion against its difficulty (imports TorchSaber)."""
+    from robosaber.torchsaber.simulate import score_motion
+
+    return [float(score_motion(r.motion, d, ts_config).r_ts.reshape(-1)[0]) for r, d in zip(results, difficulties)]
+
+
+def play_metrics(
+    model: Generator,
+    difficulties: Sequence[Difficulty],
+    *,
+    seeds: Sequence[int] | None = None,
+    n_candidates: int = 64,
+    lookahead_s: float = 2.0,
+    argmax: bool = False,
+    scorer: Scorer | None = None,
+    device: str | torch.device | None = None,
+    ts_config=None,
+) -> dict[str, float]:
+    """Play the difficulties (seed ``seeds[i]``, default 0) and average: ``reward`` (executed chunk
+    reward), ``cut`` (fraction of notes cut) and, with ``ts_config``, ``ts`` (whole-play r_TS)."""
+    seeds = [0] * len(difficulties) if seeds is None else list(seeds)
+    res = play_many(
+        model,
+        difficulties,
+        seeds,
+        n_candidates=n_candidates,
+        lookahead_s=lookahead_s,
+        argmax=argmax,
+        scorer=scorer,
+        device=device,
+    )
+    out = {
+        "reward": float(np.mean([r.reward.mean() for r in res])),
+        "cut": float(np.mean([r.note_dead.mean() if len(r.note_dead) else 0.0 for r in res])),
+    }
+    if ts_config is not None:
+        out["ts"] = float(np.mean(whole_play_ts_score(res, difficulties, ts_config)))
+    return out
+
+
+def make_val_fn(
+    difficulties: Sequence[Difficulty],
+    scorer_factory: Callable[[], Scorer] | None = None,
+    **kwargs,
+) -> Callable[[Generator, int], dict[str, float]]:
+    """A ``val_fn(model, step)`` for :func:`robosaber.generator.train.train` that calls
+    :func:`play_metrics` (keyword arguments as there; a fresh scorer from ``scorer_factory`` each
+    call, default the proximity scorer)."""
+
+    def val_fn(model: Generator, step: int) -> dict[str, float]:
+        scorer = scorer_factory() if scorer_factory is not None else None
+        return play_metrics(model, difficulties, scorer=scorer, **kwargs)
+
+    return val_fn
