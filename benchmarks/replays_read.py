@@ -40,7 +40,9 @@ REPO = Path(__file__).resolve().parents[1]
 
 def _git_commit() -> str:
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=REPO)
+        out = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=REPO
+        )
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "robosaber/formats", "robosaber/motion"],
             capture_output=True, text=True, cwd=REPO,
@@ -83,7 +85,8 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmpdir:
         tmp = Path(tmpdir)
         bsor, xror, what = _inputs(args.data, tmp)
-        tar = write_user_tar(tmp / "shard", "0bench-user", {p.stem + str(i): p.read_bytes() for i, p in enumerate(xror)})
+        members = {p.stem + str(i): p.read_bytes() for i, p in enumerate(xror)}
+        tar = write_user_tar(tmp / "shard", "0bench-user", members)
         for p in bsor + xror + [tar]:
             p.read_bytes()  # warm the page cache
         rows = []
@@ -102,19 +105,24 @@ def main() -> None:
         add("read_bsor + tables", bsor, each(bsor, lambda p: recording_tables(read_bsor(p.read_bytes(), str(p)))))
         add("file read (.xror)", xror, each(xror, lambda p: p.read_bytes()))
         add("read_xror", xror, each(xror, lambda p: read_xror(p.read_bytes(), str(p))))
-        add("read_xror (fpzip in-process)", xror, each(xror, lambda p: read_xror(p.read_bytes(), str(p), isolate_fpzip=False)))
+        add(
+            "read_xror (fpzip in-process)",
+            xror,
+            each(xror, lambda p: read_xror(p.read_bytes(), str(p), isolate_fpzip=False)),
+        )
         add("read_xror + motion", xror, each(xror, lambda p: recording_to_motion(read_xror(p.read_bytes(), str(p)))))
         add("read_xror + tables", xror, each(xror, lambda p: recording_tables(read_xror(p.read_bytes(), str(p)))))
         add("boxrr tar: stream only", xror, lambda: [m for m in iter_tar_recordings(tar)])
         add("boxrr tar: stream + read_xror", xror, lambda: [read_member(m) for m in iter_tar_recordings(tar)])
 
-    import fpzip  # noqa: F401 - version only
+    import fpzip
     import pyarrow
 
     print("Replay reading throughput, one process, one thread (best of", args.repeat, "runs)")
     print(f"machine   : {platform.node()} {platform.machine()} {platform.processor() or ''} "
           f"({os.cpu_count()} logical CPUs, load avg {os.getloadavg()[0]:.2f})")
-    print(f"python    : {sys.version.split()[0]}  numpy {np.__version__}  pyarrow {pyarrow.__version__}")
+    print(f"python    : {sys.version.split()[0]}  numpy {np.__version__}  pyarrow {pyarrow.__version__}  "
+          f"fpzip {getattr(fpzip, '__version__', '?')}")
     print(f"git commit: {_git_commit()}")
     print(f"inputs    : {what}")
     print()

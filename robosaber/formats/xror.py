@@ -188,14 +188,21 @@ def fpzip_decompress_many(
         results = np.zeros(n_blobs, np.uint64)
         values = np.empty(int(offsets[-1]), np.float32)
 
+    # Buffers are prepared before any fork so the child only calls into fpzip (no allocations).
+    # np.zeros maps fresh zero pages lazily: the padding costs nothing unless it is read.
+    padded = []
+    for k, (_, blob) in enumerate(blobs):
+        buf = np.zeros(len(blob) + _PAD_BYTES_PER_VALUE * totals[k] + 4096, np.uint8)
+        buf[: len(blob)] = np.frombuffer(bytes(blob), np.uint8)
+        padded.append(buf)
+    targets = [values.ctypes.data + 4 * int(offsets[k]) for k in range(n_blobs)]
+    limits = [len(blob) for _, blob in blobs]
+
     def run_all() -> None:
-        for k, (_, blob) in enumerate(blobs):
-            # np.zeros maps fresh zero pages lazily: the padding costs nothing unless it is read.
-            padded = np.zeros(len(blob) + _PAD_BYTES_PER_VALUE * totals[k] + 4096, np.uint8)
-            padded[: len(blob)] = np.frombuffer(bytes(blob), np.uint8)
-            used = _decode_into(padded, values.ctypes.data + 4 * int(offsets[k]))
+        for k in range(n_blobs):
+            used = _decode_into(padded[k], targets[k])
             results[k] = used
-            if used == 0 or used > len(blob):
+            if used == 0 or used > limits[k]:
                 return
 
     if isolate:

@@ -68,7 +68,9 @@ def recompute_score(rec: "Recording") -> int:
     return total
 
 
-def decode_note_id(note_id: int, event_type: int = 0, long_form: Optional[bool] = None) -> tuple[int, int, int, int, int]:
+def decode_note_id(
+    note_id: int, event_type: int = 0, long_form: Optional[bool] = None
+) -> tuple[int, int, int, int, int]:
     """``(scoring_type, lane, layer, colour, direction)`` of a BSOR note id (replay-formats.md s3.4).
 
     ``long_form`` None picks by value (>= 100000 is the extended form); force it to retry the other

@@ -105,7 +105,8 @@ def test_tar_streams_from_unseekable_fileobj(shard):
 def test_per_member_errors_and_corrupt_tars(tmp_path):
     buf = io.BytesIO()
     with tarfile.open(fileobj=buf, mode="w") as tar:
-        for name, data in [("flat.xror", b"x"), ("u/big.xror", b"y" * 100), ("u/ok.xror", b"z"), ("u/readme.txt", b"t")]:
+        entries = [("flat.xror", b"x"), ("u/big.xror", b"y" * 100), ("u/ok.xror", b"z"), ("u/readme.txt", b"t")]
+        for name, data in entries:
             info = tarfile.TarInfo(name)
             info.size = len(data)
             tar.addfile(info, io.BytesIO(data))

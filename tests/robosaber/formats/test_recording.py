@@ -50,7 +50,8 @@ def test_dispatch_on_content(tmp_path):
 
 
 def test_normalisation_helpers():
-    assert normalise_hash("8d0edfbe3a32babadf699bdb1937a1c0cae1dbdc_1677a (X)") == "8D0EDFBE3A32BABADF699BDB1937A1C0CAE1DBDC"
+    raw = "8d0edfbe3a32babadf699bdb1937a1c0cae1dbdc_1677a (X)"
+    assert normalise_hash(raw) == "8D0EDFBE3A32BABADF699BDB1937A1C0CAE1DBDC"
     assert normalise_hash("custom_level_xyz") == ""
     assert normalise_difficulty(9) == ("ExpertPlus", 9)
     assert normalise_difficulty("7") == ("Expert", 7)
