@@ -8,5 +8,6 @@ from stages.ingest_maps import IngestMaps
 from stages.ingest_replays import IngestReplays
 from stages.link_replays import LinkReplays
 from stages.scan_inbox import ScanInbox
+from stages.score_replays import ScoreReplays
 
-ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, LinkReplays]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, LinkReplays, ScoreReplays]

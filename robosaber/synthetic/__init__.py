@@ -1,0 +1,1 @@
+"""Synthetic data: judged recordings of scripted players and the embedded demo corpus."""
