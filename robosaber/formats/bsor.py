@@ -365,8 +365,8 @@ def write_bsor(rec: Recording, string_lengths: Optional[str] = None) -> bytes:
     A recording read from a BSOR file is written back byte for byte. ``string_lengths``: ``"utf16"``
     writes UTF-16 code-unit counts as BeatLeader's C# PC plugin does, ``"utf8"`` byte counts as the
     C++ Quest mod does; the default picks by platform (``oculus`` -> utf8). Per-frame fps default to 0
-    when unknown; misses and bombs carry no cut block; garbage blocks are written from their raw
-    bytes (zeros when unknown).
+    when unknown, a missing stored score and jump distance as 0; misses and bombs carry no cut block;
+    garbage blocks are written from their raw bytes (zeros when unknown).
     """
     if string_lengths is None:
         string_lengths = "utf8" if rec.platform == "oculus" else "utf16"
