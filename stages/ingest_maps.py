@@ -31,7 +31,7 @@ def _read_one(args: tuple[str, str, float, float]) -> tuple[str, object]:
         bm.source = rel
         return "ok", (bm.hash, map_tables(bm))
     except InputError as exc:
-        return "bad", exc.problem
+        return "bad", str(exc)  # keeps the file inside the map that is at fault
 
 
 class IngestMaps(Stage):
