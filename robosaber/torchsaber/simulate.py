@@ -121,11 +121,15 @@ def _params(cfg: TorchSaberConfig) -> dict:
     }
 
 
-def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig) -> tuple[torch.Tensor, int]:
-    """First frame (B, N) int32 and width W of each object's purview window (appear_dt)."""
+def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig, n_frames: int) -> tuple[torch.Tensor, int]:
+    """First frame (B, N) int32 and width W of each object's purview window (appear_dt), cut to the
+    ``n_frames`` simulated frames (a 16-frame chunk needs 17 columns, not the 2.1 s window's 129)."""
     lo, hi = cfg.appear_dt
     width = int(math.ceil((hi - lo) * cfg.fps)) + 3
     k0 = torch.floor((obj_time.view(1, -1) - hi - t0.view(-1, 1)) * cfg.fps).to(torch.int32) - 1
+    if width > n_frames:
+        # frames kstart .. kstart + n_frames - 1 still cover every frame in [1, n_frames - 1]
+        k0, width = k0.clamp(min=0), n_frames
     return k0.contiguous(), width
 
 
@@ -176,8 +180,8 @@ def simulate(
     params = _params(cfg)
     vel = SW.cut_velocity(pos, quat, cfg)
 
-    kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg)
-    kstart_b, _ = window_start(objects.bomb_f[:, K.F_TIME], t0_rel, cfg)
+    kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg, F)
+    kstart_b, width_b = window_start(objects.bomb_f[:, K.F_TIME], t0_rel, cfg, F)
     no_dead_b = torch.zeros((B, Nb), dtype=torch.uint8, device=dev)
     if backend == "warp":
         hits = K.launch_object_hits
@@ -188,7 +192,7 @@ def simulate(
     else:
         raise ValueError(f"backend must be 'warp' or 'reference', got {backend!r}")
     codes = hits(pos, quat, vel, t0_rel, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params)
-    bcodes = hits(pos, quat, vel, t0_rel, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width, params)
+    bcodes = hits(pos, quat, vel, t0_rel, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
     wdist, winside = walls(pos, t0_rel, objects.wall_f, params)
 
     frame_dt = 1.0 / cfg.fps
@@ -221,7 +225,7 @@ def simulate(
     else:
         good_frame = torch.where(good, hit_frame, -1)
         dt0 = (note_t.view(1, N) - t0_rel.view(B, 1)).to(torch.float64)
-        pre, post, swing = SW.torchsaber_swing(u, good_frame, d["saber"], cut_dir, dt0, cfg)
+        pre, post, swing = SW.torchsaber_swing(u, good_frame, colour.clamp(0, 1), cut_dir, dt0, cfg)
 
     alive_appeared = d["appeared"] & ~dead_t
     n_opp = alive_appeared.sum(-1)

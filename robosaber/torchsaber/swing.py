@@ -71,8 +71,29 @@ def cut_velocity(pos: torch.Tensor, quat: torch.Tensor, cfg: TorchSaberConfig) -
         v = torch.zeros_like(tip)
         v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) * cfg.fps
         return v.contiguous()
-    v = gradient(tip, dim=1) * cfg.fps
-    return gaussian_smooth(v, cfg.velocity_sigma_frames, dim=1).contiguous()
+    B, F = tip.shape[:2]
+    if F > 256:
+        v = gradient(tip, dim=1) * cfg.fps
+        return gaussian_smooth(v, cfg.velocity_sigma_frames, dim=1).contiguous()
+    op = _smoothed_gradient_operator(F, cfg.velocity_sigma_frames, cfg.fps, str(tip.device))
+    return torch.einsum("fk,bkc->bfc", op, tip.reshape(B, F, 6)).reshape(B, F, 2, 3).contiguous()
+
+
+_OPERATORS: dict[tuple[int, float, float, str], torch.Tensor] = {}
+
+
+def _smoothed_gradient_operator(n: int, sigma: float, fps: float, device: str) -> torch.Tensor:
+    """(n, n) float32 matrix of ``gaussian_smooth(gradient(x) * fps)`` along frames (both linear),
+    cached per length so a candidate-loop call costs one small matmul."""
+    key = (n, sigma, fps, device)
+    op = _OPERATORS.get(key)
+    if op is None:
+        eye = torch.eye(n, dtype=torch.float64)
+        op = gaussian_smooth(gradient(eye, dim=0) * fps, sigma, dim=0).to(torch.float32).to(device)
+        if len(_OPERATORS) > 64:
+            _OPERATORS.clear()
+        _OPERATORS[key] = op
+    return op
 
 
 def cut_axes(cos: torch.Tensor, sin: torch.Tensor) -> torch.Tensor:
@@ -106,43 +127,56 @@ def torchsaber_angles(u: torch.Tensor, cut_dir: torch.Tensor, quantise: bool) ->
 def torchsaber_swing(
     u: torch.Tensor,
     cut_frame: torch.Tensor,
-    saber: torch.Tensor,
+    colour: torch.Tensor,
     cut_dir: torch.Tensor,
     note_dt0: torch.Tensor,
     cfg: TorchSaberConfig,
+    dense: bool | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Released-code pre and post terms and swing score per note.
 
     ``u`` (B, F, 2, 3) blade directions; ``cut_frame`` (B, N) frame of the good cut (-1: none);
-    ``saber`` (B, N) saber of the note's colour; ``cut_dir`` (N, 3); ``note_dt0`` (B, N) time to
+    ``colour`` (N,) the note's colour = its saber; ``cut_dir`` (N, 3); ``note_dt0`` (B, N) time to
     arrival at frame 0 (s). The pre window is the ``pre_frames`` frames before the cut, the post
     window the cut frame and ``post_frames`` after, both clamped to frames 1..F-1 and restricted to
     frames where the note is in purview (``appear_dt``). A window with no such frame gives a NaN
     term and a swing of 0, as in the released code. Returns ``(pre, post, swing)`` (B, N) in [0, 1].
+    ``dense`` picks the evaluation (all frames at once, or gathered windows per note); by default
+    the smaller one for this length. Both give the same numbers.
     """
     B, F = u.shape[:2]
     N = cut_frame.shape[1]
     dev = u.device
     lo, hi = cfg.appear_dt
-    offs = torch.cat([
-        torch.arange(-cfg.pre_frames, 0, device=dev), torch.arange(0, cfg.post_frames + 1, device=dev)
-    ])
-    frames = (cut_frame.clamp_min(1)[..., None] + offs).clamp(1, F - 1)  # (B, N, W)
-    us = _gather_frames(u, frames)  # (B, N, W, 2, 3)
-    s_idx = saber.clamp(0, 1).long()[..., None, None, None].expand(B, N, frames.shape[-1], 1, 3)
-    us = torch.gather(us, 3, s_idx).squeeze(3)
-    theta = torchsaber_angles(us, cut_dir.view(1, N, 1, 3), cfg.angle_quantise)
+    c = cut_frame.clamp_min(1)[..., None]  # (B, N, 1)
+    if dense if dense is not None else F <= cfg.pre_frames + cfg.post_frames + 1:
+        # short chunks: angles of every frame once, windows as masks (smaller than gathering)
+        frames = torch.arange(1, F, device=dev).view(1, 1, F - 1).expand(B, N, F - 1)
+        sel = u[:, 1:, colour.long()]  # (B, F-1, N, 3): each note's own-colour saber
+        theta = torchsaber_angles(sel, cut_dir.view(1, 1, N, 3), cfg.angle_quantise).transpose(1, 2)  # (B, N, F-1)
+        is_pre = (frames >= c - cfg.pre_frames) & (frames <= (c - 1).clamp_min(1))
+        is_post = (frames >= c) & (frames <= c + cfg.post_frames)
+    else:
+        offs = torch.arange(-cfg.pre_frames, cfg.post_frames + 1, device=dev)
+        frames = (c + offs).clamp(1, F - 1)  # (B, N, W); clamped repeats are part of the window
+        us = _gather_frames(u, frames)  # (B, N, W, 2, 3)
+        s_idx = colour.long().view(1, N, 1, 1, 1).expand(B, N, frames.shape[-1], 1, 3)
+        us = torch.gather(us, 3, s_idx).squeeze(3)
+        theta = torchsaber_angles(us, cut_dir.view(1, N, 1, 3), cfg.angle_quantise)
+        is_pre = (offs < 0).view(1, 1, -1)
+        is_post = ~is_pre
     dt = note_dt0[..., None] - frames.to(note_dt0.dtype) / cfg.fps
     valid = (dt > lo) & (dt < hi)
-    npre = cfg.pre_frames
     big = torch.tensor(float("inf"), device=dev)
-    pre_min = torch.where(valid[..., :npre], theta[..., :npre], big).amin(-1)
-    post_max = torch.where(valid[..., npre:], theta[..., npre:], -big).amax(-1)
+    pre_min = torch.where(valid & is_pre, theta, big).amin(-1)
+    post_max = torch.where(valid & is_post, theta, -big).amax(-1)
     pre = (pre_min.clamp(min=-cfg.pre_full_deg) / -cfg.pre_full_deg).clamp(0.0, 1.0)
     post = (post_max.clamp(max=cfg.post_full_deg) / cfg.post_full_deg).clamp(0.0, 1.0)
     # the released code marks frames out of purview with int8 max (127) before the min, so a window
     # whose every angle saturates at +127 also reads as empty
-    empty_pre = torch.isinf(pre_min) | (cfg.angle_quantise & (pre_min >= 127.0))
+    empty_pre = torch.isinf(pre_min)
+    if cfg.angle_quantise:
+        empty_pre = empty_pre | (pre_min >= 127.0)
     pre = torch.where(empty_pre, torch.nan, pre)
     post = torch.where(torch.isinf(post_max), torch.nan, post)
     swing = (cfg.pre_weight * pre + cfg.post_weight * post).nan_to_num(0.0)

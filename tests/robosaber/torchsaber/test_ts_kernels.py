@@ -59,3 +59,23 @@ def test_chunks_equal_whole_run(helpers):
     part = simulate(pos, quat, t0, w, cfg)
     assert torch.equal(full.outcome[:, w.note_slice], part.outcome)
     torch.testing.assert_close(full.r_ts * 0 + full.swing.sum(-1), part.swing.sum(-1))
+
+
+@pytest.mark.parametrize("n_frames", [17, 90])
+def test_swing_dense_and_gathered_windows_agree(n_frames):
+    from robosaber.torchsaber import swing as SW
+
+    cfg = TorchSaberConfig.torchsaber()
+    g = torch.Generator().manual_seed(n_frames)
+    u = SW.blade_dirs(torch.randn(3, n_frames, 2, 4, generator=g))
+    N = 7
+    cut = torch.randint(-1, n_frames, (3, N), generator=g)
+    colour = torch.randint(0, 2, (N,), generator=g)
+    rot = torch.rand(N, generator=g) * 6.3
+    cut_dir = SW.cut_axes(torch.cos(rot), torch.sin(rot))
+    dt0 = torch.rand(3, N, generator=g, dtype=torch.float64) * n_frames / 60
+    a = SW.torchsaber_swing(u, cut, colour, cut_dir, dt0, cfg, dense=True)
+    b = SW.torchsaber_swing(u, cut, colour, cut_dir, dt0, cfg, dense=False)
+    for x, y in zip(a, b):
+        torch.testing.assert_close(x, y, equal_nan=True)
+    assert (a[2] > 0).any()

@@ -1,0 +1,157 @@
+"""TorchSaber speed: collision tests per second and candidate chunks per second, Warp vs reference.
+
+Two workloads on random motions (hands wandering in front of the head, random rotations) against a
+random map with NJS 18 and about 8 notes, 2 bombs and 1.5 walls per second:
+
+* ``song``: B whole trajectories of F frames against every object of the map.
+  "pair tests" = (trajectory, note, frame) triples inside each note's purview window; "segment-box
+  tests" = pair tests x 2 sabers x keypoints x 2 colliders (nominal count: the kernel's bounding
+  sphere test skips most of them).
+* ``chunk``: the generator's candidate loop: 64 candidates x (1 carry + 16) frames against the
+  objects of a 2 s lookahead window (``SimObjects.window``), one full ``simulate`` call (kernels and
+  scoring) per chunk; reported as chunks per second.
+
+Usage: ``python benchmarks/torchsaber_speed.py [--device cpu|cuda] [--rules torchsaber|game]
+[--repeats 5] [--song-frames 6000]``. Prints a table with machine, versions and commit. Kernel compile
+time is excluded (``warm_up``) and reported separately.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1] / ".warp_cache"))
+
+from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id  # noqa: E402
+from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up  # noqa: E402
+from robosaber.torchsaber.simulate import window_start  # noqa: E402
+
+
+def random_map(seconds: float, seed: int = 0) -> Difficulty:
+    rng = np.random.default_rng(seed)
+    n, nb, nw = int(8 * seconds), int(2 * seconds), max(int(1.5 * seconds), 1)
+    t = np.sort(rng.uniform(1, seconds, n))
+    lane, layer, col, d = (rng.integers(0, k, n).astype(np.int32) for k in (4, 3, 2, 9))
+    notes = Notes(time_s=t, beat=t, lane=lane, layer=layer, colour=col, direction=d, angle=np.zeros(n),
+                  scoring_type=np.full(n, 3, np.int32), kind=np.zeros(n, np.int32),
+                  note_id=np.array([note_id(3, *map(int, x)) for x in zip(lane, layer, col, d)], dtype=np.int64))
+    tb = np.sort(rng.uniform(1, seconds, nb))
+    bombs = Bombs(time_s=tb, beat=tb, lane=rng.integers(0, 4, nb).astype(np.int32), layer=rng.integers(0, 3, nb).astype(np.int32))
+    tw = np.sort(rng.uniform(1, seconds, nw))
+    walls = Walls(time_s=tw, beat=tw, duration_s=rng.uniform(0.2, 2, nw), duration_beats=np.ones(nw),
+                  lane=rng.integers(0, 3, nw).astype(np.int32), layer=np.zeros(nw, np.int32),
+                  width=rng.integers(1, 3, nw).astype(np.int32), height=np.full(nw, 5, np.int32))
+    return Difficulty("Standard", "Expert", 7, "bench.dat", "2.0.0", 18.0, 0.0, 150.0, notes, bombs, walls)
+
+
+def random_motion(B: int, F: int, device: str, seed: int = 1) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    base = torch.tensor([[0.0, 0.0, 1.5], [0.35, 0.3, 1.1], [0.35, -0.3, 1.1]])
+    pos = base + torch.cumsum(torch.randn(B, F, 3, 3, generator=g) * 0.03, 1).clamp(-0.6, 0.6)
+    quat = torch.randn(B, F, 3, 4, generator=g)
+    return pos.to(device), quat.to(device)
+
+
+def timed(fn, repeats: int, device: str) -> float:
+    """Median seconds of ``fn()`` over ``repeats`` runs (CUDA synchronised)."""
+    fn()
+    out = []
+    for _ in range(repeats):
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        t = time.perf_counter()
+        fn()
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        out.append(time.perf_counter() - t)
+    return float(np.median(out))
+
+
+def commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--rules", default="torchsaber", choices=["torchsaber", "game"])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--song-frames", type=int, default=6000)
+    ap.add_argument("--song-batch", type=int, default=1)
+    ap.add_argument("--candidates", type=int, default=64)
+    ap.add_argument("--chunk-frames", type=int, default=16)
+    ap.add_argument("--skip-reference-song", action="store_true", help="the reference needs GBs for long songs")
+    args = ap.parse_args()
+    import warp as wp
+
+    dev = args.device
+    base = TorchSaberConfig.torchsaber if args.rules == "torchsaber" else TorchSaberConfig.game
+    cfg = base(device=dev)
+    compile_s = warm_up(dev)
+    secs = args.song_frames / cfg.fps
+    diff = random_map(secs + 2)
+    objs = prepare_objects(diff, cfg)
+
+    rows = []
+    # whole song
+    pos, quat = random_motion(args.song_batch, args.song_frames, dev)
+    kst, width = window_start(objs.note_f[:, 0], torch.zeros(args.song_batch, device=dev), cfg, args.song_frames)
+    k = kst.long()[..., None] + torch.arange(width, device=dev)
+    pairs = int(((k >= 1) & (k < args.song_frames)).sum())
+    seg_tests = pairs * 2 * cfg.n_keypoints * 2
+    t_w = timed(lambda: simulate(pos, quat, 0.0, objs, cfg), args.repeats, dev)
+    rows.append(("song", "warp", t_w, pairs / t_w, seg_tests / t_w, None))
+    if not args.skip_reference_song and args.song_frames * objs.n_notes <= 4_000_000:
+        t_r = timed(lambda: simulate(pos, quat, 0.0, objs, cfg, backend="reference"), max(1, args.repeats // 2), dev)
+        rows.append(("song", "reference", t_r, pairs / t_r, seg_tests / t_r, None))
+
+    # candidate chunks
+    C, Fc = args.candidates, args.chunk_frames + 1
+    cpos, cquat = random_motion(C, Fc, dev, seed=2)
+    t0 = secs / 2
+    win = objs.window(t0, t0 + Fc / cfg.fps)
+    dead = torch.zeros(C, win.n_notes, dtype=torch.bool, device=dev)
+    kst, width = window_start(win.note_f[:, 0], torch.full((C,), t0 - objs.t_ref, device=dev), cfg, Fc)
+    k = kst.long()[..., None] + torch.arange(width, device=dev)
+    cpairs = int(((k >= 1) & (k < Fc)).sum())
+    reps = max(args.repeats * 10, 20)
+    t_cw = timed(lambda: simulate(cpos, cquat, t0, win, cfg, dead=dead), reps, dev)
+    t_cr = timed(lambda: simulate(cpos, cquat, t0, win, cfg, dead=dead, backend="reference"), reps, dev)
+    rows.append(("chunk", "warp", t_cw, cpairs / t_cw, cpairs * 2 * cfg.n_keypoints * 2 / t_cw, 1.0 / t_cw))
+    rows.append(("chunk", "reference", t_cr, cpairs / t_cr, cpairs * 2 * cfg.n_keypoints * 2 / t_cr, 1.0 / t_cr))
+
+    gpu = torch.cuda.get_device_name() if dev.startswith("cuda") else "-"
+    print("# TorchSaber speed")
+    print(f"machine: {platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | gpu {gpu}")
+    print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit()}")
+    print(f"device {dev} | rules {args.rules} | keypoints {cfg.n_keypoints} | kernel load/compile {compile_s:.2f} s")
+    print(f"song: {args.song_batch} x {args.song_frames} frames vs {objs.n_notes} notes, {objs.n_bombs} bombs, {objs.n_walls} walls")
+    print(f"chunk: {C} candidates x {Fc} frames vs {win.n_notes} notes, {win.n_bombs} bombs, {win.n_walls} walls (2 s lookahead window)")
+    print()
+    print(f"| workload | backend | seconds/call | pair tests/s | segment-box tests/s | chunks/s |")
+    print(f"|---|---|---|---|---|---|")
+    for name, be, t, p, s, c in rows:
+        print(f"| {name} | {be} | {t:.5f} | {p:,.0f} | {s:,.0f} | {'' if c is None else f'{c:,.1f}'} |")
+    by = {(r[0], r[1]): r[2] for r in rows}
+    print()
+    for name in ("song", "chunk"):
+        if (name, "reference") in by:
+            print(f"{name}: warp is {by[(name, 'reference')] / by[(name, 'warp')]:.1f}x faster than the torch reference")
+
+
+if __name__ == "__main__":
+    main()
