@@ -125,7 +125,8 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
     z = normaliser.transform(cols["score"])
     y = torch.from_numpy(z.astype(np.float32))
 
-    with torch.random.fork_rng(devices=[]):
+    device = torch.device(config.device)
+    with torch.random.fork_rng(devices=[device.index or 0] if device.type == "cuda" else []):
         torch.manual_seed(seed)
         rng = np.random.default_rng(seed)
         model = DeepFM([len(vocab[f]) for f in config.fields], config.embed_dim, config.mlp_dims, config.dropout)

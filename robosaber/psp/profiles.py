@@ -44,7 +44,8 @@ def predict_profiles(model: FittedPSP, map_id: str, profiles: Mapping[str, Seque
 
     Returns ``profile, n_players, predicted_z, predicted_z_sd, predicted_score`` in profile order:
     the mean and sd of the members' normalised predictions and the mean of their predictions mapped
-    back to score units (through the training score distribution).
+    back to score units (through the training score distribution). ``map_id`` must have been in
+    the training rows: a designer's new map enters training through its Robo-Saber scores.
     """
     rows = []
     for name, players in profiles.items():
