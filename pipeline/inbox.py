@@ -7,7 +7,9 @@ never from the name alone:
 * ``bsor``: a file starting with the BSOR magic ``69 3D 2D 44``;
 * ``xror``: a BSON document whose keys include ``info`` and ``frames``;
 * ``boxrr_tar``: a tar archive (a BOXRR-23 user shard ``users/<c>/<user>.tar``);
-* ``boxrr_metadata``: a gzip stream of BSON documents (``metadata/replays.bson.gz``).
+* ``boxrr_metadata``: a gzip stream of BSON documents (``metadata/replays.bson.gz``);
+* ``synthetic_truth``: JSON lines whose first line carries ``robosaber_synthetic_truth`` (the demo
+  corpus's hidden skill vectors, kept apart from everything the predicting stages read).
 
 A folder that is not a map is walked and each entry added by its own kind; a BOXRR-23 root
 (``users/`` + ``metadata/``) keeps its layout. Anything unrecognised is reported, never dropped
@@ -33,6 +35,7 @@ KIND_DIRS = {
     "xror": "replays",
     "boxrr_tar": "boxrr",
     "boxrr_metadata": "boxrr",
+    "synthetic_truth": "truth",
 }
 
 
@@ -75,6 +78,8 @@ def detect_kind(path: Path) -> str | None:
         except OSError:
             return None
         return "boxrr_metadata" if len(inner) >= 5 and _looks_like_bson(inner) else None
+    if head.startswith(b"{") and b"robosaber_synthetic_truth" in head.split(b"\n", 1)[0]:
+        return "synthetic_truth"
     if len(head) >= 262 and head[257:262] == b"ustar":
         return "boxrr_tar"
     if _looks_like_bson(head) and (b"info\x00" in head or b"$schema\x00" in head):
@@ -207,6 +212,10 @@ def list_inbox(raw_dir: str | os.PathLike) -> list[tuple[str, str, Path]]:
         for p in sorted(rep.iterdir()):
             if p.is_file():
                 entries.append((str(p.relative_to(raw)), detect_kind(p) or "unknown", p))
+    truth = raw / "truth"
+    if truth.is_dir():
+        for p in sorted(truth.glob("*.jsonl")):
+            entries.append((str(p.relative_to(raw)), detect_kind(p) or "unknown", p))
     box = raw / "boxrr"
     if box.is_dir():
         for p in sorted(box.rglob("*")):

@@ -6,8 +6,9 @@ them by the tables they read and write.
 
 from stages.ingest_maps import IngestMaps
 from stages.ingest_replays import IngestReplays
+from stages.ingest_truth import IngestTruth
 from stages.link_replays import LinkReplays
 from stages.scan_inbox import ScanInbox
 from stages.score_replays import ScoreReplays
 
-ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, LinkReplays, ScoreReplays]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays]

@@ -1,0 +1,120 @@
+"""``robosaber demo``: write the embedded demo corpus into the lake's inbox (then the CLI runs the graph).
+
+The corpus (``robosaber.synthetic.corpus``) is written exactly as real inputs arrive: map folders and
+zips under ``raw/maps/``, a BOXRR-23 shard (``users/<c>/<user>.tar`` of XROR files plus
+``metadata/replays.bson.gz``) under ``raw/boxrr/demo/``, and the truth (synthetic users' skills)
+under ``raw/truth/``. Writing is idempotent: the same config writes nothing new the second time.
+Plays run in parallel processes (one per core), each showing in the progress bar.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+from pipeline.config import StrictModel
+
+TRUTH_MARKER = "robosaber_synthetic_truth"
+
+
+class DemoConfig(StrictModel):
+    """Size of the demo corpus; ``robosaber demo --set demo.n_users=40`` scales it."""
+
+    seed: int = 7
+    n_maps: int = 14
+    n_users: int = 16
+    plays_per_user: int = 5
+    min_duration_s: float = 40.0
+    max_duration_s: float = 60.0
+    novel_fraction: float = 0.3
+    workers: int | None = None
+
+
+def _spec(cfg: DemoConfig):
+    from robosaber.synthetic.corpus import CorpusSpec
+
+    return CorpusSpec(
+        seed=cfg.seed,
+        n_maps=cfg.n_maps,
+        n_users=cfg.n_users,
+        plays_per_user=cfg.plays_per_user,
+        min_duration_s=cfg.min_duration_s,
+        max_duration_s=cfg.max_duration_s,
+        novel_fraction=cfg.novel_fraction,
+    )
+
+
+def _play(args: tuple[str, str, object, str, int]) -> tuple[str, str, bytes]:
+    map_dir, difficulty, user, rec_id, seed = args
+    from robosaber.synthetic.corpus import play_and_judge
+
+    return user.user_id, rec_id, play_and_judge(Path(map_dir), difficulty, user, rec_id, seed)
+
+
+def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = None) -> str:
+    """Write the corpus into ``raw_dir``; returns a one-line summary."""
+    from robosaber.formats.boxrr import metadata_doc, write_metadata, write_user_tar
+    from robosaber.formats.mapgen import write_map_folder, write_map_zip
+    from robosaber.formats.recording import read_recording
+    from robosaber.synthetic.corpus import build_maps, sample_users
+
+    raw = Path(raw_dir)
+    key = hashlib.sha1(json.dumps(cfg.model_dump(exclude={"workers"}), sort_keys=True).encode()).hexdigest()[:12]
+    marker = raw / "truth" / f"demo-{key}.done"
+    if marker.exists():
+        return f"already in the inbox ({marker.name}); nothing new to write"
+    spec = _spec(cfg)
+    maps = build_maps(spec)
+    users = sample_users(spec, maps)
+    map_paths = []
+    (raw / "maps").mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        for m in maps:
+            folder = write_map_folder(m.files, Path(tmp) / m.name)
+            map_paths.append(folder)
+            if m.as_zip:
+                write_map_zip(m.files, raw / "maps" / f"{m.name}.zip")
+            else:
+                write_map_folder(m.files, raw / "maps" / m.name)
+        jobs = []
+        for u_i, user in enumerate(users):
+            for p_i, (mi, diff) in enumerate(user.plays):
+                rec_id = hashlib.sha1(f"{user.user_id}-{mi}-{diff}-{p_i}".encode()).hexdigest()[:20]
+                jobs.append((str(map_paths[mi]), diff, user, rec_id, spec.seed * 100000 + u_i * 100 + p_i))
+        per_user: dict[str, dict[str, bytes]] = {u.user_id: {} for u in users}
+        workers = cfg.workers or max(1, min(len(jobs), os.cpu_count() or 1))
+        progress = Progress(
+            TextColumn("  {task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            console=console, transient=True, disable=console is None,
+        )
+        with progress, ProcessPoolExecutor(max_workers=workers) as pool:
+            task = progress.add_task("synthetic users playing", total=len(jobs))
+            futures = [pool.submit(_play, j) for j in jobs]
+            for fut in as_completed(futures):
+                uid, rid, data = fut.result()
+                per_user[uid][rid] = data
+                progress.advance(task)
+    shard = raw / "boxrr" / "demo"
+    docs = []
+    for uid, recs in per_user.items():
+        if not recs:
+            continue
+        write_user_tar(shard, uid, recs)
+        for rid, data in sorted(recs.items()):
+            docs.append(metadata_doc(read_recording(data, f"{uid}/{rid}.xror", recording_id=rid, user_id=uid)))
+    write_metadata(shard, docs)
+    truth = raw / "truth"
+    truth.mkdir(parents=True, exist_ok=True)
+    with open(truth / "synthetic_users.jsonl", "w") as f:
+        f.write(json.dumps({TRUTH_MARKER: 1, "seed": spec.seed, "note": "demo corpus truth: never read by predicting stages"}) + "\n")
+        for u in users:
+            f.write(json.dumps(u.truth_row()) + "\n")
+    marker.write_text(json.dumps(cfg.model_dump(), sort_keys=True))
+    return f"{len(maps)} maps, {len(users)} users, {len(jobs)} recordings written to {raw}"
