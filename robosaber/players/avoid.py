@@ -92,32 +92,37 @@ def bomb_pushes(
     """
     n = times.shape[0]
     out = np.zeros((n, 3))
-    if bomb_t.shape[0] == 0 or n == 0:
+    if bomb_t.shape[0] == 0 or n < 2:
         return out
-    fps = 1.0 / float(times[1] - times[0]) if n > 1 else 60.0
+    fps = 1.0 / float(times[1] - times[0])
     ramp = 0.15
-    pts = hilt[:, None, :] + blade[:, None, :] * (BLADE_POINTS[None, :, None] * blade_len)  # (N, P, 3)
     t_lo = bomb_t - 1.0 / njs - 1.0 / fps
     t_hi = bomb_t + 1.3 / njs + 1.0 / fps
     i_lo = np.searchsorted(times, t_lo)
     i_hi = np.searchsorted(times, t_hi, side="right")
-    for b in range(bomb_t.shape[0]):
-        a, z = int(i_lo[b]), int(i_hi[b])
-        if z <= a:
-            continue
-        rel = pts[a:z, :, 1:] - bomb_yz[b][None, None, :]
-        dist = np.linalg.norm(rel, axis=-1)
-        deficit = BOMB_CLEARANCE_M - dist
-        j = np.unravel_index(int(np.argmax(deficit)), deficit.shape)
-        depth = float(deficit[j])
-        if depth <= 0:
-            continue
-        away = rel[j]
+    width = int(np.max(i_hi - i_lo)) if bomb_t.shape[0] else 0
+    if width <= 0:
+        return out
+    # All windows at once: (B, W) frame indices, masked past each window's end.
+    idx = i_lo[:, None] + np.arange(width)[None, :]
+    valid = (idx < i_hi[:, None]) & (idx < n)
+    idx = np.clip(idx, 0, n - 1)
+    pts = hilt[idx][:, :, None, 1:] + blade[idx][:, :, None, 1:] * (BLADE_POINTS[None, None, :, None] * blade_len)  # (B, W, P, 2)
+    rel = pts - bomb_yz[:, None, None, :]
+    dist = np.linalg.norm(rel, axis=-1)
+    deficit = np.where(valid[:, :, None], BOMB_CLEARANCE_M - dist, -np.inf)
+    flat = deficit.reshape(deficit.shape[0], -1)
+    j = np.argmax(flat, axis=1)
+    depth = flat[np.arange(flat.shape[0]), j]
+    for b in np.nonzero(depth > 0)[0]:
+        jw, jp = divmod(int(j[b]), BLADE_POINTS.shape[0])
+        away = rel[b, jw, jp]
         nrm = float(np.linalg.norm(away))
         # A point dead on the bomb: push the hand out toward its own side of the bomb.
-        away = away / nrm if nrm > 1e-6 else np.array([np.sign(hilt[a, 1] - bomb_yz[b][0]) or 1.0, 0.0])
-        w = _plateau(times, times[a], times[z - 1], ramp)
-        out[:, 1:] += (depth + 0.02) * w[:, None] * away[None, :]
+        k = int(idx[b, jw])
+        away = away / nrm if nrm > 1e-6 else np.array([np.sign(hilt[k, 1] - bomb_yz[b][0]) or 1.0, 0.0])
+        w = _plateau(times, times[i_lo[b]], times[min(i_hi[b], n) - 1], ramp)
+        out[:, 1:] += (float(depth[b]) + 0.02) * w[:, None] * away[None, :]
     return out
 
 

@@ -35,9 +35,13 @@ SHOULDER_SIDE_M = 0.18
 SHOULDER_DROP_M = 0.22
 #: Fraction of the shoulder-to-note offset the hand covers along / across the cut direction.
 REACH_ALONG = 0.8
-REACH_ACROSS = 0.55
-#: The note sits at most this far along the blade from the hilt (m).
+REACH_ACROSS = 0.9
+#: The note sits at most this far along the blade from the hilt (m) when time allows; fast runs may
+#: leave the hand further back, up to the blade's reach.
 MAX_NOTE_ON_BLADE_M = 0.85
+MAX_NOTE_REACH_M = 0.97
+#: Fraction of the hand speed limit the hand may use to travel between the anchors of two swings.
+TRAVEL_SPEED_FRACTION = 0.5
 #: Reference palm normal that fixes the sign of the swing axis (see module doc).
 _Z_REF = normalize(np.array([0.0, 1.0, 0.5]))
 #: A previous cut within this time (s) sets a dot's direction by flow.
@@ -115,6 +119,14 @@ def phi_for_theta(b0: np.ndarray, u: np.ndarray, d: np.ndarray, theta_deg: np.nd
     return phi
 
 
+def _pull_within(anchor: np.ndarray, target: np.ndarray, limit: float) -> np.ndarray:
+    """Move anchors toward their targets until no target is further than ``limit`` (m)."""
+    to = target - anchor
+    dist = np.linalg.norm(to, axis=1, keepdims=True)
+    excess = np.maximum(dist - limit, 0.0)
+    return anchor + to / np.maximum(dist, 1e-9) * excess
+
+
 def _elements(notes: Notes, rows: np.ndarray) -> list[list[int]]:
     """Cluster rows (time-sorted) of one colour into stacks closer than :data:`STACK_DT_S`."""
     out: list[list[int]] = []
@@ -137,12 +149,15 @@ def plan_hand(
     timing_bias_s: float,
     aim_noise_m: Callable[[np.ndarray], np.ndarray],
     torso_offset: Callable[[np.ndarray], np.ndarray],
+    max_hand_speed: float = np.inf,
 ) -> HandPlan:
     """Plan the swings of the hand holding saber ``colour`` (0 left, 1 right).
 
     ``timing_noise_s(t)`` and ``aim_noise_m(t)`` give the noise standard deviations at song times ``t``
     (fatigue grows them); ``torso_offset(t)`` gives ``(N, 3)`` displacements of the upper body (leaning
-    and ducking) that the shoulders follow.
+    and ducking) that the shoulders follow. Anchors of consecutive swings are pulled together where the
+    hand would need more than ``TRAVEL_SPEED_FRACTION * max_hand_speed`` (m/s) to move between them: in
+    fast runs the hand stays near the middle and the blade's length does the reaching.
     """
     device = 1 + int(colour)
     rows = np.nonzero(notes.colour == colour)[0]
@@ -229,10 +244,19 @@ def plan_hand(
     anchor = sh + REACH_ALONG * along * g_dir_arr + REACH_ACROSS * across
     anchor[:, 0] = HAND_FORWARD_M + sh[:, 0]
     # Keep the note within the inner part of the blade.
-    to_note = g_centre - anchor
-    dist = np.linalg.norm(to_note, axis=1, keepdims=True)
-    excess = np.maximum(dist - MAX_NOTE_ON_BLADE_M, 0.0)
-    anchor = anchor + to_note / np.maximum(dist, 1e-9) * excess
+    anchor = _pull_within(anchor, g_centre, MAX_NOTE_ON_BLADE_M)
+    if n_g > 1 and np.isfinite(max_hand_speed):
+        allowed = TRAVEL_SPEED_FRACTION * max_hand_speed * np.maximum(g_t0[1:] - e_t[g_last[:-1]], 1e-3)
+        for _ in range(4):
+            step = anchor[1:] - anchor[:-1]
+            dist = np.linalg.norm(step, axis=1)
+            over = np.maximum(dist - allowed, 0.0) / np.maximum(dist, 1e-9)
+            if not np.any(over > 1e-6):
+                break
+            move = 0.5 * over[:, None] * step
+            anchor[:-1] += move
+            anchor[1:] -= move
+            anchor = _pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
 
     # Blade frames at each element's hit.
     d_e = g_dir_arr[e_group]

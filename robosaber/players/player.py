@@ -10,7 +10,7 @@ Pipeline (one pass, vectorised per hand):
 2. per hand: notes of its colour -> swings with hit targets (:mod:`~robosaber.players.planner`);
 3. swings -> key poses with wind-up, follow-through, flow merges, resets, ready and rest poses
    (:mod:`~robosaber.players.swing`), interpolated with PCHIP at the frame times;
-4. sabers pushed clear of bombs (:mod:`~robosaber.players.avoid`), then speed/acceleration and
+4. sabers pushed clear of bombs and of the other colour's notes (:mod:`~robosaber.players.avoid`), then speed/acceleration and
    angular-speed limited (:mod:`~robosaber.players.limits`).
 
 Randomness (timing, aim, head sway) comes from ``numpy.random.SeedSequence(seed)`` split into one
@@ -39,6 +39,8 @@ from robosaber.players.swing import HandStyle, build_hand_keys
 LEAD_IN_S = 2.0
 LEAD_OUT_S = 2.0
 BOMB_PASSES = 3
+#: Other-colour notes within this time (s) of one of the hand's own hits are not avoided.
+OWN_HIT_GUARD_S = 0.12
 
 
 @dataclass
@@ -139,6 +141,7 @@ def plan_play(
             timing_bias_s=skill.timing_bias_s,
             aim_noise_m=lambda t, noise=noise: skill.aim_noise_m * noise(t),
             torso_offset=torso,
+            max_hand_speed=skill.max_hand_speed,
         )
         style = HandStyle(
             pre_deg=lambda t, amp=amp: skill.pre_swing_deg * amp(t),
@@ -154,8 +157,18 @@ def plan_play(
         keys = build_hand_keys(plan, style, torso, head_h, times[0], times[-1])
         p, q = keys.sample(times)
         blade = rotate(q, np.array([1.0, 0.0, 0.0]))
+        # The other colour's notes are obstacles too (a touch is a bad cut), unless this hand is
+        # cutting at about the same time (then both hands are busy on their own side).
+        other = np.nonzero(difficulty.notes.colour != colour)[0]
+        if other.size and plan.e_t.size:
+            gap = np.abs(difficulty.notes.time_s[other][:, None] - plan.e_t[None, :]).min(axis=1)
+            other = other[gap > OWN_HIT_GUARD_S]
+        obs_t = np.concatenate([bomb_t, difficulty.notes.time_s[other]])
+        obs_yz = np.concatenate(
+            [bomb_yz, np.column_stack([geo.lane_y(difficulty.notes.lane[other]), geo.layer_z(difficulty.notes.layer[other], height)])]
+        )
         for _ in range(BOMB_PASSES):
-            push = bomb_pushes(p, blade, times, bomb_t, bomb_yz, njs)
+            push = bomb_pushes(p, blade, times, obs_t, obs_yz, njs)
             if not np.any(push):
                 break
             p = p + push

@@ -100,7 +100,7 @@ class Skill:
                 timing_noise_s=0.008,
                 timing_bias_s=0.0,
                 aim_noise_m=0.025,
-                pre_swing_deg=118.0,
+                pre_swing_deg=135.0,
                 post_swing_deg=95.0,
                 swing_reach_m=0.16,
                 swing_snap=3.0,
