@@ -115,19 +115,14 @@ def expand(anchor: torch.Tensor, keys: torch.Tensor, stride: int) -> torch.Tenso
     """
     anchor = orthonormalise(anchor)
     keys = orthonormalise(keys)
-    k = keys.shape[-2]
-    seq = torch.cat([anchor[..., None, :], keys], dim=-2)  # (..., K+1, 27)
-    start = seq[..., :-1, None, :].expand(*seq.shape[:-2], k, stride, POSE_DIM)
-    end = seq[..., 1:, None, :].expand(*seq.shape[:-2], k, stride, POSE_DIM)
-    frac = torch.arange(1, stride + 1, dtype=keys.dtype, device=keys.device) / stride  # (stride,)
-    frac = frac[:, None]  # (stride, 1)
-    s = start.unflatten(-1, (DEVICES, 9))
-    e = end.unflatten(-1, (DEVICES, 9))
-    f = frac[:, None, :]  # (stride, 1 device-broadcast, 1)
-    pos = s[..., 0:3] + (e[..., 0:3] - s[..., 0:3]) * f
-    q0 = matrix_to_quat(sixd_to_matrix(s[..., 3:9]))
-    q1 = matrix_to_quat(sixd_to_matrix(e[..., 3:9]))
-    r6 = matrix_to_sixd(quat_to_matrix(slerp(q0, q1, f)))
+    seq = torch.cat([anchor[..., None, :], keys], dim=-2).unflatten(-1, (DEVICES, 9))  # (..., K+1, 3, 9)
+    q = matrix_to_quat(sixd_to_matrix(seq[..., 3:9]))  # once per keyframe, not per frame
+    frac = torch.arange(1, stride + 1, dtype=keys.dtype, device=keys.device) / stride
+    f = frac[:, None, None]  # (stride, device, 1)
+    p0, p1 = seq[..., :-1, None, :, 0:3], seq[..., 1:, None, :, 0:3]  # (..., K, 1, 3, 3)
+    pos = p0 + (p1 - p0) * f
+    rot = slerp(q[..., :-1, None, :, :], q[..., 1:, None, :, :], f)
+    r6 = matrix_to_sixd(quat_to_matrix(rot))
     frames = torch.cat([pos, r6], dim=-1).flatten(-2)  # (..., K, stride, 27)
     # Interval ends are the keyframes themselves: copy them so expansion is exact there.
     frames = torch.cat([frames[..., :-1, :], keys[..., :, None, :]], dim=-2)

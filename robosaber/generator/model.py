@@ -85,6 +85,18 @@ def _transformer(cfg: GeneratorConfig, layers: int) -> nn.TransformerEncoder:
     return nn.TransformerEncoder(layer, layers, enable_nested_tensor=False)
 
 
+def gumbel_noise(
+    like: torch.Tensor, generator: torch.Generator | None = None, uniform: torch.Tensor | None = None
+) -> torch.Tensor:
+    """Standard Gumbel noise shaped like ``like``, from ``uniform`` (same shape) or drawn with
+    ``generator`` on ``like``'s device, so that sampling is reproducible."""
+    if uniform is None:
+        uniform = torch.rand(like.shape, generator=generator, device=like.device, dtype=like.dtype)
+    u = uniform.to(device=like.device, dtype=like.dtype)
+    e = (-torch.log(u.clamp_min(1e-20))).clamp_min(1e-20)  # Exp(1) noise
+    return -torch.log(e)
+
+
 def gumbel_onehot(
     logits: torch.Tensor,
     tau: float = 1.0,
@@ -93,15 +105,9 @@ def gumbel_onehot(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Straight-through Gumbel-Softmax over the last dim: ``(hard one-hot with soft gradient, soft)``.
 
-    The uniform noise is ``uniform`` when given (same shape as ``logits``), else drawn with
-    ``generator`` on the logits' device, so that sampling is reproducible.
+    Noise as :func:`gumbel_noise`.
     """
-    if uniform is None:
-        uniform = torch.rand(logits.shape, generator=generator, device=logits.device, dtype=logits.dtype)
-    u = uniform.to(device=logits.device, dtype=logits.dtype)
-    e = (-torch.log(u.clamp_min(1e-20))).clamp_min(1e-20)  # Exp(1) noise
-    g = -torch.log(e)
-    soft = torch.softmax((logits + g) / tau, dim=-1)
+    soft = torch.softmax((logits + gumbel_noise(logits, generator, uniform)) / tau, dim=-1)
     hard = torch.nn.functional.one_hot(soft.argmax(-1), logits.shape[-1]).to(soft.dtype)
     return hard - soft.detach() + soft, soft
 
@@ -253,6 +259,8 @@ class Generator(nn.Module):
         if argmax:
             code = argmax_onehot(zgame)[:, None].expand(b, n, *zgame.shape[1:])
         else:
+            # The hard sample is the argmax of logits + noise; no softmax needed without gradients.
             logits = zgame[:, None].expand(b, n, *zgame.shape[1:])
-            code, _ = gumbel_onehot(logits, self.cfg.gumbel_tau, generator, uniform)
+            pick = (logits + gumbel_noise(logits, generator, uniform)).argmax(-1)
+            code = torch.nn.functional.one_hot(pick, zgame.shape[-1]).to(zgame.dtype)
         return self.vae.decode(code.flatten(0, 1)).unflatten(0, (b, n))
