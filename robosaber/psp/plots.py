@@ -35,7 +35,7 @@ def save_png(fig: Figure, path: str | Path) -> Path:
 
 def _metric_rows(table: TableLike, metric: str, source: str) -> tuple[list[str], np.ndarray, np.ndarray]:
     cols = columns(table, ["configuration", "metric", "value", "standard_error"], source=source,
-                   numeric=["value", "standard_error"])
+                   numeric=["value", "standard_error"], allow_nan=["value", "standard_error"])
     keep = as_str(cols["metric"]) == metric
     if not keep.any():
         raise InputError(source, f"no rows with metric {metric!r}")

@@ -48,10 +48,12 @@ def columns(
     source: str,
     optional: Sequence[str] = (),
     numeric: Sequence[str] = (),
+    allow_nan: Sequence[str] = (),
 ) -> dict[str, np.ndarray]:
     """The ``required`` (and present ``optional``) columns of ``table`` as 1-D numpy arrays.
 
-    ``numeric`` columns are converted to float64 and must be finite. ``source`` names the table in
+    ``numeric`` columns are converted to float64 and must be finite (or NaN, for those also in
+    ``allow_nan``, e.g. an undefined correlation in a results table). ``source`` names the table in
     error messages (e.g. ``"human_scores"``).
     """
     names = set(column_names(table))
@@ -71,7 +73,8 @@ def columns(
                 arr = arr.astype(np.float64)
             except (TypeError, ValueError):
                 raise InputError(source, f"column {name!r} is not numeric") from None
-            if not np.all(np.isfinite(arr)):
+            ok = np.isfinite(arr) | (np.isnan(arr) if name in allow_nan else False)
+            if not np.all(ok):
                 raise InputError(source, f"column {name!r} has non-finite values")
         out[name] = arr
     lengths = {len(a) for a in out.values()}
