@@ -306,7 +306,7 @@ def _register_domain_commands() -> None:
     """Domain commands live in their own modules and attach themselves to ``app``."""
     import importlib
 
-    for mod in ("pipeline.commands",):
+    for mod in ("pipeline.commands", "pipeline.commands_track"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

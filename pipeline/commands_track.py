@@ -1,0 +1,110 @@
+"""``robosaber track RECORDING``: follow a recording's 3p motion with the physics body.
+
+The recording is a ``.bsor`` / ``.xror`` file or a recording id in the lake (its motion is read from
+``replay_motion``). The policy defaults to the shipped one (``models/tracker/policy.pt``) and falls
+back to the IK baseline (PD tracking of the retargeted pose) when none is shipped, which the output
+says. Errors are reported at the control rate against the input resampled to it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import numpy as np
+import typer
+
+from pipeline.cli import _config, _lake, app, console, out
+
+DEFAULT_POLICY = Path(__file__).resolve().parents[1] / "models" / "tracker" / "policy.pt"
+
+
+def _motion_from_lake(recording_id: str):
+    import pyarrow.compute as pc
+
+    from robosaber.motion.types import Motion3p
+    from schemas.replays import motion_bucket
+
+    lake = _lake(_config(None, []))
+    t = lake.read("replay_motion", partitions={"bucket": [motion_bucket(recording_id)]})
+    t = t.filter(pc.equal(t.column("recording_id"), recording_id))
+    if t.num_rows == 0:
+        console.print(f"[red]error:[/red] no recording {recording_id!r} in the lake {lake.uri} (and no such file)")
+        raise typer.Exit(2)
+    t = t.sort_by("frame")
+    pose = np.asarray(t.column("pose").combine_chunks().flatten()).reshape(-1, 27)
+    times = np.asarray(t.column("t"))
+    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 60.0
+    return Motion3p.from_pose27(pose, t0=float(times[0]), fps=round(fps, 6))
+
+
+@app.command()
+def track(
+    recording: str = typer.Argument(..., help=".bsor/.xror file, or a recording id in the lake"),
+    model: Optional[Path] = typer.Option(None, "--model", help="tracking policy (.pt); default: the shipped one"),
+    hand_mass_scale: float = typer.Option(1.0, "--hand-mass-scale", help="hand mass multiplier (paper: 20)"),
+    device: str = typer.Option("cpu", "--device", help="cpu (C MuJoCo) or cuda (MuJoCo Warp)"),
+    seconds: Optional[float] = typer.Option(None, "--seconds", help="track only the first S seconds"),
+    as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
+    out_file: Optional[Path] = typer.Option(None, "--out", help="write the physical 3p motion as XROR"),
+) -> None:
+    """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
+    from robosaber.errors import InputError
+    from robosaber.formats.recording import read_recording
+    from robosaber.motion.convert import recording_to_motion
+    from robosaber.motion.types import Motion3p
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.track import track as run_track
+
+    path = Path(recording)
+    if path.exists():
+        try:
+            rec = read_recording(path)
+        except InputError as exc:
+            console.print(f"[red]error:[/red] {exc}")
+            raise typer.Exit(2)
+        motion = recording_to_motion(rec, fps=60.0, normalize_height=True, recenter=True)
+    else:
+        motion = _motion_from_lake(recording)
+    if seconds is not None:
+        n = max(2, int(seconds * motion.fps))
+        motion = Motion3p(motion.pos[:n], motion.quat[:n], motion.t0, motion.fps)
+    policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
+    backend = "mujoco_warp" if device == "cuda" else "mujoco"
+    res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
+    pe = res.pos_err[0]
+    hands = pe[:, 1:3].reshape(-1)
+    minutes = len(pe) / res.fps / 60.0
+    result = {
+        "recording": recording,
+        "policy": str(policy) if policy else "ik_baseline",
+        "hand_mass_scale": hand_mass_scale,
+        "backend": backend,
+        "seconds": len(pe) / res.fps,
+        "mean_hand_error_m": float(hands.mean()),
+        "p95_hand_error_m": float(np.percentile(hands, 95)),
+        "mean_head_error_m": float(pe[:, 0].mean()),
+        "p95_head_error_m": float(np.percentile(pe[:, 0], 95)),
+        "mean_rot_error_rad": float(res.rot_err[0].mean()),
+        "falls": int(res.falls[0]),
+        "resets": int(res.resets[0]),
+        "falls_per_min": float(res.falls[0] / minutes) if minutes > 0 else 0.0,
+    }
+    if out_file is not None:
+        from robosaber.formats.xror import write_xror
+        from robosaber.motion.convert import motion_to_recording
+
+        out_file.write_bytes(write_xror(motion_to_recording(res.motion[0], recording_id=out_file.stem)))
+        result["out"] = str(out_file)
+    if as_json:
+        print(json.dumps(result))
+        return
+    from rich.table import Table
+
+    t = Table(title=f"tracking {recording}")
+    t.add_column("quantity")
+    t.add_column("value")
+    for k, v in result.items():
+        t.add_row(k, f"{v:.4f}" if isinstance(v, float) else str(v))
+    out.print(t)
