@@ -93,6 +93,7 @@ class TorchSaberConfig:
     angle_quantise: bool = True
     # swing rating (game rules)
     swing_window_s: float = 0.4
+    pre_through_next: bool = True
     normal_full_deg: float = 75.0
     normal_stop_deg: float = 90.0
     accuracy_full_distance: float = 0.3

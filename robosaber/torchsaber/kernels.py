@@ -3,7 +3,8 @@
 The same kernels run on CPU and CUDA; the device follows the input tensors (chosen by the caller's
 config, never by editing code). Inputs and outputs are torch tensors shared with Warp through
 ``wp.from_torch`` (no copies). Every scalar is a kernel argument, so changing the config never
-recompiles. Frame ``k`` of a trajectory is at song time ``t0 + k/fps``; collisions are tested on the
+recompiles. Frame ``k`` of trajectory ``b`` is at ``times[b, k]`` (s, relative to the objects' ``t_ref``;
+uniform or not); collisions are tested on the
 segment from frame ``k - 1`` to frame ``k`` and attributed to frame ``k`` (``k >= 1``).
 
 Object layout (rows of ``obj_f`` float32, columns ``F_*``; ``obj_i`` int32 columns ``I_*``) is built by
@@ -97,13 +98,12 @@ def object_hits(
     pos: wp.array4d(dtype=wp.float32),
     quat: wp.array4d(dtype=wp.float32),
     vel: wp.array4d(dtype=wp.float32),
-    t0: wp.array(dtype=wp.float32),
+    times: wp.array2d(dtype=wp.float32),
     obj_f: wp.array2d(dtype=wp.float32),
     obj_i: wp.array2d(dtype=wp.int32),
     dead: wp.array2d(dtype=wp.uint8),
     kstart: wp.array2d(dtype=wp.int32),
     n_frames: int,
-    frame_dt: float,
     saber_length: float,
     n_kp: int,
     appear_lo: float,
@@ -124,8 +124,7 @@ def object_hits(
     k = kstart[b, n] + j
     if k < 1 or k >= n_frames:
         return
-    t = t0[b] + float(k) * frame_dt
-    dt = obj_f[n, F_TIME] - t
+    dt = obj_f[n, F_TIME] - times[b, k]
     code = int(0)
     if dt > appear_lo and dt < appear_hi:
         code = BIT_APPEAR
@@ -155,7 +154,7 @@ def object_hits(
     c1 = wp.vec3(dt * njs + x_offset + hx1, cy, zh - 0.5 * g * dt * dt)
     c0 = c1
     if moving != 0:
-        dtp = dt + frame_dt
+        dtp = obj_f[n, F_TIME] - times[b, k - 1]
         c0 = wp.vec3(dtp * njs + x_offset + hx0, cy, zh - 0.5 * g * dtp * dtp)
 
     a1 = wp.vec3(0.0, -sn, cs)
@@ -237,10 +236,9 @@ def object_hits(
 @wp.kernel
 def wall_tests(
     pos: wp.array4d(dtype=wp.float32),
-    t0: wp.array(dtype=wp.float32),
+    times: wp.array2d(dtype=wp.float32),
     wall_f: wp.array2d(dtype=wp.float32),
     n_frames: int,
-    frame_dt: float,
     appear_lo: float,
     appear_hi: float,
     x_offset: float,
@@ -252,8 +250,7 @@ def wall_tests(
     b, m, k = wp.tid()
     if k < 1 or k >= n_frames:
         return
-    t = t0[b] + float(k) * frame_dt
-    dt = wall_f[m, W_TIME] - t
+    dt = wall_f[m, W_TIME] - times[b, k]
     dur = wall_f[m, W_DUR]
     if not (dt < appear_hi and dt + dur > appear_lo):
         return
@@ -286,7 +283,7 @@ def launch_object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
     vel: torch.Tensor,
-    t0: torch.Tensor,
+    times: torch.Tensor,
     obj_f: torch.Tensor,
     obj_i: torch.Tensor,
     dead: torch.Tensor,
@@ -307,13 +304,12 @@ def launch_object_hits(
             wp.from_torch(pos),
             wp.from_torch(quat),
             wp.from_torch(vel),
-            wp.from_torch(t0),
+            wp.from_torch(times),
             wp.from_torch(obj_f),
             wp.from_torch(obj_i),
             wp.from_torch(dead, dtype=wp.uint8),
             wp.from_torch(kstart),
             int(pos.shape[1]),
-            float(params["frame_dt"]),
             float(params["saber_length"]),
             int(params["n_kp"]),
             float(params["appear_lo"]),
@@ -336,7 +332,7 @@ def launch_object_hits(
 
 
 def launch_wall_tests(
-    pos: torch.Tensor, t0: torch.Tensor, wall_f: torch.Tensor, params: dict
+    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, params: dict
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Run :func:`wall_tests`; returns ``dist`` (B, M, F) float32 (NaN where the wall is out of range,
     0 while the head is inside) and ``inside`` (B, M, F) uint8."""
@@ -350,10 +346,9 @@ def launch_wall_tests(
         dim=(B, M, F),
         inputs=[
             wp.from_torch(pos),
-            wp.from_torch(t0),
+            wp.from_torch(times),
             wp.from_torch(wall_f),
             F,
-            float(params["frame_dt"]),
             float(params["appear_lo"]),
             float(params["appear_hi"]),
             float(params["x_offset"]),

@@ -47,7 +47,7 @@ def object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
     vel: torch.Tensor,
-    t0: torch.Tensor,
+    times: torch.Tensor,
     obj_f: torch.Tensor,
     obj_i: torch.Tensor,
     dead: torch.Tensor,
@@ -62,19 +62,17 @@ def object_hits(
     codes = torch.zeros((B, N, width), dtype=torch.int32, device=dev)
     if B == 0 or N == 0 or width == 0:
         return codes
-    fdt = params["frame_dt"]
     k = kstart.long()[..., None] + torch.arange(width, device=dev)  # (B, N, W)
     in_range = (k >= 1) & (k < F)
     kc = k.clamp(1, F - 1)
-    t = t0.view(B, 1, 1) + kc.to(torch.float32) * fdt
-    dt = obj_f[:, K.F_TIME].view(1, N, 1) - t
+    bidx = torch.arange(B, device=dev).view(B, 1, 1)
+    dt = obj_f[:, K.F_TIME].view(1, N, 1) - times[bidx, kc]
     appear = (dt > params["appear_lo"]) & (dt < params["appear_hi"]) & in_range
     test = appear & (dead.view(B, N, 1) == 0) & (dt >= params["coll_lo"]) & (dt <= params["coll_hi"])
 
     def col(c: int) -> torch.Tensor:
         return obj_f[:, c].view(1, N, 1)
 
-    bidx = torch.arange(B, device=dev).view(B, 1, 1)
     P1, P0 = pos[bidx, kc], pos[bidx, kc - 1]  # (B, N, W, 3, 3)
     Q1, Q0 = quat[bidx, kc], quat[bidx, kc - 1]
     V = vel[bidx, kc]  # (B, N, W, 2, 3)
@@ -84,7 +82,7 @@ def object_hits(
     ones = torch.ones_like(dt)
     c1 = torch.stack([dt * njs + params["x_offset"] + hx1, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dt * dt], -1)
     if params["moving"]:
-        dtp = dt + fdt
+        dtp = obj_f[:, K.F_TIME].view(1, N, 1) - times[bidx, kc - 1]
         c0 = torch.stack([dtp * njs + params["x_offset"] + hx0, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
     else:
         c0 = c1
@@ -141,12 +139,12 @@ def object_hits(
     return torch.where(in_range, code, 0).to(torch.int32)
 
 
-def wall_tests(pos: torch.Tensor, t0: torch.Tensor, wall_f: torch.Tensor, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+def wall_tests(pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
     """Reference of :func:`robosaber.torchsaber.kernels.launch_wall_tests`."""
     B, F = pos.shape[:2]
     M = wall_f.shape[0]
     dev = pos.device
-    t = t0.view(B, 1, 1) + torch.arange(F, device=dev, dtype=torch.float32).view(1, 1, F) * params["frame_dt"]
+    t = times.view(B, 1, F)
     dt = wall_f[:, K.W_TIME].view(1, M, 1) - t
     dur = wall_f[:, K.W_DUR].view(1, M, 1)
     rng = (dt < params["appear_hi"]) & (dt + dur > params["appear_lo"])

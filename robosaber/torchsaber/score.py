@@ -123,7 +123,7 @@ def game_totals(
     ``bomb_hit_time`` (B, Nb) first hit time or NaN; ``wall_inside`` (B, F) head inside any wall;
     ``frame_times`` (B, F) s. Events are ordered by time: cuts at their frame, misses at the note
     time + ``miss_delay_s``, bomb hits, wall entries (negative) and per-frame wall drain
-    (1.3/s). Energy starts at ``energy_start``, is clamped to [0, 1]; at 0 the player fails (unless
+    (1.3/s, over each frame's duration). Energy starts at ``energy_start``, is clamped to [0, 1]; at 0 the player fails (unless
     ``no_fail``) and later events no longer score. Pending notes are not events.
     """
     B, N = outcome.shape
@@ -132,33 +132,33 @@ def game_totals(
     failed = np.zeros(B, dtype=bool)
     fail_time = np.full(B, np.nan)
     max_combo = np.zeros(B, dtype=np.int64)
-    fps_dt = 1.0 / cfg.fps
     for b in range(B):
-        ev: list[tuple[float, int, int, int, bool]] = []  # (time, order, kind, points, chain link)
+        ev: list[tuple[float, int, int, int, bool, float]] = []  # (time, order, kind, points, link, seconds)
         for n in range(N):
             o = outcome[b, n]
             link = bool(is_link[n])
             if o == GOOD:
-                ev.append((float(hit_time[b, n]), 0, 1, int(points[b, n]), link))
+                ev.append((float(hit_time[b, n]), 0, 1, int(points[b, n]), link, 0.0))
             elif o == BAD:
-                ev.append((float(hit_time[b, n]), 0, 2, 0, link))
+                ev.append((float(hit_time[b, n]), 0, 2, 0, link, 0.0))
             elif o == MISS:
-                ev.append((float(note_time[n]) + cfg.miss_delay_s, 0, 3, 0, link))
+                ev.append((float(note_time[n]) + cfg.miss_delay_s, 0, 3, 0, link, 0.0))
         for t in bomb_hit_time[b][~np.isnan(bomb_hit_time[b])]:
-            ev.append((float(t), 0, 4, 0, False))
+            ev.append((float(t), 0, 4, 0, False, 0.0))
         inside = wall_inside[b]
         prev = np.concatenate([[False], inside[:-1]])
         for k in np.nonzero(inside)[0]:
             if not prev[k]:
-                ev.append((float(frame_times[b, k]), 0, 5, 0, False))
-            ev.append((float(frame_times[b, k]), 1, 6, 0, False))
+                ev.append((float(frame_times[b, k]), 0, 5, 0, False, 0.0))
+            dt_k = float(frame_times[b, k] - frame_times[b, k - 1]) if k > 0 else 1.0 / cfg.fps
+            ev.append((float(frame_times[b, k]), 1, 6, 0, False, dt_k))
         ev.sort(key=lambda x: (x[0], x[1]))
         combo = ComboMultiplier()
         e = cfg.energy_start
         total = 0
         streak = 0
         best = 0
-        for t, _, kind, pts, link in ev:
+        for t, _, kind, pts, link, dur in ev:
             if failed[b]:
                 break
             if kind == 1:
@@ -167,7 +167,7 @@ def game_totals(
                 streak += 1
                 best = max(best, streak)
             elif kind == 6:
-                e -= 1.3 * fps_dt
+                e -= 1.3 * dur
             else:
                 combo.negative()
                 streak = 0

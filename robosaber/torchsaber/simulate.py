@@ -123,7 +123,8 @@ def _params(cfg: TorchSaberConfig) -> dict:
 
 def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig, n_frames: int) -> tuple[torch.Tensor, int]:
     """First frame (B, N) int32 and width W of each object's purview window (appear_dt), cut to the
-    ``n_frames`` simulated frames (a 16-frame chunk needs 17 columns, not the 2.1 s window's 129)."""
+    ``n_frames`` simulated frames (a 16-frame chunk needs 17 columns, not the 2.1 s window's 129).
+    Uniform frames at ``cfg.fps`` from ``t0`` (B,)."""
     lo, hi = cfg.appear_dt
     width = int(math.ceil((hi - lo) * cfg.fps)) + 3
     k0 = torch.floor((obj_time.view(1, -1) - hi - t0.view(-1, 1)) * cfg.fps).to(torch.int32) - 1
@@ -131,6 +132,17 @@ def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig
         # frames kstart .. kstart + n_frames - 1 still cover every frame in [1, n_frames - 1]
         k0, width = k0.clamp(min=0), n_frames
     return k0.contiguous(), width
+
+
+def window_start_times(obj_time: torch.Tensor, times: torch.Tensor, cfg: TorchSaberConfig) -> tuple[torch.Tensor, int]:
+    """:func:`window_start` for arbitrary increasing frame times ``times`` (B, F) (one host sync)."""
+    lo, hi = cfg.appear_dt
+    B, F = times.shape
+    q = obj_time.view(1, -1).expand(B, -1).contiguous()
+    first = torch.searchsorted(times.contiguous(), q - hi) - 1
+    last = torch.searchsorted(times.contiguous(), q - lo)
+    width = int((last - first).max().item()) + 1 if q.numel() else 1
+    return first.clamp(min=0).to(torch.int32).contiguous(), max(1, min(width, F))
 
 
 def _as_batch(pos: torch.Tensor, quat: torch.Tensor, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
@@ -148,27 +160,44 @@ def _as_batch(pos: torch.Tensor, quat: torch.Tensor, device: torch.device) -> tu
 def simulate(
     pos: torch.Tensor,
     quat: torch.Tensor,
-    t0: float | torch.Tensor,
+    t0: float | torch.Tensor | None,
     objects: SimObjects,
     config: TorchSaberConfig | None = None,
     dead: torch.Tensor | None = None,
     backend: str = "warp",
+    frame_times: torch.Tensor | None = None,
 ) -> SimResult:
     """Simulate B trajectories against ``objects`` and score them (see the module docstring).
 
-    ``t0``: song time (s) of frame 0, a float shared by all or a (B,) tensor. ``dead``: (N,) or
-    (B, N) bool, notes already cut earlier (never cut again, not counted as opportunities).
-    ``config`` defaults to the one the objects were prepared with; geometry fields are baked into the
-    objects, so pass a config that differs only in rule or window fields. ``backend``: ``"warp"``
-    (kernels) or ``"reference"`` (the plain torch implementation, for tests and benchmarks).
+    ``t0``: song time (s) of frame 0, a float shared by all or a (B,) tensor; frames are uniform at
+    ``config.fps``. Alternatively ``frame_times`` (B, F) or (F,) float64 song times of every frame
+    (strictly increasing; e.g. a replay's raw frames) and ``t0=None``: then every time-based rule
+    (velocities, windows in seconds, the game's swing windows) uses them, while the ``torchsaber``
+    swing windows stay counted in frames. ``dead``: (N,) or (B, N) bool, notes already cut earlier
+    (never cut again, not counted as opportunities). ``config`` defaults to the one the objects were
+    prepared with; geometry fields are baked into the objects, so pass a config that differs only in
+    rule or window fields. ``backend``: ``"warp"`` (kernels) or ``"reference"`` (the plain torch
+    implementation, for tests and benchmarks).
     """
     cfg = config or objects.config
     dev = objects.device
     pos, quat = _as_batch(pos, quat, dev)
     B, F = int(pos.shape[0]), int(pos.shape[1])
     N, Nb = objects.n_notes, objects.n_bombs
-    t0_abs = torch.as_tensor(t0, dtype=torch.float64).reshape(-1).expand(B).to(dev)
-    t0_rel = (t0_abs - objects.t_ref).to(torch.float32).contiguous()
+    uniform = frame_times is None
+    if uniform:
+        if t0 is None:
+            raise ValueError("pass t0 (uniform frames) or frame_times")
+        t0_abs = torch.as_tensor(t0, dtype=torch.float64).reshape(-1).to(dev).expand(B)
+        times_abs = t0_abs.view(B, 1) + torch.arange(F, device=dev, dtype=torch.float64).view(1, F) / cfg.fps
+    else:
+        times_abs = torch.as_tensor(frame_times, dtype=torch.float64).to(dev)
+        times_abs = times_abs.reshape(-1, F).expand(B, F)
+        if F > 1 and not bool((times_abs[:, 1:] > times_abs[:, :-1]).all()):
+            raise ValueError("frame_times must be strictly increasing")
+        t0_abs = times_abs[:, 0]
+    times = (times_abs - objects.t_ref).to(torch.float32).contiguous()
+    t0_rel = times[:, 0].contiguous()
     if dead is None:
         dead_t = torch.zeros((B, N), dtype=torch.bool, device=dev)
     else:
@@ -178,10 +207,14 @@ def simulate(
             raise ValueError(f"dead must be (N,) or (B, N) = ({B}, {N}), got {tuple(dead_t.shape)}")
     dead_u8 = dead_t.to(torch.uint8).contiguous()
     params = _params(cfg)
-    vel = SW.cut_velocity(pos, quat, cfg)
+    vel = SW.cut_velocity(pos, quat, cfg, None if uniform else times_abs)
 
-    kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg, F)
-    kstart_b, width_b = window_start(objects.bomb_f[:, K.F_TIME], t0_rel, cfg, F)
+    if uniform:
+        kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg, F)
+        kstart_b, width_b = window_start(objects.bomb_f[:, K.F_TIME], t0_rel, cfg, F)
+    else:
+        kstart_n, width = window_start_times(objects.note_f[:, K.F_TIME], times, cfg)
+        kstart_b, width_b = window_start_times(objects.bomb_f[:, K.F_TIME], times, cfg)
     no_dead_b = torch.zeros((B, Nb), dtype=torch.uint8, device=dev)
     if backend == "warp":
         hits = K.launch_object_hits
@@ -191,41 +224,38 @@ def simulate(
         walls = R.wall_tests
     else:
         raise ValueError(f"backend must be 'warp' or 'reference', got {backend!r}")
-    codes = hits(pos, quat, vel, t0_rel, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params)
-    bcodes = hits(pos, quat, vel, t0_rel, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
-    wdist, winside = walls(pos, t0_rel, objects.wall_f, params)
+    codes = hits(pos, quat, vel, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params)
+    bcodes = hits(pos, quat, vel, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
+    wdist, winside = walls(pos, times, objects.wall_f, params)
 
-    frame_dt = 1.0 / cfg.fps
-    t_last = t0_rel + (F - 1) * frame_dt
     note_t = objects.note_f[:, K.F_TIME]
-    dt_last = note_t.view(1, N) - t_last.view(B, 1)
+    dt_last = note_t.view(1, N) - times[:, -1:].expand(B, 1)
     colour = objects.note_i[:, K.I_COLOUR]
     d = S.decide_notes(codes, kstart_n, dead_t, colour, dt_last, cfg)
     hit_frame = d["hit_frame"]
     good = d["outcome"] == S.GOOD
-    hit_time = torch.where(hit_frame >= 0, t0_abs.view(B, 1) + hit_frame.to(torch.float64) * frame_dt, torch.nan)
+    hf = hit_frame.clamp(min=0)
+    hit_time = torch.where(hit_frame >= 0, torch.gather(times_abs, 1, hf), torch.nan)
 
     hilt, u = SW.blade_frames(pos, quat)
     cut_dir = SW.cut_axes(objects.note_f[:, K.F_COS], objects.note_f[:, K.F_SIN])
     extra: dict = {}
     if cfg.is_game:
         # note centre at the cut frame (game placement: jump arc, x toward the head)
-        hf = hit_frame.clamp(min=0)
-        dt_cut = note_t.view(1, N) - (t0_rel.view(B, 1) + hf.to(torch.float32) * frame_dt)
+        dt_cut = note_t.view(1, N) - torch.gather(times, 1, hf)
         head_x = torch.gather(pos[:, :, 0, 0], 1, hf) if cfg.x_follows_head else torch.zeros_like(dt_cut)
         cx = dt_cut * objects.note_f[:, K.F_NJS].view(1, N) + cfg.x_offset + head_x
         cz = objects.note_f[:, K.F_Z].view(1, N) - 0.5 * objects.note_f[:, K.F_G].view(1, N) * dt_cut * dt_cut
         cy = objects.note_f[:, K.F_Y].view(1, N).expand(B, N)
         centre = torch.stack([cx, cy, cz], dim=-1)
-        pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, cfg)
+        pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg)
         pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
         maxcut = S._table(dev)[objects.scoring_t.clamp(0, 12)].sum(-1).view(1, N)
         swing = torch.where(good & (maxcut > 0), pts["cut_score"].float() / maxcut.clamp(min=1).float(), 0.0)
         extra.update(cut_distance=dist, **pts)
     else:
         good_frame = torch.where(good, hit_frame, -1)
-        dt0 = (note_t.view(1, N) - t0_rel.view(B, 1)).to(torch.float64)
-        pre, post, swing = SW.torchsaber_swing(u, good_frame, colour.clamp(0, 1), cut_dir, dt0, cfg)
+        pre, post, swing = SW.torchsaber_swing(u, good_frame, colour.clamp(0, 1), cut_dir, note_t, times, cfg)
 
     alive_appeared = d["appeared"] & ~dead_t
     n_opp = alive_appeared.sum(-1)
@@ -274,8 +304,7 @@ def simulate(
         **extra,
     )
     if cfg.is_game:
-        frame_times = (t0_abs.view(B, 1) + torch.arange(F, device=dev, dtype=torch.float64) * frame_dt).cpu().numpy()
-        bomb_t = torch.where(bomb_hit, t0_abs.view(B, 1) + bomb_hit_frame.to(torch.float64) * frame_dt, torch.nan)
+        bomb_t = torch.where(bomb_hit, torch.gather(times_abs, 1, bomb_hit_frame.clamp(min=0)), torch.nan)
         tot = S.game_totals(
             res.outcome.cpu().numpy(),
             hit_time.cpu().numpy(),
@@ -284,7 +313,7 @@ def simulate(
             objects.note_kind == 1,
             bomb_t.cpu().numpy(),
             (winside.any(1).cpu().numpy() if winside.shape[1] else np.zeros((B, F), dtype=bool)),
-            frame_times,
+            times_abs.cpu().numpy(),
             cfg,
         )
         for k, v in tot.items():

@@ -63,15 +63,34 @@ def gradient(x: torch.Tensor, dim: int) -> torch.Tensor:
     return g.movedim(0, dim)
 
 
-def cut_velocity(pos: torch.Tensor, quat: torch.Tensor, cfg: TorchSaberConfig) -> torch.Tensor:
-    """Tip velocity (m/s) per frame and saber, ``(B, F, 2, 3)`` float32, used by the cut rules."""
+def gradient_t(x: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """``np.gradient(x, t)`` along dim 1 for per-row sample times ``t`` (B, F) (first-order edges)."""
+    tt = t.view(*t.shape, *([1] * (x.dim() - 2))).to(x.dtype)
+    g = torch.empty_like(x)
+    g[:, 0] = (x[:, 1] - x[:, 0]) / (tt[:, 1] - tt[:, 0])
+    g[:, -1] = (x[:, -1] - x[:, -2]) / (tt[:, -1] - tt[:, -2])
+    if x.shape[1] > 2:
+        g[:, 1:-1] = (x[:, 2:] - x[:, :-2]) / (tt[:, 2:] - tt[:, :-2])
+    return g
+
+
+def cut_velocity(pos: torch.Tensor, quat: torch.Tensor, cfg: TorchSaberConfig, times: torch.Tensor | None = None) -> torch.Tensor:
+    """Tip velocity (m/s) per frame and saber, ``(B, F, 2, 3)`` float32, used by the cut rules.
+
+    ``times`` (B, F) frame times (s) for non-uniform frames; ``None`` means uniform at ``cfg.fps``.
+    """
     hilt, u = blade_frames(pos, quat)
     tip = hilt + cfg.saber_length * u
     if cfg.is_game:
         v = torch.zeros_like(tip)
-        v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) * cfg.fps
+        if times is None:
+            v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) * cfg.fps
+        else:
+            v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) / (times[:, 1:] - times[:, :-1]).clamp_min(1e-6).view(*times.shape[:1], -1, 1, 1)
         return v.contiguous()
     B, F = tip.shape[:2]
+    if times is not None:
+        return gaussian_smooth(gradient_t(tip, times), cfg.velocity_sigma_frames, dim=1).contiguous()
     if F > 256:
         v = gradient(tip, dim=1) * cfg.fps
         return gaussian_smooth(v, cfg.velocity_sigma_frames, dim=1).contiguous()
@@ -129,15 +148,16 @@ def torchsaber_swing(
     cut_frame: torch.Tensor,
     colour: torch.Tensor,
     cut_dir: torch.Tensor,
-    note_dt0: torch.Tensor,
+    note_t: torch.Tensor,
+    times: torch.Tensor,
     cfg: TorchSaberConfig,
     dense: bool | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Released-code pre and post terms and swing score per note.
 
     ``u`` (B, F, 2, 3) blade directions; ``cut_frame`` (B, N) frame of the good cut (-1: none);
-    ``colour`` (N,) the note's colour = its saber; ``cut_dir`` (N, 3); ``note_dt0`` (B, N) time to
-    arrival at frame 0 (s). The pre window is the ``pre_frames`` frames before the cut, the post
+    ``colour`` (N,) the note's colour = its saber; ``cut_dir`` (N, 3); ``note_t`` (N,) note times and
+    ``times`` (B, F) frame times (s, same origin). The pre window is the ``pre_frames`` frames before the cut, the post
     window the cut frame and ``post_frames`` after, both clamped to frames 1..F-1 and restricted to
     frames where the note is in purview (``appear_dt``). A window with no such frame gives a NaN
     term and a swing of 0, as in the released code. Returns ``(pre, post, swing)`` (B, N) in [0, 1].
@@ -165,7 +185,8 @@ def torchsaber_swing(
         theta = torchsaber_angles(us, cut_dir.view(1, N, 1, 3), cfg.angle_quantise)
         is_pre = (offs < 0).view(1, 1, -1)
         is_post = ~is_pre
-    dt = note_dt0[..., None] - frames.to(note_dt0.dtype) / cfg.fps
+    ft = torch.gather(times, 1, frames.reshape(B, -1)).view(frames.shape)
+    dt = note_t.view(1, N, 1) - ft
     valid = (dt > lo) & (dt < hi)
     big = torch.tensor(float("inf"), device=dev)
     pre_min = torch.where(valid & is_pre, theta, big).amin(-1)
@@ -209,23 +230,32 @@ def game_ratings(
     cut_frame: torch.Tensor,
     saber: torch.Tensor,
     note_centre: torch.Tensor,
+    times: torch.Tensor,
     cfg: TorchSaberConfig,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The game's unclamped before / after cut ratings and the cut distance to the note centre.
 
-    Walking back from the cut frame (included) over ``swing_window_s``, blade segment angles are
-    summed with weight 1 while the segment's plane normal is within ``normal_full_deg`` of the cut
-    plane's normal, falling linearly to 0 at ``normal_stop_deg``, where the walk stops; divided by
-    ``pre_full_deg`` (100). The after-cut rating walks forward from the next frame the same way and
-    is divided by ``post_full_deg`` (60). ``note_centre`` (B, N, 3) is the note centre at the cut
-    frame; the distance (m) is from it to the cut plane through the hilt. NaN where no cut.
+    ``times`` (B, F) frame times (s). Per frame, a blade segment has an angle (deg, between this and
+    the previous blade direction) and a plane normal (:func:`segment_angles_normals`). Before-cut
+    rating (decompiled ``SaberMovementData.ComputeSwingRating``): start at the rating frame ``r`` (the
+    cut frame, or the next one with ``cfg.pre_through_next``: the game splits that segment where the
+    blade crosses the note, and counting it whole matches recorded ratings best), walk back adding
+    angle x weight while the last added frame is less than ``swing_window_s`` before ``r``; the weight
+    is 1 while the segment normal is within ``normal_full_deg`` of frame ``r``'s, falls linearly to 0
+    at ``normal_stop_deg``, beyond which the walk stops; divided by ``pre_full_deg`` (100). After-cut
+    rating: frames after ``r`` up to ``swing_window_s`` after the cut, same weights against the cut
+    frame's normal, divided by ``post_full_deg`` (60). Distance (m): from ``note_centre`` (B, N, 3),
+    the note centre at the cut frame, to the cut plane through the hilt with the cut frame's normal
+    (BSOR ``cutDistanceToCenter``). NaN where there is no cut.
     """
     B, F = u.shape[:2]
     N = cut_frame.shape[1]
     dev = u.device
     ang, nrm = segment_angles_normals(hilt, u, cfg.saber_length)  # (B, F, 2), (B, F, 2, 3)
-    win = max(int(round(cfg.swing_window_s * cfg.fps)), 1)
+    dtmin = float((times[:, 1:] - times[:, :-1]).min()) if F > 1 else 1.0 / cfg.fps
+    win = min(int(math.ceil(cfg.swing_window_s / max(dtmin, 1e-3))) + 2, F)
     c = cut_frame.clamp(1, F - 1)
+    r = (c + 1).clamp(max=F - 1) if cfg.pre_through_next else c
     s_idx = saber.clamp(0, 1).long()
 
     def pick(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
@@ -233,21 +263,29 @@ def game_ratings(
         idx = s_idx.view(B, N, 1, 1, *([1] * (x.dim() - 3))).expand(B, N, frames.shape[-1], 1, *x.shape[3:])
         return torch.gather(g, 3, idx).squeeze(3)
 
-    n_cut = pick(nrm, c[..., None])[:, :, 0]  # (B, N, 3)
-    back = c[..., None] - torch.arange(0, win, device=dev)  # cut frame and earlier
-    fwd = c[..., None] + torch.arange(1, win + 1, device=dev)
+    def tpick(frames: torch.Tensor) -> torch.Tensor:
+        return torch.gather(times, 1, frames.clamp(0, F - 1).reshape(B, -1)).view(frames.shape)
 
-    def accumulate(frames: torch.Tensor, inside: torch.Tensor) -> torch.Tensor:
+    def accumulate(frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor) -> torch.Tensor:
         a = pick(ang, frames)
         n = pick(nrm, frames)
-        cosd = (n * n_cut[:, :, None]).sum(-1).clamp(-1.0, 1.0)
+        cosd = (n * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
         diff = torch.rad2deg(torch.acos(cosd))
-        ok = inside & (diff < cfg.normal_stop_deg) & ~torch.isnan(diff)
+        ok = inside & (diff <= cfg.normal_stop_deg) & ~torch.isnan(diff)
         ok = torch.cumprod(ok.to(torch.int8), dim=-1).bool()
         return torch.where(ok, a * _normal_weight(diff.nan_to_num(180.0), cfg), 0.0).sum(-1)
 
-    before = accumulate(back, back >= 1) / cfg.pre_full_deg
-    after = accumulate(fwd, fwd <= F - 1) / cfg.post_full_deg
+    steps = torch.arange(0, win, device=dev)
+    back = r[..., None] - steps  # rating frame and earlier
+    t_r = tpick(r[..., None])
+    # frame j (walking back) is added while the previously added frame j + 1 is within the window
+    prev_t = tpick((back + 1).clamp(max=F - 1))
+    inside_b = (back >= 1) & ((steps == 0) | (t_r - prev_t < cfg.swing_window_s))
+    before = accumulate(back, inside_b, pick(nrm, r[..., None])[:, :, 0]) / cfg.pre_full_deg
+    fwd = c[..., None] + 1 + steps
+    inside_f = (fwd <= F - 1) & (tpick(fwd) - tpick(c[..., None]) <= cfg.swing_window_s)
+    n_cut = pick(nrm, c[..., None])[:, :, 0]  # (B, N, 3)
+    after = accumulate(fwd, inside_f, n_cut) / cfg.post_full_deg
     h_cut = pick(hilt, c[..., None])[:, :, 0]
     dist = ((note_centre - h_cut) * n_cut).sum(-1).abs()
     has = cut_frame >= 0

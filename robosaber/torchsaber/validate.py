@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from robosaber.errors import InputError
 from robosaber.formats.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, Recording
 from robosaber.game.mirror import mirror_difficulty
 from robosaber.game.objects import Difficulty
@@ -37,19 +38,26 @@ from robosaber.motion.types import Motion3p
 from robosaber.torchsaber import score as S
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.objects import prepare_objects
-from robosaber.torchsaber.simulate import score_motion
+import torch
+
+from robosaber.torchsaber.simulate import score_motion, simulate
 
 RECORDED_NAMES = {EVENT_GOOD: "good", EVENT_BAD: "bad", EVENT_MISS: "miss"}
 
 
-def motion_from_recording(rec: Recording, fps: float, normalise: bool) -> Motion3p:
-    """The recording's motion in the TorchSaber frame at ``fps`` (optionally paper-normalised)."""
+def raw_frames(rec: Recording) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The recording's cleaned raw frames in the TorchSaber frame: times (s), pos, quat."""
     t, pos_u, quat_u = split_frames(rec.frames)
     keep = clean_times(t)
     t, pos_u, quat_u = t[keep].astype(np.float64), pos_u[keep], quat_u[keep]
     if len(t) < 2:
-        raise ValueError(f"{rec.recording_id}: fewer than 2 usable frames")
-    pos, quat = unity_to_ts_pos(pos_u), unity_to_ts_quat(quat_u)
+        raise InputError(rec.recording_id, "fewer than 2 usable motion frames")
+    return t, unity_to_ts_pos(pos_u).astype(np.float32), unity_to_ts_quat(quat_u).astype(np.float32)
+
+
+def motion_from_recording(rec: Recording, fps: float, normalise: bool) -> Motion3p:
+    """The recording's motion in the TorchSaber frame at ``fps`` (optionally paper-normalised)."""
+    t, pos, quat = raw_frames(rec)
     n = int(np.floor((t[-1] - t[0]) * fps)) + 1
     grid = t[0] + np.arange(n) / fps
     p, q = resample_poses(t, pos, quat, grid)
@@ -108,8 +116,14 @@ def _corr(a: np.ndarray, b: np.ndarray) -> float | None:
     return float(np.corrcoef(a[ok], b[ok])[0, 1])
 
 
-def compare_with_recording(recording: Recording, difficulty: Difficulty, config: TorchSaberConfig) -> dict[str, Any]:
+def compare_with_recording(
+    recording: Recording, difficulty: Difficulty, config: TorchSaberConfig, raw: bool | None = None
+) -> dict[str, Any]:
     """Simulate the recording's motion and compare per note with the recorded events.
+
+    ``raw`` (default: on for the ``game`` rule set) simulates the recording's own cleaned frames at
+    their recorded times, as the game did; off, the motion is resampled to ``config.fps`` (and, for
+    ``torchsaber``, normalised as the paper's pipeline does).
 
     Returns a JSON-ready dict: ``rules``, ``ts_score`` (r_TS of this run), ``simulated_score`` (game
     score with the multiplier; ``None`` for ``torchsaber``), ``stored_score``, ``recomputed_score``
@@ -125,18 +139,22 @@ def compare_with_recording(recording: Recording, difficulty: Difficulty, config:
     """
     t_start = time.perf_counter()
     cfg = config_for(recording, config)
+    use_raw = cfg.is_game if raw is None else raw
     diff = mirror_difficulty(difficulty) if recording.left_handed else difficulty
-    motion = motion_from_recording(recording, cfg.fps, normalise=not cfg.is_game)
     objs = prepare_objects(diff, cfg)
     t_sim = time.perf_counter()
-    res = score_motion(motion, diff, cfg, objects=objs).to_numpy()
+    if use_raw:
+        t, pos, quat = raw_frames(recording)
+        w = objs.window(float(t[0]), float(t[-1]))
+        res = simulate(torch.from_numpy(pos), torch.from_numpy(quat), None, w, cfg, frame_times=torch.from_numpy(t)).to_numpy()
+    else:
+        motion = motion_from_recording(recording, cfg.fps, normalise=not cfg.is_game)
+        w = objs.window(motion.t0, motion.t0 + (len(motion) - 1) / motion.fps)
+        res = score_motion(motion, diff, cfg, objects=objs).to_numpy()
     sim_s = time.perf_counter() - t_sim
-    win_start = res_slice_start = 0
-    # score_motion windows the objects by the motion's span: map window rows back to difficulty rows
-    w = objs.window(motion.t0, motion.t0 + (len(motion) - 1) / motion.fps)
+    # the window's rows are a slice of the difficulty's notes
     res_slice_start = w.note_slice.start or 0
     n_win = w.n_notes
-    del win_start
 
     ev = recording.notes
     is_note = np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD, EVENT_MISS))
@@ -207,7 +225,7 @@ def compare_with_recording(recording: Recording, difficulty: Difficulty, config:
         "map_hash": recording.map_hash,
         "difficulty": recording.difficulty,
         "rules": cfg.rules,
-        "fps": cfg.fps,
+        "frames": "raw" if use_raw else f"{cfg.fps:g} fps",
         "player_height": cfg.player_height,
         "ts_score": float(res["r_ts"][0]),
         "simulated_score": int(res["score"][0]) if cfg.is_game else None,

@@ -73,9 +73,10 @@ def test_swing_dense_and_gathered_windows_agree(n_frames):
     colour = torch.randint(0, 2, (N,), generator=g)
     rot = torch.rand(N, generator=g) * 6.3
     cut_dir = SW.cut_axes(torch.cos(rot), torch.sin(rot))
-    dt0 = torch.rand(3, N, generator=g, dtype=torch.float64) * n_frames / 60
-    a = SW.torchsaber_swing(u, cut, colour, cut_dir, dt0, cfg, dense=True)
-    b = SW.torchsaber_swing(u, cut, colour, cut_dir, dt0, cfg, dense=False)
+    note_t = torch.rand(N, generator=g) * n_frames / 60
+    times = (torch.arange(n_frames) / 60.0).expand(3, n_frames).contiguous()
+    a = SW.torchsaber_swing(u, cut, colour, cut_dir, note_t, times, cfg, dense=True)
+    b = SW.torchsaber_swing(u, cut, colour, cut_dir, note_t, times, cfg, dense=False)
     for x, y in zip(a, b):
         torch.testing.assert_close(x, y, equal_nan=True)
     assert (a[2] > 0).any()
