@@ -20,8 +20,9 @@ from rich.table import Table
 from pipeline.config import ConfigError, PipelineConfig, load_config
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Robo-Saber: playtest Beat Saber maps with simulated players.")
-console = Console(stderr=True)
-out = Console()
+# Piped output (CI logs, files) gets a wide fixed width instead of rich's 80-column default.
+console = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
+out = Console(width=None if sys.stdout.isatty() else 200)
 
 
 class State:
