@@ -171,16 +171,21 @@ def main() -> None:
         ours = Path(tempfile.mkdtemp()) / "robosaber_humanoid.xml"
         ours.write_text(humanoid_xml())
         for n in [int(x) for x in a.nworlds.split(",")]:
-            rows.append(run_testspeed(bundled, n, a.testspeed_nstep, ["--nconmax=24", "--njmax=64"]))
+            # the bundled humanoid under random controls overflows its line search in a few worlds;
+            # testspeed aborts on that by default (stack-notes.md), so let it continue
+            rows.append(run_testspeed(bundled, n, a.testspeed_nstep,
+                                      ["--nconmax=24", "--njmax=64", "--overflow_behavior=continue"]))
             print(json.dumps(rows[-1]), flush=True)
-            rows.append(run_testspeed(str(ours), n, a.testspeed_nstep, [f"--nconmax={a.nconmax}", f"--njmax={a.njmax}"]))
+            rows.append(run_testspeed(str(ours), n, a.testspeed_nstep, [f"--nconmax={a.nconmax}", f"--njmax={a.njmax}",
+                                                                        "--overflow_behavior=continue"]))
             print(json.dumps(rows[-1]), flush=True)
     print(f"\n{'case':<32} {'worlds':>7} {'physics steps/s':>16} {'control steps/s':>16}")
     for r in rows:
         ps = r.get("physics_steps_per_s")
         cs = r.get("control_steps_per_s")
-        print(f"{r['case']:<32} {r['nworld']:>7} {ps if ps is None else f'{ps:,.0f}':>16} "
-              f"{'' if cs is None else f'{cs:,.0f}':>16}" + ("  ERROR" if "error" in r else ""))
+        ps_s = "" if ps is None else f"{ps:,.0f}"
+        cs_s = "" if cs is None else f"{cs:,.0f}"
+        print(f"{r['case']:<32} {r['nworld']:>7} {ps_s:>16} {cs_s:>16}" + ("  ERROR" if "error" in r else ""))
     print("machine:", json.dumps(info))
     if a.json:
         Path(a.json).write_text(json.dumps({"machine": info, "rows": rows}, indent=1, default=str))
