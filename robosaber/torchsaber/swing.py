@@ -128,6 +128,17 @@ def _gather_frames(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
     return out.view(B, N, W, *x.shape[2:])
 
 
+def _gather_saber(x: torch.Tensor, frames: torch.Tensor, saber: torch.Tensor) -> torch.Tensor:
+    """``x`` (B, F, 2, ...) at integer frames (B, N, W) of saber (B, N) -> (B, N, W, ...), one gather."""
+    B, N, W = frames.shape
+    F = x.shape[1]
+    rest = x.shape[3:]
+    flat = x.reshape(B, F * 2, *rest)
+    idx = (frames.clamp(0, F - 1) * 2 + saber.clamp(0, 1).long().expand(B, N)[..., None]).reshape(B, N * W)
+    out = torch.gather(flat, 1, idx.view(B, N * W, *([1] * len(rest))).expand(B, N * W, *rest))
+    return out.view(B, N, W, *rest)
+
+
 def torchsaber_angles(u: torch.Tensor, cut_dir: torch.Tensor, quantise: bool) -> torch.Tensor:
     """theta (deg) between blade ``u`` and the forward axis in the (forward, cut direction) plane.
 
@@ -179,9 +190,7 @@ def torchsaber_swing(
     else:
         offs = torch.arange(-cfg.pre_frames, cfg.post_frames + 1, device=dev)
         frames = (c + offs).clamp(1, F - 1)  # (B, N, W); clamped repeats are part of the window
-        us = _gather_frames(u, frames)  # (B, N, W, 2, 3)
-        s_idx = colour.long().view(1, N, 1, 1, 1).expand(B, N, frames.shape[-1], 1, 3)
-        us = torch.gather(us, 3, s_idx).squeeze(3)
+        us = _gather_saber(u, frames, colour.long().view(1, N))  # (B, N, W, 3)
         theta = torchsaber_angles(us, cut_dir.view(1, N, 1, 3), cfg.angle_quantise)
         is_pre = (offs < 0).view(1, 1, -1)
         is_post = ~is_pre
@@ -252,16 +261,16 @@ def game_ratings(
     N = cut_frame.shape[1]
     dev = u.device
     ang, nrm = segment_angles_normals(hilt, u, cfg.saber_length)  # (B, F, 2), (B, F, 2, 3)
-    dtmin = float((times[:, 1:] - times[:, :-1]).min()) if F > 1 else 1.0 / cfg.fps
-    win = min(int(math.ceil(cfg.swing_window_s / max(dtmin, 1e-3))) + 2, F)
+    # most frames any swing window can span (one host sync; robust to jittery raw frame times)
+    tc = times.contiguous()
+    reach = torch.searchsorted(tc, tc + cfg.swing_window_s) - torch.arange(F, device=dev)
+    win = min(int(reach.max()) + 2, F)
     c = cut_frame.clamp(1, F - 1)
     r = (c + 1).clamp(max=F - 1) if cfg.pre_through_next else c
     s_idx = saber.clamp(0, 1).long()
 
     def pick(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
-        g = _gather_frames(x, frames.clamp(0, F - 1))  # (B, N, W, 2, ...)
-        idx = s_idx.view(B, N, 1, 1, *([1] * (x.dim() - 3))).expand(B, N, frames.shape[-1], 1, *x.shape[3:])
-        return torch.gather(g, 3, idx).squeeze(3)
+        return _gather_saber(x, frames, s_idx)
 
     def tpick(frames: torch.Tensor) -> torch.Tensor:
         return torch.gather(times, 1, frames.clamp(0, F - 1).reshape(B, -1)).view(frames.shape)

@@ -1,0 +1,154 @@
+"""TorchSaber against the real game: every MetaGuard/SimSaber replay through both rule sets.
+
+For each replay with a map under ``<real>/metaguard-simsaber/*`` (``replay.bsor`` + ``map/``), run the
+replay's own motion through TorchSaber (``robosaber.torchsaber.validate.compare_with_recording``) and
+print per replay and rule set: three-way note agreement (good/bad/miss), real mistakes caught, real
+good cuts wrongly flagged, median / p95 cut-time error, Pearson r of simulated vs recorded pre and
+post ratings, fraction of recorded good cuts with exact pre / post / accuracy points (``game``),
+simulated vs stored score and the simulation's wall time. The MetaGuard/xror samples have no maps
+and are skipped (listed).
+
+Frames: the ``game`` rule set simulates the replay's cleaned raw frames at their recorded times
+(as the game did); ``torchsaber`` resamples to 60 fps and normalises the player like the paper.
+
+Tuning procedure (``--tune``), the only way the ``game`` rule set's free geometry was chosen: a grid
+search over the forward note offset ``x_offset`` in {0.80, 0.85, ..., 1.00} m and the vertical grid
+offset ``z_offset`` in {-0.04, -0.02, 0, 0.02, 0.04} m, scoring each pair by the number of recorded
+notes whose outcome agrees plus the number of recorded good cuts with exact accuracy points, summed
+over all replays; ties keep the value closest to the documented geometry (0.9 m, 0). The winner is
+printed; the defaults in ``TorchSaberConfig.game`` come from this search (x_offset 0.9, z_offset 0).
+Usage: ``python benchmarks/torchsaber_validation.py [--real PATH] [--tune] [--json out.json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
+
+import torch  # noqa: E402
+
+from robosaber.formats.maps import read_map  # noqa: E402
+from robosaber.formats.recording import read_recording  # noqa: E402
+from robosaber.torchsaber import TorchSaberConfig, warm_up  # noqa: E402
+from robosaber.torchsaber.validate import compare_with_recording  # noqa: E402
+
+
+def load(real: Path) -> list[tuple[str, object, object]]:
+    out = []
+    for folder in sorted((real / "metaguard-simsaber").iterdir()):
+        if (folder / "replay.bsor").is_file() and (folder / "map").is_dir():
+            rec = read_recording(folder / "replay.bsor")
+            diff = read_map(folder / "map").difficulty(rec.difficulty, rec.mode)
+            out.append((folder.name, rec, diff))
+    return out
+
+
+def summary_row(name: str, r: dict) -> str:
+    pe = r["points_exact"] or {}
+    ce = r["cut_time_error_s"]
+
+    def f(x, fmt="{:.3f}"):
+        return "-" if x is None else fmt.format(x)
+
+    return (
+        f"| {name} | {r['rules']} | {r['frames']} | {r['n_notes']} | {f(r['note_agreement'], '{:.4f}')} | "
+        f"{r['mistakes_caught']}/{r['mistakes']} | {r['good_flagged']}/{r['good_recorded']} | "
+        f"{f(ce['median'], '{:.4f}')} / {f(ce['p95'], '{:.4f}')} | {f(r['rating_corr_pre'])} | {f(r['rating_corr_post'])} | "
+        f"{f(pe.get('all'))} ({f(pe.get('pre'), '{:.2f}')}/{f(pe.get('post'), '{:.2f}')}/{f(pe.get('acc'), '{:.2f}')}) | "
+        f"{f(r['ts_score'])} | {r['simulated_score'] if r['simulated_score'] is not None else '-'} | {r['stored_score']} | "
+        f"{r['sim_seconds']:.3f} |"
+    )
+
+
+def tune(items: list) -> tuple[float, float]:
+    best = None
+    print("\n## tuning (game rule set): agreeing notes + exact accuracy points, summed over replays")
+    print("| x_offset | z_offset | agreeing notes | exact acc | objective |")
+    print("|---|---|---|---|---|")
+    for x in (0.80, 0.85, 0.90, 0.95, 1.00):
+        for z in (-0.04, -0.02, 0.0, 0.02, 0.04):
+            cfg = TorchSaberConfig.game(x_offset=x, z_offset=z)
+            agree = acc = 0
+            for _, rec, diff in items:
+                r = compare_with_recording(rec, diff, cfg)
+                agree += round(r["note_agreement"] * r["n_notes"])
+                acc += round(r["points_exact"]["acc"] * r["good_recorded"])
+            obj = agree + acc
+            print(f"| {x:.2f} | {z:+.2f} | {agree} | {acc} | {obj} |")
+            key = (obj, -abs(x - 0.9) - abs(z))
+            if best is None or key > best[0]:
+                best = (key, x, z)
+    print(f"\nbest: x_offset {best[1]:.2f}, z_offset {best[2]:+.2f}")
+    return best[1], best[2]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--real", type=Path, default=Path(os.environ.get("ROBOSABER_REAL_DATA", ROOT.parent / "shared" / "data" / "real")))
+    ap.add_argument("--tune", action="store_true")
+    ap.add_argument("--json", type=Path, default=None, help="write the full per-note reports here")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    import warp as wp
+
+    warm_up("cpu")
+    items = load(args.real)
+    try:
+        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
+    except OSError:
+        commit = "unknown"
+    print("# TorchSaber validation against recorded replays")
+    print(f"machine: {platform.node()} | {platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()}")
+    print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit}")
+    skipped = sorted(p.name for p in (args.real / "metaguard-xror").glob("*.bsor"))
+    print(f"replays with maps: {', '.join(n for n, _, _ in items)}; skipped (no map): {', '.join(skipped)}")
+    print()
+    print("| replay | rules | frames | notes | agreement | mistakes caught | good flagged | cut time err med/p95 (s) | r pre | r post | points exact all (pre/post/acc) | r_TS | sim score | stored | sim s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    reports = []
+    totals: dict[str, dict[str, float]] = {}
+    for name, rec, diff in items:
+        for cfg in (TorchSaberConfig.torchsaber(), TorchSaberConfig.game()):
+            t = time.perf_counter()
+            r = compare_with_recording(rec, diff, cfg)
+            r["wall_s"] = time.perf_counter() - t
+            print(summary_row(name, r))
+            reports.append({"replay": name, **r})
+            tt = totals.setdefault(cfg.rules, {"notes": 0, "agree": 0, "mistakes": 0, "caught": 0, "good": 0, "flagged": 0, "exact": 0, "max_s": 0.0})
+            tt["notes"] += r["n_notes"]
+            tt["agree"] += round(r["note_agreement"] * r["n_notes"])
+            tt["mistakes"] += r["mistakes"]
+            tt["caught"] += r["mistakes_caught"]
+            tt["good"] += r["good_recorded"]
+            tt["flagged"] += r["good_flagged"]
+            tt["exact"] += round((r["points_exact"] or {}).get("all", 0.0) * r["good_recorded"])
+            tt["max_s"] = max(tt["max_s"], r["total_seconds"])
+    print()
+    print("| rules | notes | agreement | mistakes caught | good cuts flagged | points exact | slowest replay (s, total) |")
+    print("|---|---|---|---|---|---|---|")
+    for rules, tt in totals.items():
+        print(
+            f"| {rules} | {tt['notes']} | {tt['agree'] / tt['notes']:.4f} | {tt['caught']}/{tt['mistakes']} "
+            f"({tt['caught'] / max(tt['mistakes'], 1):.0%}) | {tt['flagged']}/{tt['good']} ({tt['flagged'] / max(tt['good'], 1):.2%}) | "
+            f"{tt['exact'] / max(tt['good'], 1):.3f} | {tt['max_s']:.3f} |"
+        )
+    print("\ntargets (game): agreement >= 0.99, mistakes caught >= 85%, good cuts flagged <= 0.5%, points exact >= 0.90, < 1 s per replay")
+    if args.json:
+        args.json.write_text(json.dumps(reports, indent=1))
+    if args.tune:
+        tune(items)
+
+
+if __name__ == "__main__":
+    main()
