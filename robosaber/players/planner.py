@@ -38,8 +38,8 @@ REACH_ALONG = 0.8
 REACH_ACROSS = 0.9
 #: The note sits at most this far along the blade from the hilt (m) when time allows; fast runs may
 #: leave the hand further back, up to the blade's reach.
-MAX_NOTE_ON_BLADE_M = 0.85
-MAX_NOTE_REACH_M = 0.97
+MAX_NOTE_ON_BLADE_M = 0.8
+MAX_NOTE_REACH_M = 0.8
 #: Fraction of the hand speed limit the hand may use to travel between the anchors of two swings.
 TRAVEL_SPEED_FRACTION = 0.5
 #: Reference palm normal that fixes the sign of the swing axis (see module doc).
