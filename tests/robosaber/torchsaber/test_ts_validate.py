@@ -1,0 +1,52 @@
+"""TorchSaber against real recorded replays (MetaGuard/SimSaber fixtures)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from robosaber.formats.maps import read_map
+from robosaber.formats.recording import read_recording
+from robosaber.torchsaber import TorchSaberConfig
+from robosaber.torchsaber.validate import compare_with_recording, player_height
+
+
+def _load(real_data, name):
+    folder = real_data / "metaguard-simsaber" / name
+    rec = read_recording(folder / "replay.bsor")
+    return rec, read_map(folder / "map").difficulty(rec.difficulty, rec.mode)
+
+
+@pytest.mark.parametrize("rules", ["torchsaber", "game"])
+def test_small_replay_all_notes_agree(real_data, rules):
+    rec, diff = _load(real_data, "naughty-little-demon")
+    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    r = compare_with_recording(rec, diff, cfg)
+    json.dumps(r)  # the CLI prints it as JSON
+    for key in ("rules", "ts_score", "simulated_score", "stored_score", "recomputed_score", "note_agreement", "notes"):
+        assert key in r
+    assert r["rules"] == rules
+    assert r["stored_score"] == r["recomputed_score"] == 11766
+    assert r["n_notes"] == 21 and r["note_agreement"] == 1.0
+    assert {"note_id", "time_s", "recorded", "simulated", "cut_time_error_s"} <= set(r["notes"][0])
+    assert r["cut_time_error_s"]["median"] < 0.01
+    if rules == "game":
+        assert r["cut_time_error_s"]["median"] < 1e-3  # raw frames: the recorded cut frame itself
+        assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.05
+        assert r["points_exact"]["post"] > 0.9
+        assert r["rating_corr_pre"] > 0.9
+    else:
+        assert r["simulated_score"] is None and 0.9 < r["ts_score"] <= 1.0
+
+
+def test_real_mistakes_are_caught(real_data):
+    rec, diff = _load(real_data, "king-for-a-day")
+    assert player_height(rec) == pytest.approx(rec.height)
+    r = compare_with_recording(rec, diff, TorchSaberConfig.game())
+    assert r["mistakes"] == 13
+    assert r["note_agreement"] >= 0.985
+    assert r["mistakes_caught"] >= 9
+    assert r["good_flagged"] <= 15
+    assert r["points_exact"]["all"] > 0.6
+    assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.05
