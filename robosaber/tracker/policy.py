@@ -84,8 +84,8 @@ class ActorCritic(nn.Module):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         """Actions ``(W, 69)`` for observations ``(W, 430)``."""
-        d, _ = self.dist(obs)
-        a = d.mean if deterministic else d.sample()
+        mu = self.actor(self.norm(obs))
+        a = mu if deterministic else mu + self.log_std.exp() * torch.randn_like(mu)
         return a.clamp(-1.0, 1.0)
 
     def save(self, path) -> None:

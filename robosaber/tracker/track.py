@@ -62,13 +62,39 @@ def _load_policy(policy, device):
     return policy.to(device)
 
 
-def track(motions: list[Motion3p] | Motion3p, body_params: BodyParams | list[BodyParams] | None = None,
+def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
           device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5) -> TrackResult:
-    """Simulate each motion with its body (``body_params``: one for all or one per motion; worlds are
+    """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
+    with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
     or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``."""
-    ms = [motions] if isinstance(motions, Motion3p) else list(motions)
+    # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
+    # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
+    threads = torch.get_num_threads()
+    if device == "cpu":
+        torch.set_num_threads(1)
+    try:
+        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _as_motions(motions) -> list[Motion3p]:
+    """Motion3p, a list of them, or a batch ``(B, N, 27)`` of 60 fps pose27 frames (array or tensor)."""
+    if isinstance(motions, Motion3p):
+        return [motions]
+    if isinstance(motions, torch.Tensor):
+        motions = motions.detach().cpu().numpy()
+    if isinstance(motions, np.ndarray):
+        if motions.ndim != 3 or motions.shape[-1] != 27:
+            raise InputError("track", f"a motion batch must be (B, N, 27) pose27 frames, got {motions.shape}")
+        return [Motion3p.from_pose27(x) for x in motions]
+    return list(motions)
+
+
+def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> TrackResult:
+    ms = _as_motions(motions)
     if not ms:
         raise InputError("track", "no motions given")
     params = _params_per_world(body_params, len(ms))

@@ -31,3 +31,17 @@ def test_track_outputs_and_metrics():
     assert met.frames == pe.shape[0] and met.minutes == pytest.approx(pe.shape[0] / 30 / 60)
     assert met.resets == int(res.resets.sum()) and met.resets_per_min == pytest.approx(met.resets / met.minutes)
     assert "head" in met.table()
+
+
+def test_track_accepts_pose27_batch():
+    ms = swing_motions(2, 0.5)
+    batch = np.stack([m.to_pose27() for m in ms])
+    res = track(batch)
+    ref = track(ms)
+    assert len(res.qpos) == 2
+    for a, b in zip(res.qpos, ref.qpos):
+        np.testing.assert_allclose(a, b, atol=1e-4)  # pose27 round trip is float32-exact enough
+    from robosaber.errors import InputError
+
+    with pytest.raises(InputError):
+        track(np.zeros((2, 10, 9)))
