@@ -60,11 +60,10 @@ def main() -> None:
     ap.add_argument("--p-novel", type=float, default=0.05, help="chance a player played a given novel map")
     ap.add_argument("--epochs", type=int, default=FitConfig().epochs)
     ap.add_argument("--embed-dim", type=int, default=FitConfig().embed_dim)
-    ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--threads", type=int, default=FitConfig().threads, help="torch intra-op threads of the fit")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    torch.set_num_threads(args.threads)
 
     t0 = time.perf_counter()
     study = synthetic_psp(args.players, args.maps, args.human_maps, p_play_human_map=args.p_human,
@@ -75,7 +74,7 @@ def main() -> None:
     targets = target_pairs(study.human_scores, study.split, train)
     t_rows = time.perf_counter() - t0
 
-    config = replace(FitConfig(), epochs=args.epochs, embed_dim=args.embed_dim, device=args.device)
+    config = replace(FitConfig(), epochs=args.epochs, embed_dim=args.embed_dim, device=args.device, threads=args.threads)
     t0 = time.perf_counter()
     model = fit(train, config, seed=args.seed)
     if args.device.startswith("cuda"):
@@ -96,7 +95,7 @@ def main() -> None:
         ("machine", f"{platform.node()} / {_cpu_name()} / {os.cpu_count()} logical CPUs"),
         ("python / torch / numpy / pyarrow", f"{platform.python_version()} / {torch.__version__} / {np.__version__} / {pa.__version__}"),
         ("git commit", _git_commit()),
-        ("device / torch threads", f"{args.device} / {torch.get_num_threads()}"),
+        ("device / torch threads", f"{args.device} / {config.threads}"),
         ("maps (human / novel)", f"{args.maps} ({len(study.split.human_maps)} / {len(study.split.novel_maps)})"),
         ("players in model (humans + 12 agents)", str(n_players)),
         ("training rows (human + agent)", f"{train.num_rows} ({int(np.sum(np.char.startswith(train.column('player').to_numpy().astype(str), 'human:')))} human)"),

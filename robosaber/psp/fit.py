@@ -12,7 +12,8 @@ them back to score units through the training distribution (or another reference
 from __future__ import annotations
 
 import copy
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -33,6 +34,10 @@ class FitConfig:
     ``early_stopping_patience`` set, ``validation_fraction`` of the training rows are held out and
     training stops after that many epochs without a lower validation MSE, keeping the best weights.
     ``fields`` names the categorical columns of the training table used as model fields.
+    ``threads`` is torch's intra-op thread count while fitting and predicting (restored afterwards;
+    ``None`` leaves torch's setting alone). One thread is the default because the tensors are small
+    and, on a shared machine, OpenMP workers spinning for busy cores made a fit 13x slower with two
+    threads than with one (2-core VM, load ~8); raise it on a dedicated machine.
     """
 
     embed_dim: int = 16
@@ -45,6 +50,7 @@ class FitConfig:
     validation_fraction: float = 0.1
     fields: tuple[str, ...] = ("player", "map")
     device: str = "cpu"
+    threads: int | None = 1
 
     def __post_init__(self) -> None:
         if self.epochs < 1:
@@ -55,6 +61,22 @@ class FitConfig:
             raise InputError("FitConfig", f"validation_fraction must be in (0, 1), got {self.validation_fraction}")
         if len(self.fields) < 1:
             raise InputError("FitConfig", "need at least one field")
+        if self.threads is not None and self.threads < 1:
+            raise InputError("FitConfig", f"threads must be >= 1 or None, got {self.threads}")
+
+
+@contextmanager
+def torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads (``None``: unchanged), then restore."""
+    if n is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 @dataclass
@@ -87,7 +109,7 @@ class FittedPSP:
         if len(x) == 0:
             return np.zeros(0)
         self.model.eval()
-        with torch.no_grad():
+        with torch.no_grad(), torch_threads(self.config.threads):
             return self.model(x.to(self.config.device)).double().cpu().numpy()
 
     def predict_scores(self, pairs: TableLike, reference: QuantileNormaliser | None = None) -> np.ndarray:
@@ -126,7 +148,8 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
     y = torch.from_numpy(z.astype(np.float32))
 
     device = torch.device(config.device)
-    with torch.random.fork_rng(devices=[device.index or 0] if device.type == "cuda" else []):
+    fork = [device.index or 0] if device.type == "cuda" else []
+    with torch.random.fork_rng(devices=fork), torch_threads(config.threads):
         torch.manual_seed(seed)
         rng = np.random.default_rng(seed)
         model = DeepFM([len(vocab[f]) for f in config.fields], config.embed_dim, config.mlp_dims, config.dropout)

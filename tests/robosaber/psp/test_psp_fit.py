@@ -122,6 +122,15 @@ def test_early_stopping_keeps_best_weights(prepared):
     assert model.best_epoch == len(model.history) - 1 - 10
 
 
+def test_thread_setting_is_restored(prepared):
+    train, targets = prepared
+    before = torch.get_num_threads()
+    fit_predict(train, targets, FitConfig(epochs=2, threads=1), seed=0)
+    assert torch.get_num_threads() == before
+    with pytest.raises(InputError):
+        FitConfig(threads=0)
+
+
 def test_unknown_players_raise(prepared):
     train, _ = prepared
     model = fit(train, FitConfig(epochs=5), seed=0)
