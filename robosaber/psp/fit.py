@@ -159,12 +159,15 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
         if config.early_stopping_patience is not None:
             perm = rng.permutation(n)
             n_val = max(1, int(round(config.validation_fraction * n)))
+            if n - n_val < 2:
+                raise InputError("train_rows", f"{n} rows are too few to hold out a validation set")
             val_idx = torch.from_numpy(perm[:n_val]).to(config.device)
             train_idx = torch.from_numpy(perm[n_val:]).to(config.device)
         xt = x_dev if train_idx is None else x_dev[train_idx]
         yt = y_dev if train_idx is None else y_dev[train_idx]
         opt = torch.optim.RAdam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-        history: list[float] = []
+        losses = torch.zeros(config.epochs, device=config.device)  # read once at the end: no per-step sync
+        n_done = 0
         best_val, best_epoch, best_state, waited = float("inf"), -1, None, 0
         for epoch in range(config.epochs):
             model.train()
@@ -172,7 +175,8 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
             loss = torch.nn.functional.mse_loss(model(xt), yt)
             loss.backward()
             opt.step()
-            history.append(float(loss.detach()))
+            losses[epoch] = loss.detach()
+            n_done = epoch + 1
             if val_idx is not None:
                 model.eval()
                 with torch.no_grad():
@@ -184,10 +188,11 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
                     waited += 1
                     if waited >= config.early_stopping_patience:
                         break
+        history = losses[:n_done].cpu().tolist()
         if best_state is not None:
             model.load_state_dict(best_state)
         else:
-            best_epoch = len(history) - 1
+            best_epoch = n_done - 1
     model.eval()
     return FittedPSP(
         model=model,
