@@ -95,6 +95,7 @@ def main() -> None:
     ap.add_argument("--candidates", type=int, default=64)
     ap.add_argument("--chunk-frames", type=int, default=16)
     ap.add_argument("--skip-reference-song", action="store_true", help="the reference needs GBs for long songs")
+    ap.add_argument("--check", action="store_true", help="also check warp == reference bit for bit on this device")
     args = ap.parse_args()
     import warp as wp
 
@@ -134,6 +135,18 @@ def main() -> None:
     rows.append(("chunk", "warp", t_cw, cpairs / t_cw, cpairs * 2 * cfg.n_keypoints * 2 / t_cw, 1.0 / t_cw))
     rows.append(("chunk", "reference", t_cr, cpairs / t_cr, cpairs * 2 * cfg.n_keypoints * 2 / t_cr, 1.0 / t_cr))
 
+    checks = []
+    if args.check:
+        for label, (p_, q_, t_, o_, dd) in {
+            "chunk": (cpos, cquat, t0, win, dead),
+            "song (first 1200 frames)": (pos[:, :1200], quat[:, :1200], 0.0, objs.window(0.0, 20.0), None),
+        }.items():
+            a = simulate(p_, q_, t_, o_, cfg, dead=dd)
+            b = simulate(p_, q_, t_, o_, cfg, dead=dd, backend="reference")
+            same = bool(torch.equal(a.codes, b.codes) and torch.equal(a.outcome, b.outcome))
+            same = same and bool(torch.allclose(a.reward, b.reward, atol=1e-5, equal_nan=True))
+            contacts = int(((a.codes >> 9) != 0).sum())
+            checks.append(f"check {label}: warp == reference on {dev}: {same} ({contacts} contact frames)")
     gpu = torch.cuda.get_device_name() if dev.startswith("cuda") else "-"
     print("# TorchSaber speed")
     print(f"machine: {platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | gpu {gpu}")
@@ -146,6 +159,8 @@ def main() -> None:
     print(f"|---|---|---|---|---|---|")
     for name, be, t, p, s, c in rows:
         print(f"| {name} | {be} | {t:.5f} | {p:,.0f} | {s:,.0f} | {'' if c is None else f'{c:,.1f}'} |")
+    for line in checks:
+        print(line)
     by = {(r[0], r[1]): r[2] for r in rows}
     print()
     for name in ("song", "chunk"):

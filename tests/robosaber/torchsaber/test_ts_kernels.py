@@ -80,3 +80,22 @@ def test_swing_dense_and_gathered_windows_agree(n_frames):
     for x, y in zip(a, b):
         torch.testing.assert_close(x, y, equal_nan=True)
     assert (a[2] > 0).any()
+
+
+@pytest.mark.parametrize("rules", ["torchsaber", "game"])
+def test_frame_times_path_equals_uniform(helpers, rules):
+    """Explicit uniform frame times give the same results as t0 + k / fps."""
+    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    objs = prepare_objects(helpers.random_difficulty(7), cfg)
+    pos, quat = helpers.random_motion(7, B=3, F=200)
+    t0 = 0.25
+    a = simulate(pos, quat, t0, objs, cfg)
+    times = t0 + torch.arange(200, dtype=torch.float64) / cfg.fps
+    b = simulate(pos, quat, None, objs, cfg, frame_times=times)
+    assert torch.equal(a.outcome, b.outcome)
+    assert torch.equal(a.hit_frame, b.hit_frame)
+    torch.testing.assert_close(a.swing, b.swing)
+    torch.testing.assert_close(a.pre_rating, b.pre_rating, equal_nan=True)
+    torch.testing.assert_close(a.reward, b.reward)
+    with pytest.raises(ValueError):
+        simulate(pos, quat, None, objs, cfg, frame_times=times.flip(0))

@@ -160,3 +160,17 @@ def test_input_validation(helpers):
         simulate(torch.zeros(1, 1, 3, 3), torch.zeros(1, 1, 3, 4), 0.0, objs, cfg)
     with pytest.raises(ValueError):
         TorchSaberConfig(rules="arcade")
+
+
+def test_game_misses_drain_energy_to_a_fail(helpers):
+    cfg = TorchSaberConfig.game()
+    times = [1.0 + 0.2 * i for i in range(6)]  # 6 misses: 0.5 - 4 x 0.15 < 0
+    diff = helpers.make_difficulty(times, [3] * 6, [0] * 6, [1] * 6, [1] * 6)
+    pos, quat, t0 = helpers.swing_motion(5.0, saber=1, hilt=(0.3, 0.9, 1.0), n_frames=360, t0=0.5)
+    r = simulate(pos, quat, t0, prepare_objects(diff, cfg), cfg)
+    assert (r.outcome[0] == S.MISS).all()
+    assert bool(r.failed[0]) and float(r.energy[0]) == 0.0
+    assert float(r.fail_time[0]) == pytest.approx(times[3] + cfg.miss_delay_s)
+    assert int(r.score[0]) == 0
+    nofail = simulate(pos, quat, t0, prepare_objects(diff, cfg.with_(no_fail=True)), cfg.with_(no_fail=True))
+    assert not bool(nofail.failed[0])
