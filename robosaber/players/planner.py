@@ -14,11 +14,11 @@ its local z along the swing axis (``blade x cut direction``, sign chosen so the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
-from robosaber.game.objects import NoteKind, Notes
+from robosaber.game.objects import Chain, NoteKind, Notes
 from robosaber.players import geometry as geo
 from robosaber.players.rot import frame_from, matrix_to_quat, normalize
 
@@ -127,6 +127,26 @@ def _pull_within(anchor: np.ndarray, target: np.ndarray, limit: float) -> np.nda
     return anchor + to / np.maximum(dist, 1e-9) * excess
 
 
+def _chain_link_positions(
+    notes: Notes, rows: np.ndarray, pos: np.ndarray, colour: int, chains: Sequence[Chain], height: float
+) -> np.ndarray:
+    """Links at ``head + squish * frac * (tail - head)``, ``frac`` = the link's time fraction of the chain."""
+    out = pos.copy()
+    links = np.nonzero(notes.kind[rows] == NoteKind.CHAIN_LINK)[0]
+    for c in chains:
+        if int(c.colour) != colour or not c.tail_time_s > c.head_time_s:
+            continue
+        t = notes.time_s[rows[links]]
+        sel = links[(t > c.head_time_s - 1e-6) & (t < c.tail_time_s + 1e-6)]
+        if sel.size == 0:
+            continue
+        ends = geo.note_positions(np.array([c.head_lane, c.tail_lane]), np.array([c.head_layer, c.tail_layer]), height)
+        frac = (notes.time_s[rows[sel]] - c.head_time_s) / (c.tail_time_s - c.head_time_s)
+        squish = float(c.squish) if c.squish and c.squish > 0 else 1.0
+        out[sel] = ends[0] + np.clip(frac * squish, 0.0, 1.0)[:, None] * (ends[1] - ends[0])
+    return out
+
+
 def _elements(notes: Notes, rows: np.ndarray) -> list[list[int]]:
     """Cluster rows (time-sorted) of one colour into stacks closer than :data:`STACK_DT_S`."""
     out: list[list[int]] = []
@@ -150,6 +170,7 @@ def plan_hand(
     aim_noise_m: Callable[[np.ndarray], np.ndarray],
     torso_offset: Callable[[np.ndarray], np.ndarray],
     max_hand_speed: float = np.inf,
+    chains: Sequence[Chain] = (),
 ) -> HandPlan:
     """Plan the swings of the hand holding saber ``colour`` (0 left, 1 right).
 
@@ -157,7 +178,9 @@ def plan_hand(
     (fatigue grows them); ``torso_offset(t)`` gives ``(N, 3)`` displacements of the upper body (leaning
     and ducking) that the shoulders follow. Anchors of consecutive swings are pulled together where the
     hand would need more than ``TRAVEL_SPEED_FRACTION * max_hand_speed`` (m/s) to move between them: in
-    fast runs the hand stays near the middle and the blade's length does the reaching.
+    fast runs the hand stays near the middle and the blade's length does the reaching. ``chains``
+    (the difficulty's :class:`Chain` list) place chain links on the head-to-tail line, as the game
+    does, instead of at their rounded lanes and layers.
     """
     device = 1 + int(colour)
     rows = np.nonzero(notes.colour == colour)[0]
@@ -165,6 +188,8 @@ def plan_hand(
     head_h = geo.head_height(height)
     pos_all = geo.note_positions(notes.lane[rows], notes.layer[rows], height) if len(rows) else np.zeros((0, 3))
     dir_all = geo.cut_directions(notes.direction[rows], notes.angle[rows]) if len(rows) else np.zeros((0, 3))
+    if chains:
+        pos_all = _chain_link_positions(notes, rows, pos_all, colour, chains, height)
     row_pos = {int(r): pos_all[i] for i, r in enumerate(rows)}
     row_dir = {int(r): dir_all[i] for i, r in enumerate(rows)}
 

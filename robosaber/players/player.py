@@ -142,6 +142,7 @@ def plan_play(
             aim_noise_m=lambda t, noise=noise: skill.aim_noise_m * noise(t),
             torso_offset=torso,
             max_hand_speed=skill.max_hand_speed,
+            chains=difficulty.chains,
         )
         style = HandStyle(
             pre_deg=lambda t, amp=amp: skill.pre_swing_deg * amp(t),
