@@ -33,6 +33,14 @@ Pair = tuple[Motion3p, Difficulty]
 WINDOW_KEYS = ("keyframes", "notes", "notes_mask", "bombs", "bombs_mask", "walls", "walls_mask")
 
 
+def window_count(n_frames: int, config: GeneratorConfig, count: int | None = None) -> int:
+    """Windows :func:`windows_from_pair` makes from a recording of ``n_frames`` (0 when too short)."""
+    count = config.windows_per_recording if count is None else count
+    lo = (config.history - 1) * config.stride
+    hi = n_frames - 1 - config.rollout_chunks * config.chunk_frames
+    return max(count, 0) if hi >= lo else 0
+
+
 def windows_from_pair(
     motion: Motion3p,
     difficulty: Difficulty,
@@ -47,11 +55,11 @@ def windows_from_pair(
     """
     if abs(motion.fps - config.fps) > 1e-6:
         raise InputError(difficulty.filename or "motion", f"motion at {motion.fps} fps, generator expects {config.fps}")
-    count = config.windows_per_recording if count is None else count
+    count = window_count(len(motion), config, count)
     h, s, t_, r = config.history, config.stride, config.chunk_frames, config.rollout_chunks
     lo = (h - 1) * s
     hi = len(motion) - 1 - r * t_
-    if hi < lo or count <= 0:
+    if count == 0:
         return []
     pose = motion.to_pose27()
     anchors = rng.integers(lo, hi + 1, size=count)
@@ -74,11 +82,15 @@ def windows_from_pair(
 
 
 class WindowStream:
-    """Re-iterable stream of shuffled training windows.
+    """Re-iterable stream of shuffled training windows with cheap, exact restarts.
 
     ``pairs`` is a re-iterable of ``(Motion3p, Difficulty)`` (a list, or an object whose ``__iter__``
-    restarts) or a zero-argument callable returning a fresh iterator. Every ``iter()`` replays the
-    same sequence for the same ``seed`` (what checkpoint resume relies on); ``epoch`` varies it.
+    restarts) or a zero-argument callable returning a fresh iterator. Windows of recording ``i`` in
+    epoch ``e`` are drawn with ``numpy.random.default_rng([seed, e, i])``; consecutive recordings are
+    grouped into blocks of at least ``config.shuffle_buffer`` windows, each block shuffled. So every
+    ``iter()`` replays the same sequence, and :meth:`iter_from` skips whole blocks without computing
+    their windows (what checkpoint resume uses). Shuffling never crosses a block: feed recordings in
+    a random order (e.g. a shuffled lake scan) for batches mixing many sessions.
     """
 
     def __init__(
@@ -92,7 +104,6 @@ class WindowStream:
         self.config = config
         self.seed = seed
         self.epoch = epoch
-        self.skipped_short = 0
 
     def with_epoch(self, epoch: int) -> "WindowStream":
         return WindowStream(self.pairs, self.config, self.seed, epoch)
@@ -101,22 +112,32 @@ class WindowStream:
         return self.pairs() if callable(self.pairs) else self.pairs
 
     def __iter__(self) -> Iterator[Window]:
-        rng = np.random.default_rng([self.seed, self.epoch])
-        buf: list[Window] = []
+        return self.iter_from(0)
+
+    def _flush(self, block: list[tuple[int, Pair]], block_index: int, drop: int) -> Iterator[Window]:
+        ws: list[Window] = []
+        for i, (motion, difficulty) in block:
+            ws.extend(windows_from_pair(motion, difficulty, self.config, np.random.default_rng([self.seed, self.epoch, i])))
+        order = np.random.default_rng([self.seed, self.epoch, block_index, 1]).permutation(len(ws))
+        for j in order[drop:]:
+            yield ws[j]
+
+    def iter_from(self, skip: int) -> Iterator[Window]:
+        """The stream without its first ``skip`` windows (blocks before them are not computed)."""
         cap = max(self.config.shuffle_buffer, 1)
-        for motion, difficulty in self._pairs():
-            ws = windows_from_pair(motion, difficulty, self.config, rng)
-            if not ws:
-                self.skipped_short += 1
-            for w in ws:
-                if len(buf) < cap:
-                    buf.append(w)
-                    continue
-                j = int(rng.integers(len(buf)))
-                yield buf[j]
-                buf[j] = w
-        for j in rng.permutation(len(buf)):
-            yield buf[j]
+        block: list[tuple[int, Pair]] = []
+        n_block, b_index, seen = 0, 0, 0
+        for i, pair in enumerate(self._pairs()):
+            block.append((i, pair))
+            n_block += window_count(len(pair[0]), self.config)
+            if n_block < cap:
+                continue
+            if seen + n_block > skip:
+                yield from self._flush(block, b_index, max(skip - seen, 0))
+            seen += n_block
+            block, n_block, b_index = [], 0, b_index + 1
+        if block and seen + n_block > skip:
+            yield from self._flush(block, b_index, max(skip - seen, 0))
 
 
 def collate(windows: list[Window], device: torch.device | str = "cpu") -> dict[str, torch.Tensor]:

@@ -2,9 +2,10 @@
 
 ``train`` is library code with no Ray in it; the lead wraps it in a Ray Train stage. A checkpoint
 directory holds ``config.json`` (the resolved configuration), ``step_XXXXXXXX.pt`` files (model,
-optimiser, step, RNG states, windows consumed, metrics so far) and ``metrics.json``. Resuming
-rebuilds the data stream from its start and skips the windows already consumed, so the window
-iterable must replay the same sequence on every ``iter()`` (``WindowStream`` does).
+optimiser, step, RNG states, data position, metrics so far) and ``metrics.json``. Resuming
+restarts the data stream at the saved (epoch, offset): a ``WindowStream`` jumps there without
+recomputing skipped windows; any other iterable must replay the same sequence on every ``iter()``
+and is fast-forwarded.
 """
 
 from __future__ import annotations
@@ -47,26 +48,40 @@ class TrainResult:
         raise KeyError(key)
 
 
-def _batches(windows: Iterable[Window], batch_size: int, skip: int) -> Iterator[list[Window]]:
-    """Endless batches; each pass re-iterates ``windows`` (a ``WindowStream`` gets a new epoch)."""
-    epoch = 0
-    seen = 0
-    buf: list[Window] = []
-    while True:
-        src = windows.with_epoch(epoch) if hasattr(windows, "with_epoch") else windows
-        got = 0
-        for w in src:
-            got += 1
-            seen += 1
-            if seen <= skip:
+class _Batcher:
+    """Endless batches from a window iterable, re-iterated per epoch, with a resumable position.
+
+    ``epoch`` and ``offset`` (windows of that epoch already consumed) locate the next window. A
+    ``WindowStream`` is restarted with :meth:`~robosaber.generator.dataset.WindowStream.iter_from`
+    (no recomputation of skipped windows); any other iterable is replayed and fast-forwarded.
+    """
+
+    def __init__(self, windows: Iterable[Window], batch_size: int, epoch: int = 0, offset: int = 0) -> None:
+        self.windows, self.batch_size, self.epoch, self.offset = windows, batch_size, epoch, offset
+        self._it = self._start()
+
+    def _start(self) -> Iterator[Window]:
+        w = self.windows
+        if hasattr(w, "with_epoch") and hasattr(w, "iter_from"):
+            return iter(w.with_epoch(self.epoch).iter_from(self.offset))
+        it = iter(w)
+        for _ in range(self.offset):
+            next(it, None)
+        return it
+
+    def next_batch(self) -> list[Window]:
+        batch: list[Window] = []
+        while len(batch) < self.batch_size:
+            w = next(self._it, None)
+            if w is None:
+                if self.offset == 0:  # a whole epoch without a window
+                    raise InputError("train_windows", "the window stream yielded no windows")
+                self.epoch, self.offset = self.epoch + 1, 0
+                self._it = self._start()
                 continue
-            buf.append(w)
-            if len(buf) == batch_size:
-                yield buf
-                buf = []
-        if got == 0:
-            raise InputError("train_windows", "the window stream yielded no windows")
-        epoch += 1
+            batch.append(w)
+            self.offset += 1
+        return batch
 
 
 def _game_batch(batch: dict[str, torch.Tensor], k: int, history: torch.Tensor) -> GameBatch:
@@ -158,7 +173,7 @@ def train(
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     gen = torch.Generator(device=device)
     gen.manual_seed(config.seed + 1)
-    step, consumed = 0, 0
+    step, consumed, epoch, offset = 0, 0, 0, 0
     metrics: list[dict[str, float]] = []
     last_ck: Path | None = None
 
@@ -174,6 +189,7 @@ def train(
             gen.set_state(state["generator"].cpu())
             torch.random.set_rng_state(state["torch_rng"].cpu())
             step, consumed, metrics = state["step"], state["windows"], list(state["metrics"])
+            epoch, offset = state["data_epoch"], state["data_offset"]
             last_ck = existing[-1]
         config.save(cfg_path)
 
@@ -188,6 +204,8 @@ def train(
                 "torch_rng": torch.random.get_rng_state(),
                 "step": step,
                 "windows": consumed,
+                "data_epoch": batcher.epoch,
+                "data_offset": batcher.offset,
                 "metrics": metrics,
                 "config": config.to_dict(),
             },
@@ -199,11 +217,11 @@ def train(
         return path
 
     bs = config.segments_per_batch
-    batches = _batches(train_windows, bs, consumed)
+    batcher = _Batcher(train_windows, bs, epoch, offset)
     t_start = time.perf_counter()
     model.train()
     while step < max_steps:
-        batch = collate(next(batches), device)
+        batch = collate(batcher.next_batch(), device)
         p = config.ss_prob(step)
         loss, parts = rollout_loss(model, batch, p, gen)
         opt.zero_grad(set_to_none=True)

@@ -45,6 +45,17 @@ def test_stream_replays_identically_and_epochs_differ(pairs):
     assert batch["keyframes"].shape[0] == 5
 
 
+def test_iter_from_skips_exactly_without_recomputing(pairs):
+    cfg = tiny(shuffle_buffer=10)  # 4 windows per recording: blocks of 3 recordings (12 windows)
+    s = WindowStream(pairs * 2, cfg, seed=2)
+    full = [w["keyframes"] for w in s]
+    assert len(full) == 32
+    for k in (0, 3, 12, 13, 30, 32):
+        rest = [w["keyframes"] for w in s.iter_from(k)]
+        assert len(rest) == len(full) - k
+        assert all(np.array_equal(a, b) for a, b in zip(rest, full[k:]))
+
+
 def test_tiny_training_lowers_the_loss_and_calls_validation(pairs, tmp_path):
     cfg = tiny(scheduled_sampling=False, log_every=1, val_every=20, checkpoint_every=1000)
     calls = []
@@ -80,6 +91,18 @@ def test_resume_continues_identically(pairs, tmp_path):
     # a different model shape must not silently resume from this directory
     with pytest.raises(InputError, match="channels"):
         train(cfg.replace(channels=8), stream, checkpoint_dir=tmp_path / "b", max_steps=7)
+
+
+def test_resume_from_a_plain_window_list_is_identical(pairs, tmp_path):
+    cfg = tiny(checkpoint_every=2, scheduled_sampling=False)
+    windows = list(WindowStream(pairs[:2], cfg, seed=0))  # 16 windows: batches straddle epochs
+    straight = train(cfg, windows, checkpoint_dir=tmp_path / "a", max_steps=5)
+    train(cfg, windows, checkpoint_dir=tmp_path / "b", max_steps=3)
+    resumed = train(cfg, windows, checkpoint_dir=tmp_path / "b", max_steps=5)
+    for a, b in zip(straight.model.state_dict().values(), resumed.model.state_dict().values()):
+        assert torch.equal(a, b)
+    with pytest.raises(InputError, match="no windows"):
+        train(cfg, [], max_steps=1)
 
 
 def test_scheduled_sampling_schedule():
