@@ -25,11 +25,11 @@ from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
 W_TRACK_POS = 1.0
 W_TRACK_ROT = 0.3
 W_PELVIS_XY = 0.4
-W_PELVIS_Z = 0.15
+W_PELVIS_Z = 0.03  # weak: crouching and leaning reach low and far targets
 W_FOOT_POS = 1.0
 W_FOOT_ROT = 0.3
-W_CHEST_ROT = 0.2  # the chest faces the head's heading unless the hands need a twist
-W_ELBOW = 0.15  # elbows hang down beside the body unless the hands need otherwise
+W_CHEST_ROT = 0.05  # the chest faces the head's heading unless the hands need a twist
+W_ELBOW = 0.05  # elbows hang down beside the body unless the hands need otherwise
 DAMPING = 1e-3  # Levenberg-Marquardt damping (also pulls toward the warm start)
 
 

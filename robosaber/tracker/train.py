@@ -17,7 +17,7 @@ same ``out_dir`` resumes from ``ckpt_latest.pt`` and continues to ``iterations``
 GPU (one command, after staging wheels per /work/shared/tools/gpu/README.md)::
 
     python -m robosaber.tracker.train --out $OUT/run --nworld 4096 --iterations 200 \\
-        --backend mujoco_warp --device cuda --synthetic 256
+        --backend mujoco_warp --device cuda --synthetic 32 --players 32
 """
 
 from __future__ import annotations
@@ -97,10 +97,13 @@ def _gae(rew, val, next_val, term, trunc_boot, gamma, lam):
 
 
 def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | Path = "runs/tracker",
-          resume: bool = True, log=print, max_seconds: float | None = None) -> TrainResult:
+          resume: bool = True, log=print, max_seconds: float | None = None,
+          init_from: str | Path | None = None) -> TrainResult:
     """Train (or resume training) a tracking policy on ``motions`` (60 fps Motion3p, any length of
     at least 0.1 s) up to ``cfg.iterations`` in total; see the module docstring for the files
-    written. ``max_seconds``: stop early (after a checkpoint) once this much wall time has passed."""
+    written. ``max_seconds``: stop early (after a checkpoint) once this much wall time has passed.
+    ``init_from``: a ``policy.pt`` whose weights (and observation normaliser) start a new run (used
+    only when ``out_dir`` has no checkpoint to resume; its network sizes must match ``cfg.policy``)."""
     t_start = time.time()
     cfg = cfg or PPOConfig()
     if cfg.nworld < 1 or cfg.horizon < 1 or cfg.minibatches < 1:
@@ -126,8 +129,12 @@ def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | 
         torch.set_rng_state(blob["torch_rng"])
         env.gen.set_state(blob["env_rng"])
         log(f"resumed from {ckpt} at iteration {start}")
+    elif init_from is not None:
+        pol.load_state_dict(ActorCritic.load(init_from, device=dev).state_dict())
+        log(f"initialised from {init_from}")
     resolved = cfg.to_dict() | {"n_motions": len(motions), "motion_frames": int(sum(len(m) for m in motions)),
-                                "resumed_at": start, "torch": torch.__version__}
+                                "resumed_at": start, "init_from": str(init_from) if init_from else None,
+                                "torch": torch.__version__}
     with open(out / "config.json", "w") as f:
         json.dump(resolved, f, indent=2, default=str)
     W, T = cfg.nworld, cfg.horizon
@@ -221,7 +228,9 @@ def _save(out: Path, pol: ActorCritic, opt, iteration: int, lr: float, env: Trac
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Command line: train on synthetic swing motions (until lake motions are wired by the lead)."""
+    """Command line: train on synthetic swing and scripted-player motions (lake motions go through
+    :func:`train` directly)."""
+    from robosaber.tracker.data import player_motions
     from robosaber.tracker.motions import swing_motions
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
@@ -232,19 +241,23 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--backend", default="mujoco")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--synthetic", type=int, default=64, help="number of synthetic swing motions")
+    ap.add_argument("--players", type=int, default=0, help="number of scripted-player motions")
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--hand-mass-scales", default="1.0", help="comma-separated, cycled over worlds")
     ap.add_argument("--save-every", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--hidden", default="512,256,128")
+    ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     ap.add_argument("--max-seconds", type=float, default=0.0, help="stop after this wall time (0: no limit)")
     a = ap.parse_args(argv)
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, horizon=a.horizon, backend=a.backend,
                     device=a.device, save_every=a.save_every, seed=a.seed,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
                     policy=PolicyConfig(hidden=tuple(int(x) for x in a.hidden.split(","))))
-    motions = swing_motions(a.synthetic, duration_s=a.duration, seed=a.seed)
-    train(motions, cfg, a.out, max_seconds=a.max_seconds or None)
+    motions = swing_motions(a.synthetic, duration_s=a.duration, seed=a.seed) if a.synthetic else []
+    if a.players:
+        motions += player_motions(a.players, duration_s=a.duration, seed=a.seed)
+    train(motions, cfg, a.out, max_seconds=a.max_seconds or None, init_from=a.init)
 
 
 if __name__ == "__main__":

@@ -42,3 +42,14 @@ def test_smoke_train_and_resume(tmp_path):
     assert not torch.equal(loaded.actor[0].weight, w_before)  # the resumed run kept learning
     obs = torch.zeros(2, 430)
     assert loaded.act(obs).shape == (2, 69)
+
+
+def test_init_from_policy(tmp_path):
+    motions = swing_motions(1, duration_s=1.0)
+    cfg = PPOConfig(nworld=2, iterations=1, horizon=4, epochs=1, minibatches=1, policy=PolicyConfig(hidden=(16,)))
+    first = train(motions, cfg, tmp_path / "a", log=lambda s: None)
+    cfg.iterations = 0  # no updates: the new run holds exactly the initial weights
+    second = train(motions, cfg, tmp_path / "b", log=lambda s: None, init_from=tmp_path / "a" / "policy.pt")
+    for (k, v), (k2, v2) in zip(first.policy.state_dict().items(), second.policy.state_dict().items()):
+        assert k == k2 and torch.equal(v, v2), k
+    assert json.loads((tmp_path / "b" / "config.json").read_text())["init_from"].endswith("policy.pt")
