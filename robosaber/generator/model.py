@@ -1,10 +1,10 @@
 """Categorical codebook matching (paper Sec. 4.1): a Gumbel-Softmax VAE over 3p chunks and a
 transformer game encoder predicting the same categorical code from game objects and pose history.
 
-* ``encode_chunk``: keyframes ``(B, K, 27)`` -> logits ``z_3p`` ``(B, C, D)`` (transformer over
-  K x 3 device tokens).
-* ``decode``: code ``(B, C, D)`` (one-hot or soft) -> keyframes ``(B, K, 27)``.
-* ``game_logits``: objects + last ``h`` keyframes -> logits ``z_game`` ``(B, C, D)`` (transformer
+* ``Generator.vae.encode``: keyframes ``(B, K, 27)`` -> logits ``z_3p`` ``(B, C, D)`` (transformer
+  over K x 3 device tokens).
+* ``Generator.vae.decode``: code ``(B, C, D)`` (one-hot or soft) -> keyframes ``(B, K, 27)``.
+* ``Generator.game_logits``: objects + last ``h`` keyframes -> logits ``z_game`` ``(B, C, D)`` (transformer
   over ``3n + h`` tokens plus a read-out token; MLP embeddings, sinusoidal positions from the
   time-to-arrival (objects) or the history index, and a higher-frequency domain encoding).
 
@@ -42,9 +42,6 @@ class GameBatch:
 
     def to(self, device: torch.device | str) -> "GameBatch":
         return GameBatch(*(getattr(self, f).to(device) for f in self.__dataclass_fields__))
-
-    def index(self, i: torch.Tensor | slice) -> "GameBatch":
-        return GameBatch(*(getattr(self, f)[i] for f in self.__dataclass_fields__))
 
 
 def sinusoid(position: torch.Tensor, dim: int, base: float = _TIME_SCALE_BASE) -> torch.Tensor:

@@ -188,6 +188,8 @@ def train(
             opt.load_state_dict(state["optimizer"])
             gen.set_state(state["generator"].cpu())
             torch.random.set_rng_state(state["torch_rng"].cpu())
+            if device.type == "cuda" and state.get("cuda_rng") is not None:
+                torch.cuda.set_rng_state(state["cuda_rng"].cpu(), device)
             step, consumed, metrics = state["step"], state["windows"], list(state["metrics"])
             epoch, offset = state["data_epoch"], state["data_offset"]
             last_ck = existing[-1]
@@ -202,6 +204,7 @@ def train(
                 "optimizer": opt.state_dict(),
                 "generator": gen.get_state(),
                 "torch_rng": torch.random.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state(device) if device.type == "cuda" else None,
                 "step": step,
                 "windows": consumed,
                 "data_epoch": batcher.epoch,
