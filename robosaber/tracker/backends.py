@@ -191,6 +191,11 @@ class WarpBackend:
                 arr = getattr(self.m, k)
                 arr.assign(wp.array(v, dtype=arr.dtype, device=arr.device))
             self.d = mjw.put_data(m0, d0, nworld=self.nworld, nconmax=nconmax, njmax=njmax)
+        # A few of thousands of worlds hit the 8 solver / line-search iterations now and then (mean
+        # 1.07 iterations measured on an H200); the per-step print would flood training logs, while
+        # contact and constraint overflows, which lose physics, keep warning.
+        self.m.opt.warn_overflow = self.m.opt.warn_overflow & ~int(mjw.OverflowType.ITERATIONS) & ~int(
+            mjw.OverflowType.LS_ITERATIONS)
         self._graph = None
         T = wp.to_torch
         self._qpos, self._qvel, self._ctrl = T(self.d.qpos), T(self.d.qvel), T(self.d.ctrl)
