@@ -1,0 +1,131 @@
+"""Population tables: Robo-Saber agents, their playtest scores and per-note outcomes, reports, PSP metrics.
+
+* ``agents``: one row per agent variant (a kinematic generator or scripted player with a lookahead,
+  optionally tracked by the physics policy with a hand-mass scale); ``definition_json`` is the full
+  definition the ``agent_id`` is derived from, so an id always means the same player.
+* ``agent_scores``: one row per playtest unit (map difficulty, agent, seed).
+* ``agent_note_outcomes``: the outcome of every note of every unit (optional, for hardest sections).
+* ``reports``: HTML reports the pipeline rendered into ``<lake>/reports/``.
+* ``psp_metrics``: personalised-score-prediction experiment results (MSE / Pearson r with SEs).
+"""
+
+from __future__ import annotations
+
+import pyarrow as pa
+
+from schemas.registry import TableSchema, register
+
+AGENTS = register(
+    TableSchema(
+        name="agents",
+        version=1,
+        key=("agent_id",),
+        description="Robo-Saber agent variants: kind (generator / scripted, kinematic / physics), lookahead, hand mass, model.",
+        schema=pa.schema(
+            [
+                pa.field("agent_id", pa.string(), nullable=False),
+                # e.g. "scripted-kinematic", "generator-kinematic", "generator-physics"
+                pa.field("kind", pa.string(), nullable=False),
+                pa.field("lookahead_s", pa.float64(), nullable=False),
+                pa.field("physics", pa.bool_(), nullable=False),
+                pa.field("hand_mass_scale", pa.float64(), nullable=False),
+                # content hash of the model file(s) used, or "scripted:<preset>" for the scripted player
+                pa.field("model_version", pa.string(), nullable=False),
+                pa.field("definition_json", pa.string(), nullable=False),
+            ]
+        ),
+    )
+)
+
+AGENT_SCORES = register(
+    TableSchema(
+        name="agent_scores",
+        version=1,
+        key=("map_hash", "characteristic", "difficulty", "agent_id", "seed"),
+        description="One Robo-Saber playtest run per (map difficulty, agent, seed): TorchSaber and game-rule scores.",
+        schema=pa.schema(
+            [
+                pa.field("map_hash", pa.string(), nullable=False),
+                pa.field("characteristic", pa.string(), nullable=False),
+                pa.field("difficulty", pa.string(), nullable=False),
+                pa.field("agent_id", pa.string(), nullable=False),
+                pa.field("seed", pa.int64(), nullable=False),
+                # r_TS of the torchsaber rule set (0..1)
+                pa.field("ts_score", pa.float64(), nullable=False),
+                # score with the game's rules and combo multiplier, and the perfect score of the same notes
+                pa.field("game_score", pa.int64(), nullable=False),
+                pa.field("max_score", pa.int64(), nullable=False),
+                pa.field("n_good", pa.int64(), nullable=False),
+                pa.field("n_bad", pa.int64(), nullable=False),
+                pa.field("n_miss", pa.int64(), nullable=False),
+                pa.field("bombs_hit", pa.int64(), nullable=False),
+                pa.field("wall_time_s", pa.float64(), nullable=False),
+                # physics agents only (null for kinematic agents)
+                pa.field("falls", pa.int64()),
+                pa.field("resets", pa.int64()),
+                # "<map_hash>|<characteristic>/<difficulty>|<agent_id>|<seed>": the unit's identity, for resume checks
+                pa.field("unit_id", pa.string(), nullable=False),
+            ]
+        ),
+    )
+)
+
+AGENT_NOTE_OUTCOMES = register(
+    TableSchema(
+        name="agent_note_outcomes",
+        version=1,
+        key=("map_hash", "characteristic", "difficulty", "agent_id", "seed", "note_index"),
+        description="Game-rule outcome of every note in every playtest run (good, bad, miss), for hardest sections.",
+        schema=pa.schema(
+            [
+                pa.field("map_hash", pa.string(), nullable=False),
+                pa.field("characteristic", pa.string(), nullable=False),
+                pa.field("difficulty", pa.string(), nullable=False),
+                pa.field("agent_id", pa.string(), nullable=False),
+                pa.field("seed", pa.int64(), nullable=False),
+                # index into the difficulty's notes in time order (colour notes and chain links)
+                pa.field("note_index", pa.int64(), nullable=False),
+                pa.field("time_s", pa.float64(), nullable=False),
+                pa.field("outcome", pa.string(), nullable=False),
+            ]
+        ),
+    )
+)
+
+REPORTS = register(
+    TableSchema(
+        name="reports",
+        version=1,
+        key=("name",),
+        description="HTML reports rendered into <lake>/reports/ (lake-relative path of index.html).",
+        schema=pa.schema(
+            [
+                pa.field("name", pa.string(), nullable=False),
+                pa.field("path", pa.string(), nullable=False),
+                pa.field("run_id", pa.string(), nullable=False),
+                pa.field("synthetic", pa.bool_(), nullable=False),
+            ]
+        ),
+    )
+)
+
+PSP_METRICS = register(
+    TableSchema(
+        name="psp_metrics",
+        version=1,
+        key=("experiment", "configuration", "metric"),
+        description="Score-prediction experiments on novel maps (ablation, embedding sweep, baselines, truth).",
+        schema=pa.schema(
+            [
+                pa.field("experiment", pa.string(), nullable=False),
+                pa.field("configuration", pa.string(), nullable=False),
+                pa.field("metric", pa.string(), nullable=False),
+                pa.field("value", pa.float64()),
+                pa.field("standard_error", pa.float64()),
+                pa.field("n_fits", pa.int64()),
+                pa.field("n_pairs", pa.int64()),
+                pa.field("run_id", pa.string(), nullable=False),
+            ]
+        ),
+    )
+)

@@ -1,0 +1,426 @@
+"""Stage ``playtest``: the Robo-Saber population plays every map difficulty of the lake.
+
+The population is a grid of agent variants from the config: lookahead times x {kinematic, physics,
+physics_heavy} x seeds (paper Sec. 6). Kinematic motion comes from the trained generator when a model
+is shipped (``generator_model``, default ``models/generator/``), otherwise from the scripted player
+(``robosaber.players``) with a skill preset whose ``lookahead_s`` is the variant's; ``agents.kind`` and
+``agents.model_version`` say which. Physics variants track that motion with the physics policy
+(``tracker_policy``, default ``models/tracker/policy.pt``); without a policy they are skipped and the
+run's message says so -- never replaced by something else.
+
+Every (map difficulty, agent, seed) *unit* is one Ray task: motion -> TorchSaber with the
+``torchsaber`` rules (``ts_score``) and the ``game`` rules (score, max score, good / bad / miss,
+bombs, per-note outcomes). Units already in ``agent_scores`` are not redone, so a scheduled run only
+plays new maps; completed units are committed every ``checkpoint_every`` units (their own lake
+commits), so a killed run resumes where it stopped and rows never duplicate. ``--force`` redoes
+everything; a changed config keeps the units of agents still in the grid and drops the others.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import replace
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+
+from pipeline.config import StrictModel, config_hash
+from pipeline.stage import Stage, StageContext
+from schemas.population import AGENT_NOTE_OUTCOMES, AGENT_SCORES, AGENTS
+
+PROJECT_ROOT = Path(__file__).resolve().parents[1]
+
+Variant = Literal["kinematic", "physics", "physics_heavy"]
+
+
+class PlaytestConfig(StrictModel):
+    """The population grid and how units run. The defaults keep the demo small (8 runs per difficulty)."""
+
+    #: Lookahead times (s) of the variants; the paper uses 2.0, 1.5, 1.0 and 0.5.
+    lookaheads: list[float] = [2.0, 1.0]
+    #: Motion variants; the paper uses all three.
+    variants: list[Variant] = ["kinematic"]
+    seeds: list[int] = [0, 1]
+    #: Hand-mass multiplier of the ``physics_heavy`` variant (the paper's heavy hands use 20).
+    heavy_hand_mass_scale: float = 20.0
+    #: Difficulties to play (names such as ``Expert``); ``None`` plays every one.
+    difficulties: list[str] | None = None
+    characteristics: list[str] = ["Standard"]
+    #: Skill preset of the scripted player used when no generator model is shipped.
+    scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
+    #: Generator checkpoint (file or folder), relative to the project root; used when it exists.
+    generator_model: str | None = "models/generator"
+    #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
+    tracker_policy: str | None = "models/tracker/policy.pt"
+    #: Candidates per chunk for the generator (paper: 64).
+    n_candidates: int = 64
+    #: Store every note's outcome in ``agent_note_outcomes`` (for hardest sections).
+    note_outcomes: bool = True
+    #: Commit completed units every this many units (resume granularity).
+    checkpoint_every: int = 50
+    #: Torch device for the generator and the tracker.
+    device: str = "cpu"
+
+
+# ---------------------------------------------------------------------------------------- agents
+def resolve_model(path: str | None) -> Path | None:
+    """``path`` (absolute or relative to the project root) if it exists and holds a file, else None."""
+    if not path:
+        return None
+    p = Path(path)
+    p = p if p.is_absolute() else PROJECT_ROOT / p
+    if p.is_file():
+        return p
+    if p.is_dir() and any(f.is_file() and f.suffix == ".pt" for f in p.rglob("*")):
+        return p
+    return None
+
+
+def model_fingerprint(path: Path) -> str:
+    """Content hash (first 12 hex of SHA-256) of a model file or of every ``.pt`` file under a folder."""
+    h = hashlib.sha256()
+    files = [path] if path.is_file() else sorted(f for f in path.rglob("*.pt") if f.is_file())
+    for f in files:
+        h.update(f.name.encode())
+        with open(f, "rb") as fh:
+            for block in iter(lambda: fh.read(1 << 20), b""):
+                h.update(block)
+    return h.hexdigest()[:12]
+
+
+def _skill_preset(name: str, lookahead_s: float):
+    from robosaber.players.skill import Skill
+
+    return {"expert": Skill.expert, "intermediate": Skill.intermediate, "novice": Skill.novice}[name](lookahead_s=float(lookahead_s))
+
+
+def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]]:
+    """The agents of the grid (rows of ``agents`` plus a ``definition`` dict) and skip messages.
+
+    The ``agent_id`` is readable (``scripted-kin-la2``, ``generator-phys-la1-hm20``) plus 8 hex of the
+    definition's hash, so a changed model, preset or policy is a different agent.
+    """
+    gen = resolve_model(cfg.generator_model)
+    pol = resolve_model(cfg.tracker_policy)
+    gen_version = model_fingerprint(gen) if gen else None
+    pol_version = model_fingerprint(pol) if pol else None
+    agents: list[dict[str, Any]] = []
+    skipped: list[str] = []
+    for variant in dict.fromkeys(cfg.variants):
+        physics = variant != "kinematic"
+        hand_mass = cfg.heavy_hand_mass_scale if variant == "physics_heavy" else 1.0
+        if physics and pol is None:
+            skipped.append(f"{variant} variants skipped: no tracker policy at {cfg.tracker_policy!r}")
+            continue
+        for la in dict.fromkeys(float(x) for x in cfg.lookaheads):
+            if gen is not None:
+                motion = {"source": "generator", "path": str(gen), "version": gen_version, "n_candidates": cfg.n_candidates}
+                version = f"generator:{gen_version}"
+            else:
+                motion = {"source": "scripted", "preset": cfg.scripted_preset,
+                          "skill": _skill_preset(cfg.scripted_preset, la).to_dict()}
+                version = f"scripted:{cfg.scripted_preset}"
+            definition: dict[str, Any] = {"motion": motion, "lookahead_s": la, "physics": physics,
+                                          "hand_mass_scale": hand_mass, "scoring": ["torchsaber", "game"]}
+            if physics:
+                definition["tracker"] = {"path": str(pol), "version": pol_version, "body_height": "head height of the motion"}
+                version += f"+tracker:{pol_version}"
+            text = json.dumps(definition, sort_keys=True)
+            readable = f"{motion['source']}-{'phys' if physics else 'kin'}-la{la:g}" + (f"-hm{hand_mass:g}" if physics else "")
+            agents.append({
+                "agent_id": f"{readable}-{hashlib.sha1(text.encode()).hexdigest()[:8]}",
+                "kind": f"{motion['source']}-{'physics' if physics else 'kinematic'}",
+                "lookahead_s": la,
+                "physics": physics,
+                "hand_mass_scale": float(hand_mass),
+                "model_version": version,
+                "definition_json": text,
+                "definition": definition,
+            })
+    return agents, skipped
+
+
+def agents_table(agents: list[dict[str, Any]]) -> pa.Table:
+    return pa.Table.from_pylist([{k: a[k] for k in AGENTS.schema.names} for a in agents], schema=AGENTS.schema)
+
+
+# ---------------------------------------------------------------------------------------- one unit
+def unit_id(map_hash: str, difficulty: str, agent_id: str, seed: int) -> str:
+    return f"{map_hash}|{difficulty}|{agent_id}|{int(seed)}"
+
+
+@lru_cache(maxsize=4)
+def _read_map(path: str):
+    from robosaber.formats.maps import read_map
+
+    return read_map(Path(path))
+
+
+@lru_cache(maxsize=2)
+def _generator(path: str, device: str):
+    from robosaber.generator.train import load_generator
+
+    return load_generator(path, device=device)
+
+
+def _kinematic_motion(definition: dict, diff, seed: int, device: str):
+    """(motion, player height in metres) of the definition's kinematic source."""
+    m = definition["motion"]
+    if m["source"] == "generator":
+        from robosaber.generator.infer import play
+
+        model = _generator(m["path"], device)
+        res = play(model, diff, lookahead_s=float(definition["lookahead_s"]), n_candidates=int(m["n_candidates"]), seed=int(seed))
+        return res.motion, float(model.cfg.player_height_m)
+    from robosaber.players.player import play
+    from robosaber.players.skill import Skill
+
+    skill = Skill(**m["skill"])
+    return play(diff, skill, int(seed)), float(skill.height_m)
+
+
+def _physics_motion(definition: dict, motion, device: str):
+    """The motion as the physics policy tracks it, back at the input's frame rate; (motion, falls, resets)."""
+    from robosaber.motion.resample import resample_poses, uniform_grid
+    from robosaber.motion.types import Motion3p
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.track import track
+
+    head_h = float(np.clip(np.median(motion.pos[:, 0, 2]), 0.8, 2.2))
+    body = BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
+    out = track(motion, body, policy=definition["tracker"]["path"], device=device)
+    sim = out.motion[0]
+    t_sim = sim.t0 + np.arange(len(sim)) / sim.fps
+    grid = uniform_grid(float(t_sim[0]), float(t_sim[-1]), motion.fps)
+    pos, quat = resample_poses(t_sim, sim.pos, sim.quat, grid)
+    tracked = Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=motion.fps)
+    return tracked, int(out.falls[0]), int(out.resets[0])
+
+
+OUTCOME_NAMES = {1: "good", 2: "bad", 3: "miss", 4: "miss"}  # torchsaber.score codes; pending = never cut
+
+
+def score_play(motion, diff, height_m: float) -> dict[str, Any]:
+    """TorchSaber on one motion: torchsaber-rule r_TS, game-rule totals and per-note outcomes."""
+    from robosaber.torchsaber import TorchSaberConfig, prepare_objects, score_motion
+
+    game_cfg = replace(TorchSaberConfig.game(), player_height=height_m)
+    ts_cfg = replace(TorchSaberConfig.torchsaber(), player_height=height_m)
+    objs = prepare_objects(diff, game_cfg)
+    t_end = motion.t0 + (len(motion) - 1) / motion.fps
+    window = objs.window(motion.t0, t_end)
+    g = score_motion(motion, diff, game_cfg, objects=objs).to_numpy()
+    t = score_motion(motion, diff, ts_cfg).to_numpy()
+    first = window.note_slice.start or 0
+    outcome = np.asarray(g["outcome"])[0]
+    times = np.asarray(diff.notes.time_s, dtype=np.float64)
+    notes = [
+        (first + j, float(times[first + j]), OUTCOME_NAMES[int(o)])
+        for j, o in enumerate(outcome.tolist())
+        if int(o) in OUTCOME_NAMES
+    ]
+    return {
+        "ts_score": float(np.asarray(t["r_ts"])[0]),
+        "game_score": int(np.asarray(g["score"])[0]),
+        "max_score": int(g["max_score"] or 0),
+        "n_good": int(np.asarray(g["n_good"])[0]),
+        "n_bad": int(np.asarray(g["n_bad"])[0]),
+        "n_miss": int(np.asarray(g["n_miss"])[0]),
+        "bombs_hit": int(np.asarray(g["bomb_hit"])[0].sum()),
+        "notes": notes,
+    }
+
+
+def play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
+    """Play and score one unit (a Ray task); returns the ``agent_scores`` row plus ``notes``, or an error.
+
+    ``args``: ``map_path`` (folder or zip), ``map_hash``, ``characteristic``, ``difficulty`` (name),
+    ``agent_id``, ``definition`` (of :func:`agent_variants`), ``seed``, ``device``.
+    """
+    from robosaber.errors import InputError
+
+    t0 = time.perf_counter()
+    try:
+        diff = _read_map(args["map_path"]).difficulty(args["difficulty"], args["characteristic"])
+    except (InputError, KeyError, OSError) as exc:
+        return f"cannot read {args['characteristic']}/{args['difficulty']}: {exc}"
+    definition = args["definition"]
+    motion, height = _kinematic_motion(definition, diff, args["seed"], args["device"])
+    falls = resets = None
+    if definition["physics"]:
+        motion, falls, resets = _physics_motion(definition, motion, args["device"])
+    scored = score_play(motion, diff, height)
+    diff_key = f"{args['characteristic']}/{args['difficulty']}"
+    return {
+        "map_hash": args["map_hash"],
+        "characteristic": args["characteristic"],
+        "difficulty": args["difficulty"],
+        "agent_id": args["agent_id"],
+        "seed": int(args["seed"]),
+        **scored,
+        "wall_time_s": time.perf_counter() - t0,
+        "falls": falls,
+        "resets": resets,
+        "unit_id": unit_id(args["map_hash"], diff_key, args["agent_id"], args["seed"]),
+    }
+
+
+def unit_tables(results: list[dict[str, Any]]) -> tuple[pa.Table, pa.Table]:
+    """``agent_scores`` and ``agent_note_outcomes`` rows of finished units."""
+    scores = pa.Table.from_pylist([{k: r[k] for k in AGENT_SCORES.schema.names} for r in results], schema=AGENT_SCORES.schema)
+    notes = {k: [] for k in AGENT_NOTE_OUTCOMES.schema.names}
+    for r in results:
+        for idx, t, outcome in r["notes"]:
+            for k in ("map_hash", "characteristic", "difficulty", "agent_id", "seed"):
+                notes[k].append(r[k])
+            notes["note_index"].append(idx)
+            notes["time_s"].append(t)
+            notes["outcome"].append(outcome)
+    return scores, pa.table(notes, schema=AGENT_NOTE_OUTCOMES.schema)
+
+
+# ---------------------------------------------------------------------------------------- stage
+class _Sink:
+    """Buffers finished units and commits them every ``every`` units in their own lake commit.
+
+    The first write of a run overwrites when the run rebuilds; later ones append, so rows committed
+    before a crash are kept and the next run skips their units.
+    """
+
+    def __init__(self, ctx: StageContext, every: int, mode: str, agents: pa.Table, keep_notes: bool) -> None:
+        self.ctx, self.every, self.mode, self.keep_notes = ctx, max(1, every), mode, keep_notes
+        self.agents: pa.Table | None = agents if agents.num_rows or mode == "overwrite" else None
+        self.buf: list[dict[str, Any]] = []
+        self.committed_units = 0
+        self.n_checkpoints = 0
+
+    def add(self, result: dict[str, Any]) -> None:
+        self.buf.append(result)
+        if len(self.buf) >= self.every:
+            self._commit(final=False)
+
+    def _tables(self) -> dict[str, pa.Table]:
+        scores, notes = unit_tables(self.buf)
+        out: dict[str, pa.Table] = {"agent_scores": scores}
+        if self.keep_notes:
+            out["agent_note_outcomes"] = notes
+        if self.agents is not None:
+            out["agents"] = self.agents
+        return out
+
+    def _commit(self, final: bool) -> None:
+        tables = self._tables()
+        if final:
+            for name, t in tables.items():
+                if t.num_rows or self.mode == "overwrite":
+                    self.ctx.write(name, t, mode=self.mode)
+        else:
+            # a distinct tag per checkpoint: data file names are unique only within one transaction
+            self.n_checkpoints += 1
+            txn = self.ctx.lake.transaction(self.ctx.run_id, f"{self.ctx.stage}-ckpt{self.n_checkpoints:05d}")
+            for name, t in tables.items():
+                txn.write(name, t, self.mode)
+                self.ctx.rows_out += t.num_rows
+            txn.commit()
+        self.committed_units += len(self.buf)
+        self.buf, self.agents, self.mode = [], None, "append"
+
+    def close(self) -> None:
+        if self.buf or self.agents is not None or self.mode == "overwrite":
+            self._commit(final=True)
+
+
+def _user_forced(ctx: StageContext) -> bool:
+    """True when this rebuild was asked for with ``--force`` (not caused by a new config or a first run)."""
+    if not ctx.force:
+        return False
+    runs = [r for r in ctx.lake.read("runs", columns=["stage", "status", "config_hash", "started_at"]).to_pylist()
+            if r["stage"] == ctx.stage and r["status"] == "succeeded"]
+    if not runs:
+        return False
+    last = max(runs, key=lambda r: r["started_at"])
+    return last["config_hash"] == config_hash(ctx.config.model_dump(mode="json"))
+
+
+class Playtest(Stage):
+    name = "playtest"
+    inputs = ("maps", "difficulties")
+    outputs = ("agents", "agent_scores", "agent_note_outcomes")
+    Config = PlaytestConfig
+    summary = "the Robo-Saber population (lookaheads x kinematic/physics x seeds) plays every map difficulty"
+    # Runs every time and decides itself what is new (units not yet in agent_scores); new maps do
+    # not force a rebuild, only a changed config or --force does.
+    always_run = True
+    rebuild_on_input_change = False
+
+    def run(self, ctx: StageContext) -> None:
+        cfg: PlaytestConfig = ctx.config
+        agents, skipped = agent_variants(cfg)
+        agent_ids = {a["agent_id"] for a in agents}
+        forced = _user_forced(ctx)
+        scores = ctx.lake.read("agent_scores", columns=["unit_id", "agent_id"])
+        prev_agents = set(ctx.lake.read("agents", columns=["agent_id"]).column("agent_id").to_pylist())
+        if forced:
+            done: set[str] = set()
+            mode = "overwrite"
+        else:
+            keep = pc.is_in(scores.column("agent_id"), pa.array(sorted(agent_ids), pa.string()))
+            done = set(scores.filter(keep).column("unit_id").to_pylist())
+            stale = scores.num_rows - len(done) if scores.num_rows else 0
+            stale_agents = prev_agents - agent_ids
+            mode = "append"
+            if stale or stale_agents:
+                self._rewrite_kept(ctx, agent_ids)
+                prev_agents = prev_agents & agent_ids
+        new_agents = agents_table([a for a in agents if mode == "overwrite" or a["agent_id"] not in prev_agents])
+
+        maps = {r["map_hash"]: r["source"] for r in ctx.lake.read("maps", columns=["map_hash", "source"]).to_pylist()}
+        diffs = ctx.lake.read("difficulties", columns=["map_hash", "characteristic", "difficulty", "n_notes"]).to_pylist()
+        items = []
+        for d in sorted(diffs, key=lambda r: (r["map_hash"], r["characteristic"], r["difficulty"])):
+            if d["map_hash"] not in maps or d["characteristic"] not in cfg.characteristics or not d["n_notes"]:
+                continue
+            if cfg.difficulties is not None and d["difficulty"] not in cfg.difficulties:
+                continue
+            key = f"{d['characteristic']}/{d['difficulty']}"
+            for a in agents:
+                for seed in dict.fromkeys(cfg.seeds):
+                    if unit_id(d["map_hash"], key, a["agent_id"], seed) in done:
+                        continue
+                    items.append({
+                        "map_path": str(Path(ctx.lake.raw_dir) / maps[d["map_hash"]]),
+                        "map_hash": d["map_hash"], "characteristic": d["characteristic"], "difficulty": d["difficulty"],
+                        "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(seed), "device": cfg.device,
+                    })
+        ctx.rows_in = len(items)
+        sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes)
+        failed = 0
+        for i, res in ctx.runtime.imap_unordered(play_unit, items, desc="playtesting"):
+            if isinstance(res, str):
+                failed += 1
+                ctx.quarantine(f"{items[i]['map_path']}:{items[i]['characteristic']}/{items[i]['difficulty']}", res)
+            else:
+                sink.add(res)
+        sink.close()
+        parts = [f"{sink.committed_units} new unit(s), {len(done)} already done, {len(agents)} agent(s)"]
+        if agents:
+            parts.append("kinds: " + ", ".join(sorted({a["kind"] for a in agents})))
+        if failed:
+            parts.append(f"{failed} unit(s) quarantined")
+        ctx.message = "; ".join(parts + skipped)
+
+    @staticmethod
+    def _rewrite_kept(ctx: StageContext, agent_ids: set[str]) -> None:
+        """Drop the rows of agents no longer in the grid (a changed config) in one overwrite commit."""
+        wanted = pa.array(sorted(agent_ids), pa.string())
+        txn = ctx.lake.transaction(ctx.run_id, f"{ctx.stage}-prune")
+        for name in ("agents", "agent_scores", "agent_note_outcomes"):
+            t = ctx.lake.read(name)
+            txn.write(name, t.filter(pc.is_in(t.column("agent_id"), wanted)), "overwrite")
+        txn.commit()

@@ -1,0 +1,279 @@
+"""Stage ``psp_eval``: personalised score prediction experiments on the lake's human and agent scores.
+
+Training data come from DuckDB queries over the lake tables (:data:`HUMAN_SQL`, :data:`AGENT_SQL`,
+:data:`RUNS_SQL`): a human's score on a map difficulty is their best ``replays.stored_score /
+difficulties.max_score``; an agent's score is ``game_score / max_score`` of its run (or its TorchSaber
+``ts_score``). A map difficulty is one "map" of the model (``<hash>|<characteristic>/<difficulty>``).
+The map difficulties with the most human players are the *human maps* (their human scores train the
+model); the others are *novel* and only their agent scores are seen -- the humans' true scores there
+are the targets (paper Sec. 6).
+
+It runs :mod:`robosaber.psp.experiments` (diversity ablation, embedding sweep, baselines, scatter),
+writes ``psp_metrics`` and the experiments page with its figures to ``<lake>/reports/psp/``. When the
+lake holds the demo truth (``synthetic_users``), it also reports how well each player's mean predicted
+score on novel maps ranks their true ability; the truth is read only for that comparison.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+from typing import Literal
+
+import duckdb
+import numpy as np
+import pyarrow as pa
+
+from pipeline.config import StrictModel
+from pipeline.lake import Lake
+from pipeline.stage import Stage, StageContext
+from schemas.population import PSP_METRICS
+
+REPORT_DIR = "reports/psp"
+
+HUMAN_SQL = """
+SELECT r.user_id AS player_id,
+       r.map_hash || '|' || d.characteristic || '/' || d.difficulty AS map_id,
+       max(CAST(r.stored_score AS DOUBLE) / d.max_score) AS score,
+       count(*) AS n_plays
+FROM replays r
+JOIN difficulties d
+  ON d.map_hash = r.map_hash AND d.difficulty = r.difficulty AND d.characteristic = coalesce(r.mode, 'Standard')
+LEFT JOIN replay_links l ON l.recording_id = r.recording_id
+WHERE r.stored_score IS NOT NULL AND d.max_score > 0 AND r.user_id IS NOT NULL
+  AND ($USABLE_ONLY = FALSE OR coalesce(l.usable, FALSE))
+GROUP BY 1, 2
+ORDER BY 2, 1
+"""
+
+AGENT_SQL = """
+SELECT agent_id,
+       map_hash || '|' || characteristic || '/' || difficulty AS map_id,
+       seed,
+       CASE WHEN $TS_SCORE THEN ts_score ELSE CAST(game_score AS DOUBLE) / max_score END AS score
+FROM agent_scores
+WHERE max_score > 0
+ORDER BY 2, 1, 3
+"""
+
+RUNS_SQL = """
+SELECT DISTINCT a.agent_id, a.lookahead_s, a.physics, a.hand_mass_scale, s.seed
+FROM agents a JOIN agent_scores s ON s.agent_id = a.agent_id
+ORDER BY 1, 5
+"""
+
+SYNTHETIC_SQL = """
+SELECT coalesce(bool_or(coalesce(synthetic, false) OR coalesce(platform, '') = 'synthetic'
+                        OR coalesce(mod_version, '') LIKE 'robosaber-synthetic%'), false)
+FROM replays
+"""
+
+Experiment = Literal["diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"]
+
+
+class PspEvalConfig(StrictModel):
+    """Which experiments run and how hard each fits (defaults sized for the demo on 2 cores)."""
+
+    experiments: list[Experiment] = ["diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"]
+    #: Number of human maps; ``None`` = ``human_map_fraction`` of the map difficulties humans played.
+    n_human_maps: int | None = None
+    human_map_fraction: float = 0.5
+    #: Agent score used for training: fraction of the game-rule maximum, or TorchSaber's r_TS.
+    agent_score: Literal["game", "torchsaber"] = "game"
+    #: Only replays ``replay_links`` marks usable (Standard, unmodified, scored, map in the lake).
+    usable_only: bool = True
+    embed_dim: int = 16
+    #: Full-batch steps and RAdam learning rate (the paper: 1e-3; the small demo needs larger steps).
+    epochs: int = 300
+    lr: float = 1e-2
+    fit_seeds: list[int] = [0, 1, 2]
+    sweep_sizes: list[int] = [4, 8, 16]
+    device: str = "cpu"
+    #: Torch CPU threads while fitting; tiny full-batch fits are fastest on one thread.
+    torch_threads: int = 1
+
+
+def _query(con: duckdb.DuckDBPyConnection, sql: str, **flags: bool) -> pa.Table:
+    for k, v in flags.items():
+        sql = sql.replace(f"${k.upper()}", "TRUE" if v else "FALSE")
+    return con.sql(sql).to_arrow_table()
+
+
+def psp_inputs(lake: Lake, usable_only: bool = True, agent_score: str = "game") -> dict[str, pa.Table]:
+    """``human_scores`` (player_id, map_id, score, n_plays), ``agent_scores`` (agent_id, map_id, seed,
+    score) and ``agent_runs`` (agent_id, lookahead_s, physics, hand_mass_scale, seed) from the lake,
+    plus ``synthetic`` (one bool). Never reads ``synthetic_users``."""
+    con = duckdb.connect()
+    try:
+        for name in ("replays", "difficulties", "replay_links", "agents", "agent_scores"):
+            con.register(name, lake.read(name))
+        return {
+            "human_scores": _query(con, HUMAN_SQL, usable_only=usable_only),
+            "agent_scores": _query(con, AGENT_SQL, ts_score=agent_score == "torchsaber"),
+            "agent_runs": _query(con, RUNS_SQL),
+            "synthetic": bool(con.sql(SYNTHETIC_SQL).fetchall()[0][0]),
+        }
+    finally:
+        con.close()
+
+
+def make_split(human: pa.Table, agent: pa.Table, n_human_maps: int | None, fraction: float):
+    """(split, human scores restricted to maps the model can know).
+
+    Human maps: the most-played map difficulties; novel maps: every other map difficulty with agent
+    scores. Human scores on a map neither human nor played by agents cannot be predicted and are dropped.
+    """
+    from robosaber.psp.data import split_maps
+
+    n_maps = len(set(human.column("map_id").to_pylist()))
+    n = n_human_maps if n_human_maps is not None else max(1, int(round(fraction * n_maps)))
+    agent_maps = set(agent.column("map_id").to_pylist())
+    split = split_maps(human, n_human_maps=n, all_maps=agent_maps)
+    known = pa.array(sorted(split.human_maps | agent_maps), pa.string())
+    import pyarrow.compute as pc
+
+    return split, human.filter(pc.is_in(human.column("map_id"), known))
+
+
+def _dedupe_steps(steps, runs: pa.Table):
+    """Ablation steps whose run selection differs from the step before (an empty grid axis adds nothing)."""
+    from robosaber.psp.data import select_agent_runs
+
+    out, last = [], None
+    for step in steps:
+        sel = select_agent_runs(runs, step.predicate)
+        key = tuple(sorted(zip(sel.column("agent_id").to_pylist(), sel.column("seed").to_pylist())))
+        if key and key != last:
+            out.append(step)
+            last = key
+    return out
+
+
+def truth_rows(scatter: pa.Table, truth: pa.Table) -> list[dict]:
+    """Pearson r between each player's mean predicted (and observed) novel-map score and true ability."""
+    from robosaber.psp.data import HUMAN
+    from robosaber.psp.evaluate import pearson_r
+
+    ability = {r["user_id"]: r["ability"] for r in truth.to_pylist()}
+    per: dict[str, list[tuple[float, float]]] = {}
+    for r in scatter.to_pylist():
+        uid = r["player"][len(HUMAN):]
+        if uid in ability:
+            per.setdefault(uid, []).append((r["predicted"], r["truth"]))
+    players = sorted(per)
+    if len(players) < 3:
+        return []
+    a = np.asarray([ability[p] for p in players])
+    pred = np.asarray([np.mean([x for x, _ in per[p]]) for p in players])
+    obs = np.asarray([np.mean([y for _, y in per[p]]) for p in players])
+    rows = []
+    for conf, v in (("DeepFM mean prediction on novel maps", pearson_r(pred, a)),
+                    ("observed mean score on novel maps", pearson_r(obs, a))):
+        rows.append({"experiment": "synthetic_truth", "configuration": conf, "metric": "ability_pearson_r",
+                     "value": None if math.isnan(v) else float(v), "standard_error": None,
+                     "n_fits": None, "n_pairs": len(players)})
+    return rows
+
+
+def _publish(lake: Lake, local_dir: Path, rel: str) -> None:
+    if lake.local:
+        return
+    for root, _, files in os.walk(local_dir):
+        for name in files:
+            src = Path(root) / name
+            target = lake._p(rel, *src.relative_to(local_dir).parts)
+            lake.fs.create_dir(os.path.dirname(target), recursive=True)
+            with open(src, "rb") as f, lake.fs.open_output_stream(target) as out:
+                out.write(f.read())
+
+
+class PspEval(Stage):
+    name = "psp_eval"
+    inputs = ("replays", "difficulties", "replay_links", "agents", "agent_scores", "synthetic_users")
+    outputs = ("psp_metrics",)
+    Config = PspEvalConfig
+    summary = "personalised score prediction experiments (ablation, embedding sweep, baselines) -> psp_metrics + report"
+
+    def run(self, ctx: StageContext) -> None:
+        import torch
+
+        threads = torch.get_num_threads()
+        torch.set_num_threads(max(1, ctx.config.torch_threads))
+        try:
+            self._run(ctx)
+        finally:
+            torch.set_num_threads(threads)
+
+    def _run(self, ctx: StageContext) -> None:
+        from robosaber.errors import InputError
+        from robosaber.psp import experiments as X
+        from robosaber.psp.fit import FitConfig
+        from robosaber.reports import render_psp_report
+
+        cfg: PspEvalConfig = ctx.config
+        data = psp_inputs(ctx.lake, cfg.usable_only, cfg.agent_score)
+        human, agent, runs = data["human_scores"], data["agent_scores"], data["agent_runs"]
+        ctx.rows_in = human.num_rows + agent.num_rows
+        if human.num_rows == 0 or agent.num_rows == 0:
+            ctx.message = f"nothing to evaluate: {human.num_rows} human score(s), {agent.num_rows} agent score(s)"
+            ctx.write("psp_metrics", PSP_METRICS.empty(), mode="overwrite")
+            return
+        split, human = make_split(human, agent, cfg.n_human_maps, cfg.human_map_fraction)
+        fc = FitConfig(embed_dim=cfg.embed_dim, epochs=cfg.epochs, lr=cfg.lr, device=cfg.device)
+        seeds = tuple(cfg.fit_seeds)
+        h = human.select(["player_id", "map_id", "score"])
+        tables: dict[str, pa.Table] = {}
+        rows: list[dict] = []
+        notes: list[str] = []
+        todo = list(dict.fromkeys(cfg.experiments))
+        try:
+            if "diversity_ablation" in todo:
+                steps = _dedupe_steps(X.default_ablation_steps(runs), runs)
+                tables["ablation"] = X.diversity_ablation(h, agent, runs, split, fc, fit_seeds=seeds, steps=steps)
+            if "embedding_sweep" in todo:
+                tables["sweep"] = X.embedding_sweep(h, agent, split, fc, sizes=tuple(cfg.sweep_sizes), fit_seeds=seeds)
+            if "baselines" in todo:
+                tables["baselines"] = X.baseline_comparison(h, agent, split, fc, fit_seeds=seeds)
+            if "scatter" in todo or "synthetic_truth" in todo:
+                tables["scatter"] = X.scatter_data(h, agent, split, fc, fit_seeds=seeds)
+        except InputError as exc:
+            # e.g. no human score on a novel map by a player seen in training: too little data to evaluate
+            notes.append(f"stopped: {exc}")
+        for key in ("ablation", "sweep", "baselines"):
+            if key in tables:
+                rows += tables[key].to_pylist()
+        if "scatter" in tables:
+            sc = tables["scatter"]
+            r = float(sc.schema.metadata[b"pearson_r"].decode()) if sc.schema.metadata else float("nan")
+            rows.append({"experiment": "scatter", "configuration": "DeepFM", "metric": "pearson_r",
+                         "value": None if math.isnan(r) else r, "standard_error": None,
+                         "n_fits": len(seeds), "n_pairs": sc.num_rows})
+            truth = ctx.lake.read("synthetic_users", columns=["user_id", "ability"])
+            if "synthetic_truth" in todo and truth.num_rows:
+                rows += truth_rows(sc, truth)
+        for r in rows:
+            r["run_id"] = ctx.run_id
+            for k in ("value", "standard_error"):
+                if r.get(k) is not None and not math.isfinite(r[k]):
+                    r[k] = None
+        ctx.write("psp_metrics", pa.Table.from_pylist(rows, schema=PSP_METRICS.schema), mode="overwrite")
+        report = None
+        if any(k in tables for k in ("ablation", "sweep", "scatter", "baselines")):
+            with tempfile.TemporaryDirectory() as tmp:
+                local = Path(ctx.lake.abspath(REPORT_DIR)) if ctx.lake.local else Path(tmp) / "psp"
+                if ctx.lake.local:
+                    shutil.rmtree(local, ignore_errors=True)
+                render_psp_report(local, ablation=tables.get("ablation"), sweep=tables.get("sweep"),
+                                  scatter=tables.get("scatter") if "scatter" in todo else None,
+                                  baselines=tables.get("baselines"), synthetic=data["synthetic"])
+                _publish(ctx.lake, local, REPORT_DIR)
+            report = f"{ctx.lake.abspath(REPORT_DIR)}/index.html"
+        summary = (f"{human.num_rows} human score(s) on {len(set(h.column('map_id').to_pylist()))} map difficulties "
+                   f"({len(split.human_maps)} human maps), {agent.num_rows} agent run(s); {len(rows)} metric row(s)")
+        best = [r for r in rows if r["experiment"] == "baselines" and r["configuration"] == "DeepFM" and r["metric"] == "mse"]
+        if best and best[0]["value"] is not None:
+            summary += f"; DeepFM novel-map MSE {best[0]['value']:.3f}"
+        ctx.message = "; ".join([summary, *notes] + ([report] if report else []))
