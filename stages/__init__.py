@@ -10,5 +10,6 @@ from stages.ingest_truth import IngestTruth
 from stages.link_replays import LinkReplays
 from stages.scan_inbox import ScanInbox
 from stages.score_replays import ScoreReplays
+from stages.train_generator import TrainGenerator
 
-ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays, TrainGenerator]

@@ -1,0 +1,152 @@
+"""train_generator stage (tiny config, tiny lake: training, metrics, held-out map, resume after a
+failed run) and `robosaber play` (JSON keys, judged XROR output, model errors)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import pipeline.commands  # noqa: F401  (registers the domain commands)
+import pipeline.commands_generator  # noqa: F401
+from pipeline.cli import app
+
+runner = CliRunner()
+
+TINY = [
+    "--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600",
+    "--set", "train_generator.log_every=2", "--set", "train_generator.checkpoint_every=2",
+    "--set", "train_generator.val_difficulties=1", "--set", "train_generator.val_candidates=2",
+    "--set", "train_generator.holdout_maps=1",
+]  # fmt: skip
+
+
+def _invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def _json(lake: Path, query: str) -> list[dict]:
+    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
+    assert res.exit_code == 0, res.output
+    return json.loads(res.output)
+
+
+def _last_run(lake: Path, status: str | None = None) -> dict:
+    where = "stage = 'train_generator'" + (f" AND status = '{status}'" if status else "")
+    return _json(lake, f"SELECT run_id, status, message, error FROM runs WHERE {where} ORDER BY started_at DESC LIMIT 1")[0]
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory) -> Path:
+    """A 4-map, 6-recording demo lake with a 4-step tiny generator trained on it."""
+    from pipeline.demo import DemoConfig, write_demo_corpus
+    from pipeline.lake import Lake
+
+    root = tmp_path_factory.mktemp("genlake")
+    cfg = DemoConfig(n_maps=4, n_users=3, plays_per_user=2, min_duration_s=25, max_duration_s=30, workers=1)
+    write_demo_corpus(Lake(root).raw_dir, cfg)
+    res = _invoke("--lake", str(root), "run", "--until", "train_generator", *TINY, "--set", "train_generator.max_steps=4")
+    assert res.exit_code == 0, res.output
+    return root
+
+
+def test_stage_trains_logs_metrics_and_names_its_weights(lake):
+    from robosaber.generator import load_generator
+
+    run = _last_run(lake)
+    assert run["status"] == "succeeded", run
+    weights = Path(run["message"].split("weights ")[1].strip())
+    assert weights.is_file() and weights.parent.parent == lake / "models" / "generator"
+    model = load_generator(weights)
+    assert model.cfg.d_model == 32  # the tiny preset
+    rows = _json(lake, "SELECT step, metric, value, run_id FROM generator_metrics ORDER BY step, metric")
+    assert {r["step"] for r in rows if r["metric"] == "loss"} == {2, 4}
+    val = [r for r in rows if r["metric"] == "val_ts"]
+    assert [r["step"] for r in val] == [4] and 0.0 <= val[0]["value"] <= 1.0
+    assert {r["run_id"] for r in rows} == {run["run_id"]}
+    meta = json.loads((weights.parent / "generator.json").read_text())
+    played = {r["map_hash"] for r in _json(lake, "SELECT DISTINCT map_hash FROM replay_links WHERE usable")}
+    # the held-out map is one nobody played, so no training recording is lost
+    assert len(meta["holdout_map_hashes"]) == 1 and meta["holdout_map_hashes"][0] not in played
+    assert meta["train_recordings"] == 6 and meta["step"] == 4
+
+
+def test_unchanged_config_skips_and_a_failed_run_is_resumed(lake, monkeypatch):
+    import stages.train_generator as tg
+
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.max_steps=4")
+    assert res.exit_code == 0 and _json(lake, "SELECT status FROM runs ORDER BY started_at DESC LIMIT 1")[0]["status"] == "skipped"
+    first = _last_run(lake, "succeeded")
+
+    def killed(*args, **kwargs):
+        raise RuntimeError("killed after training")
+
+    # A run that dies after its checkpoints are on disk commits nothing to the lake ...
+    monkeypatch.setattr(tg, "export_weights", killed)
+    more = ["--set", "train_generator.max_steps=6", "--set", "train_generator.val_every=0"]
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, *more)
+    assert res.exit_code == 1
+    assert _last_run(lake)["status"] == "failed"
+    assert max(r["step"] for r in _json(lake, "SELECT step FROM generator_metrics")) == 4
+    monkeypatch.undo()
+    # ... and the next run continues from its last checkpoint (step 6) instead of starting over.
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, *more)
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert "step 6; resumed from step 6" in run["message"], run
+    rows = _json(lake, "SELECT step, run_id FROM generator_metrics WHERE metric = 'loss' ORDER BY step")
+    assert [r["step"] for r in rows] == [2, 4, 6]
+    assert [r["run_id"] for r in rows[:2]] == [first["run_id"]] * 2
+    assert rows[2]["run_id"] == run["run_id"]  # the failed run's steps belong to the run that committed them
+
+
+def test_disabled_stage_trains_nothing(lake):
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.enabled=false")
+    assert res.exit_code == 0
+    assert _last_run(lake)["message"].startswith("disabled")
+
+
+@pytest.fixture(scope="module")
+def short_map(tmp_path_factory) -> Path:
+    from robosaber.formats.mapgen import generate_map, write_map_folder
+
+    files = generate_map(11, difficulties=("Normal",), duration_s=10.0, bpm_change=False)
+    return write_map_folder(files, tmp_path_factory.mktemp("map") / "short")
+
+
+def test_play_json_prints_scores_and_writes_a_judged_xror(lake, short_map, tmp_path):
+    from robosaber.formats.recording import read_recording
+
+    model_dir = next((lake / "models" / "generator").iterdir())
+    out = tmp_path / "play.xror"
+    res = _invoke("play", str(short_map), "--model", str(model_dir), "--candidates", "4", "--seed", "3", "--json", "--out", str(out))
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.output.strip().splitlines()[-1])
+    for key in ("ts_score", "simulated_score", "good", "bad", "miss", "bombs_hit", "wall_time_s", "model_version"):
+        assert key in got, key
+    assert got["difficulty"] == "Normal" and got["candidates"] == 4
+    assert got["good"] + got["bad"] + got["miss"] == got["n_notes"]
+    rec = read_recording(out)
+    assert rec.user_id.startswith("robo-saber-generator-") and rec.map_hash == got["map_hash"] and rec.stored_score == got["stored_score"]
+    assert len(rec.notes.event_type) >= got["n_notes"]  # one event per note (plus bombs hit)
+
+
+def test_play_argmax_with_the_shipped_model(short_map):
+    from pipeline.commands_generator import SHIPPED_MODEL
+
+    if not (SHIPPED_MODEL / "generator.pt").is_file():
+        pytest.skip("no shipped model in models/generator/")
+    res = _invoke("play", str(short_map), "--argmax", "--json")
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.output.strip().splitlines()[-1])
+    meta = json.loads((SHIPPED_MODEL / "generator.json").read_text())
+    assert got["model_version"] == meta["version"] and got["candidates"] == 1 and got["argmax"] is True
+
+
+def test_play_refuses_a_missing_model_and_a_missing_map(short_map, tmp_path):
+    res = _invoke("play", str(short_map), "--model", str(tmp_path))
+    assert res.exit_code == 2 and "checkpoint" in res.output
+    res = _invoke("play", str(tmp_path / "nope"))
+    assert res.exit_code == 2
