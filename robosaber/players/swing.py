@@ -23,7 +23,9 @@ Between two swings of a hand (gap ``g``):
 Phases shorter than 0.15 s use ``p = 2`` (close to a sinusoidal back-and-forth), full-length phases the
 skill's snap, linearly in between. Amplitudes are capped by the time available: the peak angular speed of a phase of duration ``tau``
 and amplitude ``A`` is ``p A / tau``, kept at most ``max_swing_rate_dps``; the peak hand speed of
-the reach, ``p reach / tau``, at most half of ``max_hand_speed``.
+the reach, at most half of ``max_hand_speed``. The hand follows the same profile (exponent at most
+``HAND_SNAP_MAX``) from the wind-up pose through the hit to the follow-through pose; both extremes sit
+``SWING_FORWARD_M`` behind the hit.
 """
 
 from __future__ import annotations
@@ -53,6 +55,11 @@ READY_BLADE = (1.0, 0.25, 0.55)
 REST_OFFSET = (0.08, 0.30, -0.80)
 REST_BLADE = (0.45, 0.25, -0.85)
 GO_REST_S = 0.5
+#: The hand is this much further back (m) at the wind-up and follow-through extremes than at the hit
+#: (the arm extends into the cut).
+SWING_FORWARD_M = 0.05
+#: Largest profile exponent of the hand's path (the blade uses the skill's snap).
+HAND_SNAP_MAX = 3.0
 LEAVE_REST_S = 0.45
 
 
@@ -174,8 +181,8 @@ def build_hand_keys(
                 pre_a[g + 1] *= s
     pre_a = np.clip(pre_a, 0.0, 170.0)
     post_a = np.clip(post_a, 0.0, 170.0)
-    reach_pre = np.minimum(reach, 0.5 * style.max_speed * tau_pre_of / p_pre)
-    reach_post = np.minimum(reach, 0.5 * style.max_speed * tau_post / p_post)
+    reach_pre = np.minimum(reach, 0.5 * style.max_speed * tau_pre_of / np.minimum(p_pre, HAND_SNAP_MAX))
+    reach_post = np.minimum(reach, 0.5 * style.max_speed * tau_post / np.minimum(p_post, HAND_SNAP_MAX))
 
     fe, le = plan.g_first, plan.g_last
     phi_pre = phi_for_theta(plan.e_b0[fe], plan.e_u[fe], d, -pre_a)  # negative
@@ -184,11 +191,26 @@ def build_hand_keys(
     phi_post = np.maximum(phi_post, 0.0)
     anchor = plan.g_anchor
 
+    back = np.array([SWING_FORWARD_M, 0.0, 0.0])
+
     def pre_pose(g: int) -> tuple[np.ndarray, int, float]:
-        return anchor[g] - reach_pre[g] * d[g], int(fe[g]), phi_pre[g] * signs[fe[g]]
+        return anchor[g] - reach_pre[g] * d[g] - back, int(fe[g]), phi_pre[g] * signs[fe[g]]
 
     def post_pose(g: int) -> tuple[np.ndarray, int, float]:
-        return anchor[g] + reach_post[g] * d[g], int(le[g]), phi_post[g] * signs[le[g]]
+        return anchor[g] + reach_post[g] * d[g] - back, int(le[g]), phi_post[g] * signs[le[g]]
+
+    # Where each swing's wind-up starts and its follow-through ends (merged keys are shared), so the
+    # eased hand path runs from one to the other without a jump at the merge.
+    start_pos = np.array([pre_pose(g)[0] for g in range(n_g)])
+    end_pos = np.array([post_pose(g)[0] for g in range(n_g)])
+    for g in range(n_g - 1):
+        if kind[g] == 1:
+            mid = 0.5 * (end_pos[g] + start_pos[g + 1])
+            end_pos[g] = mid
+            start_pos[g + 1] = mid
+    # The hand eases with at most a quadratic profile (the blade may snap harder than the arm).
+    q_pre = np.minimum(p_pre, HAND_SNAP_MAX)
+    q_post = np.minimum(p_post, HAND_SNAP_MAX)
 
     def idle(t_a: float, t_b: float, t_next_hit: float, long_idle_s: float) -> None:
         """Keys strictly inside (t_a, t_b): ready or rest, leaving ``lookahead`` before the next hit."""
@@ -229,8 +251,9 @@ def build_hand_keys(
         for k in range(1, N_EASE):
             f = k / N_EASE
             w = 1.0 - f ** p_pre[g]
+            wp = 1.0 - f ** q_pre[g]
             tk = t0[g] - tau_pre_of[g] * (1.0 - f)
-            keys.add(tk, anchor[g] - reach_pre[g] * w * d[g], int(fe[g]), phi_pre[g] * w * signs[fe[g]])
+            keys.add(tk, anchor[g] + wp * (start_pos[g] - anchor[g]), int(fe[g]), phi_pre[g] * w * signs[fe[g]])
         # Hits.
         for e in range(fe[g], le[g] + 1):
             keys.add(plan.e_t[e], anchor[g], int(e), 0.0)
@@ -238,8 +261,9 @@ def build_hand_keys(
         for k in range(1, N_EASE):
             f = k / N_EASE
             w = 1.0 - (1.0 - f) ** p_post[g]
+            wp = 1.0 - (1.0 - f) ** q_post[g]
             tk = t1[g] + tau_post[g] * f
-            keys.add(tk, anchor[g] + reach_post[g] * w * d[g], int(le[g]), phi_post[g] * w * signs[le[g]])
+            keys.add(tk, anchor[g] + wp * (end_pos[g] - anchor[g]), int(le[g]), phi_post[g] * w * signs[le[g]])
         if g == n_g - 1:
             p, fa, aa = post_pose(g)
             tp = t1[g] + tau_post[g]
