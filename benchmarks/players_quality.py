@@ -80,6 +80,7 @@ def main() -> None:
     ap.add_argument("--maps", type=int, default=2, help="demo map seeds per nps")
     ap.add_argument("--nps", type=float, nargs="+", default=[1.5, 3.0, 4.5, 6.0, 8.0])
     ap.add_argument("--backend", default="warp", choices=["warp", "reference"])
+    ap.add_argument("--users", type=int, default=16, help="synthetic users played on one demo map (0: skip)")
     ap.add_argument("--real-data", type=Path, default=Path(os.environ.get("ROBOSABER_REAL_DATA", REPO.parent / "shared" / "data" / "real")))
     args = ap.parse_args()
 
@@ -103,6 +104,21 @@ def main() -> None:
                 f"| {name} | {nps:.1f} | {actual:.1f} | {m['r_ts']:.3f} | {100 * m['good']:.1f} % | {m['bad']:.1f} | {m['miss']:.1f} "
                 f"| {100 * m['acc']:.1f} % | {m['plan_s']:.2f} |"
             )
+    if args.users > 0:
+        from robosaber.players.population import sample_users  # noqa: PLC0415
+
+        diff = maps[args.nps[len(args.nps) // 2]][0]
+        users = sample_users(args.users, seed=0)
+        res = [_evaluate(diff, u.skill, args.backend) for u in users]
+        ab = np.array([u.ability for u in users])
+        r = np.array([x["r_ts"] for x in res])
+        acc = np.array([x["acc"] for x in res])
+        print()
+        print(f"synthetic users (sample_users({args.users}, seed=0)) on the {args.nps[len(args.nps) // 2]:.1f} nps demo map:")
+        print("| quantity | min | median | max | Pearson r with ability |")
+        print("|---|---|---|---|---|")
+        for name, v in (("r_TS (torchsaber)", r), ("score / max (game)", acc)):
+            print(f"| {name} | {v.min():.3f} | {np.median(v):.3f} | {v.max():.3f} | {np.corrcoef(ab, v)[0, 1]:.2f} |")
     base = args.real_data / "metaguard-simsaber"
     if base.is_dir():
         print()

@@ -157,9 +157,9 @@ def test_sabers_keep_clear_of_bombs_and_still_cut():
 def test_three_minute_song_plans_in_well_under_a_few_seconds():
     d = alternating_map(5.0, 180.0, seed=9)
     play(d, Skill.expert(), 0, t_end=5.0)  # warm caches
-    t = time.perf_counter()
+    t = time.process_time()  # CPU time of this process: the per-core cost, not the shared machine's load
     m = play(d, Skill.expert(), 1)
-    elapsed = time.perf_counter() - t
+    elapsed = time.process_time() - t
     assert len(m) > 180 * 60
     assert elapsed < 3.0, elapsed
 
