@@ -38,8 +38,15 @@ class TorchSaberConfig:
     * ``good_box_arrow`` / ``good_box_dot`` full edge lengths (forward, lateral, vertical) of the
       good-cut box, shifted ``good_box_shift`` toward the player; ``bad_box`` the centred bad-cut cube.
     * ``bomb_radius`` > 0: bombs are spheres; 0: bombs are ``bomb_box`` cubes.
-    * ``moving_boxes``: test each keypoint's motion relative to the moving object (game); otherwise
-      both segment ends are tested against the object at the later frame (released code).
+    * ``moving_boxes``: test each keypoint's motion relative to the moving object; otherwise both
+      segment ends are tested against the object at the later frame (released code, and the game).
+    * ``rect_sweep``: the game's swept volume instead of keypoint segments: per frame, a flat
+      rectangle along the current blade reaching back toward the previous blade midpoint
+      (decompiled ``Saber.Update`` / ``GeometryTools.ThreePointsToBox`` + ``Physics.OverlapBox``),
+      tested exactly against boxes (separating axes) and spheres.
+    * ``look_at_head``: notes turn toward the head as they arrive (game ``NoteJump``): the collider's
+      forward axis points from the head (its height pulled 80 % toward the note's) to the note; the
+      direction rule uses the same turned frame.
 
     Timing windows (seconds of time to arrival ``dt = t_object - t_frame``):
 
@@ -74,6 +81,8 @@ class TorchSaberConfig:
     bomb_box: tuple[float, float, float] = (0.4, 0.4, 0.4)
     bomb_radius: float = 0.0
     moving_boxes: bool = False
+    rect_sweep: bool = False
+    look_at_head: bool = False
     # windows
     appear_dt: tuple[float, float] = (-0.1, 2.0)
     collide_dt: tuple[float, float] = (-0.5, 0.6)
@@ -139,7 +148,9 @@ class TorchSaberConfig:
             good_box_arrow=(1.0, 0.8, 0.5),
             good_box_dot=(1.0, 0.8, 0.8),
             bomb_radius=0.18,
-            moving_boxes=True,
+            moving_boxes=False,
+            rect_sweep=True,
+            look_at_head=True,
             appear_dt=(-0.6, 2.0),
             collide_dt=(-0.6, 0.6),
             direction_tolerance_deg=60.0,

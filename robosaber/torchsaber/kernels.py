@@ -50,9 +50,9 @@ def blade_dir(qx: float, qy: float, qz: float, qw: float) -> wp.vec3:
 
 
 @wp.func
-def to_local(p: wp.vec3, c: float, s: float) -> wp.vec3:
-    """Point in an object frame rotated by (cos, sin) about +x: R^T p."""
-    return wp.vec3(p[0], c * p[1] + s * p[2], -s * p[1] + c * p[2])
+def to_local(p: wp.vec3, xb: wp.vec3, lb: wp.vec3, ub: wp.vec3) -> wp.vec3:
+    """Coordinates (forward, lateral, vertical) of p in the object frame with those unit axes."""
+    return wp.vec3(wp.dot(p, xb), wp.dot(p, lb), wp.dot(p, ub))
 
 
 @wp.func
@@ -93,6 +93,65 @@ def seg_sphere(p0: wp.vec3, p1: wp.vec3, r: float) -> int:
     return 0
 
 
+@wp.func
+def sat_axis(i: int, e1: wp.vec3, e2: wp.vec3, nr: wp.vec3) -> wp.vec3:
+    """Candidate separating axis i (0-9) of a rectangle (edges e1, e2, normal nr) and a box."""
+    if i == 0:
+        return wp.vec3(1.0, 0.0, 0.0)
+    if i == 1:
+        return wp.vec3(0.0, 1.0, 0.0)
+    if i == 2:
+        return wp.vec3(0.0, 0.0, 1.0)
+    if i == 3:
+        return nr
+    v = e1
+    if i >= 7:
+        v = e2
+    j = (i - 4) % 3
+    if j == 0:
+        return wp.vec3(0.0, -v[2], v[1])
+    if j == 1:
+        return wp.vec3(v[2], 0.0, -v[0])
+    return wp.vec3(-v[1], v[0], 0.0)
+
+
+@wp.func
+def rect_box(q0: wp.vec3, e1: wp.vec3, e2: wp.vec3, h: wp.vec3) -> int:
+    """1 if the rectangle q0 + s e1 + t e2 (s, t in [0, 1]) overlaps the box [-h, h] (separating axes)."""
+    nr = wp.cross(e1, e2)
+    for i in range(10):
+        ax = sat_axis(i, e1, e2, nr)
+        if wp.dot(ax, ax) < 1.0e-12:
+            continue
+        p0 = wp.dot(q0, ax)
+        p1 = p0 + wp.dot(e1, ax)
+        p2 = p1 + wp.dot(e2, ax)
+        p3 = p0 + wp.dot(e2, ax)
+        lo = wp.min(wp.min(p0, p1), wp.min(p2, p3))
+        hi = wp.max(wp.max(p0, p1), wp.max(p2, p3))
+        r = h[0] * wp.abs(ax[0]) + h[1] * wp.abs(ax[1]) + h[2] * wp.abs(ax[2])
+        if lo > r or hi < -r:
+            return 0
+    return 1
+
+
+@wp.func
+def rect_sphere(q0: wp.vec3, e1: wp.vec3, e2: wp.vec3, r: float) -> int:
+    """1 if the rectangle q0 + s e1 + t e2 (e1 perpendicular to e2) comes within r of the origin."""
+    s = float(0.0)
+    t = float(0.0)
+    l1 = wp.dot(e1, e1)
+    l2 = wp.dot(e2, e2)
+    if l1 > 1.0e-20:
+        s = wp.clamp(-wp.dot(q0, e1) / l1, 0.0, 1.0)
+    if l2 > 1.0e-20:
+        t = wp.clamp(-wp.dot(q0, e2) / l2, 0.0, 1.0)
+    q = q0 + s * e1 + t * e2
+    if wp.dot(q, q) <= r * r:
+        return 1
+    return 0
+
+
 @wp.kernel
 def object_hits(
     pos: wp.array4d(dtype=wp.float32),
@@ -118,6 +177,8 @@ def object_hits(
     stab_ratio: float,
     min_speed: float,
     small_good: int,
+    rect: int,
+    look: int,
     codes: wp.array3d(dtype=wp.int32),
 ):
     b, n, j = wp.tid()
@@ -159,22 +220,50 @@ def object_hits(
 
     a1 = wp.vec3(0.0, -sn, cs)
     a2 = wp.vec3(0.0, cs, sn)
+    xb = wp.vec3(1.0, 0.0, 0.0)
+    lb = a2
+    ub = a1
+    if look != 0:
+        # the game turns notes toward the head as they arrive (NoteJump): forward axis from the head
+        # (height pulled 80 % toward the note's) to the note, the cut axis kept as up
+        hz = pos[b, k, 0, 2] + 0.8 * (c1[2] - pos[b, k, 0, 2])
+        xb = wp.normalize(c1 - wp.vec3(pos[b, k, 0, 0], pos[b, k, 0, 1], hz))
+        ub = wp.normalize(a1 - wp.dot(a1, xb) * xb)
+        lb = wp.cross(ub, xb)
     shift = wp.vec3(good_shift, 0.0, 0.0)
 
     for s in range(2):
         d = 1 + s
         h0 = wp.vec3(pos[b, k - 1, d, 0], pos[b, k - 1, d, 1], pos[b, k - 1, d, 2])
         h1 = wp.vec3(pos[b, k, d, 0], pos[b, k, d, 1], pos[b, k, d, 2])
-        if wp.length(c1 - h1) > wp.length(h1 - h0) + wp.length(c1 - c0) + saber_length + reach:
+        if wp.length(c1 - h1) > wp.length(h1 - h0) + wp.length(c1 - c0) + 1.5 * saber_length + reach:
             continue
         u0 = blade_dir(quat[b, k - 1, d, 0], quat[b, k - 1, d, 1], quat[b, k - 1, d, 2], quat[b, k - 1, d, 3])
         u1 = blade_dir(quat[b, k, d, 0], quat[b, k, d, 1], quat[b, k, d, 2], quat[b, k, d, 3])
         big = int(0)
         small = int(0)
-        for i in range(n_kp):
+        if rect != 0:
+            # the game's swept volume (GeometryTools.ThreePointsToBox): a flat rectangle along the
+            # current blade, reaching back toward the previous blade midpoint by its distance
+            top = h1 + saber_length * u1
+            mid0 = h0 + 0.5 * saber_length * u0
+            up = wp.cross(h1 - mid0, top - mid0)
+            if wp.length(up) > 1.0e-5:
+                left = wp.cross(u1, wp.normalize(up))
+                a = wp.abs(wp.dot(left, mid0 - top))
+                q0 = to_local(h1 - c1, xb, lb, ub)
+                e1 = to_local(top - h1, xb, lb, ub)
+                e2 = to_local(-a * left, xb, lb, ub)
+                if kind == KIND_NOTE:
+                    big = rect_box(q0 + shift, e1, e2, hg)
+                if radius > 0.0:
+                    small = rect_sphere(q0, e1, e2, radius)
+                else:
+                    small = rect_box(q0, e1, e2, hb)
+        for i in range(n_kp * (1 - rect)):
             f = saber_length * float(i) / float(n_kp - 1)
-            p0 = to_local(h0 + f * u0 - c0, cs, sn)
-            p1 = to_local(h1 + f * u1 - c1, cs, sn)
+            p0 = to_local(h0 + f * u0 - c0, xb, lb, ub)
+            p1 = to_local(h1 + f * u1 - c1, xb, lb, ub)
             if kind == KIND_NOTE and big == 0:
                 big = seg_box(p0 + shift, p1 + shift, hg)
             if small == 0:
@@ -189,14 +278,14 @@ def object_hits(
                 code = code | (BIT_BAD0 << s) | (BIT_SMALL0 << s)
             continue
         v = wp.vec3(vel[b, k, s, 0], vel[b, k, s, 1], vel[b, k, s, 2])
-        va = wp.dot(v, a1)
-        vb = wp.dot(v, a2)
+        va = wp.dot(v, ub)
+        vb = wp.dot(v, lb)
         inplane = wp.sqrt(va * va + vb * vb)
         dir_ok = int(0)
         if anydir != 0 or va > cos_tol * inplane:
             dir_ok = 1
         if stab_ratio > 0.0:
-            vf = wp.abs(v[0])
+            vf = wp.abs(wp.dot(v, xb))
             if vf > stab_ratio * wp.abs(va) and vf > stab_ratio * wp.abs(vb):
                 dir_ok = 0
         speed_ok = int(0)
@@ -324,6 +413,8 @@ def launch_object_hits(
             float(params["stab_ratio"]),
             float(params["min_speed"]),
             int(params["small_good"]),
+            int(params["rect"]),
+            int(params["look"]),
         ],
         outputs=[wp.from_torch(codes)],
         device=dev,

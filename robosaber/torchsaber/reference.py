@@ -43,6 +43,46 @@ def _sphere(p0: torch.Tensor, p1: torch.Tensor, r: torch.Tensor) -> torch.Tensor
     return (q * q).sum(-1) <= r * r
 
 
+def _sat_axes(e1: torch.Tensor, e2: torch.Tensor) -> list[torch.Tensor]:
+    """The 10 candidate separating axes of a rectangle (edges e1, e2) and an axis-aligned box."""
+    nr = torch.linalg.cross(e1, e2, dim=-1)
+    ones = torch.ones_like(e1[..., 0])
+    zeros = torch.zeros_like(ones)
+    axes = [torch.stack([ones, zeros, zeros], -1), torch.stack([zeros, ones, zeros], -1), torch.stack([zeros, zeros, ones], -1), nr]
+    for v in (e1, e2):
+        axes += [
+            torch.stack([zeros, -v[..., 2], v[..., 1]], -1),
+            torch.stack([v[..., 2], zeros, -v[..., 0]], -1),
+            torch.stack([-v[..., 1], v[..., 0], zeros], -1),
+        ]
+    return axes
+
+
+def _rect_box(q0: torch.Tensor, e1: torch.Tensor, e2: torch.Tensor, h: torch.Tensor) -> torch.Tensor:
+    """Rectangles q0 + s e1 + t e2 against boxes [-h, h] by separating axes, boolean."""
+    hit = torch.ones(q0.shape[:-1], dtype=torch.bool, device=q0.device)
+    for ax in _sat_axes(e1, e2):
+        usable = (ax * ax).sum(-1) >= 1e-12
+        p0 = (q0 * ax).sum(-1)
+        p1 = p0 + (e1 * ax).sum(-1)
+        p2 = p1 + (e2 * ax).sum(-1)
+        p3 = p0 + (e2 * ax).sum(-1)
+        lo = torch.minimum(torch.minimum(p0, p1), torch.minimum(p2, p3))
+        hi = torch.maximum(torch.maximum(p0, p1), torch.maximum(p2, p3))
+        r = (h * ax.abs()).sum(-1)
+        hit = hit & ~(usable & ((lo > r) | (hi < -r)))
+    return hit
+
+
+def _rect_sphere(q0: torch.Tensor, e1: torch.Tensor, e2: torch.Tensor, r: torch.Tensor) -> torch.Tensor:
+    l1 = (e1 * e1).sum(-1)
+    l2 = (e2 * e2).sum(-1)
+    s = torch.where(l1 > 1e-20, (-(q0 * e1).sum(-1) / l1.clamp_min(1e-20)).clamp(0.0, 1.0), torch.zeros_like(l1))
+    t = torch.where(l2 > 1e-20, (-(q0 * e2).sum(-1) / l2.clamp_min(1e-20)).clamp(0.0, 1.0), torch.zeros_like(l2))
+    q = q0 + s[..., None] * e1 + t[..., None] * e2
+    return (q * q).sum(-1) <= r * r
+
+
 def object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
@@ -86,12 +126,28 @@ def object_hits(
         c0 = torch.stack([dtp * njs + params["x_offset"] + hx0, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
     else:
         c0 = c1
-    cs, sn = col(K.F_COS), col(K.F_SIN)
+    cs, sn = col(K.F_COS) * ones, col(K.F_SIN) * ones
     frac = params["saber_length"] * torch.arange(params["n_kp"], device=dev, dtype=torch.float32) / (params["n_kp"] - 1)
+    a1 = torch.stack([torch.zeros_like(cs), -sn, cs], -1)
+    a2 = torch.stack([torch.zeros_like(cs), cs, sn], -1)
+    if params["look"]:
+        head = P1[..., 0, :]
+        hz = head[..., 2] + 0.8 * (c1[..., 2] - head[..., 2])
+        xb = c1 - torch.stack([head[..., 0], head[..., 1], hz], -1)
+        xb = xb / xb.norm(dim=-1, keepdim=True)
+        ub = a1 - (a1 * xb).sum(-1, keepdim=True) * xb
+        ub = ub / ub.norm(dim=-1, keepdim=True)
+        lb = torch.linalg.cross(ub, xb, dim=-1)
+    else:
+        xb = torch.zeros_like(a1)
+        xb[..., 0] = 1.0
+        lb, ub = a2, a1
 
-    def local(p: torch.Tensor) -> torch.Tensor:
-        c_, s_ = cs[..., None], sn[..., None]
-        return torch.stack([p[..., 0], c_ * p[..., 1] + s_ * p[..., 2], -s_ * p[..., 1] + c_ * p[..., 2]], -1)
+    def loc3(p: torch.Tensor) -> torch.Tensor:
+        return torch.stack([(p * xb).sum(-1), (p * lb).sum(-1), (p * ub).sum(-1)], -1)
+
+    def local(p: torch.Tensor) -> torch.Tensor:  # p (B, N, W, nk, 3)
+        return torch.stack([(p * xb[..., None, :]).sum(-1), (p * lb[..., None, :]).sum(-1), (p * ub[..., None, :]).sum(-1)], -1)
 
     kind = obj_i[:, K.I_KIND].view(1, N, 1)
     colour = obj_i[:, K.I_COLOUR].view(1, N, 1)
@@ -101,27 +157,38 @@ def object_hits(
     radius = col(K.F_RADIUS)
     shift = torch.tensor([params["good_shift"], 0.0, 0.0], device=dev)
     code = torch.where(appear, K.BIT_APPEAR, 0).to(torch.int32)
-    a1 = torch.stack([torch.zeros_like(cs), -sn, cs], -1)
-    a2 = torch.stack([torch.zeros_like(cs), cs, sn], -1)
     for s in range(2):
         d = 1 + s
         h0, h1 = P0[..., d, :], P1[..., d, :]
-        near = (c1 - h1).norm(dim=-1) <= (h1 - h0).norm(dim=-1) + (c1 - c0).norm(dim=-1) + params["saber_length"] + col(K.F_REACH)
+        near = (c1 - h1).norm(dim=-1) <= (h1 - h0).norm(dim=-1) + (c1 - c0).norm(dim=-1) + 1.5 * params["saber_length"] + col(K.F_REACH)
         u0, u1 = _blade(Q0[..., d, :]), _blade(Q1[..., d, :])
-        p0 = local(h0[..., None, :] + frac[:, None] * u0[..., None, :] - c0[..., None, :])  # (B, N, W, nk, 3)
-        p1 = local(h1[..., None, :] + frac[:, None] * u1[..., None, :] - c1[..., None, :])
-        big = _slab(p0 + shift, p1 + shift, hg).any(-1) & (kind == K.KIND_NOTE)
-        small = torch.where(radius > 0, _sphere(p0, p1, radius[..., None]).any(-1), _slab(p0, p1, hb).any(-1))
+        if params["rect"]:
+            L = params["saber_length"]
+            top = h1 + L * u1
+            mid0 = h0 + 0.5 * L * u0
+            up = torch.linalg.cross(h1 - mid0, top - mid0, dim=-1)
+            valid = up.norm(dim=-1) > 1e-5
+            left = torch.linalg.cross(u1, up / up.norm(dim=-1, keepdim=True).clamp_min(1e-30), dim=-1)
+            a = (left * (mid0 - top)).sum(-1).abs()
+
+            q0, e1, e2 = loc3(h1 - c1), loc3(top - h1), loc3(-a[..., None] * left)
+            big = _rect_box(q0 + shift, e1, e2, hg[..., 0, :]) & (kind == K.KIND_NOTE) & valid
+            small = torch.where(radius > 0, _rect_sphere(q0, e1, e2, radius), _rect_box(q0, e1, e2, hb[..., 0, :])) & valid
+        else:
+            p0 = local(h0[..., None, :] + frac[:, None] * u0[..., None, :] - c0[..., None, :])  # (B, N, W, nk, 3)
+            p1 = local(h1[..., None, :] + frac[:, None] * u1[..., None, :] - c1[..., None, :])
+            big = _slab(p0 + shift, p1 + shift, hg).any(-1) & (kind == K.KIND_NOTE)
+            small = torch.where(radius > 0, _sphere(p0, p1, radius[..., None]).any(-1), _slab(p0, p1, hb).any(-1))
         ok = test & near
         big, small = big & ok, small & ok
         is_bomb = kind == K.KIND_BOMB
         v = V[..., s, :]
-        va = (v * a1).sum(-1)
-        vb = (v * a2).sum(-1)
+        va = (v * ub).sum(-1)
+        vb = (v * lb).sum(-1)
         inplane = torch.sqrt(va * va + vb * vb)
         dir_ok = anydir | (va > params["cos_tol"] * inplane)
         if params["stab_ratio"] > 0:
-            vf = v[..., 0].abs()
+            vf = (v * xb).sum(-1).abs()
             dir_ok = dir_ok & ~((vf > params["stab_ratio"] * va.abs()) & (vf > params["stab_ratio"] * vb.abs()))
         speed_ok = v.norm(dim=-1) > params["min_speed"]
         all_ok = dir_ok & speed_ok & (colour == s)

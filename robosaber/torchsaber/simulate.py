@@ -118,6 +118,8 @@ def _params(cfg: TorchSaberConfig) -> dict:
         "stab_ratio": cfg.stab_ratio,
         "min_speed": cfg.min_speed,
         "small_good": int(cfg.is_game),
+        "rect": int(cfg.rect_sweep),
+        "look": int(cfg.look_at_head),
     }
 
 

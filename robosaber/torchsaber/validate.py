@@ -184,6 +184,7 @@ def compare_with_recording(
         sim_out.append(sim_o)
         if row is not None:
             ht = float(res["hit_time"][0, row])
+            d["sim_hit_time_s"] = _f(ht)
             if rec_o != "miss" and sim_o in ("good", "bad"):
                 d["cut_time_error_s"] = ht - float(ev.event_time[e])
                 cut_err.append(abs(d["cut_time_error_s"]))

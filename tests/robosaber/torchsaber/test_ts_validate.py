@@ -45,8 +45,9 @@ def test_real_mistakes_are_caught(real_data):
     assert player_height(rec) == pytest.approx(rec.height)
     r = compare_with_recording(rec, diff, TorchSaberConfig.game())
     assert r["mistakes"] == 13
-    assert r["note_agreement"] >= 0.985
-    assert r["mistakes_caught"] >= 9
-    assert r["good_flagged"] <= 15
-    assert r["points_exact"]["all"] > 0.6
-    assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.05
+    assert r["note_agreement"] >= 0.99
+    assert r["confusion"]["bad"]["bad"] >= 3  # the 4 real bad cuts
+    assert r["mistakes_caught"] >= 7
+    assert r["good_flagged"] <= 6  # of 1317 real good cuts
+    assert r["points_exact"]["all"] > 0.8
+    assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.02
