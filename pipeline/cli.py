@@ -307,7 +307,7 @@ def _register_domain_commands() -> None:
     """Domain commands live in their own modules and attach themselves to ``app``."""
     import importlib
 
-    for mod in ("pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator"):
+    for mod in ("pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator", "pipeline.commands_playtest"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:

@@ -8,8 +8,11 @@ from stages.ingest_maps import IngestMaps
 from stages.ingest_replays import IngestReplays
 from stages.ingest_truth import IngestTruth
 from stages.link_replays import LinkReplays
+from stages.playtest import Playtest
+from stages.psp_eval import PspEval
+from stages.report_corpus import ReportCorpus
 from stages.scan_inbox import ScanInbox
 from stages.score_replays import ScoreReplays
 from stages.train_generator import TrainGenerator
 
-ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays, TrainGenerator]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays, ReportCorpus, Playtest, PspEval, TrainGenerator]

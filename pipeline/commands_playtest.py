@@ -1,0 +1,231 @@
+"""``robosaber playtest MAP``: playtest a new map with the Robo-Saber population and write the report.
+
+The population is the ``playtest`` stage's (same grid, same unit code, run in-process). When the lake
+holds human and agent scores, a DeepFM is trained on all of them plus the new map's agent scores and
+predicts the score of each skill group of the lake's players (deciles by default). The report
+(:func:`robosaber.reports.render_playtest_report`) shows the agents' scores, the miss rate along the
+song with the hardest sections, and those predictions.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Optional
+
+import pyarrow as pa
+import typer
+
+from pipeline.cli import _config, _lake, app, console, out
+
+
+def pick_difficulty(bm, name: Optional[str], characteristic: str):
+    """The named difficulty, or the highest-ranked one of ``characteristic`` that has notes."""
+    if name is not None:
+        return bm.difficulty(name, characteristic)
+    cands = [d for d in bm.difficulties if d.characteristic.lower() == characteristic.lower() and len(d.notes)]
+    if not cands:
+        raise KeyError(f"map has no {characteristic} difficulty with notes")
+    return max(cands, key=lambda d: d.rank)
+
+
+def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> tuple[list[dict], list[dict], list[str]]:
+    """Run the ``playtest`` stage's grid on one difficulty in-process; (results, agents, skip messages)."""
+    from pipeline.config import RuntimeConfig
+    from pipeline.runtime import Runtime
+    from stages.playtest import agent_variants, play_unit
+
+    agents, skipped = agent_variants(cfg)
+    items = [
+        {"map_path": str(map_path), "map_hash": bm.hash, "characteristic": diff.characteristic, "difficulty": diff.difficulty,
+         "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(s), "device": cfg.device}
+        for a in agents
+        for s in dict.fromkeys(cfg.seeds)
+    ]
+    results = []
+    with Runtime(RuntimeConfig(use_ray=False)) as rt:
+        for _, res in rt.imap_unordered(play_unit, items, desc=desc):
+            if isinstance(res, str):
+                raise typer.BadParameter(res)
+            results.append(res)
+    return results, agents, skipped
+
+
+def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles: int) -> tuple[pa.Table | None, str, bool]:
+    """Profile predictions on ``map_id`` from the lake's scores plus the new map's agent runs.
+
+    Returns (predictions or None, a note for the report, whether the training data were synthetic).
+    ``new_scores``: ``agent_id, map_id, seed, score``. Never reads ``synthetic_users``.
+    """
+    import pyarrow.compute as pc
+    import torch
+
+    from robosaber.errors import InputError
+    from robosaber.psp.data import MapSplit, training_rows
+    from robosaber.psp.fit import FitConfig, fit
+    from robosaber.psp.profiles import predict_profiles, skill_profiles
+    from stages.psp_eval import psp_inputs
+
+    data = psp_inputs(lake, psp_cfg.usable_only, psp_cfg.agent_score)
+    human, agent = data["human_scores"], data["agent_scores"]
+    if human.num_rows == 0:
+        return None, f"no predictions: the lake {lake.uri} holds no human scores", data["synthetic"]
+    known_agents = set(agent.column("agent_id").to_pylist())
+    new_agents = set(new_scores.column("agent_id").to_pylist())
+    if not known_agents & new_agents:
+        return None, ("no predictions: none of this population's agents has scores in the lake "
+                      "(run the playtest stage with the same config first)"), data["synthetic"]
+    # this map's runs come from this playtest, not from the lake
+    agent = agent.filter(pc.not_equal(agent.column("map_id"), map_id))
+    agent = pa.concat_tables([agent.select(["agent_id", "map_id", "seed", "score"]),
+                              new_scores.select(["agent_id", "map_id", "seed", "score"]).cast(agent.select(["agent_id", "map_id", "seed", "score"]).schema)])
+    human_maps = frozenset(human.column("map_id").to_pylist())
+    split = MapSplit(human_maps=human_maps, novel_maps=frozenset(set(agent.column("map_id").to_pylist()) - human_maps))
+    train = training_rows(human.select(["player_id", "map_id", "score"]), agent, split)
+    threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, psp_cfg.torch_threads))
+    try:
+        model = fit(train, FitConfig(embed_dim=psp_cfg.embed_dim, epochs=psp_cfg.epochs, lr=psp_cfg.lr, device=psp_cfg.device), seed=0)
+    finally:
+        torch.set_num_threads(threads)
+    n_players = len(set(human.column("player_id").to_pylist()))
+    groups = max(1, min(n_profiles, n_players))
+    try:
+        profiles = skill_profiles(model, groups)
+    except InputError as exc:
+        return None, f"no predictions: {exc}", data["synthetic"]
+    pred = predict_profiles(model, map_id, profiles)
+    note = (f"DeepFM trained on {human.num_rows} human and {agent.num_rows} agent score(s) of {lake.uri}; "
+            f"{groups} skill group(s) of {n_players} player(s)")
+    return pred, note, data["synthetic"]
+
+
+def measured_profiles(scores: pa.Table) -> pa.Table:
+    """``profile, n_players, predicted_score`` rows holding each agent's *measured* mean score."""
+    by: dict[str, list[float]] = {}
+    for a, v in zip(scores.column("agent_id").to_pylist(), scores.column("score").to_pylist()):
+        by.setdefault(a, []).append(v)
+    return pa.table({
+        "profile": [f"measured: {a}" for a in sorted(by)],
+        "n_players": pa.array([len(by[a]) for a in sorted(by)], pa.int64()),
+        "predicted_score": pa.array([sum(by[a]) / len(by[a]) for a in sorted(by)], pa.float64()),
+    })
+
+
+@app.command()
+def playtest(
+    map_path: Path = typer.Argument(..., help="map folder or zip"),
+    difficulty: Optional[str] = typer.Option(None, "--difficulty", help="difficulty name (default: the hardest with notes)"),
+    characteristic: str = typer.Option("Standard", "--characteristic", help="characteristic (Standard, OneSaber, ...)"),
+    out_dir: Optional[Path] = typer.Option(None, "--out", help="report folder (default: ./playtest-<hash>-<difficulty>)"),
+    profiles: int = typer.Option(10, "--profiles", help="skill groups of the lake's players to predict for"),
+    window_s: float = typer.Option(5.0, "--window", help="section length (s) for the miss-rate plot"),
+    config: Optional[Path] = typer.Option(None, "--config", help="YAML config file (playtest.* and psp_eval.* options)"),
+    set_: list[str] = typer.Option([], "--set", help="dotted override, e.g. playtest.seeds=[0,1,2]"),
+    as_json: bool = typer.Option(False, "--json", help="print a JSON summary instead of a table"),
+) -> None:
+    """Playtest a map with the Robo-Saber population; predict scores per player skill group; write the HTML report."""
+    from rich.table import Table
+
+    from robosaber.errors import InputError
+    from robosaber.formats.maps import read_map
+    from robosaber.reports import render_playtest_report
+    from stages.playtest import PlaytestConfig
+    from stages.psp_eval import PspEvalConfig
+
+    cfg = _config(config, set_)
+    try:
+        pt_cfg = PlaytestConfig.model_validate(cfg.stages.get("playtest", {}))
+        psp_cfg = PspEvalConfig.model_validate(cfg.stages.get("psp_eval", {}))
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    try:
+        bm = read_map(map_path)
+        diff = pick_difficulty(bm, difficulty, characteristic)
+    except InputError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(2)
+    except KeyError as exc:
+        console.print(f"[red]error:[/red] {exc.args[0]}")
+        raise typer.Exit(2)
+    results, agents, skipped = run_population(map_path, bm, diff, pt_cfg)
+    for msg in skipped:
+        console.print(f"[yellow]{msg}[/yellow]")
+    if not results:
+        console.print("[red]error:[/red] the population is empty (every variant was skipped)")
+        raise typer.Exit(1)
+    map_id = f"{bm.hash}|{diff.characteristic}/{diff.difficulty}"
+    use_ts = psp_cfg.agent_score == "torchsaber"
+    scores = pa.table({
+        "agent_id": [r["agent_id"] for r in results],
+        "seed": pa.array([r["seed"] for r in results], pa.int64()),
+        "map_id": [map_id] * len(results),
+        "score": pa.array([r["ts_score"] if use_ts else r["game_score"] / max(r["max_score"], 1) for r in results], pa.float64()),
+    })
+    notes = pa.table({
+        "time_s": pa.array([t for r in results for _, t, _ in r["notes"]], pa.float64()),
+        "outcome": [o for r in results for _, _, o in r["notes"]],
+    })
+    lake = _lake(cfg)
+    pred, pred_note, lake_synthetic = predict_for_map(lake, map_id, scores, psp_cfg, profiles) if lake.has_table("agent_scores") else (
+        None, f"no predictions: the lake {lake.uri} has no agent scores (run the pipeline first)", False)
+    predicted = pred is not None
+    if pred is None:
+        console.print(f"[yellow]{pred_note}[/yellow]")
+        # The report needs at least one profile row: without player data, show what was measured (each
+        # agent variant's mean score over its seeds), labelled as measured, never as a prediction.
+        pred = measured_profiles(scores)
+        pred_note += "; the profile plot shows the agents' measured scores instead"
+    n_notes = len(diff.notes)
+    meta: dict[str, Any] = {
+        "title": f"{bm.song_name} ({diff.characteristic} {diff.difficulty})",
+        "artist": bm.song_author,
+        "mapper": bm.mapper,
+        "map hash": bm.hash,
+        "difficulty": f"{diff.characteristic}/{diff.difficulty}",
+        "NJS": diff.njs,
+        "notes": n_notes,
+        "notes per second": round(n_notes / bm.duration_s, 3) if bm.duration_s else None,
+        "duration_s": bm.duration_s,
+        "agents": ", ".join(sorted({a["kind"] for a in agents})) + f" ({len(agents)} variant(s) x {len(set(pt_cfg.seeds))} seed(s))",
+        "predictions": pred_note,
+    }
+    for i, msg in enumerate(skipped):
+        meta[f"skipped {i + 1}"] = msg
+    dest = out_dir or Path(f"playtest-{bm.hash[:8]}-{diff.difficulty}")
+    try:
+        index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes, predictions=pred,
+                                       synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
+                                       score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
+    except InputError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        raise typer.Exit(1)
+    from robosaber.reports import hardest_sections
+
+    hard = hardest_sections(notes, window_s, 3).to_pylist()
+    summary = {
+        "report": str(index),
+        "map_id": map_id,
+        "runs": len(results),
+        "mean_score": float(sum(scores.column("score").to_pylist()) / len(results)),
+        "hardest_sections": [{"start_s": h["start_s"], "end_s": h["end_s"], "miss_rate": h["miss_rate"]} for h in hard],
+        "predictions": pred.select(["profile", "predicted_score"]).to_pylist() if predicted else [],
+        "predictions_note": pred_note,
+    }
+    if as_json:
+        print(json.dumps(summary, default=str))
+        return
+    t = Table(title=f"playtest: {meta['title']}")
+    t.add_column("quantity")
+    t.add_column("value")
+    t.add_row("runs", str(summary["runs"]))
+    t.add_row("mean score", f"{summary['mean_score']:.4f}")
+    for h in summary["hardest_sections"]:
+        t.add_row("hard section", f"{h['start_s']:.0f}-{h['end_s']:.0f} s: miss rate {h['miss_rate']:.3f}")
+    for p in summary["predictions"]:
+        t.add_row(f"predicted ({p['profile']})", f"{p['predicted_score']:.4f}")
+    if not predicted:
+        t.add_row("predictions", pred_note)
+    t.add_row("report", str(index))
+    out.print(t)

@@ -1,0 +1,191 @@
+"""Population stages on a tiny demo lake: report_corpus, playtest (units, resume after a killed run,
+--force, skipped physics), psp_eval (metrics + report), and `robosaber playtest` (writes index.html)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import pipeline.commands  # noqa: F401  (registers the domain commands)
+import pipeline.commands_playtest  # noqa: F401
+from pipeline.cli import app
+
+runner = CliRunner()
+
+BASE = ["--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600"]
+#: One lookahead x two seeds: 2 units per difficulty.
+POP = ["--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0,1]", "--set", "playtest.checkpoint_every=3"]
+PSP = ["--set", "psp_eval.epochs=60", "--set", "psp_eval.fit_seeds=[0,1]", "--set", "psp_eval.sweep_sizes=[4,8]",
+       "--set", "psp_eval.usable_only=false"]  # fmt: skip
+INGEST = ["scan_inbox", "ingest_maps", "ingest_replays", "ingest_truth", "link_replays"]
+
+
+def _invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def _run(lake: Path, *stages: str, extra: tuple[str, ...] = ()):
+    args = ["--lake", str(lake), "run", *BASE, *POP, *PSP, *extra]
+    for s in stages:
+        args += ["--only", s]
+    return _invoke(*args)
+
+
+def _json(lake: Path, query: str) -> list[dict]:
+    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
+    assert res.exit_code == 0, res.output
+    return json.loads(res.output)
+
+
+def _last(lake: Path, stage: str) -> dict:
+    return _json(lake, f"SELECT status, message, error, rows_out FROM runs WHERE stage = '{stage}' ORDER BY started_at DESC LIMIT 1")[0]
+
+
+def _expected_units(lake: Path) -> int:
+    n = _json(lake, "SELECT count(*) AS n FROM difficulties WHERE characteristic = 'Standard' AND n_notes > 0")[0]["n"]
+    return 2 * n
+
+
+@pytest.fixture(scope="module")
+def ingested(tmp_path_factory) -> Path:
+    """A 4-map demo lake (8 synthetic users, 3 plays each), ingested and linked; no population yet."""
+    from pipeline.demo import DemoConfig, write_demo_corpus
+    from pipeline.lake import Lake
+
+    root = tmp_path_factory.mktemp("poplake")
+    cfg = DemoConfig(n_maps=4, n_users=8, plays_per_user=3, min_duration_s=20, max_duration_s=25, workers=2)
+    write_demo_corpus(Lake(root).raw_dir, cfg)
+    res = _run(root, *INGEST)
+    assert res.exit_code == 0, res.output
+    return root
+
+
+@pytest.fixture(scope="module")
+def played(ingested, tmp_path_factory) -> Path:
+    """The ingested lake after report_corpus and playtest."""
+    root = tmp_path_factory.mktemp("played") / "lake"
+    shutil.copytree(ingested, root)
+    res = _run(root, "report_corpus", "playtest")
+    assert res.exit_code == 0, res.output
+    return root
+
+
+def test_report_corpus_renders_page_with_banner_and_row(played):
+    run = _last(played, "report_corpus")
+    assert run["status"] == "succeeded", run
+    rows = _json(played, "SELECT name, path, synthetic FROM reports")
+    assert rows == [{"name": "corpus", "path": "reports/corpus/index.html", "synthetic": True}]
+    page = (played / "reports/corpus/index.html").read_text()
+    assert "synthetic-banner" in page and "true ability" in run["message"]
+    assert (played / "reports/corpus/figures/corpus_scores.png").stat().st_size > 1000
+
+
+def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
+    expected = _expected_units(played)
+    stats = _json(played, "SELECT count(*) AS n, count(DISTINCT unit_id) AS u, min(game_score <= max_score) AS ok, "
+                          "min(ts_score BETWEEN 0 AND 1) AS ts_ok, max(falls) AS falls FROM agent_scores")[0]
+    assert stats == {"n": expected, "u": expected, "ok": True, "ts_ok": True, "falls": None}
+    agents = _json(played, "SELECT agent_id, kind, physics, model_version FROM agents")
+    assert len(agents) == 1 and agents[0]["physics"] is False
+    assert agents[0]["kind"] in ("scripted-kinematic", "generator-kinematic")
+    # per-note outcomes add up to the unit totals
+    tot = _json(played, "SELECT CAST(sum(n_good + n_bad + n_miss) AS BIGINT) AS n FROM agent_scores")[0]["n"]
+    assert _json(played, "SELECT count(*) AS n FROM agent_note_outcomes")[0]["n"] == tot
+    res = _run(played, "playtest")
+    assert res.exit_code == 0, res.output
+    run = _last(played, "playtest")
+    assert run["status"] == "succeeded" and run["message"].startswith(f"0 new unit(s), {expected} already done")
+    assert _json(played, "SELECT count(*) AS n FROM agent_scores")[0]["n"] == expected
+
+
+def test_killed_playtest_resumes_without_duplicates_and_force_redoes(ingested, tmp_path, monkeypatch):
+    import stages.playtest as P
+
+    lake = tmp_path / "lake"
+    shutil.copytree(ingested, lake)
+    expected = _expected_units(lake)
+    real = P.play_unit
+    calls = {"n": 0}
+
+    def dies_after_four(args):
+        calls["n"] += 1
+        if calls["n"] > 4:
+            raise RuntimeError("worker killed")
+        return real(args)
+
+    monkeypatch.setattr(P, "play_unit", dies_after_four)
+    _run(lake, "playtest")
+    assert _last(lake, "playtest")["status"] == "failed"
+    # the first checkpoint (3 units) was committed before the crash
+    assert _json(lake, "SELECT count(*) AS n FROM agent_scores")[0]["n"] == 3
+    monkeypatch.setattr(P, "play_unit", real)
+    res = _run(lake, "playtest")
+    assert res.exit_code == 0, res.output
+    assert _last(lake, "playtest")["message"].startswith(f"{expected - 3} new unit(s), 3 already done")
+    q = "SELECT count(*) AS n, count(DISTINCT unit_id) AS u FROM agent_scores"
+    assert _json(lake, q)[0] == {"n": expected, "u": expected}
+    res = _run(lake, "playtest", extra=("--force",))
+    assert res.exit_code == 0, res.output
+    assert _last(lake, "playtest")["message"].startswith(f"{expected} new unit(s), 0 already done")
+    assert _json(lake, q)[0] == {"n": expected, "u": expected}
+    assert _json(lake, "SELECT count(*) AS n FROM agents")[0]["n"] == 1
+
+
+def test_physics_variants_are_skipped_without_a_policy_never_faked():
+    from stages.playtest import PlaytestConfig, agent_variants
+
+    cfg = PlaytestConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 0.5],
+                         tracker_policy="no/such/policy.pt", generator_model="no/such/generator")
+    agents, skipped = agent_variants(cfg)
+    assert [a["kind"] for a in agents] == ["scripted-kinematic"] * 2
+    assert len(skipped) == 2 and all("no tracker policy" in s for s in skipped)
+    assert len({a["agent_id"] for a in agents}) == 2
+    assert {json.loads(a["definition_json"])["motion"]["skill"]["lookahead_s"] for a in agents} == {2.0, 0.5}
+
+
+def test_psp_eval_writes_metrics_and_report(played, tmp_path):
+    lake = tmp_path / "lake"
+    shutil.copytree(played, lake)
+    res = _run(lake, "psp_eval")
+    assert res.exit_code == 0, res.output
+    run = _last(lake, "psp_eval")
+    assert run["status"] == "succeeded", run
+    rows = _json(lake, "SELECT experiment, configuration, metric, value FROM psp_metrics")
+    experiments = {r["experiment"] for r in rows}
+    assert {"diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"} <= experiments, run
+    mse = [r["value"] for r in rows if r["metric"] == "mse"]
+    assert mse and all(v is None or v >= 0 for v in mse)
+    assert {r["configuration"] for r in rows if r["experiment"] == "baselines"} >= {"DeepFM", "global mean"}
+    page = (lake / "reports/psp/index.html").read_text()
+    assert "synthetic-banner" in page and (lake / "reports/psp/figures/fig6_ablation.png").exists()
+
+
+def test_playtest_command_writes_the_report_with_profile_predictions(played, tmp_path):
+    maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
+    out = tmp_path / "report"
+    res = _invoke("--lake", str(played), "playtest", str(played / "raw" / maps[0]["source"]), "--out", str(out),
+                  *POP, "--set", "psp_eval.epochs=60", "--set", "psp_eval.usable_only=false", "--profiles", "4", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["runs"] == 2 and len(summary["hardest_sections"]) >= 1
+    assert [p["profile"] for p in summary["predictions"]] == [f"group {i}/4" for i in range(1, 5)]
+    assert all(0.0 <= p["predicted_score"] <= 1.0 for p in summary["predictions"])
+    page = (out / "index.html").read_text()
+    assert "Hardest sections" in page and (out / "figures/profile_predictions.png").exists()
+
+
+def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_path):
+    maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
+    out = tmp_path / "report"
+    res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out", str(out),
+                  "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["predictions"] == [] and "no predictions" in summary["predictions_note"]
+    assert "measured: " in (out / "index.html").read_text()
+    res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(tmp_path / "missing-map"))
+    assert res.exit_code == 2
