@@ -28,8 +28,8 @@ MIN_RAMP_S = 0.3
 PITCH_DEG = 10.0
 #: Head roll (rad) per metre of lateral lean (the head tilts into the lean).
 ROLL_PER_M = 0.5
-SWAY_M = 0.01
-BOB_M = 0.006
+SWAY_M = 0.025
+BOB_M = 0.012
 
 
 @dataclass

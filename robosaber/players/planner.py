@@ -119,6 +119,16 @@ def phi_for_theta(b0: np.ndarray, u: np.ndarray, d: np.ndarray, theta_deg: np.nd
     return phi
 
 
+def swing_rate(t: np.ndarray, window_s: float = 1.0) -> np.ndarray:
+    """Swings per second of one hand around each of its (sorted) swing times ``t`` (s), over +-``window_s``."""
+    t = np.asarray(t, dtype=np.float64)
+    if t.size == 0:
+        return t.copy()
+    lo = np.searchsorted(t, t - window_s, side="left")
+    hi = np.searchsorted(t, t + window_s, side="right")
+    return (hi - lo - 1) / (2.0 * window_s)
+
+
 def _pull_within(anchor: np.ndarray, target: np.ndarray, limit: float) -> np.ndarray:
     """Move anchors toward their targets until no target is further than ``limit`` (m)."""
     to = target - anchor
@@ -171,6 +181,7 @@ def plan_hand(
     torso_offset: Callable[[np.ndarray], np.ndarray],
     max_hand_speed: float = np.inf,
     chains: Sequence[Chain] = (),
+    speed_accuracy: float = 0.0,
 ) -> HandPlan:
     """Plan the swings of the hand holding saber ``colour`` (0 left, 1 right).
 
@@ -180,7 +191,8 @@ def plan_hand(
     hand would need more than ``TRAVEL_SPEED_FRACTION * max_hand_speed`` (m/s) to move between them: in
     fast runs the hand stays near the middle and the blade's length does the reaching. ``chains``
     (the difficulty's :class:`Chain` list) place chain links on the head-to-tail line, as the game
-    does, instead of at their rounded lanes and layers.
+    does, instead of at their rounded lanes and layers. ``speed_accuracy`` (s) scales both noises by
+    ``1 + speed_accuracy * swing_rate`` (Fitts-like: faster runs are less precise).
     """
     device = 1 + int(colour)
     rows = np.nonzero(notes.colour == colour)[0]
@@ -245,7 +257,9 @@ def plan_hand(
 
     # Timing noise: one offset per swing, then keep swings in order.
     t0_true = e_t_true[g_first] if n_g else np.zeros(0)
-    sd_t = timing_noise_s(t0_true) if n_g else np.zeros(0)
+    # Speed-accuracy trade-off: noise grows with how fast this hand has to swing around each note.
+    load = 1.0 + speed_accuracy * swing_rate(t0_true)
+    sd_t = timing_noise_s(t0_true) * load if n_g else np.zeros(0)
     dt_noise = timing_bias_s + rng.standard_normal(n_g) * sd_t
     e_t = e_t_true + dt_noise[e_group]
     for gi in range(1, n_g):
@@ -254,7 +268,7 @@ def plan_hand(
             e_t[e_group == gi] += lo - e_t[g_first[gi]]
 
     # Aim: one 2-D error (in y, z) per element.
-    sd_a = aim_noise_m(e_t_true) if len(elems) else np.zeros(0)
+    sd_a = aim_noise_m(e_t_true) * load[e_group] if len(elems) else np.zeros(0)
     aim = e_note.copy()
     aim[:, 1:] += rng.standard_normal((len(elems), 2)) * sd_a[:, None]
 

@@ -143,6 +143,7 @@ def plan_play(
             torso_offset=torso,
             max_hand_speed=skill.max_hand_speed,
             chains=difficulty.chains,
+            speed_accuracy=skill.speed_accuracy,
         )
         style = HandStyle(
             pre_deg=lambda t, amp=amp: skill.pre_swing_deg * amp(t),
@@ -154,6 +155,7 @@ def plan_play(
             lookahead_s=skill.lookahead_s,
             rest_after_s=skill.rest_after_s,
             dominant=dominant,
+            speed_accuracy=skill.speed_accuracy,
         )
         keys = build_hand_keys(plan, style, torso, head_h, times[0], times[-1])
         p, q = keys.sample(times)

@@ -62,6 +62,7 @@ TRAITS: dict[str, bool] = {
     "post_swing_deg": False,
     "swing_reach_m": False,
     "swing_snap": False,
+    "speed_accuracy": True,
     "max_hand_speed": False,
     "max_hand_accel": False,
     "max_swing_rate_dps": False,

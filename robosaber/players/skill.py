@@ -32,6 +32,9 @@ class Skill:
       ``A (1 - (1 - f)^p)`` out of it); larger is a snappier cut, fastest at the hit (peak speed
       ``p A / tau``). TorchSaber's released code only counts follow-through frames up to 0.1 s after
       the note's time, so snap decides most of its post-swing term.
+    * ``speed_accuracy`` [s]: speed-accuracy trade-off. With the hand swinging ``r`` times per second
+      (around each note, +-1 s), timing and aim noise are multiplied by ``1 + speed_accuracy * r`` and
+      swing amplitudes divided by ``1 + speed_accuracy * r / 2``.
     * ``max_hand_speed`` [m/s]: hard limit on controller (hand) speed.
     * ``max_hand_accel`` [m/s^2]: hard limit on controller acceleration.
     * ``max_swing_rate_dps`` [deg/s]: limit on the blade's angular speed (wrist + forearm rotation).
@@ -53,6 +56,7 @@ class Skill:
     post_swing_deg: float = 70.0
     swing_reach_m: float = 0.15
     swing_snap: float = 2.5
+    speed_accuracy: float = 0.2
     max_hand_speed: float = 5.0
     max_hand_accel: float = 90.0
     max_swing_rate_dps: float = 1500.0
@@ -104,9 +108,10 @@ class Skill:
                 post_swing_deg=95.0,
                 swing_reach_m=0.16,
                 swing_snap=3.0,
-                max_hand_speed=6.5,
-                max_hand_accel=140.0,
-                max_swing_rate_dps=2000.0,
+                speed_accuracy=0.06,
+                max_hand_speed=9.0,
+                max_hand_accel=400.0,
+                max_swing_rate_dps=3000.0,
                 fatigue_per_min=0.01,
                 height_m=1.78,
                 off_hand_noise=1.15,
@@ -127,9 +132,10 @@ class Skill:
                 post_swing_deg=70.0,
                 swing_reach_m=0.13,
                 swing_snap=2.5,
-                max_hand_speed=4.5,
-                max_hand_accel=80.0,
-                max_swing_rate_dps=1300.0,
+                speed_accuracy=0.2,
+                max_hand_speed=6.5,
+                max_hand_accel=200.0,
+                max_swing_rate_dps=1800.0,
                 fatigue_per_min=0.03,
                 height_m=1.75,
                 off_hand_noise=1.3,
@@ -150,9 +156,10 @@ class Skill:
                 post_swing_deg=45.0,
                 swing_reach_m=0.10,
                 swing_snap=2.0,
-                max_hand_speed=3.0,
-                max_hand_accel=45.0,
-                max_swing_rate_dps=800.0,
+                speed_accuracy=0.35,
+                max_hand_speed=4.0,
+                max_hand_accel=100.0,
+                max_swing_rate_dps=1000.0,
                 fatigue_per_min=0.06,
                 height_m=1.72,
                 off_hand_noise=1.5,

@@ -36,7 +36,7 @@ from typing import Callable
 import numpy as np
 
 from robosaber.players.curves import pchip
-from robosaber.players.planner import HandPlan, phi_for_theta
+from robosaber.players.planner import HandPlan, phi_for_theta, swing_rate
 from robosaber.players.rot import align_signs, frame_from, matrix_to_quat, normalize, quat_angle, quat_mul, quat_z, slerp
 
 TAU_PRE_S = 0.40
@@ -97,6 +97,7 @@ class HandStyle:
     lookahead_s: float
     rest_after_s: float
     dominant: bool
+    speed_accuracy: float = 0.0
 
 
 class _KeyList:
@@ -122,7 +123,7 @@ def build_hand_keys(
     base = np.array([0.0, 0.0, head_h])
     ready_p = base + np.array([READY_OFFSET[0], side * READY_OFFSET[1], READY_OFFSET[2]])
     rest_p = base + np.array([REST_OFFSET[0], side * REST_OFFSET[1], REST_OFFSET[2]])
-    # Frame table: elements first, then the ready (-1) and rest (-2) poses.
+    # Frame table: the elements' hit frames, then the ready and rest poses.
     n_e = plan.e_t.shape[0]
     frames = np.concatenate([plan.e_quat.reshape(-1, 4), _pose_quat(READY_BLADE, side)[None], _pose_quat(REST_BLADE, side)[None]])
     signs = np.concatenate([plan.e_sign, [1.0, 1.0]])
@@ -140,9 +141,11 @@ def build_hand_keys(
     cos_next = np.append(np.sum(d[1:] * d[:-1], axis=1), -1.0)
     rate = style.max_rate_dps
     snap = style.snap
-    pre_t = style.pre_deg(t0)
-    post_t = style.post_deg(t1)
-    reach = style.reach_m(t0)
+    # Faster runs get shorter swings (economy of motion), by half the speed-accuracy coefficient.
+    shrink = 1.0 / (1.0 + 0.5 * style.speed_accuracy * swing_rate(t0))
+    pre_t = style.pre_deg(t0) * shrink
+    post_t = style.post_deg(t1) * shrink
+    reach = style.reach_m(t0) * shrink
 
     # Transition after each swing and the phase durations it leaves.
     kind = np.where(gap_next >= TAU_PRE_S + TAU_POST_S, 0, np.where(cos_next < FLOW_COS, 1, 2))  # 0 sep, 1 merge, 2 reset
@@ -208,7 +211,7 @@ def build_hand_keys(
             mid = 0.5 * (end_pos[g] + start_pos[g + 1])
             end_pos[g] = mid
             start_pos[g + 1] = mid
-    # The hand eases with at most a quadratic profile (the blade may snap harder than the arm).
+    # The hand's path profile exponent (capped: the blade may snap harder than the arm).
     q_pre = np.minimum(p_pre, HAND_SNAP_MAX)
     q_post = np.minimum(p_post, HAND_SNAP_MAX)
 
