@@ -38,7 +38,8 @@ def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> 
     agents, skipped = agent_variants(cfg)
     items = [
         {"map_path": str(map_path), "map_hash": bm.hash, "characteristic": diff.characteristic, "difficulty": diff.difficulty,
-         "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(s), "device": cfg.device}
+         "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(s), "device": cfg.device,
+         "torch_threads": cfg.torch_threads}
         for a in agents
         for s in dict.fromkeys(cfg.seeds)
     ]

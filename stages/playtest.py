@@ -66,6 +66,9 @@ class PlaytestConfig(StrictModel):
     checkpoint_every: int = 50
     #: Torch device for the generator and the tracker.
     device: str = "cpu"
+    #: Torch CPU threads per unit: each Ray task holds one CPU, and more threads only oversubscribe
+    #: the cores (a generator unit ran 12x slower with 2 threads than with 1 on 2 busy cores).
+    torch_threads: int = 1
 
 
 # ---------------------------------------------------------------------------------------- agents
@@ -241,8 +244,19 @@ def play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
     """Play and score one unit (a Ray task); returns the ``agent_scores`` row plus ``notes``, or an error.
 
     ``args``: ``map_path`` (folder or zip), ``map_hash``, ``characteristic``, ``difficulty`` (name),
-    ``agent_id``, ``definition`` (of :func:`agent_variants`), ``seed``, ``device``.
+    ``agent_id``, ``definition`` (of :func:`agent_variants`), ``seed``, ``device``, ``torch_threads``.
     """
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(max(1, int(args.get("torch_threads", 1))))
+    try:
+        return _play_unit(args)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
     from robosaber.errors import InputError
 
     t0 = time.perf_counter()
@@ -310,6 +324,8 @@ class _Sink:
         out: dict[str, pa.Table] = {"agent_scores": scores}
         if self.keep_notes:
             out["agent_note_outcomes"] = notes
+        elif self.mode == "overwrite":  # a rebuild without outcomes must not leave old ones behind
+            out["agent_note_outcomes"] = AGENT_NOTE_OUTCOMES.empty()
         if self.agents is not None:
             out["agents"] = self.agents
         return out
@@ -397,6 +413,7 @@ class Playtest(Stage):
                         "map_path": str(Path(ctx.lake.raw_dir) / maps[d["map_hash"]]),
                         "map_hash": d["map_hash"], "characteristic": d["characteristic"], "difficulty": d["difficulty"],
                         "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(seed), "device": cfg.device,
+                        "torch_threads": cfg.torch_threads,
                     })
         ctx.rows_in = len(items)
         sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes)

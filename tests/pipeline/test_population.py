@@ -189,3 +189,24 @@ def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_p
     assert "measured: " in (out / "index.html").read_text()
     res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(tmp_path / "missing-map"))
     assert res.exit_code == 2
+
+
+def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
+    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, _physics_motion, agent_variants, score_play
+
+    from robosaber.players.maps import alternating_map
+
+    if not (PROJECT_ROOT / "models/tracker/policy.pt").is_file():
+        pytest.skip("no tracker policy shipped under models/tracker/")
+    agents, skipped = agent_variants(PlaytestConfig(variants=["physics_heavy"], lookaheads=[1.0], generator_model=None))
+    assert not skipped and agents[0]["kind"] == "scripted-physics" and agents[0]["hand_mass_scale"] == 20.0
+    assert "+tracker:" in agents[0]["model_version"]
+    diff = alternating_map(2.0, 3.0, seed=0)
+    motion, height = _kinematic_motion(agents[0]["definition"], diff, 0, "cpu")
+    tracked, falls, resets = _physics_motion(agents[0]["definition"], motion, "cpu")
+    assert tracked.fps == motion.fps and abs(tracked.t0 - motion.t0) < 1.0 / motion.fps
+    assert falls >= 0 and resets >= falls
+    kin, phys = score_play(motion, diff, height), score_play(tracked, diff, height)
+    n = len(diff.notes)
+    assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
+    assert kin["max_score"] == phys["max_score"] > 0
