@@ -10,12 +10,17 @@ within the limits the output equals it (up to rounding); where not, it lags and 
 
 Numbers used by :func:`robosaber.players.player.play` (documented in the skill presets):
 
-* hands: ``skill.max_hand_speed`` (expert 6.5, intermediate 4.5, novice 3.0 m/s) and
-  ``skill.max_hand_accel`` (140, 80, 45 m/s^2), every frame;
+* hands: ``skill.max_hand_speed`` (expert 9.0, intermediate 6.5, novice 4.0 m/s) and
+  ``skill.max_hand_accel`` (400, 200, 100 m/s^2), every frame;
 * head: ``HEAD_MAX_SPEED`` 2.0 m/s, ``HEAD_MAX_ACCEL`` 20 m/s^2;
-* controller angular speed: planned within ``skill.max_swing_rate_dps`` (2000, 1300, 800 deg/s) by
+* controller angular speed: planned within ``skill.max_swing_rate_dps`` (3000, 1800, 1000 deg/s) by
   the swing amplitudes, then guaranteed by :func:`limit_rotation` (interpolation can overshoot the
   plan by a few tens of percent at flow reversals).
+
+Calibration: the real ExpertPlus replay of ``king-for-a-day`` (91 % accuracy, 60 fps after
+resampling) has hand speeds p95 7.4 / p99.9 11.3 m/s, hand accelerations p95 250 / p99.9 610 m/s^2
+and controller angular speeds p95 2160 / p99.9 4040 deg/s; the expert preset stays below those
+extremes, the other presets well below.
 """
 
 from __future__ import annotations

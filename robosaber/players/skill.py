@@ -97,7 +97,7 @@ class Skill:
 
     @staticmethod
     def expert(**changes: object) -> "Skill":
-        """A strong player: full swings, tight timing (8 ms) and aim (2.5 cm), fast hands."""
+        """A strong player: big snappy swings, tight timing (8 ms) and aim (2.5 cm), hands near human peak speeds."""
         return replace(
             Skill(
                 lookahead_s=1.2,
