@@ -125,7 +125,8 @@ def compare_with_recording(
     their recorded times, as the game did; off, the motion is resampled to ``config.fps`` (and, for
     ``torchsaber``, normalised as the paper's pipeline does).
 
-    Returns a JSON-ready dict: ``rules``, ``ts_score`` (r_TS of this run), ``simulated_score`` (game
+    Returns a JSON-ready dict: ``rules``, ``ts_score`` (r_TS of this run), ``r_bomb``, ``r_obstacle``,
+    ``reward`` (eq. 8 with the config's lambdas), ``simulated_score`` (game
     score with the multiplier; ``None`` for ``torchsaber``), ``stored_score``, ``recomputed_score``
     (from the recorded events), ``note_agreement`` (fraction of recorded notes whose good/bad/miss
     outcome the simulator reproduces; a pending note counts as a miss), ``confusion``
@@ -229,6 +230,9 @@ def compare_with_recording(
         "frames": "raw" if use_raw else f"{cfg.fps:g} fps",
         "player_height": cfg.player_height,
         "ts_score": float(res["r_ts"][0]),
+        "r_bomb": float(res["r_bomb"][0]),
+        "r_obstacle": float(res["r_obstacle"][0]),
+        "reward": float(res["reward"][0]),
         "simulated_score": int(res["score"][0]) if cfg.is_game else None,
         "simulated_max_score": res["max_score"] if cfg.is_game else None,
         "stored_score": recording.stored_score,
