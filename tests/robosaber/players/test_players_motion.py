@@ -170,3 +170,18 @@ def test_empty_and_one_handed_maps():
     assert len(m) > 0 and np.all(np.isfinite(m.pos))
     one = difficulty_from_rows([(1.0, 2, 1, 1, 1), (1.6, 2, 0, 1, 0)], characteristic="OneSaber")
     assert np.all(np.isfinite(play(one, Skill.novice(), 0).pos))
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_odd_maps_give_finite_limited_motion(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 60))
+    t = np.sort(np.round(rng.uniform(0.0, 12.0, n) * 8) / 8)  # many exact ties
+    rows = [(float(t[i]), int(rng.integers(-2, 7)), int(rng.integers(-1, 5)), int(rng.integers(0, 2)), int(rng.integers(0, 10))) for i in range(n)]
+    bombs = [(float(x), int(rng.integers(0, 4)), int(rng.integers(0, 3))) for x in rng.uniform(0, 12, 8)]
+    walls = [(float(x), float(rng.uniform(-0.5, 3.0)), int(rng.integers(-1, 5)), int(rng.integers(0, 3)), int(rng.integers(-2, 5)), int(rng.integers(1, 6))) for x in rng.uniform(0, 12, 4)]
+    d = difficulty_from_rows(rows, bombs=bombs, walls=walls, njs=float(rng.choice([0.0, 8.0, 22.0])))
+    skill = Skill.novice() if seed % 2 else Skill.expert()
+    m = play(d, skill, seed)
+    assert np.all(np.isfinite(m.pos)) and np.all(np.isfinite(m.quat))
+    assert speeds(m.pos[:, 1:3].astype(np.float64), m.fps).max() <= skill.max_hand_speed + 1e-4
