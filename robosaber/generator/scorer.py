@@ -8,8 +8,9 @@ candidate's notes can be marked dead.
 
 :class:`ProximityScorer` is a simple, fully vectorised stand-in for TorchSaber, used by the tests
 and as a fallback: a note counts as cut when the blade of either saber passes within ``radius_m``
-of the note's centre at its hit frame; the cut is good when it is the note's colour and the tip
-moves along the cut direction (dots: any direction). Reward = good cuts / alive notes due in the
+of the note's centre in one of the frames ``hit - window_frames ... hit + 1`` around its hit frame
+(real players cut a few frames early, at the front of the note); the cut is good when the closest
+blade is the note's colour and its tip moves along the cut direction there (dots: any direction). Reward = good cuts / alive notes due in the
 chunk, minus ``lambda_bomb`` x the fraction of bombs in the chunk the blades touch. It ignores walls
 and swing angles. Geometry follows the ``torchsaber`` rule set at the hit moment (beatsaber.md
 section 2): note centre ``x = 0.9``, ``y = 0.6 (1.5 - lane)``, ``z = 0.525 layer + h/2``.
@@ -106,7 +107,9 @@ class ProximityScorer:
         bomb_radius_m: float = 0.2,
         saber_length_m: float = 1.0,
         lambda_bomb: float = 1.0,
+        window_frames: int = 4,
     ) -> None:
+        self.window = window_frames
         self.h = player_height_m
         self.radius = radius_m
         self.bomb_radius = bomb_radius_m
@@ -143,33 +146,42 @@ class ProximityScorer:
     def __call__(self, batch: CandidateBatch) -> CandidateScores:
         b, n, t_len, _ = batch.frames.shape
         seq = torch.cat([batch.context[:, None, -1:].expand(b, n, 1, -1), batch.frames], dim=2)
-        hilt, tip = blade(seq, self.saber_length)  # (B, N, T+1, 2, 3)
+        hilt, tip = blade(seq, self.saber_length)  # (B, N, T+1, 2, 3); index 0 is the anchor
+        offsets = torch.arange(-self.window, 2, device=seq.device)  # (O,)
 
         def at(x: torch.Tensor, fi: torch.Tensor) -> torch.Tensor:
-            """Values of ``x`` (B, N, T+1, 2, 3) at chunk frames ``fi`` (B, M) -> (B, N, M, 2, 3)."""
-            idx = (fi + 1)[:, None, :, None, None].expand(b, n, fi.shape[1], 2, 3)
-            return torch.gather(x, 2, idx)
+            """``x`` (B, N, T+1, 2, 3) at chunk frames ``fi`` (B, M, O) -> (B, N, M, O, 2, 3)."""
+            idx = (fi + 1).clamp(0, t_len)
+            m, o = idx.shape[1], idx.shape[2]
+            flat = idx.reshape(b, 1, m * o, 1, 1).expand(b, n, m * o, 2, 3)
+            return torch.gather(x, 2, flat).reshape(b, n, m, o, 2, 3)
 
-        # notes
+        # notes: closest approach of each blade within the window around the hit frame
         fi, due = self._frame_of(self.n_time, batch.t0_s, batch.fps, t_len)
         alive = due & ~batch.dead
+        win = fi[..., None] + offsets  # (B, M, O)
         centre = torch.stack([torch.full_like(self.n_y, 0.9), self.n_y, self.n_z], dim=-1)  # (B, M, 3)
-        h_at, t_at = at(hilt, fi), at(tip, fi)
-        dist = _segment_distance(centre[:, None, :, None, :], h_at, t_at)  # (B, N, M, 2)
-        touch = dist < self.radius
-        vel = t_at - at(tip, fi - 1)
+        dist = _segment_distance(centre[:, None, :, None, None, :], at(hilt, win), at(tip, win))  # (B,N,M,O,2)
+        d_min, o_best = dist.min(dim=3)  # (B, N, M, 2)
+        touch = d_min < self.radius
+        tip_best = torch.gather(at(tip, win), 3, o_best[:, :, :, None, :, None].expand(b, n, fi.shape[1], 1, 2, 3))
+        tip_prev = torch.gather(at(tip, win - 1), 3, o_best[:, :, :, None, :, None].expand(b, n, fi.shape[1], 1, 2, 3))
+        vel = (tip_best - tip_prev).squeeze(3)  # (B, N, M, 2, 3)
         along = (vel[..., 1:3] * self.n_dir[:, None, :, None, :]).sum(-1) > 0  # (B, N, M, 2)
         ok_dir = along | self.n_dot[:, None, :, None]
         own = torch.nn.functional.one_hot(self.n_col, 2).bool()[:, None]  # (B, 1, M, 2)
-        good = (touch & own & ok_dir).any(-1) & alive[:, None]
+        # the blade that comes closest decides the cut (a wrong-colour blade makes it a bad cut)
+        closest = torch.nn.functional.one_hot(d_min.argmin(-1), 2).bool()
+        good = (touch & closest & own & ok_dir).any(-1) & alive[:, None]
         hit = touch.any(-1) & alive[:, None]
         n_alive = alive.sum(-1, keepdim=True).clamp_min(1)
         reward = good.sum(-1) / n_alive
 
-        # bombs
+        # bombs: any blade within bomb_radius_m in the same window
         bfi, bdue = self._frame_of(self.b_time, batch.t0_s, batch.fps, t_len)
+        bwin = bfi[..., None] + offsets
         bcentre = torch.stack([torch.full_like(self.b_y, 0.9), self.b_y, self.b_z], dim=-1)
-        bdist = _segment_distance(bcentre[:, None, :, None, :], at(hilt, bfi), at(tip, bfi))
-        bhit = (bdist < self.bomb_radius).any(-1) & bdue[:, None]
+        bdist = _segment_distance(bcentre[:, None, :, None, None, :], at(hilt, bwin), at(tip, bwin))
+        bhit = (bdist < self.bomb_radius).flatten(-2).any(-1) & bdue[:, None]
         r_bomb = bhit.sum(-1) / bdue.sum(-1, keepdim=True).clamp_min(1)
         return CandidateScores(reward=(reward - self.lambda_bomb * r_bomb).float(), hit=hit)
