@@ -25,6 +25,21 @@ def _run_chunk(fn: Callable[[Any], Any], items: Sequence[Any]) -> tuple[str, lis
     return node, [fn(item) for item in items]
 
 
+def _stream_udf(batch, fn):
+    """Ray Data UDF: run ``fn`` on the (pickled) item of a one-row batch, one output row per result."""
+    import pickle
+
+    import pyarrow as pa
+    import ray
+
+    node = ray.get_runtime_context().get_node_id()
+    schema = pa.schema([("i", pa.int64()), ("node", pa.string()), ("done", pa.bool_()), ("payload", pa.binary())])
+    for i, item in zip(batch.column("i").to_pylist(), batch.column("item").to_pylist()):
+        for r in fn(pickle.loads(item)):
+            yield pa.table([[i], [node], [False], [pickle.dumps(r)]], schema=schema)
+        yield pa.table([[i], [node], [True], [b""]], schema=schema)
+
+
 class Runtime:
     """Owns the Ray connection for one ``robosaber`` invocation (use as a context manager)."""
 
@@ -152,6 +167,51 @@ class Runtime:
                     for i, r in zip(chunks[idx], out):
                         yield i, r
                     progress.advance(task, len(chunks[idx]))
+
+    def stream(
+        self,
+        fn: Callable[[Any], Iterator[Any]],
+        items: Iterable[Any],
+        *,
+        desc: str = "streaming",
+        num_cpus: float = 1.0,
+    ) -> Iterator[tuple[int, Any]]:
+        """Yield ``(index, result)`` for every result the generator ``fn(item)`` produces, on Ray Data.
+
+        Each item (e.g. a 5 GB user tar) is one Ray Data block processed by a streaming UDF that
+        yields one output row per result (e.g. per recording), so neither the worker nor the driver
+        ever holds more than the rows in flight; Ray Data's streaming executor applies backpressure.
+        Without Ray, ``fn`` runs in-process. ``fn`` and its results must be picklable.
+        """
+        items = list(items)
+        with self._progress(desc, len(items)) as (progress, task):
+            if not self.uses_ray or not items:
+                for i, it in enumerate(items):
+                    for r in fn(it):
+                        yield i, r
+                    self.nodes_used.add("local")
+                    progress.advance(task, 1)
+                return
+            import pickle
+
+            import ray
+
+            # our own progress bar counts entries; Ray Data's bars and plan banners would interleave
+            logging.getLogger("ray.data").setLevel(logging.ERROR)
+            ctx = ray.data.DataContext.get_current()
+            ctx.enable_progress_bars = False
+            ctx.print_on_execution_start = False
+            rows = [{"i": i, "item": pickle.dumps(it)} for i, it in enumerate(items)]
+            ds = ray.data.from_items(rows, override_num_blocks=len(rows)).map_batches(
+                _stream_udf, batch_size=1, batch_format="pyarrow", fn_kwargs={"fn": fn}, num_cpus=num_cpus
+            )
+            for batch in ds.iter_batches(batch_size=None, batch_format="pyarrow"):
+                for i, node, done, payload in zip(*(batch.column(c).to_pylist() for c in ("i", "node", "done", "payload"))):
+                    self.nodes_used.add(node)
+                    if done:
+                        progress.advance(task, 1)
+                    else:
+                        yield i, pickle.loads(payload)
 
     def _progress(self, desc: str, total: int):
         from contextlib import contextmanager

@@ -58,6 +58,9 @@ class StageContext:
     message: str = ""
     _quarantine: list[dict] = field(default_factory=list)
     _ingested: list[dict] = field(default_factory=list)
+    _buffers: dict[str, list[pa.Table]] = field(default_factory=dict)
+    #: Rows a buffered table collects before it is written as one Parquet file.
+    flush_rows: int = 250_000
 
     @property
     def write_mode(self) -> Literal["append", "overwrite"]:
@@ -67,6 +70,20 @@ class StageContext:
         """Validate and stage rows for ``table_name`` (counted in ``rows_out``)."""
         self.txn.write(table_name, table, mode or self.write_mode)
         self.rows_out += table.num_rows
+
+    def buffer(self, table_name: str, table: pa.Table) -> None:
+        """Like :meth:`write`, but small pieces (one recording's rows) are gathered into large files."""
+        parts = self._buffers.setdefault(table_name, [])
+        parts.append(table)
+        if sum(t.num_rows for t in parts) >= self.flush_rows:
+            self.write(table_name, pa.concat_tables(parts))
+            parts.clear()
+
+    def flush_buffers(self) -> None:
+        for name, parts in self._buffers.items():
+            if parts:
+                self.write(name, pa.concat_tables(parts))
+                parts.clear()
 
     def quarantine(self, source: str, reason: str, content_hash: str | None = None) -> None:
         """Record a rejected input (file, archive member or recording) with a precise reason."""
@@ -98,6 +115,7 @@ class StageContext:
         )
 
     def flush_bookkeeping(self) -> None:
+        self.flush_buffers()
         if self._quarantine:
             self.txn.write("quarantine", pa.Table.from_pylist(self._quarantine, schema=QUARANTINE.schema), "append")
         if self._ingested:
