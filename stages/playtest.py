@@ -54,7 +54,8 @@ class PlaytestConfig(StrictModel):
     characteristics: list[str] = ["Standard"]
     #: Skill preset of the scripted player used when no generator model is shipped.
     scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
-    #: Generator checkpoint (file or folder), relative to the project root; used when it exists.
+    #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
+    #: root; used when it exists.
     generator_model: str | None = "models/generator"
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
@@ -73,28 +74,46 @@ class PlaytestConfig(StrictModel):
 
 # ---------------------------------------------------------------------------------------- agents
 def resolve_model(path: str | None) -> Path | None:
-    """``path`` (absolute or relative to the project root) if it exists and holds a file, else None."""
+    """The model file ``path`` names (absolute or relative to the project root), or None if absent.
+
+    A folder means its ``generator.pt`` (the shipped / released weights), else its latest
+    ``step_*.pt`` training checkpoint; a file is used as it is.
+    """
     if not path:
         return None
     p = Path(path)
     p = p if p.is_absolute() else PROJECT_ROOT / p
     if p.is_file():
         return p
-    if p.is_dir() and any(f.is_file() and f.suffix == ".pt" for f in p.rglob("*")):
-        return p
+    if p.is_dir():
+        if (p / "generator.pt").is_file():
+            return p / "generator.pt"
+        steps = sorted(f for f in p.glob("step_*.pt") if f.is_file())
+        if steps:
+            return steps[-1]
     return None
 
 
 def model_fingerprint(path: Path) -> str:
-    """Content hash (first 12 hex of SHA-256) of a model file or of every ``.pt`` file under a folder."""
+    """Content hash of a model file: first 12 hex of its SHA-256."""
     h = hashlib.sha256()
-    files = [path] if path.is_file() else sorted(f for f in path.rglob("*.pt") if f.is_file())
-    for f in files:
-        h.update(f.name.encode())
-        with open(f, "rb") as fh:
-            for block in iter(lambda: fh.read(1 << 20), b""):
-                h.update(block)
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
     return h.hexdigest()[:12]
+
+
+def model_label(path: Path) -> str:
+    """The model's released version (``generator.json`` beside ``generator.pt``) or its content hash."""
+    meta = path.parent / "generator.json"
+    if path.name == "generator.pt" and meta.is_file():
+        try:
+            version = json.loads(meta.read_text()).get("version")
+        except (OSError, ValueError):
+            version = None
+        if version:
+            return str(version)
+    return model_fingerprint(path)
 
 
 def _skill_preset(name: str, lookahead_s: float):
@@ -123,8 +142,8 @@ def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]
             continue
         for la in dict.fromkeys(float(x) for x in cfg.lookaheads):
             if gen is not None:
-                motion = {"source": "generator", "path": str(gen), "version": gen_version, "n_candidates": cfg.n_candidates}
-                version = f"generator:{gen_version}"
+                motion = {"source": "generator", "sha256": gen_version, "n_candidates": cfg.n_candidates}
+                version = f"generator:{model_label(gen)}"
             else:
                 motion = {"source": "scripted", "preset": cfg.scripted_preset,
                           "skill": _skill_preset(cfg.scripted_preset, la).to_dict()}
@@ -132,9 +151,14 @@ def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]
             definition: dict[str, Any] = {"motion": motion, "lookahead_s": la, "physics": physics,
                                           "hand_mass_scale": hand_mass, "scoring": ["torchsaber", "game"]}
             if physics:
-                definition["tracker"] = {"path": str(pol), "version": pol_version, "body_height": "head height of the motion"}
+                definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion"}
                 version += f"+tracker:{pol_version}"
+            # the identity holds content hashes, not paths, so one agent has one id on every machine
             text = json.dumps(definition, sort_keys=True)
+            if gen is not None:
+                definition = {**definition, "motion": {**motion, "path": str(gen)}}
+            if physics:
+                definition = {**definition, "tracker": {**definition["tracker"], "path": str(pol)}}
             readable = f"{motion['source']}-{'phys' if physics else 'kin'}-la{la:g}" + (f"-hm{hand_mass:g}" if physics else "")
             agents.append({
                 "agent_id": f"{readable}-{hashlib.sha1(text.encode()).hexdigest()[:8]}",
@@ -307,9 +331,12 @@ class _Sink:
     before a crash are kept and the next run skips their units.
     """
 
-    def __init__(self, ctx: StageContext, every: int, mode: str, agents: pa.Table, keep_notes: bool) -> None:
+    def __init__(self, ctx: StageContext, every: int, mode: str, agents: pa.Table, keep_notes: bool,
+                 carry: dict[str, pa.Table] | None = None) -> None:
         self.ctx, self.every, self.mode, self.keep_notes = ctx, max(1, every), mode, keep_notes
         self.agents: pa.Table | None = agents if agents.num_rows or mode == "overwrite" else None
+        #: rows kept from before (a changed config), rewritten with the first overwrite commit
+        self.carry = carry or {}
         self.buf: list[dict[str, Any]] = []
         self.committed_units = 0
         self.n_checkpoints = 0
@@ -326,6 +353,9 @@ class _Sink:
             out["agent_note_outcomes"] = notes
         elif self.mode == "overwrite":  # a rebuild without outcomes must not leave old ones behind
             out["agent_note_outcomes"] = AGENT_NOTE_OUTCOMES.empty()
+        for name, kept in self.carry.items():
+            if name in out:
+                out[name] = pa.concat_tables([kept, out[name]])
         if self.agents is not None:
             out["agents"] = self.agents
         return out
@@ -345,11 +375,23 @@ class _Sink:
                 self.ctx.rows_out += t.num_rows
             txn.commit()
         self.committed_units += len(self.buf)
-        self.buf, self.agents, self.mode = [], None, "append"
+        self.buf, self.agents, self.mode, self.carry = [], None, "append", {}
 
     def close(self) -> None:
         if self.buf or self.agents is not None or self.mode == "overwrite":
             self._commit(final=True)
+
+
+def _in_grid(t: pa.Table, cfg: PlaytestConfig, agent_ids: set[str]) -> pa.ChunkedArray:
+    """Mask of the rows of ``t`` whose unit belongs to the configured grid (agent, seed, difficulty)."""
+    mask = pc.and_(
+        pc.is_in(t.column("agent_id"), pa.array(sorted(agent_ids), pa.string())),
+        pc.is_in(t.column("seed"), pa.array(sorted(set(cfg.seeds)), pa.int64())),
+    )
+    mask = pc.and_(mask, pc.is_in(t.column("characteristic"), pa.array(cfg.characteristics, pa.string())))
+    if cfg.difficulties is not None:
+        mask = pc.and_(mask, pc.is_in(t.column("difficulty"), pa.array(cfg.difficulties, pa.string())))
+    return mask
 
 
 def _user_forced(ctx: StageContext) -> bool:
@@ -380,20 +422,22 @@ class Playtest(Stage):
         agents, skipped = agent_variants(cfg)
         agent_ids = {a["agent_id"] for a in agents}
         forced = _user_forced(ctx)
-        scores = ctx.lake.read("agent_scores", columns=["unit_id", "agent_id"])
+        scores = ctx.lake.read("agent_scores", columns=["unit_id", "agent_id", "seed", "characteristic", "difficulty"])
         prev_agents = set(ctx.lake.read("agents", columns=["agent_id"]).column("agent_id").to_pylist())
+        carry: dict[str, pa.Table] = {}
         if forced:
             done: set[str] = set()
             mode = "overwrite"
         else:
-            keep = pc.is_in(scores.column("agent_id"), pa.array(sorted(agent_ids), pa.string()))
-            done = set(scores.filter(keep).column("unit_id").to_pylist())
-            stale = scores.num_rows - len(done) if scores.num_rows else 0
-            stale_agents = prev_agents - agent_ids
+            done = set(scores.filter(_in_grid(scores, cfg, agent_ids)).column("unit_id").to_pylist())
             mode = "append"
-            if stale or stale_agents:
-                self._rewrite_kept(ctx, agent_ids)
-                prev_agents = prev_agents & agent_ids
+            if scores.num_rows > len(done) or prev_agents - agent_ids:
+                # a changed config: drop the rows of units no longer in the grid, in the same commit
+                # as the first new results (a failed run changes nothing)
+                mode = "overwrite"
+                for name in ("agent_scores", "agent_note_outcomes"):
+                    t = ctx.lake.read(name)
+                    carry[name] = t.filter(_in_grid(t, cfg, agent_ids))
         new_agents = agents_table([a for a in agents if mode == "overwrite" or a["agent_id"] not in prev_agents])
 
         maps = {r["map_hash"]: r["source"] for r in ctx.lake.read("maps", columns=["map_hash", "source"]).to_pylist()}
@@ -416,7 +460,7 @@ class Playtest(Stage):
                         "torch_threads": cfg.torch_threads,
                     })
         ctx.rows_in = len(items)
-        sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes)
+        sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes, carry)
         failed = 0
         for i, res in ctx.runtime.imap_unordered(play_unit, items, desc="playtesting"):
             if isinstance(res, str):
@@ -431,13 +475,3 @@ class Playtest(Stage):
         if failed:
             parts.append(f"{failed} unit(s) quarantined")
         ctx.message = "; ".join(parts + skipped)
-
-    @staticmethod
-    def _rewrite_kept(ctx: StageContext, agent_ids: set[str]) -> None:
-        """Drop the rows of agents no longer in the grid (a changed config) in one overwrite commit."""
-        wanted = pa.array(sorted(agent_ids), pa.string())
-        txn = ctx.lake.transaction(ctx.run_id, f"{ctx.stage}-prune")
-        for name in ("agents", "agent_scores", "agent_note_outcomes"):
-            t = ctx.lake.read(name)
-            txn.write(name, t.filter(pc.is_in(t.column("agent_id"), wanted)), "overwrite")
-        txn.commit()

@@ -26,6 +26,7 @@ from typing import Literal
 import duckdb
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 
 from pipeline.config import StrictModel
 from pipeline.lake import Lake
@@ -133,8 +134,6 @@ def make_split(human: pa.Table, agent: pa.Table, n_human_maps: int | None, fract
     agent_maps = set(agent.column("map_id").to_pylist())
     split = split_maps(human, n_human_maps=n, all_maps=agent_maps)
     known = pa.array(sorted(split.human_maps | agent_maps), pa.string())
-    import pyarrow.compute as pc
-
     return split, human.filter(pc.is_in(human.column("map_id"), known))
 
 

@@ -17,8 +17,9 @@ from pipeline.cli import app
 runner = CliRunner()
 
 BASE = ["--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600"]
-#: One lookahead x two seeds: 2 units per difficulty.
-POP = ["--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0,1]", "--set", "playtest.checkpoint_every=3"]
+#: One scripted lookahead x two seeds: 2 units per difficulty (the generator path is tested per unit below).
+POP = ["--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0,1]", "--set", "playtest.checkpoint_every=3",
+       "--set", "playtest.generator_model=null"]  # fmt: skip
 PSP = ["--set", "psp_eval.epochs=60", "--set", "psp_eval.fit_seeds=[0,1]", "--set", "psp_eval.sweep_sizes=[4,8]",
        "--set", "psp_eval.usable_only=false"]  # fmt: skip
 INGEST = ["scan_inbox", "ingest_maps", "ingest_replays", "ingest_truth", "link_replays"]
@@ -91,7 +92,7 @@ def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
     assert stats == {"n": expected, "u": expected, "ok": True, "ts_ok": True, "falls": None}
     agents = _json(played, "SELECT agent_id, kind, physics, model_version FROM agents")
     assert len(agents) == 1 and agents[0]["physics"] is False
-    assert agents[0]["kind"] in ("scripted-kinematic", "generator-kinematic")
+    assert agents[0]["kind"] == "scripted-kinematic" and agents[0]["model_version"] == "scripted:expert"
     # per-note outcomes add up to the unit totals
     tot = _json(played, "SELECT CAST(sum(n_good + n_bad + n_miss) AS BIGINT) AS n FROM agent_scores")[0]["n"]
     assert _json(played, "SELECT count(*) AS n FROM agent_note_outcomes")[0]["n"] == tot
@@ -182,7 +183,8 @@ def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_p
     maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
     out = tmp_path / "report"
     res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out", str(out),
-                  "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", "--json")
+                  "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", "--set", "playtest.generator_model=null",
+                  "--json")
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["predictions"] == [] and "no predictions" in summary["predictions_note"]
@@ -210,3 +212,31 @@ def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
     n = len(diff.notes)
     assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
     assert kin["max_score"] == phys["max_score"] > 0
+
+
+def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, tmp_path):
+    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, agent_variants, score_play
+
+    from robosaber.players.maps import alternating_map
+
+    # a changed grid (another lookahead) keeps the common agent's units and drops nothing else by mistake
+    lake = tmp_path / "lake"
+    shutil.copytree(played, lake)
+    before = _json(lake, "SELECT count(*) AS n FROM agent_scores")[0]["n"]
+    res = _run(lake, "playtest", extra=("--set", "playtest.lookaheads=[2.0,0.5]", "--set", "playtest.seeds=[0]"))
+    assert res.exit_code == 0, res.output
+    stats = _json(lake, "SELECT count(*) AS n, count(DISTINCT agent_id) AS a, max(seed) AS s FROM agent_scores")[0]
+    assert stats == {"n": before, "a": 2, "s": 0}  # seed 1 dropped, the 0.5 s agent added
+    assert _json(lake, "SELECT count(*) AS n FROM agents")[0]["n"] == 2
+    assert _json(lake, "SELECT max(seed) AS s FROM agent_note_outcomes")[0]["s"] == 0
+
+    if not (PROJECT_ROOT / "models/generator/generator.pt").is_file():
+        pytest.skip("no generator shipped under models/generator/")
+    agents, _ = agent_variants(PlaytestConfig(lookaheads=[2.0], n_candidates=4))
+    assert agents[0]["kind"] == "generator-kinematic" and agents[0]["model_version"].startswith("generator:")
+    assert "path" not in json.loads(agents[0]["definition_json"])["motion"]  # ids do not depend on the checkout
+    diff = alternating_map(2.0, 3.0, seed=0)
+    motion, height = _kinematic_motion(agents[0]["definition"], diff, 0, "cpu")
+    scored = score_play(motion, diff, height)
+    assert scored["n_good"] + scored["n_bad"] + scored["n_miss"] == len(diff.notes)
+    assert 0.0 <= scored["ts_score"] <= 1.0
