@@ -108,12 +108,17 @@ def play_map(
     """Play one difficulty and score it: ``(summary dict, PlayResult, game-rule result)``.
 
     ``scorer``: ``torchsaber`` (candidates ranked by TorchSaber's eq. 8 reward, the paper's loop) or
-    ``proximity`` (the library's geometric stand-in).
+    ``proximity`` (the library's geometric stand-in). A single candidate is never scored by TorchSaber
+    (see the comment below); the whole-motion scores always are.
     """
     from robosaber.generator import play
     from robosaber.generator.ts_scorer import TorchSaberScorer
 
-    sc = TorchSaberScorer.from_generator_config(model.cfg) if scorer == "torchsaber" else None
+    # With a single candidate (argmax, or --candidates 1) nothing is selected, so the scorer cannot
+    # change the motion; the proximity scorer then stands in (cheaper, and TorchSaber's simulate
+    # currently fails on one candidate against a chunk without notes).
+    single = argmax or n_candidates == 1
+    sc = TorchSaberScorer.from_generator_config(model.cfg) if scorer == "torchsaber" and not single else None
     t0 = time.perf_counter()
     res = play(model, difficulty, lookahead_s=lookahead_s, n_candidates=n_candidates, seed=seed, argmax=argmax, scorer=sc, device=device)
     wall = time.perf_counter() - t0

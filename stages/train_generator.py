@@ -97,7 +97,12 @@ def generator_config(cfg: TrainGeneratorConfig):
         if k == "seed" or k in CADENCE_FIELDS:
             raise ValueError(f"train_generator.overrides: set {k!r} through the stage option of that name")
         current = getattr(base, k)
-        changes[k] = type(current)(v) if isinstance(current, (int, float)) and not isinstance(current, bool) else v
+        if isinstance(current, bool) or not isinstance(current, (int, float)):
+            changes[k] = v
+        elif isinstance(current, int) and not float(v).is_integer():
+            raise ValueError(f"train_generator.overrides: {k!r} takes an integer, got {v!r}")
+        else:
+            changes[k] = type(current)(v)
     val_every = cfg.val_every if cfg.val_every else max(cfg.max_steps, 1)
     if cfg.val_every == 0:
         val_every = 1 << 62  # train() validates on step % val_every == 0; with no val_fn it never runs
