@@ -185,3 +185,13 @@ def test_odd_maps_give_finite_limited_motion(seed):
     m = play(d, skill, seed)
     assert np.all(np.isfinite(m.pos)) and np.all(np.isfinite(m.quat))
     assert speeds(m.pos[:, 1:3].astype(np.float64), m.fps).max() <= skill.max_hand_speed + 1e-4
+
+
+@pytest.mark.parametrize("fps", [30.0, 90.0])
+def test_other_frame_rates(fps):
+    d = alternating_map(3.0, 6.0, seed=7)
+    m = play(d, EXACT, 0, fps=fps)
+    assert m.fps == fps and abs(m.duration_s - play(d, EXACT, 0).duration_s) < 0.05
+    assert speeds(m.pos[:, 1:3].astype(np.float64), fps).max() <= EXACT.max_hand_speed + 1e-4
+    rep = note_hit_report(m, d, EXACT.height_m)
+    assert np.all(rep["distance"] < 0.1)
