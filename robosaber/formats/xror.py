@@ -83,6 +83,10 @@ class _FPZ(ctypes.Structure):
     _fields_ = [(name, ctypes.c_int) for name in ("type", "prec", "nx", "ny", "nz", "nf")]
 
 
+
+#: Extension entry that marks a recording of generated (synthetic) motion.
+SYNTHETIC_EXTENSION = "Robo-Saber synthetic"
+
 def _load_fpzip_c() -> Optional[ctypes.CDLL]:
     """The fpzip C API inside the ``fpzip`` extension module (its symbols are exported)."""
     try:
@@ -503,6 +507,7 @@ def _read_document(
         flags.append(FLAG_NO_STORED_SCORE)
     difficulty, rank = normalise_difficulty(activity.get("difficulty", ""))
     extensions = app.get("extensions") or [{}]
+    synthetic = any(isinstance(e, dict) and e.get("name") == SYNTHETIC_EXTENSION for e in extensions)
     app_version = str(app.get("version", ""))
     jump = activity.get("jumpDistance")
     song_hash = str(activity.get("songHash", ""))
@@ -528,6 +533,7 @@ def _read_document(
         difficulty=difficulty,
         difficulty_rank=rank,
         mode=str(activity.get("mode") or "Standard"),
+        synthetic=synthetic,
         modifiers=parse_modifiers(activity.get("modifiers", "")),
         left_handed=str(activity.get("leftHanded", False)).lower() == "true",
         height=float(activity.get("height", 0.0) or 0.0),
@@ -588,6 +594,9 @@ def xror_info(rec: Recording) -> dict:
     if rec.app_version:
         app["version"] = rec.app_version
     app["extensions"] = [{"name": "BeatLeader", **({"version": rec.mod_version} if rec.mod_version else {})}]
+    if rec.synthetic:
+        # generated motion (scripted players, generator, tracker) says so in the file itself
+        app["extensions"].append({"name": SYNTHETIC_EXTENSION})
     activity: dict[str, Any] = {}
     values = {
         "name": rec.song_name,
