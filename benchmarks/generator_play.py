@@ -90,7 +90,8 @@ def main() -> None:
     steps = int(np.ceil(song_s * cfg.fps / cfg.chunk_frames))
 
     gpu = torch.cuda.get_device_name(dev) if dev.type == "cuda" else "-"
-    print(f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs, torch threads {torch.get_num_threads()}, GPU {gpu}")
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs (load {load}), torch threads {torch.get_num_threads()}, GPU {gpu}")
     print(f"# versions: python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}")
     print(f"# commit: {_git_commit()}")
     print(f"# model: default config (T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
