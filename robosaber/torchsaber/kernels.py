@@ -23,7 +23,8 @@ wp = init_warp()
 # obj_f columns
 F_TIME, F_Y, F_Z, F_G, F_COS, F_SIN = 0, 1, 2, 3, 4, 5
 F_GX, F_GY, F_GZ, F_BX, F_BY, F_BZ, F_RADIUS, F_NJS, F_REACH = 6, 7, 8, 9, 10, 11, 12, 13, 14
-N_OBJ_F = 15
+F_RT = 15  # half-jump duration (s); 0 = no jump
+N_OBJ_F = 16
 # obj_i columns
 I_KIND, I_COLOUR, I_ANYDIR = 0, 1, 2
 N_OBJ_I = 3
@@ -47,6 +48,20 @@ def blade_dir(qx: float, qy: float, qz: float, qw: float) -> wp.vec3:
     """Unit blade direction R(q) @ (1, 0, 0) of a (not necessarily unit) quaternion (x, y, z, w)."""
     s = 2.0 / (qx * qx + qy * qy + qz * qz + qw * qw)
     return wp.vec3(1.0 - s * (qy * qy + qz * qz), s * (qx * qy + qz * qw), s * (qx * qz - qy * qw))
+
+
+@wp.func
+def head_weight(dt: float, rt: float) -> float:
+    """Fraction of the head's forward offset a note carries ``dt`` s before its hit time.
+
+    Game ``PlayerTransforms.MoveTowardsHead``: ``z = lerp(start + h*min(1, 2t), end + h, t)`` over the
+    jump fraction ``t = 0.5 - dt / (2 rt)``, so the head offset ``h`` enters with weight
+    ``3t - 2t^2`` before the hit (1 at ``t = 0.5``) and 1 after it.
+    """
+    if dt <= 0.0 or rt <= 0.0:
+        return 1.0
+    t = wp.max(0.5 - dt / (2.0 * rt), 0.0)
+    return 3.0 * t - 2.0 * t * t
 
 
 @wp.func
@@ -212,11 +227,12 @@ def object_hits(
     if follow_head != 0:
         hx1 = pos[b, k, 0, 0]
         hx0 = pos[b, k - 1, 0, 0]
-    c1 = wp.vec3(dt * njs + x_offset + hx1, cy, zh - 0.5 * g * dt * dt)
+    rt = obj_f[n, F_RT]
+    c1 = wp.vec3(dt * njs + x_offset + hx1 * head_weight(dt, rt), cy, zh - 0.5 * g * dt * dt)
     c0 = c1
     if moving != 0:
         dtp = obj_f[n, F_TIME] - times[b, k - 1]
-        c0 = wp.vec3(dtp * njs + x_offset + hx0, cy, zh - 0.5 * g * dtp * dtp)
+        c0 = wp.vec3(dtp * njs + x_offset + hx0 * head_weight(dtp, rt), cy, zh - 0.5 * g * dtp * dtp)
 
     a1 = wp.vec3(0.0, -sn, cs)
     a2 = wp.vec3(0.0, cs, sn)

@@ -134,6 +134,7 @@ def _note_rows(
     f[:, K.F_Z] = geo.layer_z(layer, cfg)
     f[:, K.F_G] = geo.jump_gravity(layer, rt, cfg)
     f[:, K.F_NJS] = njs
+    f[:, K.F_RT] = rt if cfg.jump else 0.0
     if is_bomb:
         rot = np.zeros(n)
         i[:, K.I_KIND] = K.KIND_BOMB
@@ -178,7 +179,10 @@ def prepare_objects(
     """
     cfg = config
     njs = geo.effective_njs(difficulty.njs, difficulty.bpm, difficulty.rank, cfg)
-    rt = geo.half_jump_duration(difficulty.bpm, njs, difficulty.njs_offset) if difficulty.bpm > 0 else 0.0
+    if cfg.jump_distance is not None and cfg.jump_distance > 0:
+        rt = cfg.jump_distance / (2.0 * njs)  # the player's own jump distance (game setting / mods)
+    else:
+        rt = geo.half_jump_duration(difficulty.bpm, njs, difficulty.njs_offset) if difficulty.bpm > 0 else 0.0
     notes, bombs, walls = difficulty.notes, difficulty.bombs, difficulty.walls
     times = [a for a in (notes.time_s, bombs.time_s, walls.time_s) if len(a)]
     t_ref = float(math.floor(min(float(a.min()) for a in times))) if times else 0.0

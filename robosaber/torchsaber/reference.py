@@ -43,6 +43,12 @@ def _sphere(p0: torch.Tensor, p1: torch.Tensor, r: torch.Tensor) -> torch.Tensor
     return (q * q).sum(-1) <= r * r
 
 
+def head_weight(dt: torch.Tensor, rt: torch.Tensor) -> torch.Tensor:
+    """Reference of :func:`robosaber.torchsaber.kernels.head_weight` (elementwise)."""
+    t = (0.5 - dt / (2.0 * rt.clamp_min(1e-9))).clamp_min(0.0)
+    return torch.where((dt <= 0) | (rt <= 0), torch.ones_like(dt), 3.0 * t - 2.0 * t * t)
+
+
 def _sat_axes(e1: torch.Tensor, e2: torch.Tensor) -> list[torch.Tensor]:
     """The 10 candidate separating axes of a rectangle (edges e1, e2) and an axis-aligned box."""
     nr = torch.linalg.cross(e1, e2, dim=-1)
@@ -120,10 +126,11 @@ def object_hits(
     hx1 = P1[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
     hx0 = P0[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
     ones = torch.ones_like(dt)
-    c1 = torch.stack([dt * njs + params["x_offset"] + hx1, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dt * dt], -1)
+    rt = col(K.F_RT)
+    c1 = torch.stack([dt * njs + params["x_offset"] + hx1 * head_weight(dt, rt), col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dt * dt], -1)
     if params["moving"]:
         dtp = obj_f[:, K.F_TIME].view(1, N, 1) - times[bidx, kc - 1]
-        c0 = torch.stack([dtp * njs + params["x_offset"] + hx0, col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
+        c0 = torch.stack([dtp * njs + params["x_offset"] + hx0 * head_weight(dtp, rt), col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
     else:
         c0 = c1
     cs, sn = col(K.F_COS) * ones, col(K.F_SIN) * ones

@@ -246,6 +246,7 @@ def simulate(
         # note centre at the cut frame (game placement: jump arc, x toward the head)
         dt_cut = note_t.view(1, N) - torch.gather(times, 1, hf)
         head_x = torch.gather(pos[:, :, 0, 0], 1, hf) if cfg.x_follows_head else torch.zeros_like(dt_cut)
+        head_x = head_x * R.head_weight(dt_cut, objects.note_f[:, K.F_RT].view(1, N))
         cx = dt_cut * objects.note_f[:, K.F_NJS].view(1, N) + cfg.x_offset + head_x
         cz = objects.note_f[:, K.F_Z].view(1, N) - 0.5 * objects.note_f[:, K.F_G].view(1, N) * dt_cut * dt_cut
         cy = objects.note_f[:, K.F_Y].view(1, N).expand(B, N)

@@ -77,9 +77,10 @@ def player_height(rec: Recording) -> float:
 
 
 def config_for(rec: Recording, config: TorchSaberConfig) -> TorchSaberConfig:
-    """The config with the recording's player height for the ``game`` rule set."""
+    """The config with the recording's player height and jump distance for the ``game`` rule set."""
     if config.is_game:
-        return replace(config, player_height=player_height(rec))
+        jd = rec.jump_distance if rec.jump_distance and rec.jump_distance > 0 else config.jump_distance
+        return replace(config, player_height=player_height(rec), jump_distance=jd)
     return config
 
 
