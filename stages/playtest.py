@@ -13,7 +13,8 @@ Every (map difficulty, agent, seed) *unit* is one Ray task: motion -> TorchSaber
 bombs, per-note outcomes). Units already in ``agent_scores`` are not redone, so a scheduled run only
 plays new maps; completed units are committed every ``checkpoint_every`` units (their own lake
 commits), so a killed run resumes where it stopped and rows never duplicate. ``--force`` redoes
-everything; a changed config keeps the units of agents still in the grid and drops the others.
+everything; a changed config keeps the units still in its grid (agent, seed, difficulty) and drops
+the others in the same commit as its first new results.
 """
 
 from __future__ import annotations
@@ -40,7 +41,7 @@ Variant = Literal["kinematic", "physics", "physics_heavy"]
 
 
 class PlaytestConfig(StrictModel):
-    """The population grid and how units run. The defaults keep the demo small (8 runs per difficulty)."""
+    """The population grid and how units run. The defaults keep the demo small (4 runs per difficulty)."""
 
     #: Lookahead times (s) of the variants; the paper uses 2.0, 1.5, 1.0 and 0.5.
     lookaheads: list[float] = [2.0, 1.0]
