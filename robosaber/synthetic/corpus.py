@@ -7,12 +7,10 @@ Everything here is synthetic and says so (maps carry ``_robosaberSynthetic``, re
   and v4, each with two or three difficulties spanning Easy to ExpertPlus (notes per second and NJS
   rise with difficulty); map popularity follows a Zipf law, and the last ``novel_fraction`` of the
   maps get no players at all;
-* users: each has a latent ability ``a ~ Beta(2.2, 2.0)`` in [0, 1]; every skill trait interpolates
-  between the novice (a = 0) and expert (a = 1) presets of ``robosaber.players.skill.Skill``
-  with its own log-normal jitter (10 %), a height ~ N(1.74, 0.08) m and 10 % left-handed dominance;
-* choice: a user plays ``plays_per_user`` (map, difficulty) pairs drawn by popularity, keeping the
-  difficulty whose notes per second is closest to what the user can pass (``1 + 7 a`` notes/s,
-  noise 0.7), like real players who pick songs they can clear;
+* users and their choices: ``robosaber.players.population`` (latent ability, per-trait skill between
+  the novice and expert presets, height, handedness, a comfort difficulty and a heavy-tailed
+  activity; maps chosen by popularity among those they can pass), at most ``plays_per_user`` maps
+  each;
 * a play: the scripted player's motion, judged by TorchSaber's ``game`` rule set into a recording
   with note events and a stored score reproducible from them (``robosaber.synthetic.judge``).
 
@@ -30,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from robosaber.players.population import MapMeta, SyntheticUser, choose_maps
+from robosaber.players.population import sample_users as population_users
 from robosaber.players.skill import Skill
 
 DIFFICULTY_LADDER = ("Easy", "Normal", "Hard", "Expert", "ExpertPlus")
@@ -64,19 +64,33 @@ class DemoMap:
 
 
 @dataclass
-class SyntheticUser:
-    user_id: str
-    ability: float
-    skill: Skill
+class CorpusUser:
+    """A synthetic user of ``robosaber.players.population`` and the (map index, difficulty) pairs played."""
+
+    user: SyntheticUser
     plays: list[tuple[int, str]] = field(default_factory=list)
 
+    @property
+    def user_id(self) -> str:
+        return self.user.user_id
+
+    @property
+    def ability(self) -> float:
+        return self.user.ability
+
+    @property
+    def skill(self) -> Skill:
+        return self.user.skill
+
     def truth_row(self) -> dict:
-        return {
-            "user_id": self.user_id,
-            "ability": self.ability,
-            "skill_json": json.dumps(dataclasses.asdict(self.skill), sort_keys=True),
-            "n_plays": len(self.plays),
+        u = self.user
+        truth = {
+            "skill": dataclasses.asdict(u.skill),
+            "trait_positions": u.trait_positions,
+            "comfort_nps": u.comfort_nps,
+            "activity": u.activity,
         }
+        return {"user_id": u.user_id, "ability": u.ability, "skill_json": json.dumps(truth, sort_keys=True), "n_plays": len(self.plays)}
 
 
 def build_maps(spec: CorpusSpec) -> list[DemoMap]:
@@ -111,44 +125,28 @@ def build_maps(spec: CorpusSpec) -> list[DemoMap]:
     return out
 
 
-def skill_for(ability: float, rng: np.random.Generator, height: float, handedness: str) -> Skill:
-    """A skill vector between the novice and expert presets, each trait jittered."""
-    lo, hi = Skill.novice(), Skill.expert()
-    values = {}
-    for f in dataclasses.fields(Skill):
-        a, b = getattr(lo, f.name), getattr(hi, f.name)
-        if isinstance(a, float) and isinstance(b, float):
-            v = a + (b - a) * ability
-            values[f.name] = float(v * np.exp(rng.normal(0.0, 0.10))) if v > 0 else float(v)
-    values["height_m"] = height
-    values["handedness"] = handedness
-    return dataclasses.replace(lo, **values)
+def sample_users(spec: CorpusSpec, maps: list[DemoMap]) -> list[CorpusUser]:
+    """Users (``robosaber.players.population``) and the plays they choose, deterministic by seed.
+
+    Every difficulty of every map with players is offered to ``choose_maps`` with the map's
+    popularity (scaled to plays, so popular maps draw many players); a user plays at most one
+    difficulty of a map and at most ``plays_per_user`` maps. Novel maps are never offered.
+    """
+    offered = [(mi, d) for mi, m in enumerate(maps) if m.popularity > 0 for d in m.difficulties]
+    meta = [MapMeta(f"{mi}:{d}", maps[mi].nps[d], 100.0 * maps[mi].popularity) for mi, d in offered]
+    out = []
+    for k, user in enumerate(population_users(spec.n_users, spec.seed + 1)):
+        chosen, seen = [], set()
+        for m in choose_maps(user, meta, seed=spec.seed * 7919 + k):
+            mi, d = m.map_id.split(":", 1)
+            if int(mi) not in seen:
+                seen.add(int(mi))
+                chosen.append((int(mi), d))
+        out.append(CorpusUser(user, chosen[: spec.plays_per_user]))
+    return out
 
 
-def sample_users(spec: CorpusSpec, maps: list[DemoMap]) -> list[SyntheticUser]:
-    """Users with abilities, skills and the plays they choose (deterministic by seed)."""
-    rng = np.random.default_rng(spec.seed + 1)
-    weights = np.array([m.popularity for m in maps], dtype=np.float64)
-    playable = np.flatnonzero(weights > 0)
-    p = weights[playable] / weights[playable].sum()
-    users = []
-    for u in range(spec.n_users):
-        ability = float(rng.beta(2.2, 2.0))
-        height = float(np.clip(rng.normal(1.74, 0.08), 1.5, 2.0))
-        hand = "left" if rng.random() < 0.1 else "right"
-        uid = hashlib.sha1(f"demo-user-{spec.seed}-{u}".encode()).hexdigest()[:16]
-        user = SyntheticUser(uid, ability, skill_for(ability, rng, height, hand))
-        comfortable = 1.0 + 7.0 * ability + rng.normal(0.0, 0.7)
-        n = min(spec.plays_per_user, len(playable))
-        for mi in rng.choice(playable, size=n, replace=False, p=p):
-            m = maps[int(mi)]
-            d = min(m.difficulties, key=lambda name: abs(m.nps[name] - comfortable))
-            user.plays.append((int(mi), d))
-        users.append(user)
-    return users
-
-
-def play_and_judge(map_dir: Path, difficulty: str, user: SyntheticUser, recording_id: str, seed: int) -> bytes:
+def play_and_judge(map_dir: Path, difficulty: str, user: CorpusUser, recording_id: str, seed: int) -> bytes:
     """One play as XROR bytes: scripted motion, judged by the ``game`` rule set."""
     from robosaber.formats.maps import read_map
     from robosaber.formats.xror import write_xror

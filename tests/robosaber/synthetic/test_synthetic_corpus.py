@@ -25,7 +25,7 @@ def test_maps_and_users_are_deterministic_and_shaped_for_psp():
     assert [(u.user_id, u.ability, u.plays) for u in users] == [(u.user_id, u.ability, u.plays) for u in again]
     played = np.zeros(len(a), int)
     for u in users:
-        assert len(u.plays) == 3 and len(set(mi for mi, _ in u.plays)) == 3
+        assert 1 <= len(u.plays) <= 3 and len(set(mi for mi, _ in u.plays)) == len(u.plays)
         for mi, d in u.plays:
             assert d in a[mi].difficulties
             played[mi] += 1
