@@ -108,6 +108,7 @@ class TorchSaberConfig:
     angle_quantise: bool = True
     # swing rating (game rules)
     swing_window_s: float = 0.4
+    plane_crossing: bool = True
     pre_through_next: bool = True
     normal_full_deg: float = 75.0
     normal_stop_deg: float = 90.0

@@ -251,7 +251,15 @@ def simulate(
         cz = objects.note_f[:, K.F_Z].view(1, N) - 0.5 * objects.note_f[:, K.F_G].view(1, N) * dt_cut * dt_cut
         cy = objects.note_f[:, K.F_Y].view(1, N).expand(B, N)
         centre = torch.stack([cx, cy, cz], dim=-1)
-        pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg)
+        fwd = None
+        if cfg.look_at_head:
+            # the note's forward axis as the kernel turns it: from the head (height pulled 80 % toward
+            # the note's) to the note
+            head = torch.gather(pos[:, :, 0], 1, hf[..., None].expand(B, N, 3))
+            eye = torch.stack([head[..., 0], head[..., 1], head[..., 2] + 0.8 * (cz - head[..., 2])], dim=-1)
+            fwd = centre - eye
+            fwd = fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+        pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg, note_forward=fwd)
         pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
         maxcut = S._table(dev)[objects.scoring_t.clamp(0, 12)].sum(-1).view(1, N)
         swing = torch.where(good & (maxcut > 0), pts["cut_score"].float() / maxcut.clamp(min=1).float(), 0.0)

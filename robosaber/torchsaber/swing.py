@@ -233,6 +233,12 @@ def _normal_weight(diff_deg: torch.Tensor, cfg: TorchSaberConfig) -> torch.Tenso
     return (1.0 - (diff_deg - cfg.normal_full_deg) / span).clamp(0.0, 1.0)
 
 
+def _angle_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Angle (deg) between vectors ``a`` and ``b`` along the last axis (Unity ``Vector3.Angle``)."""
+    cos = (a * b).sum(-1) / (a.norm(dim=-1) * b.norm(dim=-1)).clamp_min(1e-12)
+    return torch.rad2deg(torch.acos(cos.clamp(-1.0, 1.0)))
+
+
 def game_ratings(
     hilt: torch.Tensor,
     u: torch.Tensor,
@@ -241,33 +247,46 @@ def game_ratings(
     note_centre: torch.Tensor,
     times: torch.Tensor,
     cfg: TorchSaberConfig,
+    note_forward: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """The game's unclamped before / after cut ratings and the cut distance to the note centre.
 
-    ``times`` (B, F) frame times (s). Per frame, a blade segment has an angle (deg, between this and
-    the previous blade direction) and a plane normal (:func:`segment_angles_normals`). Before-cut
-    rating (decompiled ``SaberMovementData.ComputeSwingRating``): start at the rating frame ``r`` (the
-    cut frame, or the next one with ``cfg.pre_through_next``: the game splits that segment where the
-    blade crosses the note, and counting it whole matches recorded ratings best), walk back adding
-    angle x weight while the last added frame is less than ``swing_window_s`` before ``r``; the weight
-    is 1 while the segment normal is within ``normal_full_deg`` of frame ``r``'s, falls linearly to 0
-    at ``normal_stop_deg``, beyond which the walk stops; divided by ``pre_full_deg`` (100). After-cut
-    rating: frames after ``r`` up to ``swing_window_s`` after the cut, same weights against the cut
-    frame's normal, divided by ``post_full_deg`` (60). Distance (m): from ``note_centre`` (B, N, 3),
-    the note centre at the cut frame, to the cut plane through the hilt with the cut frame's normal
-    (BSOR ``cutDistanceToCenter``). NaN where there is no cut.
+    ``times`` (B, F) frame times (s); ``note_centre`` (B, N, 3) the note centre at the cut frame;
+    ``note_forward`` (B, N, 3) the note's forward axis at the cut frame (unit, from the head toward
+    the note; ``None``: +x). Per frame, a blade segment has an angle (deg, between this and the
+    previous blade direction) and a plane normal (:func:`segment_angles_normals`); the cut normal is
+    the cut frame's.
+
+    With ``cfg.plane_crossing`` (decompiled ``SaberSwingRatingCounter``): the note plane goes through
+    the note centre with normal ``cut normal x note forward``; the crossing frame ``f`` is the first
+    frame from the cut frame on (and within ``swing_window_s`` of it) whose tip segment crosses that
+    plane. Before-cut rating (``SaberMovementData.ComputeSwingRating``): the angle from frame
+    ``f - 1``'s blade to the crossing blade (tip where the segment meets the plane, hilt at the
+    segment's middle), then walking back from ``f - 1`` adding each frame's angle x weight while the
+    last added frame is less than ``swing_window_s`` before ``f``; the weight is 1 while the segment
+    normal is within ``normal_full_deg`` of frame ``f``'s, falls linearly to 0 at ``normal_stop_deg``,
+    beyond which the walk stops; divided by ``pre_full_deg`` (100). After-cut rating: the angle from
+    the crossing blade to frame ``f``'s, then frames after ``f`` up to ``swing_window_s`` after it,
+    weighted against the cut normal, stopping at ``normal_stop_deg``; divided by ``post_full_deg``
+    (60). Without a crossing the before rating walks back from the cut frame and the after rating is
+    0. Without ``plane_crossing`` the older whole-segment approximation is used (rating frame ``c``,
+    or ``c + 1`` with ``pre_through_next``; after-cut frames from ``c + 1``).
+
+    Distance (m): from ``note_centre`` to the cut plane through the hilt with the cut normal (BSOR
+    ``cutDistanceToCenter``). NaN where there is no cut.
     """
     B, F = u.shape[:2]
     N = cut_frame.shape[1]
     dev = u.device
-    ang, nrm = segment_angles_normals(hilt, u, cfg.saber_length)  # (B, F, 2), (B, F, 2, 3)
+    L = cfg.saber_length
+    ang, nrm = segment_angles_normals(hilt, u, L)  # (B, F, 2), (B, F, 2, 3)
     # most frames any swing window can span (one host sync; robust to jittery raw frame times)
     tc = times.contiguous()
     reach = torch.searchsorted(tc, tc + cfg.swing_window_s) - torch.arange(F, device=dev)
     win = min(int(reach.max()) + 2, F)
     c = cut_frame.clamp(1, F - 1)
-    r = (c + 1).clamp(max=F - 1) if cfg.pre_through_next else c
     s_idx = saber.clamp(0, 1).long()
+    steps = torch.arange(0, win, device=dev)
 
     def pick(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
         return _gather_saber(x, frames, s_idx)
@@ -275,26 +294,67 @@ def game_ratings(
     def tpick(frames: torch.Tensor) -> torch.Tensor:
         return torch.gather(times, 1, frames.clamp(0, F - 1).reshape(B, -1)).view(frames.shape)
 
-    def accumulate(frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor) -> torch.Tensor:
+    def accumulate(frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
+        """Weighted angle sum over ``frames`` (B, N, W); ``first`` (B, N) replaces step 0's angle
+        (the split crossing segment, weight 1)."""
         a = pick(ang, frames)
         n = pick(nrm, frames)
         cosd = (n * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
         diff = torch.rad2deg(torch.acos(cosd))
         ok = inside & (diff <= cfg.normal_stop_deg) & ~torch.isnan(diff)
+        w = _normal_weight(diff.nan_to_num(180.0), cfg)
+        if first is not None:
+            a = torch.cat([first[..., None], a[..., 1:]], dim=-1)
+            w = torch.cat([torch.ones_like(w[..., :1]), w[..., 1:]], dim=-1)
+            ok = torch.cat([inside[..., :1], ok[..., 1:]], dim=-1)
         ok = torch.cumprod(ok.to(torch.int8), dim=-1).bool()
-        return torch.where(ok, a * _normal_weight(diff.nan_to_num(180.0), cfg), 0.0).sum(-1)
+        return torch.where(ok, a * w, 0.0).sum(-1)
 
-    steps = torch.arange(0, win, device=dev)
-    back = r[..., None] - steps  # rating frame and earlier
-    t_r = tpick(r[..., None])
-    # frame j (walking back) is added while the previously added frame j + 1 is within the window
-    prev_t = tpick((back + 1).clamp(max=F - 1))
-    inside_b = (back >= 1) & ((steps == 0) | (t_r - prev_t < cfg.swing_window_s))
-    before = accumulate(back, inside_b, pick(nrm, r[..., None])[:, :, 0]) / cfg.pre_full_deg
-    fwd = c[..., None] + 1 + steps
-    inside_f = (fwd <= F - 1) & (tpick(fwd) - tpick(c[..., None]) <= cfg.swing_window_s)
+    def walk_back(r: torch.Tensor, first: torch.Tensor | None) -> torch.Tensor:
+        back = r[..., None] - steps  # rating frame and earlier
+        t_r = tpick(r[..., None])
+        # frame j (walking back) is added while the previously added frame j + 1 is within the window
+        prev_t = tpick((back + 1).clamp(max=F - 1))
+        inside_b = (back >= 1) & ((steps == 0) | (t_r - prev_t < cfg.swing_window_s))
+        return accumulate(back.clamp(min=0), inside_b, pick(nrm, r[..., None])[:, :, 0], first) / cfg.pre_full_deg
+
     n_cut = pick(nrm, c[..., None])[:, :, 0]  # (B, N, 3)
-    after = accumulate(fwd, inside_f, n_cut) / cfg.post_full_deg
+    if cfg.plane_crossing:
+        fwd_axis = note_forward if note_forward is not None else torch.tensor([1.0, 0.0, 0.0], device=dev).expand(B, N, 3)
+        p_n = torch.linalg.cross(n_cut, fwd_axis, dim=-1)  # note plane normal
+        frames = (c[..., None] - 1 + torch.arange(0, win + 1, device=dev)).clamp(max=F - 1)  # c-1 .. c+win-1
+        top = pick(hilt + L * u, frames)  # (B, N, W+1, 3)
+        bot = pick(hilt, frames)
+        dist_t = ((top - note_centre[:, :, None]) * p_n[:, :, None]).sum(-1)
+        d0, d1 = dist_t[..., :-1], dist_t[..., 1:]
+        same = ((d0 > 0) & (d1 > 0)) | ((d0 <= 0) & (d1 <= 0))
+        seg_end = frames[..., 1:]
+        valid = (c[..., None] + steps <= F - 1) & (tpick(seg_end) - tpick(c[..., None]) <= cfg.swing_window_s)
+        cross = ~same & valid
+        has_x = cross.any(-1)
+        i = torch.where(cross, steps, win).amin(-1).clamp(max=win - 1)  # (B, N) step of the crossing
+        f = (c + i).clamp(max=F - 1)
+        gi = i[..., None, None].expand(B, N, 1, 3)
+        tp0, tp1 = top[:, :, :-1].gather(2, gi)[:, :, 0], top[:, :, 1:].gather(2, gi)[:, :, 0]
+        bt0, bt1 = bot[:, :, :-1].gather(2, gi)[:, :, 0], bot[:, :, 1:].gather(2, gi)[:, :, 0]
+        e0, e1 = d0.gather(2, i[..., None])[..., 0], d1.gather(2, i[..., None])[..., 0]
+        frac = (e0 / (e0 - e1).where((e0 - e1).abs() > 1e-12, torch.ones_like(e0))).clamp(0.0, 1.0)
+        cut_blade = tp0 + frac[..., None] * (tp1 - tp0) - 0.5 * (bt0 + bt1)
+        over = _angle_deg(cut_blade, tp0 - bt0)
+        before_x = walk_back(f, over)
+        before_c = walk_back(c, None)
+        before = torch.where(has_x, before_x, before_c)
+        fw = f[..., None] + steps
+        inside_f = (fw <= F - 1) & (tpick(fw) - tpick(f[..., None]) <= cfg.swing_window_s)
+        first_after = _angle_deg(cut_blade, tp1 - bt1)
+        after = accumulate(fw.clamp(max=F - 1), inside_f, n_cut, first_after) / cfg.post_full_deg
+        after = torch.where(has_x, after, 0.0)
+    else:
+        r = (c + 1).clamp(max=F - 1) if cfg.pre_through_next else c
+        before = walk_back(r, None)
+        fwd = c[..., None] + 1 + steps
+        inside_f = (fwd <= F - 1) & (tpick(fwd) - tpick(c[..., None]) <= cfg.swing_window_s)
+        after = accumulate(fwd.clamp(max=F - 1), inside_f, n_cut) / cfg.post_full_deg
     h_cut = pick(hilt, c[..., None])[:, :, 0]
     dist = ((note_centre - h_cut) * n_cut).sum(-1).abs()
     has = cut_frame >= 0
