@@ -166,9 +166,15 @@ def select_data(lake, holdout_maps: int, seed: int) -> tuple[list[tuple], list[t
 
 # ---------------------------------------------------------------------------- streaming pairs
 class _LRU(OrderedDict):
-    def __init__(self, cap: int) -> None:
+    def __init__(self, cap: int = 32) -> None:
         super().__init__()
         self.cap = cap
+
+    def lookup(self, key):
+        if key in self:
+            self.move_to_end(key)
+            return self[key]
+        return None
 
     def put(self, key, value) -> None:
         self[key] = value
@@ -212,7 +218,7 @@ class LakeRecordingPairs:
     def _difficulty(self, source: str, mode: str, difficulty: str):
         from robosaber.formats.maps import read_map
 
-        bm = self._maps.get(source)
+        bm = self._maps.lookup(source)
         if bm is None:
             bm = read_map(Path(self._open().raw_dir) / source)
             self._maps.put(source, bm)

@@ -73,6 +73,29 @@ def test_stage_trains_logs_metrics_and_names_its_weights(lake):
     assert meta["train_recordings"] == 6 and meta["step"] == 4
 
 
+def test_pairs_stream_from_the_lake_identically_with_or_without_the_cache(lake):
+    import pickle
+
+    import numpy as np
+
+    from pipeline.lake import Lake
+    from stages.train_generator import LakeRecordingPairs, select_data
+
+    train_items, val_items, held = select_data(Lake(lake), holdout_maps=1, seed=0)
+    assert len(train_items) == 6 and val_items and all(v[0] for v in val_items)
+    assert [it[1] for it in train_items] == sorted(it[1] for it in train_items)  # bucket order
+    uncached = LakeRecordingPairs(str(lake), train_items, cache_mb=0)
+    cached = LakeRecordingPairs(str(lake), train_items, cache_mb=64)
+    runs = [list(uncached), list(uncached), list(cached), list(cached)]
+    assert uncached._cached_bytes == 0 and cached._cached_bytes > 0
+    for other in runs[1:]:
+        assert len(other) == 6
+        for (m0, d0), (m1, d1) in zip(runs[0], other):
+            assert np.array_equal(m0.pos, m1.pos) and m0.t0 == m1.t0 and d0.difficulty == d1.difficulty
+    assert runs[0][0][0].fps == 60.0 and len(runs[0][0][0]) > 600
+    assert pickle.loads(pickle.dumps(cached))._cached_bytes == 0  # a worker copy starts empty
+
+
 def test_unchanged_config_skips_and_a_failed_run_is_resumed(lake, monkeypatch):
     import stages.train_generator as tg
 
