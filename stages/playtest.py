@@ -60,8 +60,10 @@ class PlaytestConfig(StrictModel):
     generator_model: str | None = "models/generator"
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
-    #: Candidates per chunk for the generator (paper: 64).
+    #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
+    #: eq. 8 reward (the paper's loop, as ``robosaber play``) or the cheaper proximity scorer.
     n_candidates: int = 64
+    generator_scorer: Literal["torchsaber", "proximity"] = "torchsaber"
     #: Store every note's outcome in ``agent_note_outcomes`` (for hardest sections).
     note_outcomes: bool = True
     #: Commit completed units every this many units (resume granularity).
@@ -143,7 +145,8 @@ def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]
             continue
         for la in dict.fromkeys(float(x) for x in cfg.lookaheads):
             if gen is not None:
-                motion = {"source": "generator", "sha256": gen_version, "n_candidates": cfg.n_candidates}
+                motion = {"source": "generator", "sha256": gen_version, "n_candidates": cfg.n_candidates,
+                          "scorer": cfg.generator_scorer if cfg.n_candidates > 1 else "none"}
                 version = f"generator:{model_label(gen)}"
             else:
                 motion = {"source": "scripted", "preset": cfg.scripted_preset,
@@ -204,7 +207,13 @@ def _kinematic_motion(definition: dict, diff, seed: int, device: str):
         from robosaber.generator.infer import play
 
         model = _generator(m["path"], device)
-        res = play(model, diff, lookahead_s=float(definition["lookahead_s"]), n_candidates=int(m["n_candidates"]), seed=int(seed))
+        scorer = None  # proximity (play's default); with one candidate nothing is selected anyway
+        if m.get("scorer") == "torchsaber":
+            from robosaber.generator.ts_scorer import TorchSaberScorer
+
+            scorer = TorchSaberScorer.from_generator_config(model.cfg)
+        res = play(model, diff, lookahead_s=float(definition["lookahead_s"]), n_candidates=int(m["n_candidates"]),
+                   seed=int(seed), scorer=scorer)
         return res.motion, float(model.cfg.player_height_m)
     from robosaber.players.player import play
     from robosaber.players.skill import Skill
