@@ -343,6 +343,7 @@ def wall_tests(
     pos: wp.array4d(dtype=wp.float32),
     times: wp.array2d(dtype=wp.float32),
     wall_f: wp.array2d(dtype=wp.float32),
+    kstart: wp.array2d(dtype=wp.int32),
     n_frames: int,
     appear_lo: float,
     appear_hi: float,
@@ -352,7 +353,8 @@ def wall_tests(
     dist: wp.array3d(dtype=wp.float32),
     inside: wp.array3d(dtype=wp.uint8),
 ):
-    b, m, k = wp.tid()
+    b, m, j = wp.tid()
+    k = kstart[b, m] + j
     if k < 1 or k >= n_frames:
         return
     dt = wall_f[m, W_TIME] - times[b, k]
@@ -373,10 +375,10 @@ def wall_tests(
     z0 = wall_f[m, W_ZMIN]
     z1 = wall_f[m, W_ZMAX]
     if hx > x0 and hx < x1 and hy > y0 and hy < y1 and hz > z0 and hz < z1:
-        inside[b, m, k] = wp.uint8(1)
-        dist[b, m, k] = 0.0
+        inside[b, m, j] = wp.uint8(1)
+        dist[b, m, j] = 0.0
     else:
-        dist[b, m, k] = wp.max(wp.abs(hy - 0.5 * (y0 + y1)), wp.abs(hz - 0.5 * (z0 + z1)))
+        dist[b, m, j] = wp.max(wp.abs(hy - 0.5 * (y0 + y1)), wp.abs(hz - 0.5 * (z0 + z1)))
 
 
 def load_module(device: torch.device | str = "cpu") -> None:
@@ -439,22 +441,24 @@ def launch_object_hits(
 
 
 def launch_wall_tests(
-    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, params: dict
+    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, kstart: torch.Tensor, width: int, params: dict
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Run :func:`wall_tests`; returns ``dist`` (B, M, F) float32 (NaN where the wall is out of range,
-    0 while the head is inside) and ``inside`` (B, M, F) uint8."""
+    """Run :func:`wall_tests` on frames ``kstart + j``, ``j < width``; returns ``dist`` (B, M, width)
+    float32 (NaN where the wall is out of range, 0 while the head is inside) and ``inside`` (B, M,
+    width) uint8."""
     B, F, M = int(pos.shape[0]), int(pos.shape[1]), int(wall_f.shape[0])
-    dist = torch.full((B, M, F), float("nan"), dtype=torch.float32, device=pos.device)
-    inside = torch.zeros((B, M, F), dtype=torch.uint8, device=pos.device)
-    if B == 0 or M == 0 or F == 0:
+    dist = torch.full((B, M, width), float("nan"), dtype=torch.float32, device=pos.device)
+    inside = torch.zeros((B, M, width), dtype=torch.uint8, device=pos.device)
+    if B == 0 or M == 0 or F == 0 or width == 0:
         return dist, inside
     wp.launch(
         wall_tests,
-        dim=(B, M, F),
+        dim=(B, M, width),
         inputs=[
             wp.from_torch(pos),
             wp.from_torch(times),
             wp.from_torch(wall_f),
+            wp.from_torch(kstart),
             F,
             float(params["appear_lo"]),
             float(params["appear_hi"]),

@@ -213,17 +213,22 @@ def object_hits(
     return torch.where(in_range, code, 0).to(torch.int32)
 
 
-def wall_tests(pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+def wall_tests(
+    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, kstart: torch.Tensor, width: int, params: dict
+) -> tuple[torch.Tensor, torch.Tensor]:
     """Reference of :func:`robosaber.torchsaber.kernels.launch_wall_tests`."""
     B, F = pos.shape[:2]
     M = wall_f.shape[0]
     dev = pos.device
-    t = times.view(B, 1, F)
+    k = kstart.long()[..., None] + torch.arange(width, device=dev)  # (B, M, W)
+    ok = (k >= 1) & (k < F)
+    kc = k.clamp(0, F - 1)
+    bidx = torch.arange(B, device=dev).view(B, 1, 1)
+    t = times[bidx, kc]
     dt = wall_f[:, K.W_TIME].view(1, M, 1) - t
     dur = wall_f[:, K.W_DUR].view(1, M, 1)
-    rng = (dt < params["appear_hi"]) & (dt + dur > params["appear_lo"])
-    rng = rng & (torch.arange(F, device=dev) >= 1).view(1, 1, F)
-    head = pos[:, :, 0, :].view(B, 1, F, 3)
+    rng = (dt < params["appear_hi"]) & (dt + dur > params["appear_lo"]) & ok
+    head = pos[bidx, kc, 0, :]  # (B, M, W, 3)
     hx, hy, hz = head[..., 0], head[..., 1], head[..., 2]
     shift = hx if params["follow_head"] else torch.zeros_like(hx)
     njs = wall_f[:, K.W_NJS].view(1, M, 1)

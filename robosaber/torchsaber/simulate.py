@@ -147,6 +147,23 @@ def window_start_times(obj_time: torch.Tensor, times: torch.Tensor, cfg: TorchSa
     return first.clamp(min=0).to(torch.int32).contiguous(), max(1, min(width, F))
 
 
+def wall_windows(wall_f: torch.Tensor, times: torch.Tensor, cfg: TorchSaberConfig) -> tuple[torch.Tensor, int]:
+    """First frame (B, M) int32 and width W of each wall's in-range frames (``appear_dt`` before its
+    start to ``appear_dt`` after its end) for frame times ``times`` (B, F) (one host sync)."""
+    lo, hi = cfg.appear_dt
+    B, F = times.shape
+    M = wall_f.shape[0]
+    if M == 0:
+        return torch.zeros((B, 0), dtype=torch.int32, device=times.device), 0
+    t_w = wall_f[:, K.W_TIME].view(1, M).expand(B, M)
+    end = t_w + wall_f[:, K.W_DUR].view(1, M)
+    tc = times.contiguous()
+    first = torch.searchsorted(tc, (t_w - hi).contiguous()) - 1
+    last = torch.searchsorted(tc, (end - lo).contiguous())
+    width = int((last - first).max().item()) + 1
+    return first.clamp(min=0).to(torch.int32).contiguous(), max(1, min(width, F))
+
+
 def _as_batch(pos: torch.Tensor, quat: torch.Tensor, device: torch.device) -> tuple[torch.Tensor, torch.Tensor]:
     pos = torch.as_tensor(pos).to(device=device, dtype=torch.float32)
     quat = torch.as_tensor(quat).to(device=device, dtype=torch.float32)
@@ -228,7 +245,8 @@ def simulate(
         raise ValueError(f"backend must be 'warp' or 'reference', got {backend!r}")
     codes = hits(pos, quat, vel, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params)
     bcodes = hits(pos, quat, vel, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
-    wdist, winside = walls(pos, times, objects.wall_f, params)
+    kstart_w, width_w = wall_windows(objects.wall_f, times, cfg)
+    wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, params)
 
     note_t = objects.note_f[:, K.F_TIME]
     dt_last = note_t.view(1, N) - times[:, -1:].expand(B, 1)
@@ -281,11 +299,22 @@ def simulate(
     bomb_hit = b_hitf.any(-1)
     bomb_hit_frame = torch.where(bomb_hit, kstart_b.long() + first_b, -1)
 
-    # walls: mean over frames of the mean over in-range walls; default when no wall is in range
-    per_frame = torch.nanmean(wdist, dim=1)  # (B, F)
-    r_obs = torch.nanmean(per_frame, dim=1).nan_to_num(cfg.obstacle_default)
+    # walls: mean over frames of the mean over in-range walls; default when no wall is in range.
+    # The kernel covers each wall's own frames (B, M, W); per-frame sums are scattered back to (B, F).
+    in_range = ~torch.isnan(wdist)
+    wsum = torch.where(in_range, wdist, 0.0)
+    M, Ww = wdist.shape[1], wdist.shape[2]
+    kw = (kstart_w.long()[..., None] + torch.arange(Ww, device=dev)).clamp(0, F - 1).reshape(B, M * Ww)
+    frame_sum = torch.zeros((B, F), dtype=wsum.dtype, device=dev).scatter_add_(1, kw, wsum.reshape(B, -1))
+    frame_cnt = torch.zeros((B, F), dtype=torch.long, device=dev).scatter_add_(1, kw, in_range.reshape(B, -1).long())
+    frame_inside = torch.zeros((B, F), dtype=torch.long, device=dev).scatter_add_(1, kw, winside.reshape(B, -1).long()) > 0
+    has_wall = frame_cnt > 0
+    per_frame = frame_sum / frame_cnt.clamp(min=1)
+    r_obs = torch.where(has_wall, per_frame, 0.0).sum(1) / has_wall.sum(1).clamp(min=1)
+    r_obs = torch.where(has_wall.any(1), r_obs, torch.full_like(r_obs, cfg.obstacle_default))
     wall_inside_any = winside.any(-1) if winside.numel() else torch.zeros(wdist.shape[:2], dtype=torch.bool, device=dev)
-    wall_distance = torch.nanmean(wdist, dim=-1) if wdist.shape[-1] else wdist.sum(-1)
+    n_frames_in = in_range.sum(-1)
+    wall_distance = torch.where(n_frames_in > 0, wsum.sum(-1) / n_frames_in.clamp(min=1), torch.nan)
 
     reward = cfg.reward_constant + r_ts - cfg.lambda_bomb * r_bomb + cfg.lambda_obstacle * r_obs
     res = SimResult(
@@ -323,7 +352,7 @@ def simulate(
             res.cut_score.cpu().numpy(),
             objects.note_kind == 1,
             bomb_t.cpu().numpy(),
-            (winside.any(1).cpu().numpy() if winside.shape[1] else np.zeros((B, F), dtype=bool)),
+            frame_inside.cpu().numpy(),
             times_abs.cpu().numpy(),
             cfg,
         )
