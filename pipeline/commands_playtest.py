@@ -101,6 +101,20 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     return pred, note, data["synthetic"]
 
 
+def locate_map(arg: str, cfg) -> Path:
+    """A map path: ``arg`` itself when it exists, else the inbox source of the lake map with that hash."""
+    p = Path(arg)
+    if p.exists():
+        return p
+    lake = _lake(cfg)
+    maps = lake.read("maps", columns=["map_hash", "source"]).to_pylist()
+    src = next((m["source"] for m in maps if m["map_hash"].lower() == arg.lower()), None)
+    if src is None:
+        console.print(f"[red]error:[/red] {arg}: no such map folder or zip, and no map with that hash in {lake.uri}")
+        raise typer.Exit(2)
+    return Path(lake.raw_dir) / src
+
+
 def measured_profiles(scores: pa.Table) -> pa.Table:
     """``profile, n_players, predicted_score`` rows holding each agent's *measured* mean score."""
     by: dict[str, list[float]] = {}
@@ -115,7 +129,7 @@ def measured_profiles(scores: pa.Table) -> pa.Table:
 
 @app.command()
 def playtest(
-    map_path: Path = typer.Argument(..., help="map folder or zip"),
+    map_arg: str = typer.Argument(..., metavar="MAP", help="map folder or zip, or the hash of a map in the lake"),
     difficulty: Optional[str] = typer.Option(None, "--difficulty", help="difficulty name (default: the hardest with notes)"),
     characteristic: str = typer.Option("Standard", "--characteristic", help="characteristic (Standard, OneSaber, ...)"),
     out_dir: Optional[Path] = typer.Option(None, "--out", help="report folder (default: ./playtest-<hash>-<difficulty>)"),
@@ -135,6 +149,7 @@ def playtest(
     from stages.psp_eval import PspEvalConfig
 
     cfg = _config(config, set_)
+    map_path = locate_map(map_arg, cfg)
     try:
         pt_cfg = PlaytestConfig.model_validate(cfg.stages.get("playtest", {}))
         psp_cfg = PspEvalConfig.model_validate(cfg.stages.get("psp_eval", {}))

@@ -190,7 +190,17 @@ def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_p
     assert summary["predictions"] == [] and "no predictions" in summary["predictions_note"]
     assert "measured: " in (out / "index.html").read_text()
     res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(tmp_path / "missing-map"))
-    assert res.exit_code == 2
+    assert res.exit_code == 2 and "no such map" in res.output
+
+
+def test_playtest_command_finds_a_lake_map_by_hash(played, tmp_path):
+    m = _json(played, "SELECT map_hash FROM maps ORDER BY source LIMIT 1")[0]["map_hash"]
+    out = tmp_path / "r"
+    res = _invoke("--lake", str(played), "playtest", m.lower(), "--out", str(out), "--set", "playtest.lookaheads=[2.0]",
+                  "--set", "playtest.seeds=[0]", "--set", "playtest.generator_model=null", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    assert summary["map_id"].startswith(m + "|Standard/") and (out / "index.html").is_file()
 
 
 def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
