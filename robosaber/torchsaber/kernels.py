@@ -241,9 +241,14 @@ def object_hits(
     ub = a1
     if look != 0:
         # the game turns notes toward the head as they arrive (NoteJump): forward axis from the head
-        # (height pulled 80 % toward the note's) to the note, the cut axis kept as up
-        hz = pos[b, k, 0, 2] + 0.8 * (c1[2] - pos[b, k, 0, 2])
-        xb = wp.normalize(c1 - wp.vec3(pos[b, k, 0, 0], pos[b, k, 0, 1], hz))
+        # (height pulled 80 % toward the note's) to the note, the cut axis kept as up. NoteJump turns
+        # them only during the first half of the jump: from the hit time on the turn is frozen (here:
+        # as seen from the current head with the note at its hit position)
+        cl = c1
+        if dt < 0.0:
+            cl = wp.vec3(x_offset + hx1, cy, zh)
+        hz = pos[b, k, 0, 2] + 0.8 * (cl[2] - pos[b, k, 0, 2])
+        xb = wp.normalize(cl - wp.vec3(pos[b, k, 0, 0], pos[b, k, 0, 1], hz))
         ub = wp.normalize(a1 - wp.dot(a1, xb) * xb)
         lb = wp.cross(ub, xb)
     shift = wp.vec3(good_shift, 0.0, 0.0)

@@ -139,8 +139,10 @@ def object_hits(
     a2 = torch.stack([torch.zeros_like(cs), cs, sn], -1)
     if params["look"]:
         head = P1[..., 0, :]
-        hz = head[..., 2] + 0.8 * (c1[..., 2] - head[..., 2])
-        xb = c1 - torch.stack([head[..., 0], head[..., 1], hz], -1)
+        hit_pos = torch.stack([params["x_offset"] + hx1, col(K.F_Y) * ones, col(K.F_Z) * ones], -1)
+        cl = torch.where((dt < 0)[..., None], hit_pos, c1)  # turn frozen from the hit time on
+        hz = head[..., 2] + 0.8 * (cl[..., 2] - head[..., 2])
+        xb = cl - torch.stack([head[..., 0], head[..., 1], hz], -1)
         xb = xb / xb.norm(dim=-1, keepdim=True)
         ub = a1 - (a1 * xb).sum(-1, keepdim=True) * xb
         ub = ub / ub.norm(dim=-1, keepdim=True)

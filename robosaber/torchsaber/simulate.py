@@ -274,8 +274,12 @@ def simulate(
             # the note's forward axis as the kernel turns it: from the head (height pulled 80 % toward
             # the note's) to the note
             head = torch.gather(pos[:, :, 0], 1, hf[..., None].expand(B, N, 3))
-            eye = torch.stack([head[..., 0], head[..., 1], head[..., 2] + 0.8 * (cz - head[..., 2])], dim=-1)
-            fwd = centre - eye
+            # frozen from the hit time on, as in the kernel
+            late = (dt_cut < 0)[..., None]
+            hit_pos = torch.stack([cfg.x_offset + torch.gather(pos[:, :, 0, 0], 1, hf), cy, objects.note_f[:, K.F_Z].view(1, N).expand(B, N)], dim=-1)
+            look_at = torch.where(late, hit_pos, centre)
+            eye = torch.stack([head[..., 0], head[..., 1], head[..., 2] + 0.8 * (look_at[..., 2] - head[..., 2])], dim=-1)
+            fwd = look_at - eye
             fwd = fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-9)
         pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg, note_forward=fwd)
         pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
