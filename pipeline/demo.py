@@ -51,18 +51,18 @@ def _spec(cfg: DemoConfig):
     )
 
 
-def _play(args: tuple[str, str, object, str, int]) -> tuple[str, str, bytes]:
+def _play(args: tuple[str, str, object, str, int]) -> tuple[str, str, bytes, dict]:
     map_dir, difficulty, user, rec_id, seed = args
-    from robosaber.synthetic.corpus import play_and_judge
+    from robosaber.synthetic.corpus import judged_play
 
-    return user.user_id, rec_id, play_and_judge(Path(map_dir), difficulty, user, rec_id, seed)
+    data, doc = judged_play(Path(map_dir), difficulty, user, rec_id, seed)
+    return user.user_id, rec_id, data, doc
 
 
 def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = None) -> str:
     """Write the corpus into ``raw_dir``; returns a one-line summary."""
-    from robosaber.formats.boxrr import metadata_doc, write_metadata, write_user_tar
+    from robosaber.formats.boxrr import write_metadata, write_user_tar
     from robosaber.formats.mapgen import write_map_folder, write_map_zip
-    from robosaber.formats.recording import read_recording
     from robosaber.synthetic.corpus import build_maps, sample_users
 
     raw = Path(raw_dir)
@@ -89,6 +89,7 @@ def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = N
                 rec_id = hashlib.sha1(f"{user.user_id}-{mi}-{diff}-{p_i}".encode()).hexdigest()[:20]
                 jobs.append((str(map_paths[mi]), diff, user, rec_id, spec.seed * 100000 + u_i * 100 + p_i))
         per_user: dict[str, dict[str, bytes]] = {u.user_id: {} for u in users}
+        docs_by_id: dict[str, dict] = {}
         workers = cfg.workers or max(1, min(len(jobs), os.cpu_count() or 1))
         progress = Progress(
             TextColumn("  {task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
@@ -98,8 +99,9 @@ def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = N
             task = progress.add_task("synthetic users playing", total=len(jobs))
             futures = [pool.submit(_play, j) for j in jobs]
             for fut in as_completed(futures):
-                uid, rid, data = fut.result()
+                uid, rid, data, doc = fut.result()
                 per_user[uid][rid] = data
+                docs_by_id[rid] = doc
                 progress.advance(task)
     shard = raw / "boxrr" / "demo"
     docs = []
@@ -107,8 +109,7 @@ def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = N
         if not recs:
             continue
         write_user_tar(shard, uid, recs)
-        for rid, data in sorted(recs.items()):
-            docs.append(metadata_doc(read_recording(data, f"{uid}/{rid}.xror", recording_id=rid, user_id=uid)))
+        docs.extend(docs_by_id[rid] for rid in sorted(recs))
     write_metadata(shard, docs)
     truth = raw / "truth"
     truth.mkdir(parents=True, exist_ok=True)

@@ -23,6 +23,8 @@ import faulthandler
 import math
 import mmap
 import os
+import signal
+import time
 from typing import Any, Optional
 
 import bson
@@ -179,6 +181,7 @@ def fpzip_decompress_many(
             except Exception as exc:
                 raise InputError(source, f"{what}: corrupt fpzip stream ({exc})") from exc
         return out
+    global _FORK_DEADLOCKED
     isolate = ISOLATE_FPZIP if isolate is None else isolate
     dims = [_fpzip_header(blob, source, what) for what, blob in blobs]
     totals = [math.prod(d) for d in dims]
@@ -209,6 +212,8 @@ def fpzip_decompress_many(
             if used == 0 or used > limits[k]:
                 return
 
+    if isolate and _FORK_DEADLOCKED:
+        return _decompress_in_subprocess(blobs, source)
     if isolate:
         pid = os.fork()
         if pid == 0:  # child: decode, report through shared memory, never return into Python code
@@ -219,7 +224,13 @@ def fpzip_decompress_many(
             except BaseException:
                 code = 1
             os._exit(code)
-        _, status = os.waitpid(pid, 0)
+        status = _wait_child(pid, FORK_TIMEOUT_S)
+        if status is None:
+            # A forked child of a multi-threaded parent (Ray, torch) can block on a lock some other
+            # thread held at fork time. Never hang: from now on this process decodes in a fresh
+            # interpreter instead (slower, equally crash-safe).
+            _FORK_DEADLOCKED = True
+            return _decompress_in_subprocess(blobs, source)
         if os.WIFSIGNALED(status) or os.WEXITSTATUS(status) != 0:
             failed = next((k for k in range(n_blobs) if results[k] == 0), n_blobs - 1)
             why = f"signal {os.WTERMSIG(status)}" if os.WIFSIGNALED(status) else "an error"
@@ -235,6 +246,59 @@ def fpzip_decompress_many(
             )
         out.append(np.array(values[offsets[k] : offsets[k + 1]]).reshape(dims[k]))
     return out
+
+
+#: Seconds a forked decoder may take before it is presumed deadlocked (a 30-minute recording takes < 1 s).
+FORK_TIMEOUT_S = 10.0
+_FORK_DEADLOCKED = False
+
+
+def _wait_child(pid: int, timeout_s: float) -> Optional[int]:
+    """``waitpid`` with a timeout: the exit status, or None after killing a child that did not finish."""
+    deadline = time.monotonic() + timeout_s
+    delay = 0.0005
+    while True:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return status
+        if time.monotonic() > deadline:
+            os.kill(pid, signal.SIGKILL)
+            os.waitpid(pid, 0)
+            return None
+        time.sleep(delay)
+        delay = min(delay * 2, 0.05)
+
+
+_SUBPROCESS_DECODER = """
+import pickle, sys
+from robosaber.formats import xror
+blobs, source = pickle.load(sys.stdin.buffer)
+try:
+    out = ("ok", xror.fpzip_decompress_many(blobs, source, isolate=False))
+except xror.InputError as exc:
+    out = ("bad", exc.problem)
+pickle.dump(out, sys.stdout.buffer)
+"""
+
+
+def _decompress_in_subprocess(blobs: list[tuple[str, bytes]], source: str) -> list[np.ndarray]:
+    """Decode in a new interpreter (no inherited locks); a crash there is an InputError here."""
+    import pickle
+    import subprocess
+    import sys
+
+    proc = subprocess.run(
+        [sys.executable, "-c", _SUBPROCESS_DECODER],
+        input=pickle.dumps(([(w, bytes(b)) for w, b in blobs], source)),
+        capture_output=True,
+        timeout=300,
+    )
+    if proc.returncode != 0:
+        raise InputError(source, f"fpzip decoder process died with code {proc.returncode} on a corrupt stream")
+    kind, payload = pickle.loads(proc.stdout)
+    if kind == "bad":
+        raise InputError(source, payload)
+    return payload
 
 
 def fpzip_decompress_checked(blob: bytes, source: str, what: str, isolate: Optional[bool] = None) -> np.ndarray:

@@ -148,6 +148,13 @@ def sample_users(spec: CorpusSpec, maps: list[DemoMap]) -> list[CorpusUser]:
 
 def play_and_judge(map_dir: Path, difficulty: str, user: CorpusUser, recording_id: str, seed: int) -> bytes:
     """One play as XROR bytes: scripted motion, judged by the ``game`` rule set."""
+    return judged_play(map_dir, difficulty, user, recording_id, seed)[0]
+
+
+def judged_play(map_dir: Path, difficulty: str, user: CorpusUser, recording_id: str, seed: int) -> tuple[bytes, dict]:
+    """One play as (XROR bytes, BOXRR-23 metadata document)."""
+    from robosaber.formats.boxrr import metadata_doc
+
     from robosaber.formats.maps import read_map
     from robosaber.formats.xror import write_xror
     from robosaber.players.player import play
@@ -171,4 +178,4 @@ def play_and_judge(map_dir: Path, difficulty: str, user: CorpusUser, recording_i
         height=user.skill.height_m,
         timestamp=1_700_000_000 + seed,
     )
-    return write_xror(rec)
+    return write_xror(rec), metadata_doc(rec)
