@@ -16,8 +16,14 @@ search over the forward note offset ``x_offset`` in {0.80, 0.85, ..., 1.00} m an
 offset ``z_offset`` in {-0.04, -0.02, 0, 0.02, 0.04} m, scoring each pair by the number of recorded
 notes whose outcome agrees plus the number of recorded good cuts with exact accuracy points, summed
 over all replays; ties keep the value closest to the documented geometry (0.9 m, 0). The winner is
-printed; the defaults in ``TorchSaberConfig.game`` come from this search (x_offset 0.9, z_offset 0).
-Usage: ``python benchmarks/torchsaber_validation.py [--real PATH] [--tune] [--json out.json]``.
+printed; the defaults in ``TorchSaberConfig.game`` come from this search (x_offset 0.9, z_offset 0;
+re-run after the MoveTowardsHead note placement, the recorded jump distance, the frozen note turn
+and the note-plane swing ratings: the winner is unchanged and far ahead, 3914 vs 3416 for the next).
+
+Threads: ``--threads 1`` (default) times each replay on one torch thread. The validation's tensors
+are small, and on a shared 2-core machine torch's intra-op thread pool costs far more than it
+gives (king-for-a-day: 0.07 s on one thread, 1.8-2.1 s on two while other jobs run).
+Usage: ``python benchmarks/torchsaber_validation.py [--real PATH] [--tune] [--json out.json] [--threads N]``.
 """
 
 from __future__ import annotations
@@ -97,7 +103,7 @@ def main() -> None:
     ap.add_argument("--real", type=Path, default=Path(os.environ.get("ROBOSABER_REAL_DATA", ROOT.parent / "shared" / "data" / "real")))
     ap.add_argument("--tune", action="store_true")
     ap.add_argument("--json", type=Path, default=None, help="write the full per-note reports here")
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (see the module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     import warp as wp

@@ -47,7 +47,39 @@ def test_real_mistakes_are_caught(real_data):
     assert r["mistakes"] == 13
     assert r["note_agreement"] >= 0.99
     assert r["confusion"]["bad"]["bad"] >= 3  # the 4 real bad cuts
-    assert r["mistakes_caught"] >= 7
-    assert r["good_flagged"] <= 6  # of 1317 real good cuts
-    assert r["points_exact"]["all"] > 0.8
+    assert r["mistakes_caught"] >= 10
+    assert r["good_flagged"] <= 1  # of 1317 real good cuts
+    assert r["points_exact"]["all"] > 0.94
     assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.02
+
+
+REPLAYS = ("as-it-was", "bang", "king-for-a-day", "naughty-little-demon")
+
+
+def test_game_rules_meet_validation_numbers(real_data):
+    """Totals over the four MetaGuard/SimSaber replays (1998 recorded notes, 13 real mistakes, 1985
+    real good cuts), as ``benchmarks/torchsaber_validation.py`` prints them: a regression in the
+    ``game`` rule set's geometry, cut rules or swing ratings fails here."""
+    cfg = TorchSaberConfig.game()
+    notes = agree = mistakes = caught = good = flagged = exact = pre = post = acc = 0
+    for name in REPLAYS:
+        rec, diff = _load(real_data, name)
+        r = compare_with_recording(rec, diff, cfg)
+        g = r["good_recorded"]
+        notes += r["n_notes"]
+        agree += round(r["note_agreement"] * r["n_notes"])
+        mistakes += r["mistakes"]
+        caught += r["mistakes_caught"]
+        good += g
+        flagged += r["good_flagged"]
+        exact += round(r["points_exact"]["all"] * g)
+        pre += round(r["points_exact"]["pre"] * g)
+        post += round(r["points_exact"]["post"] * g)
+        acc += round(r["points_exact"]["acc"] * g)
+        assert r["cut_time_error_s"]["median"] < 1e-3
+    assert (notes, mistakes, good) == (1998, 13, 1985)
+    assert agree / notes >= 0.997  # target 0.99
+    assert caught >= 10  # of 13 (target 85 %: not reached, see the validation benchmark)
+    assert flagged <= 1  # target <= 0.5 % of 1985
+    assert exact / good >= 0.96  # pre + post + accuracy points all exact; target 0.90
+    assert pre / good >= 0.99 and post / good >= 0.99 and acc / good >= 0.96
