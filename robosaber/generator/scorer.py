@@ -138,6 +138,20 @@ class ProximityScorer:
         self.b_y = torch.as_tensor(_pad(list(by), 0.0, np.float32), device=dev)
         self.b_z = torch.as_tensor(_pad(list(bz), 0.0, np.float32), device=dev)
 
+    @staticmethod
+    def _near(times: torch.Tensor, t0: torch.Tensor, fps: float, t_len: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Indices ``(B, W)`` of the objects whose hit frame can fall in the chunk, and a validity mask.
+
+        Only these are tested, so the cost does not grow with the map's length.
+        """
+        lo_t = (t0.double() - 1.0 / fps)[:, None].contiguous()
+        hi_t = (t0.double() + t_len / fps)[:, None].contiguous()
+        lo = torch.searchsorted(times, lo_t)
+        hi = torch.searchsorted(times, hi_t)
+        w = max(int((hi - lo).max()), 1)
+        raw = lo + torch.arange(w, device=times.device)
+        return raw.clamp(max=times.shape[1] - 1), raw < hi
+
     def _frame_of(self, times: torch.Tensor, t0: torch.Tensor, fps: float, t_len: int):
         fi = torch.round((times - t0[:, None].double()) * fps)
         inside = (fi >= 0) & (fi < t_len)
@@ -157,31 +171,37 @@ class ProximityScorer:
             return torch.gather(x, 2, flat).reshape(b, n, m, o, 2, 3)
 
         # notes: closest approach of each blade within the window around the hit frame
-        fi, due = self._frame_of(self.n_time, batch.t0_s, batch.fps, t_len)
-        alive = due & ~batch.dead
-        win = fi[..., None] + offsets  # (B, M, O)
-        centre = torch.stack([torch.full_like(self.n_y, 0.9), self.n_y, self.n_z], dim=-1)  # (B, M, 3)
-        dist = _segment_distance(centre[:, None, :, None, None, :], at(hilt, win), at(tip, win))  # (B,N,M,O,2)
-        d_min, o_best = dist.min(dim=3)  # (B, N, M, 2)
+        idx, valid = self._near(self.n_time, batch.t0_s, batch.fps, t_len)  # (B, W)
+        n_y, n_z = self.n_y.gather(1, idx), self.n_z.gather(1, idx)
+        n_col, n_dot = self.n_col.gather(1, idx), self.n_dot.gather(1, idx)
+        n_dir = self.n_dir.gather(1, idx[..., None].expand(*idx.shape, 2))
+        fi, due = self._frame_of(self.n_time.gather(1, idx), batch.t0_s, batch.fps, t_len)
+        alive = due & valid & ~batch.dead.gather(1, idx)
+        win = fi[..., None] + offsets  # (B, W, O)
+        centre = torch.stack([torch.full_like(n_y, 0.9), n_y, n_z], dim=-1)  # (B, W, 3)
+        dist = _segment_distance(centre[:, None, :, None, None, :], at(hilt, win), at(tip, win))  # (B,N,W,O,2)
+        d_min, o_best = dist.min(dim=3)  # (B, N, W, 2)
         touch = d_min < self.radius
-        tip_best = torch.gather(at(tip, win), 3, o_best[:, :, :, None, :, None].expand(b, n, fi.shape[1], 1, 2, 3))
-        tip_prev = torch.gather(at(tip, win - 1), 3, o_best[:, :, :, None, :, None].expand(b, n, fi.shape[1], 1, 2, 3))
-        vel = (tip_best - tip_prev).squeeze(3)  # (B, N, M, 2, 3)
-        along = (vel[..., 1:3] * self.n_dir[:, None, :, None, :]).sum(-1) > 0  # (B, N, M, 2)
-        ok_dir = along | self.n_dot[:, None, :, None]
-        own = torch.nn.functional.one_hot(self.n_col, 2).bool()[:, None]  # (B, 1, M, 2)
+        pick = o_best[:, :, :, None, :, None].expand(b, n, idx.shape[1], 1, 2, 3)
+        vel = (torch.gather(at(tip, win), 3, pick) - torch.gather(at(tip, win - 1), 3, pick)).squeeze(3)
+        along = (vel[..., 1:3] * n_dir[:, None, :, None, :]).sum(-1) > 0  # (B, N, W, 2)
+        ok_dir = along | n_dot[:, None, :, None]
+        own = torch.nn.functional.one_hot(n_col, 2).bool()[:, None]  # (B, 1, W, 2)
         # the blade that comes closest decides the cut (a wrong-colour blade makes it a bad cut)
         closest = torch.nn.functional.one_hot(d_min.argmin(-1), 2).bool()
         good = (touch & closest & own & ok_dir).any(-1) & alive[:, None]
-        hit = touch.any(-1) & alive[:, None]
-        n_alive = alive.sum(-1, keepdim=True).clamp_min(1)
-        reward = good.sum(-1) / n_alive
+        hit_w = touch.any(-1) & alive[:, None]
+        reward = good.sum(-1) / alive.sum(-1, keepdim=True).clamp_min(1)
+        hit = torch.zeros(b, n, self.n_time.shape[1], dtype=torch.long, device=seq.device)
+        hit.scatter_add_(2, idx[:, None].expand(b, n, idx.shape[1]), hit_w.long())
 
         # bombs: any blade within bomb_radius_m in the same window
-        bfi, bdue = self._frame_of(self.b_time, batch.t0_s, batch.fps, t_len)
+        bidx, bvalid = self._near(self.b_time, batch.t0_s, batch.fps, t_len)
+        bfi, bdue = self._frame_of(self.b_time.gather(1, bidx), batch.t0_s, batch.fps, t_len)
+        bdue = bdue & bvalid
         bwin = bfi[..., None] + offsets
-        bcentre = torch.stack([torch.full_like(self.b_y, 0.9), self.b_y, self.b_z], dim=-1)
+        bcentre = torch.stack([torch.full_like(bfi, 0.9, dtype=self.b_y.dtype), self.b_y.gather(1, bidx), self.b_z.gather(1, bidx)], dim=-1)
         bdist = _segment_distance(bcentre[:, None, :, None, None, :], at(hilt, bwin), at(tip, bwin))
         bhit = (bdist < self.bomb_radius).flatten(-2).any(-1) & bdue[:, None]
         r_bomb = bhit.sum(-1) / bdue.sum(-1, keepdim=True).clamp_min(1)
-        return CandidateScores(reward=(reward - self.lambda_bomb * r_bomb).float(), hit=hit)
+        return CandidateScores(reward=(reward - self.lambda_bomb * r_bomb).float(), hit=hit > 0)
