@@ -51,7 +51,11 @@ class TorchSaberConfig:
       tested exactly against boxes (separating axes) and spheres.
     * ``look_at_head``: notes turn toward the head as they arrive (game ``NoteJump``): the collider's
       forward axis points from the head (its height pulled 80 % toward the note's) to the note; the
-      direction rule uses the same turned frame.
+      direction rule uses the same turned frame. From the hit time on the turn is frozen.
+    * ``note_turn`` (with ``look_at_head``): the notes' axes come from the game's own rotation
+      recurrence over the approach (:mod:`robosaber.torchsaber.note_turn`: turn toward the head
+      keeping the previous up, blended with the cut-direction rotation and its random tilt); needs
+      the frames of a note's whole approach, else the plain turn above is used.
 
     Timing windows (seconds of time to arrival ``dt = t_object - t_frame``):
 
@@ -89,6 +93,7 @@ class TorchSaberConfig:
     moving_boxes: bool = False
     rect_sweep: bool = False
     look_at_head: bool = False
+    note_turn: bool = False
     # windows
     appear_dt: tuple[float, float] = (-0.1, 2.0)
     collide_dt: tuple[float, float] = (-0.5, 0.6)
@@ -158,6 +163,7 @@ class TorchSaberConfig:
             moving_boxes=False,
             rect_sweep=True,
             look_at_head=True,
+            note_turn=True,
             appear_dt=(-0.6, 2.0),
             collide_dt=(-0.6, 0.6),
             direction_tolerance_deg=60.0,

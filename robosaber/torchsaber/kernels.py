@@ -177,6 +177,9 @@ def object_hits(
     obj_i: wp.array2d(dtype=wp.int32),
     dead: wp.array2d(dtype=wp.uint8),
     kstart: wp.array2d(dtype=wp.int32),
+    turn_ax: wp.array4d(dtype=wp.float32),
+    turn_k0: wp.array2d(dtype=wp.int32),
+    turn_n: wp.array2d(dtype=wp.int32),
     n_frames: int,
     saber_length: float,
     n_kp: int,
@@ -239,7 +242,14 @@ def object_hits(
     xb = wp.vec3(1.0, 0.0, 0.0)
     lb = a2
     ub = a1
-    if look != 0:
+    ns = turn_n[b, n]
+    if look != 0 and ns > 0:
+        # the note's own axes on this frame from the game's rotation recurrence (note_turn)
+        i = wp.clamp(k - turn_k0[b, n], 0, ns - 1)
+        xb = wp.vec3(turn_ax[b, n, i, 0], turn_ax[b, n, i, 1], turn_ax[b, n, i, 2])
+        lb = wp.vec3(turn_ax[b, n, i, 3], turn_ax[b, n, i, 4], turn_ax[b, n, i, 5])
+        ub = wp.vec3(turn_ax[b, n, i, 6], turn_ax[b, n, i, 7], turn_ax[b, n, i, 8])
+    elif look != 0:
         # the game turns notes toward the head as they arrive (NoteJump): forward axis from the head
         # (height pulled 80 % toward the note's) to the note, the cut axis kept as up. NoteJump turns
         # them only during the first half of the jump: from the hit time on the turn is frozen (here:
@@ -391,6 +401,15 @@ def load_module(device: torch.device | str = "cpu") -> None:
     wp.load_module(module=__name__, device=warp_device(device))
 
 
+def no_turn(B: int, N: int, device: torch.device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The ``turn`` argument meaning "no recurrence rotations" (n = 0 everywhere)."""
+    return (
+        torch.zeros((B, N, 1, 9), dtype=torch.float32, device=device),
+        torch.zeros((B, N), dtype=torch.int32, device=device),
+        torch.zeros((B, N), dtype=torch.int32, device=device),
+    )
+
+
 def launch_object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
@@ -402,13 +421,20 @@ def launch_object_hits(
     kstart: torch.Tensor,
     width: int,
     params: dict,
+    turn: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
-    """Run :func:`object_hits`; returns the int32 bit sets ``(B, N, width)`` (0 outside the window)."""
+    """Run :func:`object_hits`; returns the int32 bit sets ``(B, N, width)`` (0 outside the window).
+
+    ``turn``: ``(axes (B, N, S, 9) float32, k0 (B, N) int32, n (B, N) int32)``, the notes' own axes
+    (forward, lateral, cut direction) on frames ``k0 + i`` (:func:`robosaber.torchsaber.note_turn.
+    note_rotations`); rows with ``n = 0`` (and ``None``) use the plain turn toward the head."""
     B, N = int(pos.shape[0]), int(obj_f.shape[0])
     codes = torch.zeros((B, N, width), dtype=torch.int32, device=pos.device)
     if B == 0 or N == 0 or width == 0:
         return codes
     dev = warp_device(pos.device)
+    if turn is None:
+        turn = no_turn(B, N, pos.device)
     wp.launch(
         object_hits,
         dim=(B, N, width),
@@ -421,6 +447,9 @@ def launch_object_hits(
             wp.from_torch(obj_i),
             wp.from_torch(dead, dtype=wp.uint8),
             wp.from_torch(kstart),
+            wp.from_torch(turn[0].contiguous()),
+            wp.from_torch(turn[1].contiguous()),
+            wp.from_torch(turn[2].contiguous()),
             int(pos.shape[1]),
             float(params["saber_length"]),
             int(params["n_kp"]),

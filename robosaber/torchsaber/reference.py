@@ -100,6 +100,7 @@ def object_hits(
     kstart: torch.Tensor,
     width: int,
     params: dict,
+    turn: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
     """Reference of :func:`robosaber.torchsaber.kernels.launch_object_hits`."""
     B, F = pos.shape[:2]
@@ -151,6 +152,17 @@ def object_hits(
         xb = torch.zeros_like(a1)
         xb[..., 0] = 1.0
         lb, ub = a2, a1
+
+    if params["look"] and turn is not None:
+        ax, t_k0, t_n = turn
+        S = ax.shape[2]
+        i = (k - t_k0.long()[..., None]).clamp(min=0)
+        i = torch.minimum(i, (t_n.long()[..., None] - 1).clamp(min=0)).clamp(max=S - 1)  # (B, N, W)
+        g = torch.gather(ax, 2, i[..., None].expand(B, N, width, 9))
+        use = (t_n > 0).view(B, N, 1, 1)
+        xb = torch.where(use, g[..., 0:3], xb)
+        lb = torch.where(use, g[..., 3:6], lb)
+        ub = torch.where(use, g[..., 6:9], ub)
 
     def loc3(p: torch.Tensor) -> torch.Tensor:
         return torch.stack([(p * xb).sum(-1), (p * lb).sum(-1), (p * ub).sum(-1)], -1)

@@ -27,6 +27,7 @@ from robosaber.game.objects import Difficulty
 from robosaber.game.scoring import max_score
 from robosaber.motion.types import Motion3p
 from robosaber.torchsaber import kernels as K
+from robosaber.torchsaber import note_turn as NT
 from robosaber.torchsaber import reference as R
 from robosaber.torchsaber import score as S
 from robosaber.torchsaber import swing as SW
@@ -243,7 +244,12 @@ def simulate(
         walls = R.wall_tests
     else:
         raise ValueError(f"backend must be 'warp' or 'reference', got {backend!r}")
-    codes = hits(pos, quat, vel, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params)
+    turn = None
+    if cfg.is_game and cfg.look_at_head and cfg.note_turn and N:
+        note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=dev)
+        rot, t_k0, t_n = NT.note_rotations(pos[:, :, 0], times, objects.note_f, note_abs, cfg)
+        turn = (torch.cat(NT.note_axes(rot), dim=-1).contiguous(), t_k0, t_n)
+    codes = hits(pos, quat, vel, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params, turn)
     bcodes = hits(pos, quat, vel, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
     kstart_w, width_w = wall_windows(objects.wall_f, times, cfg)
     wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, params)
@@ -281,6 +287,11 @@ def simulate(
             eye = torch.stack([head[..., 0], head[..., 1], head[..., 2] + 0.8 * (look_at[..., 2] - head[..., 2])], dim=-1)
             fwd = look_at - eye
             fwd = fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+            if turn is not None:
+                ax, t_k0, t_n = turn
+                i = torch.minimum((hf - t_k0.long()).clamp(min=0), (t_n.long() - 1).clamp(min=0)).clamp(max=ax.shape[2] - 1)
+                fwd_turn = torch.gather(ax, 2, i[..., None, None].expand(B, N, 1, 9))[:, :, 0, 0:3]
+                fwd = torch.where((t_n > 0)[..., None], fwd_turn, fwd)
         pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg, note_forward=fwd)
         pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
         maxcut = S._table(dev)[objects.scoring_t.clamp(0, 12)].sum(-1).view(1, N)

@@ -47,9 +47,9 @@ def test_real_mistakes_are_caught(real_data):
     assert r["mistakes"] == 13
     assert r["note_agreement"] >= 0.99
     assert r["confusion"]["bad"]["bad"] >= 3  # the 4 real bad cuts
-    assert r["mistakes_caught"] >= 10
+    assert r["mistakes_caught"] >= 12
     assert r["good_flagged"] <= 1  # of 1317 real good cuts
-    assert r["points_exact"]["all"] > 0.94
+    assert r["points_exact"]["all"] > 0.965
     assert abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"] < 0.02
 
 
@@ -78,8 +78,8 @@ def test_game_rules_meet_validation_numbers(real_data):
         acc += round(r["points_exact"]["acc"] * g)
         assert r["cut_time_error_s"]["median"] < 1e-3
     assert (notes, mistakes, good) == (1998, 13, 1985)
-    assert agree / notes >= 0.997  # target 0.99
-    assert caught >= 10  # of 13 (target 85 %: not reached, see the validation benchmark)
+    assert agree / notes >= 0.998  # target 0.99
+    assert caught >= 12  # of 13 (target 85 %)
     assert flagged <= 1  # target <= 0.5 % of 1985
-    assert exact / good >= 0.96  # pre + post + accuracy points all exact; target 0.90
-    assert pre / good >= 0.99 and post / good >= 0.99 and acc / good >= 0.96
+    assert exact / good >= 0.975  # pre + post + accuracy points all exact; target 0.90
+    assert pre / good >= 0.995 and post / good >= 0.995 and acc / good >= 0.98

@@ -1,0 +1,70 @@
+"""The game's note rotation recurrence (note_turn) and its use by the kernels."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate
+from robosaber.torchsaber import kernels as K
+from robosaber.torchsaber import note_turn as NT
+
+
+def test_look_rotation_points_forward_and_keeps_up_in_plane():
+    g = torch.Generator().manual_seed(0)
+    fwd = torch.randn(50, 3, generator=g, dtype=torch.float64)
+    up = torch.randn(50, 3, generator=g, dtype=torch.float64)
+    q = NT._look_rotation(fwd, up)
+    assert torch.allclose(q.norm(dim=-1), torch.ones(50, dtype=torch.float64))
+    z = NT._rotate(q, torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64).expand(50, 3))
+    y = NT._rotate(q, torch.tensor([0.0, 1.0, 0.0], dtype=torch.float64).expand(50, 3))
+    assert torch.allclose(z, fwd / fwd.norm(dim=-1, keepdim=True), atol=1e-9)
+    # the new up lies in the plane of forward and the hint, on the hint's side
+    n = torch.linalg.cross(fwd, up, dim=-1)
+    assert torch.allclose((y * n).sum(-1), torch.zeros(50, dtype=torch.float64), atol=1e-9)
+    assert ((y * up).sum(-1) > 0).all()
+
+
+def test_euler_matches_unity_order():
+    # Unity Euler(x, y, z) rotates about z first, then x, then y
+    x, y, z = (torch.tensor([v], dtype=torch.float64) for v in (30.0, 40.0, 50.0))
+    q = NT._euler(x, y, z)
+    v = torch.tensor([[1.0, 0.0, 0.0]], dtype=torch.float64)
+    step = NT._rotate(NT._axis_angle(y, 1), NT._rotate(NT._axis_angle(x, 0), NT._rotate(NT._axis_angle(z, 2), v)))
+    assert torch.allclose(NT._rotate(q, v), step)
+
+
+def test_down_note_ahead_of_a_still_head_is_cut_downward(helpers):
+    """A centre-lane down note straight ahead: at the hit time its good-cut direction is close to -z
+    (the random tilt's residual is a few degrees at most) and its forward axis points away from the head."""
+    cfg = TorchSaberConfig.game(player_height=1.8)
+    diff = helpers.make_difficulty([2.0], [1], [1], [0], [1], njs=16.0, bpm=120.0)
+    objs = prepare_objects(diff, cfg)
+    F = 200
+    times = (torch.arange(F, dtype=torch.float32) / 90.0 + 0.5 - objs.t_ref)[None]
+    head = torch.tensor([0.0, 0.0, 1.7]).expand(1, F, 3)
+    rot, k0, n = NT.note_rotations(head, times, objs.note_f, torch.tensor(objs.note_time), cfg)
+    assert int(n[0, 0]) > 10
+    fwd, lat, cut = NT.note_axes(rot[0, 0, int(n[0, 0]) - 1])
+    assert fwd[0] > 0.9  # from the head toward the note (+x forward)
+    angle = math.degrees(math.acos(float(-cut[2]) / float(cut.norm())))
+    assert angle < 8.0
+
+
+def test_turned_kernel_matches_reference(helpers):
+    cfg = TorchSaberConfig.game(player_height=1.7)
+    diff = helpers.random_difficulty(5, n_notes=40, n_bombs=6, n_walls=2, t_max=6.0)
+    objs = prepare_objects(diff, cfg)
+    pos, quat = helpers.random_motion(5, B=3, F=420)
+    t0 = torch.tensor([-1.0, -0.5, 0.0], dtype=torch.float64)
+    _, _, n = NT.note_rotations(pos[:, :, 0], (t0.view(3, 1) + torch.arange(420) / 60 - objs.t_ref).float(), objs.note_f, torch.tensor(objs.note_time), cfg)
+    assert (n > 0).sum() > 30, "most notes' approaches are inside the frames"
+    a = simulate(pos, quat, t0, objs, cfg, backend="warp")
+    b = simulate(pos, quat, t0, objs, cfg, backend="reference")
+    assert torch.equal(a.codes, b.codes)
+    assert ((a.codes & (K.BIT_BIG0 | K.BIT_BIG1)) != 0).sum() > 10
+    assert torch.equal(a.outcome, b.outcome)
+    torch.testing.assert_close(a.swing, b.swing)
+    off = simulate(pos, quat, t0, objs, cfg.with_(note_turn=False))
+    assert not torch.equal(a.codes, off.codes), "the turned axes change contacts"
