@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import multiprocessing
 import os
 import tempfile
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -59,6 +60,20 @@ def _play(args: tuple[str, str, object, str, int]) -> tuple[str, str, bytes, dic
     return user.user_id, rec_id, data, doc
 
 
+def _run_plays(jobs: list, workers: int):
+    """Yield play results, in-process for one worker, else from a pool of spawned processes.
+
+    Spawned, not forked: a fork of a process that already runs threads (Ray, torch) can deadlock.
+    """
+    if workers <= 1:
+        for job in jobs:
+            yield _play(job)
+        return
+    with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        for fut in as_completed([pool.submit(_play, j) for j in jobs]):
+            yield fut.result()
+
+
 def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = None) -> str:
     """Write the corpus into ``raw_dir``; returns a one-line summary."""
     from robosaber.formats.boxrr import write_metadata, write_user_tar
@@ -95,11 +110,9 @@ def write_demo_corpus(raw_dir: str, cfg: DemoConfig, console: Console | None = N
             TextColumn("  {task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
             console=console, transient=True, disable=console is None,
         )
-        with progress, ProcessPoolExecutor(max_workers=workers) as pool:
+        with progress:
             task = progress.add_task("synthetic users playing", total=len(jobs))
-            futures = [pool.submit(_play, j) for j in jobs]
-            for fut in as_completed(futures):
-                uid, rid, data, doc = fut.result()
+            for uid, rid, data, doc in _run_plays(jobs, workers):
                 per_user[uid][rid] = data
                 docs_by_id[rid] = doc
                 progress.advance(task)

@@ -278,7 +278,7 @@ class Transaction:
             folder = f"tables/{name}/v{spec.version}"
             for col, val in part_values:
                 folder += f"/{col}={_part_value(val)}"
-            rel = f"{folder}/part-{self.run_id}-{self.stage}-{self._seq:05d}.parquet"
+            rel = f"{folder}/part-{self.run_id}-{self.stage}-{self._seq:05d}-{uuid.uuid4().hex[:8]}.parquet"
             self.lake.fs.create_dir(self.lake._p(folder), recursive=True)
             buf = io.BytesIO()
             pq.write_table(part, buf, compression="zstd")

@@ -56,8 +56,10 @@ class PlaytestConfig(StrictModel):
     #: Skill preset of the scripted player used when no generator model is shipped.
     scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
     #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
-    #: root; used when it exists.
-    generator_model: str | None = "models/generator"
+    #: root; used when set and present. Off by default: the shipped demo generator does not play yet
+    #: (its codebook collapsed, see models/generator/MODEL_CARD.md), so the demo's kinematic agents
+    #: are scripted players. ``--set playtest.generator_model=models/generator`` turns it on.
+    generator_model: str | None = None
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
     #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
@@ -480,6 +482,8 @@ class Playtest(Stage):
                 sink.add(res)
         sink.close()
         parts = [f"{sink.committed_units} new unit(s), {len(done)} already done, {len(agents)} agent(s)"]
+        if sink.committed_units == 0 and not failed:
+            parts.insert(0, "nothing new")
         if agents:
             parts.append("kinds: " + ", ".join(sorted({a["kind"] for a in agents})))
         if failed:

@@ -64,8 +64,8 @@ def test_demo_twice_writes_nothing_new(demo_lake):
     )
     assert res.exit_code == 0, res.output
     assert "nothing new" in res.output
-    runs = json.loads(_invoke("--lake", str(demo_lake), "sql", "SELECT stage, status, message FROM runs ORDER BY started_at DESC LIMIT 6", "--format", "json").output)
-    assert all(r["status"] == "skipped" or r["message"] == "nothing new" for r in runs)
+    runs = json.loads(_invoke("--lake", str(demo_lake), "sql", "SELECT stage, status, message FROM runs ORDER BY started_at DESC LIMIT 10", "--format", "json").output)
+    assert all(r["status"] == "skipped" or (r["message"] or "").startswith("nothing new") for r in runs), runs
 
 
 def test_add_rejects_unknown_and_stages_lists(tmp_path):
