@@ -57,6 +57,12 @@ class TorchSaberConfig:
       keeping the previous up, blended with the cut-direction rotation and its random tilt); needs
       the frames of a note's whole approach, else the plain turn above is used.
 
+    Speed gate: the blade speed must exceed ``min_speed`` (m/s). With ``speed_smoothing`` (game) it is
+    the game's ``SaberMovementData`` blade speed: the tip speed of each frame's segment, capped at
+    ``speed_cap``, through a filter rising at ``speed_up_rate`` and falling at ``speed_down_rate``
+    (per second, times the frame time); BSOR ``saberSpeed`` is this value. Otherwise the cut
+    velocity's norm.
+
     Timing windows (seconds of time to arrival ``dt = t_object - t_frame``):
 
     * ``appear_dt`` an object is "in purview" (appears, may collide, its angles count) while
@@ -101,6 +107,10 @@ class TorchSaberConfig:
     direction_tolerance_deg: float = 90.0
     stab_ratio: float = 0.0
     min_speed: float = 0.0
+    speed_smoothing: bool = False
+    speed_up_rate: float = 24.0
+    speed_down_rate: float = 2.0
+    speed_cap: float = 100.0
     velocity_sigma_frames: float = 2.0
     use_angle_offset: bool = False
     # swing score (torchsaber rules)
@@ -169,6 +179,7 @@ class TorchSaberConfig:
             direction_tolerance_deg=60.0,
             stab_ratio=10.0,
             min_speed=2.0,
+            speed_smoothing=True,
             velocity_sigma_frames=0.0,
             use_angle_offset=True,
         )

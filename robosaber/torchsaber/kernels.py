@@ -172,6 +172,7 @@ def object_hits(
     pos: wp.array4d(dtype=wp.float32),
     quat: wp.array4d(dtype=wp.float32),
     vel: wp.array4d(dtype=wp.float32),
+    speed: wp.array3d(dtype=wp.float32),
     times: wp.array2d(dtype=wp.float32),
     obj_f: wp.array2d(dtype=wp.float32),
     obj_i: wp.array2d(dtype=wp.int32),
@@ -320,7 +321,7 @@ def object_hits(
             if vf > stab_ratio * wp.abs(va) and vf > stab_ratio * wp.abs(vb):
                 dir_ok = 0
         speed_ok = int(0)
-        if wp.length(v) > min_speed:
+        if speed[b, k, s] > min_speed:
             speed_ok = 1
         colour_ok = int(0)
         if colour == s:
@@ -351,6 +352,52 @@ def object_hits(
         if speed_ok != 0:
             code = code | (BIT_SPEEDOK0 << s)
     codes[b, n, j] = code
+
+
+@wp.kernel
+def smoothed_speed(
+    tip: wp.array4d(dtype=wp.float32),
+    times: wp.array2d(dtype=wp.float32),
+    up: float,
+    down: float,
+    vmax: float,
+    out: wp.array3d(dtype=wp.float32),
+):
+    """The game's blade speed per frame (``SaberMovementData.AddNewData``): the tip speed of the
+    frame's segment, capped at ``vmax``, followed by a filter that rises at ``up``/s and falls at
+    ``down``/s (coefficient x frame time). The first segment starts the filter (no history)."""
+    b, s = wp.tid()
+    n = tip.shape[1]
+    sp = float(0.0)
+    for k in range(1, n):
+        dt = times[b, k] - times[b, k - 1]
+        if dt > 1.0e-4:
+            d = wp.vec3(tip[b, k, s, 0] - tip[b, k - 1, s, 0], tip[b, k, s, 1] - tip[b, k - 1, s, 1], tip[b, k, s, 2] - tip[b, k - 1, s, 2])
+            v = wp.min(wp.length(d) / dt, vmax)
+            if k == 1:
+                sp = v
+            else:
+                c = up
+                if v < sp:
+                    c = down
+                sp = sp + (v - sp) * dt * c
+        out[b, k, s] = sp
+
+
+def launch_smoothed_speed(tip: torch.Tensor, times: torch.Tensor, up: float, down: float, vmax: float) -> torch.Tensor:
+    """Run :func:`smoothed_speed` on tips ``(B, F, 2, 3)`` and frame times ``(B, F)``: ``(B, F, 2)`` m/s."""
+    B, F = int(tip.shape[0]), int(tip.shape[1])
+    out = torch.zeros((B, F, 2), dtype=torch.float32, device=tip.device)
+    if B == 0 or F < 2:
+        return out
+    wp.launch(
+        smoothed_speed,
+        dim=(B, 2),
+        inputs=[wp.from_torch(tip.contiguous()), wp.from_torch(times.contiguous()), float(up), float(down), float(vmax)],
+        outputs=[wp.from_torch(out)],
+        device=warp_device(tip.device),
+    )
+    return out
 
 
 @wp.kernel
@@ -414,6 +461,7 @@ def launch_object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
     vel: torch.Tensor,
+    speed: torch.Tensor,
     times: torch.Tensor,
     obj_f: torch.Tensor,
     obj_i: torch.Tensor,
@@ -442,6 +490,7 @@ def launch_object_hits(
             wp.from_torch(pos),
             wp.from_torch(quat),
             wp.from_torch(vel),
+            wp.from_torch(speed),
             wp.from_torch(times),
             wp.from_torch(obj_f),
             wp.from_torch(obj_i),

@@ -93,6 +93,7 @@ def object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
     vel: torch.Tensor,
+    speed: torch.Tensor,
     times: torch.Tensor,
     obj_f: torch.Tensor,
     obj_i: torch.Tensor,
@@ -123,6 +124,7 @@ def object_hits(
     P1, P0 = pos[bidx, kc], pos[bidx, kc - 1]  # (B, N, W, 3, 3)
     Q1, Q0 = quat[bidx, kc], quat[bidx, kc - 1]
     V = vel[bidx, kc]  # (B, N, W, 2, 3)
+    SP = speed[bidx, kc]  # (B, N, W, 2)
     njs, g = col(K.F_NJS), col(K.F_G)
     hx1 = P1[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
     hx0 = P0[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
@@ -211,7 +213,7 @@ def object_hits(
         if params["stab_ratio"] > 0:
             vf = (v * xb).sum(-1).abs()
             dir_ok = dir_ok & ~((vf > params["stab_ratio"] * va.abs()) & (vf > params["stab_ratio"] * vb.abs()))
-        speed_ok = v.norm(dim=-1) > params["min_speed"]
+        speed_ok = SP[..., s] > params["min_speed"]
         all_ok = dir_ok & speed_ok & (colour == s)
         if params["small_good"]:
             good = (big | small) & all_ok
@@ -225,6 +227,24 @@ def object_hits(
         code = code | torch.where(touched & good, K.BIT_GOOD0 << s, 0) | torch.where(touched & bad, K.BIT_BAD0 << s, 0)
         code = code | torch.where(touched & dir_ok, K.BIT_DIROK0 << s, 0) | torch.where(touched & speed_ok, K.BIT_SPEEDOK0 << s, 0)
     return torch.where(in_range, code, 0).to(torch.int32)
+
+
+def smoothed_speed(tip: torch.Tensor, times: torch.Tensor, up: float, down: float, vmax: float) -> torch.Tensor:
+    """Reference of :func:`robosaber.torchsaber.kernels.launch_smoothed_speed` (a loop over frames)."""
+    B, F = tip.shape[:2]
+    out = torch.zeros((B, F, 2), dtype=torch.float32, device=tip.device)
+    sp = torch.zeros((B, 2), dtype=torch.float32, device=tip.device)
+    for k in range(1, F):
+        dt = (times[:, k] - times[:, k - 1]).view(B, 1)
+        v = torch.minimum((tip[:, k] - tip[:, k - 1]).norm(dim=-1) / dt.clamp_min(1e-4), torch.tensor(vmax))
+        if k == 1:
+            new = v
+        else:
+            c = torch.where(v < sp, down, up)
+            new = sp + (v - sp) * dt * c
+        sp = torch.where(dt > 1e-4, new, sp)
+        out[:, k] = sp
+    return out
 
 
 def wall_tests(

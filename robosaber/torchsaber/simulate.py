@@ -228,6 +228,12 @@ def simulate(
     dead_u8 = dead_t.to(torch.uint8).contiguous()
     params = _params(cfg)
     vel = SW.cut_velocity(pos, quat, cfg, None if uniform else times_abs)
+    if cfg.speed_smoothing:
+        hilt_s, u_s = SW.blade_frames(pos, quat)
+        smooth = K.launch_smoothed_speed if backend == "warp" else R.smoothed_speed
+        speed = smooth(hilt_s + cfg.saber_length * u_s, times, cfg.speed_up_rate, cfg.speed_down_rate, cfg.speed_cap)
+    else:
+        speed = vel.norm(dim=-1).contiguous()
 
     if uniform:
         kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg, F)
@@ -249,8 +255,8 @@ def simulate(
         note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=dev)
         rot, t_k0, t_n = NT.note_rotations(pos[:, :, 0], times, objects.note_f, note_abs, cfg)
         turn = (torch.cat(NT.note_axes(rot), dim=-1).contiguous(), t_k0, t_n)
-    codes = hits(pos, quat, vel, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params, turn)
-    bcodes = hits(pos, quat, vel, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
+    codes = hits(pos, quat, vel, speed, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params, turn)
+    bcodes = hits(pos, quat, vel, speed, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
     kstart_w, width_w = wall_windows(objects.wall_f, times, cfg)
     wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, params)
 

@@ -83,3 +83,28 @@ def test_game_rules_meet_validation_numbers(real_data):
     assert flagged <= 1  # target <= 0.5 % of 1985
     assert exact / good >= 0.975  # pre + post + accuracy points all exact; target 0.90
     assert pre / good >= 0.995 and post / good >= 0.995 and acc / good >= 0.98
+
+
+def test_smoothed_blade_speed_is_the_recorded_saber_speed(real_data):
+    """The game's speed gate reads the smoothed blade speed BSOR stores as ``saberSpeed``."""
+    import numpy as np
+    import torch
+
+    from robosaber.formats.recording import EVENT_GOOD
+    from robosaber.torchsaber import kernels as K
+    from robosaber.torchsaber import reference as R
+    from robosaber.torchsaber.swing import blade_frames
+    from robosaber.torchsaber.validate import raw_frames
+
+    rec, _ = _load(real_data, "bang")
+    t, pos, quat = raw_frames(rec)
+    hilt, u = blade_frames(torch.from_numpy(pos)[None], torch.from_numpy(quat)[None])
+    times = torch.from_numpy(t - t[0]).float()[None]
+    speed = K.launch_smoothed_speed(hilt + u, times, 24.0, 2.0, 100.0)[0].numpy()
+    ev = rec.notes
+    good = np.flatnonzero(ev.event_type == EVENT_GOOD)
+    k = np.clip(np.searchsorted(t, ev.event_time[good] - 1e-5), 0, len(t) - 1)
+    err = np.abs(speed[k, ev.saber_type[good].astype(int)] - ev.saber_speed[good])
+    assert np.median(err) < 0.02 and np.percentile(err, 90) < 0.2
+    ref = R.smoothed_speed((hilt + u)[:, :600], times[:, :600], 24.0, 2.0, 100.0)[0].numpy()
+    np.testing.assert_allclose(ref, speed[:600], rtol=1e-4, atol=1e-4)
