@@ -9,47 +9,45 @@ Plays run in parallel processes (one per core), each showing in the progress bar
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import multiprocessing
 import os
 import tempfile
+import typing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
+from pydantic import create_model
+
 from pipeline.config import StrictModel
+from robosaber.synthetic.corpus import CorpusSpec
 
 TRUTH_MARKER = "robosaber_synthetic_truth"
 
 
-class DemoConfig(StrictModel):
-    """Size of the demo corpus; ``robosaber demo --set demo.n_users=40`` scales it."""
-
-    seed: int = 7
-    n_maps: int = 14
-    n_users: int = 16
-    plays_per_user: int = 5
-    min_duration_s: float = 40.0
-    max_duration_s: float = 60.0
-    novel_fraction: float = 0.3
-    workers: int | None = None
-
-
-def _spec(cfg: DemoConfig):
-    from robosaber.synthetic.corpus import CorpusSpec
-
-    return CorpusSpec(
-        seed=cfg.seed,
-        n_maps=cfg.n_maps,
-        n_users=cfg.n_users,
-        plays_per_user=cfg.plays_per_user,
-        min_duration_s=cfg.min_duration_s,
-        max_duration_s=cfg.max_duration_s,
-        novel_fraction=cfg.novel_fraction,
+def _demo_config_model() -> type[StrictModel]:
+    """``DemoConfig``: every field of ``CorpusSpec`` (same names and defaults) plus ``workers``."""
+    hints = typing.get_type_hints(CorpusSpec)
+    fields = {f.name: (hints[f.name], f.default) for f in dataclasses.fields(CorpusSpec)}
+    return create_model(
+        "DemoConfig",
+        __base__=StrictModel,
+        __doc__="Size of the demo corpus; ``robosaber demo --set demo.n_users=40`` scales it.",
+        workers=(int | None, None),
+        **fields,
     )
+
+
+DemoConfig = _demo_config_model()
+
+
+def _spec(cfg) -> CorpusSpec:
+    return CorpusSpec(**cfg.model_dump(exclude={"workers"}))
 
 
 def _play(args: tuple[str, str, object, str, int]) -> tuple[str, str, bytes, dict]:
