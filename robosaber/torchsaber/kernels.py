@@ -354,6 +354,143 @@ def object_hits(
     codes[b, n, j] = code
 
 
+@wp.func
+def q_slerp(a: wp.quat, b: wp.quat, t: float) -> wp.quat:
+    """Unity ``Quaternion.Slerp``: t clamped to [0, 1], the shorter way."""
+    tc = wp.clamp(t, 0.0, 1.0)
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+    sg = float(1.0)
+    if d < 0.0:
+        sg = -1.0
+        d = -d
+    d = wp.min(d, 1.0)
+    th = wp.acos(d)
+    sn = wp.sin(th)
+    wa = 1.0 - tc
+    wb = tc
+    if sn >= 1.0e-6:
+        wa = wp.sin((1.0 - tc) * th) / sn
+        wb = wp.sin(tc * th) / sn
+    wb = wb * sg
+    return wp.normalize(wp.quat(wa * a[0] + wb * b[0], wa * a[1] + wb * b[1], wa * a[2] + wb * b[2], wa * a[3] + wb * b[3]))
+
+
+@wp.func
+def q_nlerp(a: wp.quat, b: wp.quat, t: float) -> wp.quat:
+    """Unity ``Quaternion.Lerp``: t clamped to [0, 1], the shorter way, normalised."""
+    tc = wp.clamp(t, 0.0, 1.0)
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+    sg = float(1.0)
+    if d < 0.0:
+        sg = -1.0
+    return wp.normalize(wp.quat(
+        a[0] + (sg * b[0] - a[0]) * tc, a[1] + (sg * b[1] - a[1]) * tc, a[2] + (sg * b[2] - a[2]) * tc, a[3] + (sg * b[3] - a[3]) * tc
+    ))
+
+
+@wp.func
+def q_rotate(q: wp.quat, v: wp.vec3) -> wp.vec3:
+    qv = wp.vec3(q[0], q[1], q[2])
+    t = 2.0 * wp.cross(qv, v)
+    return v + q[3] * t + wp.cross(qv, t)
+
+
+@wp.func
+def q_look(f: wp.vec3, up: wp.vec3) -> wp.quat:
+    """Unity ``Quaternion.LookRotation(forward, up)``."""
+    z = wp.normalize(f)
+    x = wp.normalize(wp.cross(up, z))
+    y = wp.cross(z, x)
+    tr = x[0] + y[1] + z[2]
+    if tr > 0.0:
+        s = wp.sqrt(tr + 1.0) * 2.0
+        return wp.quat((y[2] - z[1]) / s, (z[0] - x[2]) / s, (x[1] - y[0]) / s, 0.25 * s)
+    if x[0] > y[1] and x[0] > z[2]:
+        s = wp.sqrt(wp.max(1.0 + x[0] - y[1] - z[2], 1.0e-12)) * 2.0
+        return wp.quat(0.25 * s, (y[0] + x[1]) / s, (z[0] + x[2]) / s, (y[2] - z[1]) / s)
+    if y[1] > z[2]:
+        s = wp.sqrt(wp.max(1.0 + y[1] - x[0] - z[2], 1.0e-12)) * 2.0
+        return wp.quat((y[0] + x[1]) / s, 0.25 * s, (z[1] + y[2]) / s, (z[0] - x[2]) / s)
+    s = wp.sqrt(wp.max(1.0 + z[2] - x[0] - y[1], 1.0e-12)) * 2.0
+    return wp.quat((z[0] + x[2]) / s, (z[1] + y[2]) / s, 0.25 * s, (x[1] - y[0]) / s)
+
+
+@wp.kernel
+def note_turn(
+    head: wp.array3d(dtype=wp.float32),
+    times: wp.array2d(dtype=wp.float32),
+    obj_f: wp.array2d(dtype=wp.float32),
+    q_mid: wp.array2d(dtype=wp.float32),
+    q_end: wp.array2d(dtype=wp.float32),
+    k0: wp.array2d(dtype=wp.int32),
+    n: wp.array2d(dtype=wp.int32),
+    x_offset: float,
+    rot: wp.array4d(dtype=wp.float32),
+):
+    """The game's note rotation recurrence (see :mod:`robosaber.torchsaber.note_turn`), one thread
+    per (trajectory, note), Unity quaternions out."""
+    b, j = wp.tid()
+    ns = n[b, j]
+    if ns == 0:
+        return
+    t_note = obj_f[j, F_TIME]
+    rt = obj_f[j, F_RT]
+    njs = obj_f[j, F_NJS]
+    cy = obj_f[j, F_Y]
+    zh = obj_f[j, F_Z]
+    g = obj_f[j, F_G]
+    qs = wp.quat(0.0, 0.0, 0.0, 1.0)
+    qm = wp.quat(q_mid[j, 0], q_mid[j, 1], q_mid[j, 2], q_mid[j, 3])
+    qe = wp.quat(q_end[j, 0], q_end[j, 1], q_end[j, 2], q_end[j, 3])
+    q = qs
+    for s in range(ns):
+        k = k0[b, j] + s
+        frac = (times[b, k] - (t_note - rt)) / (2.0 * rt)
+        a = q_slerp(qm, qe, wp.sin((frac - 0.125) * 2.0 * wp.pi))
+        if frac < 0.25:
+            a = q_slerp(qs, qm, wp.sin(frac * 4.0 * wp.pi))
+        dt = t_note - times[b, k]
+        jf = wp.max(0.5 - dt / (2.0 * rt), 0.0)
+        hx = head[b, k, 0]
+        hy = head[b, k, 1]
+        hz = head[b, k, 2]
+        cz = zh - 0.5 * g * dt * dt
+        cx = dt * njs + x_offset + hx * (3.0 * jf - 2.0 * jf * jf)
+        ez = hz + 0.8 * (cz - hz)
+        # TorchSaber (x, y, z) -> Unity (-y, z, x)
+        fwd = wp.vec3(-(cy - hy), cz - ez, cx - hx)
+        bq = q_look(fwd, q_rotate(q, wp.vec3(0.0, 1.0, 0.0)))
+        q = q_nlerp(a, bq, 2.0 * frac)
+        rot[b, j, s, 0] = q[0]
+        rot[b, j, s, 1] = q[1]
+        rot[b, j, s, 2] = q[2]
+        rot[b, j, s, 3] = q[3]
+
+
+def launch_note_turn(
+    head: torch.Tensor, times: torch.Tensor, obj_f: torch.Tensor, q_mid: torch.Tensor, q_end: torch.Tensor,
+    k0: torch.Tensor, n: torch.Tensor, steps: int, x_offset: float,
+) -> torch.Tensor:
+    """Run :func:`note_turn`: rotations ``(B, N, steps, 4)`` float32 (identity where unused)."""
+    B, N = int(times.shape[0]), int(obj_f.shape[0])
+    rot = torch.zeros((B, N, max(steps, 1), 4), dtype=torch.float32, device=times.device)
+    rot[..., 3] = 1.0
+    if B == 0 or N == 0 or steps == 0:
+        return rot
+    wp.launch(
+        note_turn,
+        dim=(B, N),
+        inputs=[
+            wp.from_torch(head.contiguous()), wp.from_torch(times.contiguous()), wp.from_torch(obj_f.contiguous()),
+            wp.from_torch(q_mid.contiguous()), wp.from_torch(q_end.contiguous()),
+            wp.from_torch(k0.contiguous()), wp.from_torch(n.contiguous()), float(x_offset),
+        ],
+        outputs=[wp.from_torch(rot)],
+        device=warp_device(times.device),
+    )
+    return rot
+
+
 @wp.kernel
 def smoothed_speed(
     tip: wp.array4d(dtype=wp.float32),

@@ -127,7 +127,12 @@ def _ts_to_unity(v: torch.Tensor) -> torch.Tensor:
 
 
 def note_rotations(
-    head: torch.Tensor, times: torch.Tensor, note_f: torch.Tensor, note_abs_time: torch.Tensor, cfg: TorchSaberConfig
+    head: torch.Tensor,
+    times: torch.Tensor,
+    note_f: torch.Tensor,
+    note_abs_time: torch.Tensor,
+    cfg: TorchSaberConfig,
+    impl: str = "warp",
 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Each note's rotation on every frame of its approach, as the game turns it.
 
@@ -137,7 +142,9 @@ def note_rotations(
     quaternions (x, y, z, w), ``k0`` (B, N) int32 and ``n`` (B, N) int32: frame ``k0 + i`` (``i < n``)
     of the note's jump has rotation ``rot[..., i, :]``; from frame ``k0 + n`` on (the hit time) it
     stays ``rot[..., n - 1, :]``. ``n = 0`` where the jump started before the first frame or the note
-    has no jump: callers then use the plain turn toward the head.
+    has no jump: callers then use the plain turn toward the head. ``impl``: ``"warp"`` (one kernel
+    thread per note, float32) or ``"torch"`` (the same recurrence vectorised over notes in float64,
+    a loop over frames: the test reference; slow when torch's thread pool is contended).
     """
     B, F = times.shape
     N = note_f.shape[0]
@@ -167,6 +174,14 @@ def note_rotations(
     idx = torch.remainder(torch.round(key).abs().long(), len(RANDOM_ROTATIONS))
     rr = torch.tensor(RANDOM_ROTATIONS, dtype=dt64, device=dev)[idx] * 20.0
     q_mid = _euler(rr[:, 0], rr[:, 1], z_end + rr[:, 2]).view(1, N, 4).expand(B, N, 4)
+    if impl == "warp":
+        rot = K.launch_note_turn(
+            head.to(torch.float32), times.to(torch.float32), note_f.to(torch.float32), q_mid[0].to(torch.float32),
+            q_end[0].to(torch.float32), k0.to(torch.int32), n, steps, cfg.x_offset,
+        )
+        return rot, k0.to(torch.int32), n
+    if impl != "torch":
+        raise ValueError(f"impl must be 'warp' or 'torch', got {impl!r}")
     q_start = torch.zeros((B, N, 4), dtype=dt64, device=dev)
     q_start[..., 3] = 1.0
     q = q_start.clone()

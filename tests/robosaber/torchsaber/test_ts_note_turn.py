@@ -68,3 +68,19 @@ def test_turned_kernel_matches_reference(helpers):
     torch.testing.assert_close(a.swing, b.swing)
     off = simulate(pos, quat, t0, objs, cfg.with_(note_turn=False))
     assert not torch.equal(a.codes, off.codes), "the turned axes change contacts"
+
+
+def test_warp_recurrence_matches_torch(helpers):
+    cfg = TorchSaberConfig.game(player_height=1.75)
+    diff = helpers.random_difficulty(7, n_notes=30, t_max=5.0)
+    objs = prepare_objects(diff, cfg)
+    pos, _ = helpers.random_motion(7, B=2, F=400)
+    times = (torch.tensor([-1.0, -0.6]).view(2, 1) + torch.arange(400) / 72.0 - objs.t_ref).float()
+    nabs = torch.tensor(objs.note_time)
+    rw, k0w, nw = NT.note_rotations(pos[:, :, 0], times, objs.note_f, nabs, cfg, impl="warp")
+    rt, k0t, nt = NT.note_rotations(pos[:, :, 0], times, objs.note_f, nabs, cfg, impl="torch")
+    assert torch.equal(nw, nt) and torch.equal(k0w, k0t) and int(nw.max()) > 20
+    used = torch.arange(rw.shape[2]).view(1, 1, -1) < nw[..., None]
+    # q and -q are the same rotation
+    err = torch.minimum((rw - rt).abs().amax(-1), (rw + rt).abs().amax(-1))
+    assert float(err[used].max()) < 1e-3
