@@ -9,7 +9,8 @@ slerp rotations) with :mod:`robosaber.motion`. The ``torchsaber`` rule set then 
 as the paper's pipeline does (median head height 1.5044 m, median head x/y removed); the ``game``
 rule set keeps the motion as recorded and takes the player height from BSOR ``info.height`` (or the
 median of the height events when it is 0 = automatic; 1.8 m, i.e. no jump offset, when neither
-exists). A left-handed replay is compared against the mirrored difficulty.
+exists) and the half-jump time from BSOR ``info.jumpDistance`` (the player's own setting). A
+left-handed replay is compared against the mirrored difficulty.
 
 Free geometry (``x_offset``, ``z_offset``) of the ``game`` rule set is tuned only by the procedure
 in ``benchmarks/torchsaber_validation.py --tune`` (a grid search maximising the three-way note
