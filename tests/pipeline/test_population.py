@@ -99,7 +99,7 @@ def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
     res = _run(played, "playtest")
     assert res.exit_code == 0, res.output
     run = _last(played, "playtest")
-    assert run["status"] == "succeeded" and run["message"].startswith(f"0 new unit(s), {expected} already done")
+    assert run["status"] == "succeeded" and run["message"].startswith(f"nothing new; 0 new unit(s), {expected} already done")
     assert _json(played, "SELECT count(*) AS n FROM agent_scores")[0]["n"] == expected
 
 
@@ -242,7 +242,7 @@ def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, 
 
     if not (PROJECT_ROOT / "models/generator/generator.pt").is_file():
         pytest.skip("no generator shipped under models/generator/")
-    agents, _ = agent_variants(PlaytestConfig(lookaheads=[2.0], n_candidates=4))
+    agents, _ = agent_variants(PlaytestConfig(lookaheads=[2.0], n_candidates=4, generator_model="models/generator"))
     assert agents[0]["kind"] == "generator-kinematic" and agents[0]["model_version"].startswith("generator:")
     assert "path" not in json.loads(agents[0]["definition_json"])["motion"]  # ids do not depend on the checkout
     diff = alternating_map(2.0, 3.0, seed=0)
