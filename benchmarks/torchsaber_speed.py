@@ -77,6 +77,25 @@ def timed(fn, repeats: int, device: str) -> float:
     return float(np.median(out))
 
 
+def copy_bandwidth(device: str, mib: int = 256) -> float:
+    """Measured device memory bandwidth (bytes/s) of a large tensor copy: read + write."""
+    n = mib * 2**20 // 4
+    x = torch.empty(n, dtype=torch.float32, device=device)
+    y = torch.empty_like(x)
+    t = timed(lambda: y.copy_(x), 10, device)
+    return 2 * x.numel() * 4 / t
+
+
+def min_bytes(pos: torch.Tensor, quat: torch.Tensor, objs, n_traj: int) -> int:
+    """The fewest bytes one simulate call must move: poses in, objects in, per-note results out.
+
+    Per-note outputs are counted as 12 four-byte fields per (trajectory, note); everything else the
+    kernels touch (keypoints, collision bit sets) is extra traffic, so the fraction is a lower bound.
+    """
+    tensors = [pos, quat, objs.note_f, objs.note_i, objs.bomb_f, objs.bomb_i, objs.wall_f]
+    return sum(t.numel() * t.element_size() for t in tensors) + n_traj * objs.n_notes * 12 * 4
+
+
 def commit() -> str:
     try:
         return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
@@ -134,6 +153,11 @@ def main() -> None:
     t_cr = timed(lambda: simulate(cpos, cquat, t0, win, cfg, dead=dead, backend="reference"), reps, dev)
     rows.append(("chunk", "warp", t_cw, cpairs / t_cw, cpairs * 2 * cfg.n_keypoints * 2 / t_cw, 1.0 / t_cw))
     rows.append(("chunk", "reference", t_cr, cpairs / t_cr, cpairs * 2 * cfg.n_keypoints * 2 / t_cr, 1.0 / t_cr))
+    peak = copy_bandwidth(dev)
+    bandwidth = {
+        "song": min_bytes(pos, quat, objs, args.song_batch) / t_w,
+        "chunk": min_bytes(cpos, cquat, win, C) / t_cw,
+    }
 
     checks = []
     if args.check:
@@ -166,6 +190,10 @@ def main() -> None:
     for name in ("song", "chunk"):
         if (name, "reference") in by:
             print(f"{name}: warp is {by[(name, 'reference')] / by[(name, 'warp')]:.1f}x faster than the torch reference")
+    print()
+    print(f"memory bandwidth of {dev} (measured tensor copy): {peak / 1e9:,.1f} GB/s")
+    for name, bw in bandwidth.items():
+        print(f"{name}: warp moves at least {bw / 1e9:,.3f} GB/s = {100 * bw / peak:.2f} % of it (a lower bound)")
 
 
 if __name__ == "__main__":
