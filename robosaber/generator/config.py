@@ -36,6 +36,10 @@ class GeneratorConfig:
     channels: int = 128  # C
     categories: int = 8  # D
     gumbel_tau: float = 1.0
+    #: Code logits are layer-normalised over the D categories and scaled by this (0 = off). Without it
+    #: the wide read-outs saturate the softmax within a few Adam steps, before the code depends on the
+    #: input, and the straight-through gradient vanishes (the codebook collapses to one code).
+    logit_norm_scale: float = 3.0
     # --- matching (Table 1: JSD weight; MSE weight is Starke et al.'s implicit 1) ---
     matching: str = "jsd"  # "jsd" (eq. 4) or "mse" (one-hot sample MSE, Starke et al. 2024)
     jsd_weight: float = 1e-4  # lambda_Match

@@ -130,6 +130,13 @@ def mse_match(hard_a: torch.Tensor, hard_b: torch.Tensor) -> torch.Tensor:
     return ((hard_a - hard_b) ** 2).mean()
 
 
+def normalise_logits(z: torch.Tensor, cfg: GeneratorConfig) -> torch.Tensor:
+    """Layer-normalise ``(B, C, D)`` code logits over the categories and scale them (see config)."""
+    if cfg.logit_norm_scale <= 0:
+        return z
+    return torch.nn.functional.layer_norm(z, (z.shape[-1],)) * cfg.logit_norm_scale
+
+
 class ChunkVAE(nn.Module):
     """Gumbel-Softmax auto-encoder of keyframe chunks (transformer encoder and decoder)."""
 
@@ -150,7 +157,7 @@ class ChunkVAE(nn.Module):
         """World keyframes ``(B, K, 27)`` -> logits ``(B, C, D)``."""
         x = to_net(keys, self.cfg.player_height_m).unflatten(-1, (3, 9)).flatten(-3, -2)  # (B, 3K, 9)
         h = self.encoder(self.embed(x) + self.pos)
-        return self.to_logits(h.flatten(-2)).unflatten(-1, (self.cfg.channels, self.cfg.categories))
+        return normalise_logits(self.to_logits(h.flatten(-2)).unflatten(-1, (self.cfg.channels, self.cfg.categories)), self.cfg)
 
     def decode(self, code: torch.Tensor) -> torch.Tensor:
         """Code ``(B, C, D)`` -> world keyframes ``(B, K, 27)`` (6-D rotations not yet orthonormal)."""
@@ -201,7 +208,7 @@ class GameEncoder(nn.Module):
             dim=1,
         )
         out = self.encoder(tokens, src_key_padding_mask=~present)
-        return self.head(out[:, -1]).unflatten(-1, (self.cfg.channels, self.cfg.categories))
+        return normalise_logits(self.head(out[:, -1]).unflatten(-1, (self.cfg.channels, self.cfg.categories)), self.cfg)
 
 
 class Generator(nn.Module):
