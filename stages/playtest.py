@@ -56,9 +56,10 @@ class PlaytestConfig(StrictModel):
     #: Skill preset of the scripted player used when no generator model is shipped.
     scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
     #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
-    #: root; used when set and present. Off by default: the shipped demo generator does not play yet
-    #: (its codebook collapsed, see models/generator/MODEL_CARD.md), so the demo's kinematic agents
-    #: are scripted players. ``--set playtest.generator_model=models/generator`` turns it on.
+    #: root; used when set and present. Off by default: the shipped demo generator is a small CPU
+    #: model far weaker than the scripted players (see models/generator/MODEL_CARD.md) and slow on
+    #: CPU, so the demo's kinematic agents are scripted players.
+    #: ``--set playtest.generator_model=models/generator`` turns it on.
     generator_model: str | None = None
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
