@@ -1,20 +1,23 @@
 """Time-boxed PPO training of the 3p tracker on the GPU, then evaluation against the IK baseline.
 
-Trains (or resumes, if ``--out`` holds ``ckpt_latest.pt``; or starts from ``--init policy.pt``) on
-synthetic swing motions and, with ``--players N``, scripted-player motions (``robosaber.tracker.data``)
-with MuJoCo Warp worlds, for at most ``--seconds`` of wall time, then tracks held-out motions (other
-seeds) with the IK baseline and with the trained policy and prints/writes both metric tables.
+Trains (or resumes, if ``--out`` holds ``ckpt_latest.pt``; or starts from ``--init policy.pt``) on a
+mixture of synthetic swings (``--motions``), scripted players (``--players``, all three skills) and
+chunks of real recordings (``--real-train``, scaled to the body's height, see
+``robosaber.tracker.data.recording_chunks``), with MuJoCo Warp worlds, for at most ``--seconds`` of
+wall time. Then it tracks held-out motions of each kind (other seeds, other recordings) with the IK
+baseline and the trained policy, with hands x1 and x``--heavy`` separately, prints a table per
+(kind, hand mass) and scores the physical trajectories of the held-out scripted plays against
+their maps with TorchSaber next to the kinematic input (the paper's Fig. 3).
 
 GPU, one command (wheels staged per /work/shared/tools/gpu/README.md)::
 
-    python benchmarks/tracker_gpu_train.py --out $OUT/run --seconds 300 --nworld 4096
+    python benchmarks/tracker_gpu_train.py --out $OUT/run --seconds 300 --nworld 4096 \\
+        --init models/tracker/policy.pt --motions 32 --players 96 \\
+        --real-train ../shared/data/real/metaguard-simsaber/bang/replay.bsor,... \\
+        --real-eval ../shared/data/real/metaguard-simsaber/as-it-was/replay.bsor,...
 
-Fine-tune the shipped policy on scripted players (carry a copy of the shipped checkpoint folder)::
-
-    python benchmarks/tracker_gpu_train.py --out $OUT/run --seconds 300 --nworld 4096 \
-        --motions 32 --players 64 --eval-motions 12 --eval-players 12
-
-To resume on a fresh machine, carry the fetched run folder back and pass it as ``--out``.
+``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``). To resume
+on a fresh machine, carry the fetched run folder back and pass it as ``--out``.
 """
 
 from __future__ import annotations
@@ -23,19 +26,44 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from robosaber.motion.resample import resample_poses, uniform_grid  # noqa: E402
+from robosaber.motion.types import Motion3p  # noqa: E402
 from robosaber.tracker.body import BodyParams  # noqa: E402
-from robosaber.tracker.data import player_motions  # noqa: E402
+from robosaber.tracker.data import player_episodes, recording_chunks  # noqa: E402
 from robosaber.tracker.evaluate import evaluate  # noqa: E402
 from robosaber.tracker.motions import swing_motions  # noqa: E402
-from robosaber.tracker.policy import PolicyConfig  # noqa: E402
+from robosaber.tracker.policy import ActorCritic, PolicyConfig  # noqa: E402
 from robosaber.tracker.track import track  # noqa: E402
 from robosaber.tracker.train import PPOConfig, train  # noqa: E402
+
+
+def _paths(s: str) -> list[str]:
+    return [p for p in s.split(",") if p] if s else []
+
+
+def _at_fps(sim: Motion3p, fps: float) -> Motion3p:
+    """A tracked (control-rate) motion resampled to ``fps`` for scoring."""
+    t = sim.t0 + np.arange(len(sim)) / sim.fps
+    grid = uniform_grid(float(t[0]), float(t[-1]), fps)
+    pos, quat = resample_poses(t, sim.pos, sim.quat, grid)
+    return Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=fps)
+
+
+def _scores(motion: Motion3p, diff, height_m: float) -> tuple[float, float]:
+    """(TorchSaber r_TS, game score / max score) of ``motion`` on ``diff``."""
+    from robosaber.torchsaber import TorchSaberConfig, score_motion
+
+    ts = score_motion(motion, diff, replace(TorchSaberConfig.torchsaber(), player_height=height_m)).to_numpy()
+    g = score_motion(motion, diff, replace(TorchSaberConfig.game(), player_height=height_m)).to_numpy()
+    return float(np.asarray(ts["r_ts"])[0]), float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
 
 
 def main() -> None:
@@ -43,42 +71,92 @@ def main() -> None:
     ap.add_argument("--out", required=True)
     ap.add_argument("--seconds", type=float, default=300.0)
     ap.add_argument("--nworld", type=int, default=4096)
-    ap.add_argument("--iterations", type=int, default=10000)
-    ap.add_argument("--motions", type=int, default=32)
-    ap.add_argument("--players", type=int, default=0, help="scripted-player motions added to the training set")
-    ap.add_argument("--eval-players", type=int, default=0, help="held-out scripted-player motions to evaluate on")
+    ap.add_argument("--iterations", type=int, default=100000)
+    ap.add_argument("--motions", type=int, default=32, help="synthetic swing motions in the training set")
+    ap.add_argument("--players", type=int, default=0, help="scripted-player motions in the training set")
+    ap.add_argument("--real-train", default="", help="comma-separated BSOR/XROR files cut into training chunks")
+    ap.add_argument("--chunk", type=float, default=10.0, help="seconds per real training chunk")
     ap.add_argument("--duration", type=float, default=8.0)
-    ap.add_argument("--eval-motions", type=int, default=64)
+    ap.add_argument("--eval-motions", type=int, default=8)
+    ap.add_argument("--eval-players", type=int, default=12)
+    ap.add_argument("--real-eval", default="", help="comma-separated held-out BSOR/XROR files")
+    ap.add_argument("--eval-chunk", type=float, default=20.0)
+    ap.add_argument("--eval-chunks-per-recording", type=int, default=3)
     ap.add_argument("--device", default="cuda")
     ap.add_argument("--backend", default="mujoco_warp")
-    ap.add_argument("--hand-mass-scales", default="1.0,20.0")
+    ap.add_argument("--hand-mass-scales", default="1.0,20.0", help="hand-mass scales trained on")
+    ap.add_argument("--heavy", type=float, default=20.0, help="hand-mass scale of the heavy evaluation")
+    ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
     t0 = time.time()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
-                    save_every=a.save_every, lr=1e-4,
+                    save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
                     policy=PolicyConfig())
-    motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
-    if a.players:
-        motions += player_motions(a.players, duration_s=a.duration, seed=0)
-    res = train(motions, cfg, a.out, max_seconds=a.seconds, log=lambda s: print(s, flush=True), init_from=a.init)
-    print(f"trained to iteration {res.iteration} in {time.time() - t0:.0f} s", flush=True)
-    held_out = swing_motions(a.eval_motions, duration_s=a.duration, seed=10_000) if a.eval_motions else []
-    if a.eval_players:
-        held_out += player_motions(a.eval_players, duration_s=a.duration, seed=10_000)
-    scales = cfg.hand_mass_scales
-    params = [BodyParams(hand_mass_scale=scales[i % len(scales)]) for i in range(len(held_out))]
-    report = {"iteration": res.iteration, "train_s": time.time() - t0}
-    for name, pol in (("ik_baseline", None), ("ppo", res.policy.eval())):
-        t1 = time.time()
-        met = evaluate(track(held_out, params, policy=pol, backend=a.backend, device=a.device))
-        report[name] = met.to_dict() | {"track_s": time.time() - t1}
-        print(f"== {name} ({len(held_out)} held-out motions of {a.duration} s, hand scales {scales})")
-        print(met.table(), flush=True)
+    report: dict = {"args": vars(a)}
+    if a.seconds > 0:
+        motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
+        if a.players:
+            motions += [e[0] for e in player_episodes(a.players, duration_s=a.duration, seed=0)]
+        n_real = 0
+        if a.real_train:
+            real = recording_chunks(_paths(a.real_train), chunk_s=a.chunk)
+            n_real = len(real)
+            motions += real
+        report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real}
+        print(f"training motions: {report['train_motions']} ({time.time() - t0:.0f} s to build)", flush=True)
+        res = train(motions, cfg, out, max_seconds=a.seconds, log=lambda s: print(s, flush=True), init_from=a.init)
+        policy = res.policy.eval()
+        report["iteration"] = res.iteration
+        print(f"trained to iteration {res.iteration} in {time.time() - t0:.0f} s", flush=True)
+    else:
+        src = out / "policy.pt" if (out / "policy.pt").exists() else a.init
+        policy = ActorCritic.load(src, device=a.device).eval()
+        report["evaluated"] = str(src)
+    report["train_s"] = time.time() - t0
+
+    groups: dict[str, list[Motion3p]] = {}
+    if a.eval_motions:
+        groups["synthetic"] = swing_motions(a.eval_motions, duration_s=a.duration, seed=10_000)
+    episodes = player_episodes(a.eval_players, duration_s=a.duration, seed=10_000) if a.eval_players else []
+    if episodes:
+        groups["players"] = [e[0] for e in episodes]
+    if a.real_eval:
+        groups["real"] = recording_chunks(_paths(a.real_eval), chunk_s=a.eval_chunk,
+                                          max_chunks=a.eval_chunks_per_recording)
+    report["eval"] = {}
+    tracked_players: dict[float, list[Motion3p]] = {}
+    for gname, motions in groups.items():
+        for scale in (1.0, a.heavy):
+            params = BodyParams(hand_mass_scale=scale)
+            for name, pol in (("ik_baseline", None), ("ppo", policy)):
+                t1 = time.time()
+                res = track(motions, params, policy=pol, backend=a.backend, device=a.device)
+                met = evaluate(res)
+                key = f"{gname}/hands_x{scale:g}/{name}"
+                report["eval"][key] = met.to_dict() | {"track_s": time.time() - t1, "motions": len(motions)}
+                print(f"== {key} ({len(motions)} held-out motions)\n{met.table()}", flush=True)
+                if gname == "players" and name == "ppo":
+                    tracked_players[scale] = res.motion
+    if episodes:  # the paper's Fig. 3: kinematic vs physical vs physical with heavy hands
+        fig3 = {"kinematic": [], "physics": [], f"physics_x{a.heavy:g}": []}
+        for i, (motion, diff, height, skill) in enumerate(episodes):
+            fig3["kinematic"].append(_scores(motion, diff, height) + (skill,))
+            fig3["physics"].append(_scores(_at_fps(tracked_players[1.0][i], motion.fps), diff, height) + (skill,))
+            fig3[f"physics_x{a.heavy:g}"].append(
+                _scores(_at_fps(tracked_players[a.heavy][i], motion.fps), diff, height) + (skill,))
+        report["fig3"] = fig3
+        print(f"== Fig. 3: held-out scripted plays ({len(episodes)}), mean over plays")
+        print(f"{'input':<14} {'r_TS':>7} {'score frac':>11}")
+        for k, rows in fig3.items():
+            print(f"{k:<14} {np.mean([r[0] for r in rows]):>7.3f} {np.mean([r[1] for r in rows]):>11.3f}")
     report["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "cpu"
-    Path(a.out, "eval.json").write_text(json.dumps(report, indent=1))
+    report["total_s"] = time.time() - t0
+    (out / "eval.json").write_text(json.dumps(report, indent=1))
 
 
 if __name__ == "__main__":

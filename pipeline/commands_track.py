@@ -4,6 +4,11 @@ The recording is a ``.bsor`` / ``.xror`` file or a recording id in the lake (its
 ``replay_motion``). The policy defaults to the shipped one (``models/tracker/policy.pt``) and falls
 back to the IK baseline (PD tracking of the retargeted pose) when none is shipped, which the output
 says. Errors are reported at the control rate against the input resampled to it.
+
+The player's motion is scaled so the median head height is the body's (1.5044 m) and recentred
+(``robosaber.motion.normalize.to_body_frame``, the paper's height normalisation): the errors are in
+the body's metres, and ``scale`` in the output says by how much the player was scaled. ``--out``
+writes the physical motion mapped back into the recording's own frame and size.
 """
 
 from __future__ import annotations
@@ -53,6 +58,7 @@ def track(
     from robosaber.errors import InputError
     from robosaber.formats.recording import read_recording
     from robosaber.motion.convert import recording_to_motion
+    from robosaber.motion.normalize import from_body_frame, to_body_frame
     from robosaber.motion.types import Motion3p
     from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track as run_track
@@ -64,12 +70,13 @@ def track(
         except InputError as exc:
             console.print(f"[red]error:[/red] {exc}")
             raise typer.Exit(2)
-        motion = recording_to_motion(rec, fps=60.0, normalize_height=True, recenter=True)
+        motion = recording_to_motion(rec, fps=60.0)
     else:
         motion = _motion_from_lake(recording)
     if seconds is not None:
         n = max(2, int(seconds * motion.fps))
         motion = Motion3p(motion.pos[:n], motion.quat[:n], motion.t0, motion.fps)
+    motion, centre, scale = to_body_frame(motion)
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = "mujoco_warp" if device == "cuda" else "mujoco"
     res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
@@ -82,6 +89,7 @@ def track(
         "hand_mass_scale": hand_mass_scale,
         "backend": backend,
         "seconds": len(pe) / res.fps,
+        "scale": float(scale),
         "mean_hand_error_m": float(hands.mean()),
         "p95_hand_error_m": float(np.percentile(hands, 95)),
         "mean_head_error_m": float(pe[:, 0].mean()),
@@ -95,7 +103,8 @@ def track(
         from robosaber.formats.xror import write_xror
         from robosaber.motion.convert import motion_to_recording
 
-        out_file.write_bytes(write_xror(motion_to_recording(res.motion[0], recording_id=out_file.stem)))
+        out_file.write_bytes(write_xror(motion_to_recording(from_body_frame(res.motion[0], centre, scale),
+                                                               recording_id=out_file.stem)))
         result["out"] = str(out_file)
     if as_json:
         print(json.dumps(result))

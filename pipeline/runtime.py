@@ -196,8 +196,12 @@ class Runtime:
 
             import ray
 
+            import ray.data
+
             # our own progress bar counts entries; Ray Data's bars and plan banners would interleave
-            logging.getLogger("ray.data").setLevel(logging.ERROR)
+            # (its logging is configured when ray.data is imported, so quieten it after the import)
+            for name in ("ray.data", "ray.data._internal.progress", "ray.data._internal.execution.streaming_executor"):
+                logging.getLogger(name).setLevel(logging.ERROR)
             ctx = ray.data.DataContext.get_current()
             ctx.enable_progress_bars = False
             ctx.print_on_execution_start = False

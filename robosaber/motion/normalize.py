@@ -25,3 +25,39 @@ def recenter(motion: Motion3p) -> Motion3p:
     pos = motion.pos.astype(np.float64)
     pos[..., 0:2] -= np.median(pos[:, HEAD, 0:2], axis=0)
     return Motion3p(pos=pos, quat=motion.quat, t0=motion.t0, fps=motion.fps)
+
+
+def scale_to_height(motion: Motion3p, target_m: float = REFERENCE_HEIGHT_M) -> Motion3p:
+    """Scale all device positions uniformly so the median head height equals ``target_m`` (metres).
+
+    The scaling is about the floor point under the median head position (z = 0 stays the floor), so
+    arm reach shrinks or grows with the player: this is the paper's "normalize the players' xyz
+    coordinates to match the height of the character" and what a physics body of that height needs
+    (a shift alone leaves a tall player's hands out of a shorter body's reach). Rotations unchanged.
+    """
+    pos = motion.pos.astype(np.float64)
+    head_z = float(np.median(pos[:, HEAD, 2]))
+    if not np.isfinite(head_z) or head_z <= 0.0:
+        raise ValueError(f"median head height {head_z} m is not positive: cannot scale to {target_m} m")
+    centre = np.array([*np.median(pos[:, HEAD, 0:2], axis=0), 0.0])
+    pos = centre + (pos - centre) * (target_m / head_z)
+    return Motion3p(pos=pos, quat=motion.quat, t0=motion.t0, fps=motion.fps)
+
+
+def to_body_frame(motion: Motion3p, target_m: float = REFERENCE_HEIGHT_M) -> tuple[Motion3p, np.ndarray, float]:
+    """Scale to ``target_m`` (:func:`scale_to_height`) and recentre on the median head ``(x, y)``
+    in one step; returns ``(motion, centre, scale)`` with ``p_body = (p - centre) * scale``
+    (``centre`` has z = 0), so :func:`from_body_frame` can map tracked motion back."""
+    pos = motion.pos.astype(np.float64)
+    head_z = float(np.median(pos[:, HEAD, 2]))
+    if not np.isfinite(head_z) or head_z <= 0.0:
+        raise ValueError(f"median head height {head_z} m is not positive: cannot scale to {target_m} m")
+    centre = np.array([*np.median(pos[:, HEAD, 0:2], axis=0), 0.0])
+    scale = target_m / head_z
+    return Motion3p(pos=(pos - centre) * scale, quat=motion.quat, t0=motion.t0, fps=motion.fps), centre, scale
+
+
+def from_body_frame(motion: Motion3p, centre: np.ndarray, scale: float) -> Motion3p:
+    """Inverse of :func:`to_body_frame`: ``p = p_body / scale + centre``."""
+    pos = motion.pos.astype(np.float64) / scale + np.asarray(centre, dtype=np.float64)
+    return Motion3p(pos=pos, quat=motion.quat, t0=motion.t0, fps=motion.fps)

@@ -40,6 +40,10 @@ REACH_ACROSS = 0.9
 #: leave the hand further back, up to the blade's reach.
 MAX_NOTE_ON_BLADE_M = 0.8
 MAX_NOTE_REACH_M = 0.8
+#: Hand anchors stay within this fraction of the neutral head height (m per m) of the shoulder: a
+#: human arm reaches about 0.42 x head height from the shoulder to the grip (the tracker's SMPL-like
+#: body: 0.635 m at 1.5044 m), less the swing's own travel; beyond it the blade does the reaching.
+ARM_REACH_FRAC = 0.40
 #: Fraction of the hand speed limit the hand may use to travel between the anchors of two swings.
 TRAVEL_SPEED_FRACTION = 0.5
 #: Reference palm normal that fixes the sign of the swing axis (see module doc).
@@ -296,6 +300,7 @@ def plan_hand(
             anchor[:-1] += move
             anchor[1:] -= move
             anchor = _pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
+    anchor = _pull_within(anchor, sh, ARM_REACH_FRAC * head_h)
 
     # Blade frames at each element's hit.
     d_e = g_dir_arr[e_group]

@@ -1,16 +1,24 @@
-"""Training and evaluation motions for the tracker from the scripted players (robosaber.players).
+"""Training and evaluation motions for the tracker: scripted players and real recordings.
 
 ``player_motions`` plays generated alternating-hand maps (``robosaber.players.maps.alternating_map``)
 with the novice, intermediate and expert skill presets, sized to the tracker's body: the player's
 height setting is the body's head height plus the 0.1 m the players put between the HMD and the
 height setting, so the 3p targets stay within the humanoid's reach without any rescaling. Output:
 60 fps ``Motion3p`` in the TorchSaber frame (metres, z up), one per (map, skill) pair, in the order
-generated. The lake's real motions can be mixed in by the caller (``train`` takes any list).
+generated. ``player_episodes`` also returns each motion's map and the player's height setting, for
+scoring the physical trajectories (the paper's Fig. 3).
+
+``recording_chunks`` cuts real recordings (BSOR or XROR files, or already-read ``Recording``
+objects) into chunks for training and evaluation, scaled so the median head height is the body's
+(:func:`robosaber.motion.normalize.scale_to_height`: a tall player's reach shrinks with them, which
+a shift alone would not do) and recentred.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from pathlib import Path
 
 from robosaber.errors import InputError
 from robosaber.motion.types import REFERENCE_HEIGHT_M, Motion3p
@@ -20,10 +28,11 @@ SKILLS = ("novice", "intermediate", "expert")
 HMD_BELOW_HEIGHT_M = 0.1
 
 
-def player_motions(count: int, duration_s: float = 8.0, seed: int = 0, nps_range: tuple[float, float] = (1.5, 6.0),
-                   head_height_m: float = REFERENCE_HEIGHT_M, skills: tuple[str, ...] = SKILLS) -> list[Motion3p]:
-    """``count`` scripted-player motions of about ``duration_s`` seconds of play each (plus the
-    players' lead-in and lead-out), notes per second drawn uniformly from ``nps_range``, skills cycled."""
+def player_episodes(count: int, duration_s: float = 8.0, seed: int = 0, nps_range: tuple[float, float] = (1.5, 6.0),
+                    head_height_m: float = REFERENCE_HEIGHT_M, skills: tuple[str, ...] = SKILLS) -> list[tuple]:
+    """``count`` scripted-player plays as ``(motion, difficulty, height_setting_m, skill_name)``:
+    about ``duration_s`` seconds of play each (plus the players' lead-in and lead-out), notes per
+    second drawn uniformly from ``nps_range``, skills cycled."""
     from robosaber.players.maps import alternating_map
     from robosaber.players.player import play
     from robosaber.players.skill import PRESETS
@@ -37,6 +46,50 @@ def player_motions(count: int, duration_s: float = 8.0, seed: int = 0, nps_range
     out = []
     for i in range(count):
         nps = float(rng.uniform(*nps_range))
-        skill = PRESETS[skills[i % len(skills)]](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
-        out.append(play(alternating_map(nps, duration_s, seed=seed + i), skill, seed=seed + i))
+        name = skills[i % len(skills)]
+        skill = PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
+        diff = alternating_map(nps, duration_s, seed=seed + i)
+        out.append((play(diff, skill, seed=seed + i), diff, float(skill.height_m), name))
+    return out
+
+
+def player_motions(count: int, duration_s: float = 8.0, seed: int = 0, nps_range: tuple[float, float] = (1.5, 6.0),
+                   head_height_m: float = REFERENCE_HEIGHT_M, skills: tuple[str, ...] = SKILLS) -> list[Motion3p]:
+    """The motions of :func:`player_episodes` alone."""
+    return [e[0] for e in player_episodes(count, duration_s, seed, nps_range, head_height_m, skills)]
+
+
+def read_recording(path: str | Path):
+    """A BSOR (``.bsor``) or XROR (any other suffix) file as a ``Recording``."""
+    from robosaber.formats.bsor import read_bsor
+    from robosaber.formats.xror import read_xror
+
+    p = Path(path)
+    data = p.read_bytes()
+    return read_bsor(data, source=str(p)) if p.suffix.lower() == ".bsor" else read_xror(data, source=str(p))
+
+
+def recording_chunks(recordings: list, chunk_s: float = 20.0, skip_s: float = 5.0, max_chunks: int | None = None,
+                     head_height_m: float = REFERENCE_HEIGHT_M, fps: float = 60.0) -> list[Motion3p]:
+    """Consecutive ``chunk_s``-second chunks of each recording (paths or ``Recording`` objects),
+    after dropping the first ``skip_s`` seconds (menus, calibration), scaled to ``head_height_m``
+    and recentred; at most ``max_chunks`` per recording. Chunk times keep the song clock (``t0``)."""
+    from robosaber.motion.convert import recording_to_motion
+    from robosaber.motion.normalize import recenter, scale_to_height
+
+    if chunk_s <= 0:
+        raise InputError("recording_chunks", f"chunk_s must be positive, got {chunk_s}")
+    out: list[Motion3p] = []
+    for rec in recordings:
+        rec = read_recording(rec) if isinstance(rec, (str, Path)) else rec
+        m = recenter(scale_to_height(recording_to_motion(rec, fps=fps), head_height_m))
+        n, start = int(round(chunk_s * fps)), int(round(skip_s * fps))
+        k = 0
+        while start + n <= len(m) and (max_chunks is None or k < max_chunks):
+            out.append(Motion3p(pos=m.pos[start:start + n], quat=m.quat[start:start + n],
+                                t0=m.t0 + start / fps, fps=fps))
+            start += n
+            k += 1
+    if not out:
+        raise InputError("recording_chunks", f"no recording was longer than {skip_s} + {chunk_s} s")
     return out

@@ -41,7 +41,7 @@ from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids, set_hand_mass_scale
-from robosaber.tracker.retarget import Retargeter, resample
+from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
 ACT_DIM = 69
@@ -98,7 +98,7 @@ class MotionBank:
     geometry (``geo`` index) because the IK depends on segment lengths, not on masses."""
 
     def __init__(self, motions: list[Motion3p], geometries: list[BodyParams], control_hz: float,
-                 device: torch.device, ik_iters: int = 6):
+                 device: torch.device, ik_iters: int = 6, workers: int | None = None):
         if not motions:
             raise InputError("MotionBank", "no motions given")
         ms = [resample(m, control_hz) for m in motions]
@@ -124,16 +124,10 @@ class MotionBank:
         self.vel, self.ang = torch.tensor(vel, **f32), torch.tensor(ang, **f32)
         ref_q, ref_v, ref_x = [], [], []
         for g in geometries:
-            rt = Retargeter(g)
-            qs, vs, xs = [], [], []
-            for m in ms:
-                r = rt.solve(m, iters=ik_iters)
-                qs.append(r.qpos)
-                vs.append(r.qvel)
-                xs.append(_body_positions(rt, r.qpos))
-            ref_q.append(np.concatenate(qs))
-            ref_v.append(np.concatenate(vs))
-            ref_x.append(np.concatenate(xs))
+            refs = _retarget_all(g, ms, ik_iters, workers)
+            ref_q.append(np.concatenate([r[0] for r in refs]))
+            ref_v.append(np.concatenate([r[1] for r in refs]))
+            ref_x.append(np.concatenate([r[2] for r in refs]))
         self.ref_qpos = torch.tensor(np.stack(ref_q), device=device, dtype=torch.float64)
         self.ref_qvel = torch.tensor(np.stack(ref_v), device=device, dtype=torch.float64)
         self.ref_xpos = torch.tensor(np.stack(ref_x), **f32)
@@ -142,14 +136,44 @@ class MotionBank:
         self.motions = ms
 
 
-def _body_positions(rt: Retargeter, qpos: np.ndarray) -> np.ndarray:
-    out = np.empty((len(qpos), 24, 3))
-    b = rt.ids["bodies"]
-    for i, q in enumerate(qpos):
-        rt.data.qpos[:] = q
-        mujoco.mj_kinematics(rt.model, rt.data)
-        out[i] = rt.data.xpos[b]
-    return out
+def ik_workers(n_motions: int, workers: int | None = None) -> int:
+    """Processes for the IK references: ``workers`` if given, else ``ROBOSABER_IK_WORKERS``, else
+    one per CPU core (at most 16) once there are 8 or more motions (below that the process start
+    costs more than it saves)."""
+    import os
+
+    if workers is None:
+        env = os.environ.get("ROBOSABER_IK_WORKERS")
+        workers = int(env) if env else (min(os.cpu_count() or 1, 16) if n_motions >= 8 else 1)
+    return max(1, min(int(workers), n_motions))
+
+
+def _refs(args: tuple):
+    return reference_poses(*args)
+
+
+def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
+    """IK references ``(qpos, qvel, body xpos)`` of every motion, in order, on ``ik_workers`` processes."""
+    n = ik_workers(len(motions), workers)
+    jobs = [(geometry, m, iters) for m in motions]
+    if n == 1:
+        return [_refs(j) for j in jobs]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    from concurrent.futures.process import BrokenProcessPool
+
+    # spawn, not fork: the caller may hold torch/Warp threads, and forking a threaded process can deadlock
+    try:
+        with ProcessPoolExecutor(n, mp_context=mp.get_context("spawn")) as pool:
+            return list(pool.map(_refs, jobs, chunksize=max(1, len(jobs) // (4 * n))))
+    except BrokenProcessPool:
+        # a script without an ``if __name__ == "__main__"`` guard cannot spawn workers: solve here
+        import warnings
+
+        warnings.warn("IK worker processes could not start (main module without a __main__ guard?); "
+                      "solving the references in this process", RuntimeWarning, stacklevel=2)
+        return [_refs(j) for j in jobs]
 
 
 class TrackingEnv:

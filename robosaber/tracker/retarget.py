@@ -31,6 +31,8 @@ W_FOOT_ROT = 0.3
 W_CHEST_ROT = 0.05  # the chest faces the head's heading unless the hands need a twist
 W_ELBOW = 0.05  # elbows hang down beside the body unless the hands need otherwise
 DAMPING = 1e-3  # Levenberg-Marquardt damping (also pulls toward the warm start)
+#: A frame whose worst tracked point stays farther than this (m) is solved again from the standing pose.
+RESTART_ERR_M = 0.05
 
 
 @dataclass
@@ -175,8 +177,9 @@ class Retargeter:
         return self.data.site_xpos[s].copy(), self.data.site_xmat[s].reshape(-1, 3, 3).copy()
 
     def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
-              q_init: np.ndarray | None = None) -> RetargetResult:
-        """Retarget every frame of ``motion`` (warm-started frame to frame)."""
+              q_init: np.ndarray | None = None, restart_iters: int = 40) -> RetargetResult:
+        """Retarget every frame of ``motion`` (warm-started frame to frame; a frame left farther than
+        ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations)."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")
         if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
@@ -189,9 +192,18 @@ class Retargeter:
         err_p, err_r = np.empty((n, 3)), np.empty((n, 3))
         for i in range(n):
             q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters)
-            qpos[i] = q
             sp, sr = self.site_poses(q)
             err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
+            if err_p[i].max() > RESTART_ERR_M:
+                # Warm starts can wind a three-hinge shoulder into a limit-bound local minimum (seen
+                # on fast expert swings: 0.25 m left with the target in reach); a fresh solve from
+                # the standing pose escapes it. Keep whichever fits better.
+                q2 = self.solve_frame(pos[i], rot[i], self.standing_pose(pos[i], rot[i]), iters=restart_iters)
+                sp2, sr2 = self.site_poses(q2)
+                e2 = np.linalg.norm(sp2 - pos[i], axis=-1)
+                if e2.sum() < err_p[i].sum():
+                    q, sp, sr, err_p[i] = q2, sp2, sr2, e2
+            qpos[i] = q
             err_r[i] = [np.linalg.norm(_rot_err(rot[i, k], sr[k])) for k in range(3)]
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
@@ -222,3 +234,18 @@ def resample(motion: Motion3p, hz: float) -> Motion3p:
 def retarget(motion: Motion3p, params: BodyParams | None = None, iters: int = 6) -> RetargetResult:
     """Full-body poses for every frame of ``motion`` (see :class:`Retargeter`)."""
     return Retargeter(params).solve(motion, iters=iters)
+
+
+def reference_poses(params: BodyParams, motion: Motion3p, iters: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """IK reference of ``motion`` for the tracking environment: ``qpos`` ``(N, nq)``, ``qvel``
+    ``(N, nv)`` and the 24 body positions ``(N, 24, 3)`` (metres, world frame) of each frame.
+    Module-level and torch-free so worker processes can run it cheaply."""
+    rt = Retargeter(params)
+    r = rt.solve(motion, iters=iters)
+    xpos = np.empty((len(r.qpos), 24, 3))
+    b = rt.ids["bodies"]
+    for i, q in enumerate(r.qpos):
+        rt.data.qpos[:] = q
+        mujoco.mj_kinematics(rt.model, rt.data)
+        xpos[i] = rt.data.xpos[b]
+    return r.qpos, r.qvel, xpos

@@ -174,3 +174,25 @@ def test_real_replay_motion(real_data):
     # speeds stay human (no placeholder jumps): < 30 m/s for hands, 5 m/s for the head
     v = np.linalg.norm(np.diff(m.pos, axis=0), axis=-1) * m.fps
     assert v[:, HEAD].max() < 5 and v[:, 1:].max() < 30
+
+
+def test_scale_to_height_and_body_frame_round_trip():
+    from robosaber.motion.normalize import from_body_frame, scale_to_height, to_body_frame
+
+    rng = np.random.default_rng(2)
+    pos = rng.normal(size=(50, 3, 3)) * 0.2 + np.array([0.3, -0.2, 1.6])
+    quat = rng.normal(size=(50, 3, 4))
+    quat /= np.linalg.norm(quat, axis=-1, keepdims=True)
+    m = Motion3p(pos=pos, quat=quat, t0=1.0, fps=60.0)
+    s = scale_to_height(m, 1.2)
+    assert np.median(s.pos[:, 0, 2]) == pytest.approx(1.2)
+    # uniform scaling about the floor point under the head: distances scale by the same factor
+    f = 1.2 / np.median(pos[:, 0, 2])
+    np.testing.assert_allclose(np.linalg.norm(s.pos[:, 1] - s.pos[:, 0], axis=-1),
+                               f * np.linalg.norm(m.pos[:, 1] - m.pos[:, 0], axis=-1), rtol=1e-6)
+    b, centre, k = to_body_frame(m, 1.2)
+    assert k == pytest.approx(f) and centre[2] == 0.0
+    np.testing.assert_allclose(np.median(b.pos[:, 0, :2], axis=0), 0.0, atol=1e-5)
+    np.testing.assert_allclose(from_body_frame(b, centre, k).pos, m.pos, atol=1e-5)
+    with pytest.raises(ValueError):
+        scale_to_height(Motion3p(pos=pos * np.array([1, 1, -1]), quat=quat), 1.5)

@@ -46,3 +46,16 @@ def test_unreachable_target_degrades_gracefully():
     res = Retargeter().solve(resample(far, 30.0))
     assert np.all(np.isfinite(res.qpos))
     assert np.min(res.err_pos[:, 1]) > 1.0
+
+
+def test_restart_escapes_a_wound_up_warm_start():
+    """A warm start stuck at the shoulder's joint limits is re-solved from the standing pose."""
+    motion = resample(swing_motion(1.0, seed=5), 30.0)
+    rt = Retargeter()
+    good = rt.solve(motion)
+    bad_init = good.qpos[0].copy()
+    for name in ("R_Shoulder_x", "R_Shoulder_y", "L_Shoulder_x", "L_Shoulder_y"):
+        j = mujoco.mj_name2id(rt.model, mujoco.mjtObj.mjOBJ_JOINT, name)
+        bad_init[rt.model.jnt_qposadr[j]] = rt.model.jnt_range[j, 1]
+    res = rt.solve(motion, q_init=bad_init)
+    assert np.max(res.err_pos) < 0.05
