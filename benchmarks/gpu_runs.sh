@@ -1,0 +1,54 @@
+#!/usr/bin/env bash
+# The GPU runs the open issues need, each one device command of a few minutes (the device tool's
+# limit is 10 minutes a command). Stage the wheels first (../shared/tools/gpu/README.md: pack.sh,
+# then one call per part with its carry); every step below then runs as
+#
+#   test -f /tmp/site/.ready && export PYTHONPATH=/tmp/site && bash benchmarks/gpu_runs.sh STEP
+#
+# and writes its results under $OUT (at most 8 files come back, two folders deep).
+#
+# Steps:
+#   tracker [SECONDS]  fine-tune the shipped tracker policy on scripted plays of all skills, synthetic
+#                      swings and chunks of 3 real replays, then evaluate on held-out plays and the 3
+#                      other replays with hands x1 and x20 (and Fig. 3 scores). Resumes when the
+#                      previous run's folder was carried as .gpu/tracker_run (copy the fetched files
+#                      there; `carry: [".gpu/tracker_run"]`). Default 420 s of training.
+#   tracker-eval       evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
+#   speed              physics steps/s of our humanoid vs mujoco_warp testspeed (1024-32768 worlds),
+#                      and the generator's 3-minute-map play time with 64 candidates on CUDA.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+: "${OUT:?set OUT (the device tool does)}"
+export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}"
+R="${REAL_DATA:-../shared/data/real}"
+TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
+EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
+step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | speed}"
+
+case "$step" in
+  tracker)
+    mkdir -p "$OUT/run"
+    if [ -f .gpu/tracker_run/ckpt_latest.pt ]; then cp .gpu/tracker_run/* "$OUT/run/"; fi
+    python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
+      --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
+      --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3 \
+      2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration=" || true
+    rm -f "$OUT/run/metrics.jsonl.tmp"
+    ;;
+  tracker-eval)
+    mkdir -p "$OUT/run"
+    init=models/tracker/policy.pt
+    if [ -f .gpu/tracker_run/policy.pt ]; then init=.gpu/tracker_run/policy.pt; fi
+    python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds 0 --init "$init" \
+      --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3
+    ;;
+  speed)
+    timeout 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \
+      --json "$OUT/tracker_speed.json" | tee "$OUT/tracker_speed.txt"
+    timeout 200 python3 benchmarks/generator_play.py --device cuda --maps 1 8 32 | tee "$OUT/generator_play.txt"
+    ;;
+  *)
+    echo "unknown step $step" >&2
+    exit 2
+    ;;
+esac
