@@ -14,5 +14,7 @@ from stages.report_corpus import ReportCorpus
 from stages.scan_inbox import ScanInbox
 from stages.score_replays import ScoreReplays
 from stages.train_generator import TrainGenerator
+from stages.train_tracker import TrainTracker
 
-ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays, ReportCorpus, Playtest, PspEval, TrainGenerator]
+ALL_STAGES = [ScanInbox, IngestMaps, IngestReplays, IngestTruth, LinkReplays, ScoreReplays, ReportCorpus, Playtest, PspEval, TrainGenerator,
+              TrainTracker]

@@ -69,27 +69,38 @@ def read_recording(path: str | Path):
     return read_bsor(data, source=str(p)) if p.suffix.lower() == ".bsor" else read_xror(data, source=str(p))
 
 
+def motion_chunks(motion: Motion3p, chunk_s: float = 20.0, skip_s: float = 5.0, max_chunks: int | None = None,
+                  head_height_m: float = REFERENCE_HEIGHT_M) -> list[Motion3p]:
+    """Consecutive ``chunk_s``-second chunks of ``motion`` (raw player coordinates) after dropping the
+    first ``skip_s`` seconds (menus, calibration), scaled to ``head_height_m`` and recentred
+    (:func:`robosaber.motion.normalize.to_body_frame` over the whole motion); at most ``max_chunks``.
+    Chunk times keep the song clock (``t0``)."""
+    from robosaber.motion.normalize import to_body_frame
+
+    if chunk_s <= 0:
+        raise InputError("motion_chunks", f"chunk_s must be positive, got {chunk_s}")
+    m, _, _ = to_body_frame(motion, head_height_m)
+    fps = m.fps
+    n, start = int(round(chunk_s * fps)), int(round(skip_s * fps))
+    out: list[Motion3p] = []
+    while start + n <= len(m) and (max_chunks is None or len(out) < max_chunks):
+        out.append(Motion3p(pos=m.pos[start:start + n], quat=m.quat[start:start + n], t0=m.t0 + start / fps, fps=fps))
+        start += n
+    return out
+
+
 def recording_chunks(recordings: list, chunk_s: float = 20.0, skip_s: float = 5.0, max_chunks: int | None = None,
                      head_height_m: float = REFERENCE_HEIGHT_M, fps: float = 60.0) -> list[Motion3p]:
-    """Consecutive ``chunk_s``-second chunks of each recording (paths or ``Recording`` objects),
-    after dropping the first ``skip_s`` seconds (menus, calibration), scaled to ``head_height_m``
-    and recentred; at most ``max_chunks`` per recording. Chunk times keep the song clock (``t0``)."""
+    """:func:`motion_chunks` of each recording (paths or ``Recording`` objects) resampled to ``fps``;
+    at most ``max_chunks`` per recording. Raises when no recording yields a chunk."""
     from robosaber.motion.convert import recording_to_motion
-    from robosaber.motion.normalize import recenter, scale_to_height
 
     if chunk_s <= 0:
         raise InputError("recording_chunks", f"chunk_s must be positive, got {chunk_s}")
     out: list[Motion3p] = []
     for rec in recordings:
         rec = read_recording(rec) if isinstance(rec, (str, Path)) else rec
-        m = recenter(scale_to_height(recording_to_motion(rec, fps=fps), head_height_m))
-        n, start = int(round(chunk_s * fps)), int(round(skip_s * fps))
-        k = 0
-        while start + n <= len(m) and (max_chunks is None or k < max_chunks):
-            out.append(Motion3p(pos=m.pos[start:start + n], quat=m.quat[start:start + n],
-                                t0=m.t0 + start / fps, fps=fps))
-            start += n
-            k += 1
+        out += motion_chunks(recording_to_motion(rec, fps=fps), chunk_s, skip_s, max_chunks, head_height_m)
     if not out:
         raise InputError("recording_chunks", f"no recording was longer than {skip_s} + {chunk_s} s")
     return out

@@ -1,0 +1,108 @@
+"""train_tracker stage: off by default; a tiny CPU run trains on lake recordings, logs metrics,
+evaluates held-out recordings, names its weights, and a longer run resumes from the checkpoint."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+import pipeline.commands  # noqa: F401  (registers the domain commands)
+from pipeline.cli import app
+
+runner = CliRunner()
+
+TINY = [
+    "--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600",
+    "--set", "train_tracker.enabled=true", "--set", "train_tracker.nworld=2",
+    "--set", "train_tracker.scripted_plays=1", "--set", "train_tracker.swings=1",
+    "--set", "train_tracker.play_duration_s=2", "--set", "train_tracker.chunk_s=5",
+    "--set", "train_tracker.eval_chunk_s=4", "--set", "train_tracker.eval_chunks_per_recording=1",
+    "--set", "train_tracker.max_recordings=2", "--set", "train_tracker.save_every=1",
+    "--set", "train_tracker.hand_mass_scales=[1.0, 20.0]",
+]  # fmt: skip
+
+
+def _invoke(*args: str):
+    return runner.invoke(app, list(args), catch_exceptions=False)
+
+
+def _json(lake: Path, query: str) -> list[dict]:
+    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
+    assert res.exit_code == 0, res.output
+    return json.loads(res.output)
+
+
+def _last_run(lake: Path) -> dict:
+    return _json(lake, "SELECT run_id, status, message, error FROM runs WHERE stage = 'train_tracker' "
+                       "ORDER BY started_at DESC LIMIT 1")[0]
+
+
+@pytest.fixture(scope="module")
+def lake(tmp_path_factory) -> Path:
+    import os
+
+    # a handful of short motions: worker processes for the IK would cost more than they save
+    os.environ["ROBOSABER_IK_WORKERS"] = "1"
+    from pipeline.demo import DemoConfig, write_demo_corpus
+    from pipeline.lake import Lake
+
+    root = tmp_path_factory.mktemp("trklake")
+    cfg = DemoConfig(n_maps=3, n_users=2, plays_per_user=2, min_duration_s=20, max_duration_s=22, workers=1)
+    write_demo_corpus(Lake(root).raw_dir, cfg)
+    res = _invoke("--lake", str(root), "run", "--until", "link_replays", "--set", "runtime.use_ray=false",
+                  "--set", "ingest_replays.min_frames=600")
+    assert res.exit_code == 0, res.output
+    yield root
+    os.environ.pop("ROBOSABER_IK_WORKERS", None)
+
+
+def test_disabled_by_default(lake):
+    res = _invoke("--lake", str(lake), "run", "--only", "train_tracker", "--set", "runtime.use_ray=false")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert run["status"] == "succeeded" and "disabled" in run["message"]
+
+
+def test_trains_evaluates_and_resumes(lake):
+    import torch
+
+    from robosaber.tracker.policy import ActorCritic
+
+    res = _invoke("--lake", str(lake), "run", "--only", "train_tracker", *TINY, "--set", "train_tracker.iterations=1")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert run["status"] == "succeeded", run
+    assert "iteration 1" in run["message"] and "held-out hand error" in run["message"]
+    weights = Path(run["message"].split("weights ")[1].strip())
+    assert weights.name == "policy.pt" and weights.exists()
+    assert isinstance(ActorCritic.load(weights, device="cpu"), torch.nn.Module)
+    train_rows = _json(lake, "SELECT iteration, metric, value, run_id FROM tracker_metrics WHERE split = 'train'")
+    assert {r["iteration"] for r in train_rows} == {1}
+    assert {"reward", "pos_err_left", "pos_err_right"} <= {r["metric"] for r in train_rows}
+    splits = {r["split"] for r in _json(lake, "SELECT DISTINCT split FROM tracker_metrics")}
+    assert splits == {"train", "heldout/ppo/hands_x1", "heldout/ppo/hands_x20",
+                      "heldout/ik_baseline/hands_x1", "heldout/ik_baseline/hands_x20"}
+    err = _json(lake, "SELECT value FROM tracker_metrics WHERE split = 'heldout/ppo/hands_x1' AND metric = 'pos_mean_left'")
+    assert 0.0 < err[0]["value"] < 0.5  # metres: the body follows the held-out hand, not perfectly
+
+    # more iterations: the same model id continues from its checkpoint; iteration 1 keeps its run id
+    res = _invoke("--lake", str(lake), "run", "--only", "train_tracker", *TINY, "--set", "train_tracker.iterations=2")
+    assert res.exit_code == 0, res.output
+    run2 = _last_run(lake)
+    assert run2["status"] == "succeeded" and "iteration 2" in run2["message"], run2
+    assert Path(run2["message"].split("weights ")[1].strip()) == weights
+    rows = _json(lake, "SELECT iteration, run_id FROM tracker_metrics WHERE split = 'train' AND metric = 'reward' ORDER BY iteration")
+    assert [r["iteration"] for r in rows] == [1, 2]
+    assert rows[0]["run_id"] == run["run_id"] and rows[1]["run_id"] == run2["run_id"]
+
+
+def test_bad_init_path_fails_clearly(lake, tmp_path):
+    missing = tmp_path / "nope.pt"
+    res = runner.invoke(app, ["--lake", str(lake), "run", "--only", "train_tracker", *TINY,
+                              "--set", f"train_tracker.init_from={missing}"])
+    run = _last_run(lake)
+    assert run["status"] == "failed" and str(missing) in (run["error"] or ""), run
+    assert res.exit_code != 0
