@@ -26,22 +26,15 @@ DEFAULT_POLICY = Path(__file__).resolve().parents[1] / "models" / "tracker" / "p
 
 
 def _motion_from_lake(recording_id: str):
-    import pyarrow.compute as pc
-
-    from robosaber.motion.types import Motion3p
-    from schemas.replays import motion_bucket
+    from pipeline.motion_reader import read_motions
 
     lake = _lake(_config(None, []))
-    t = lake.read("replay_motion", partitions={"bucket": [motion_bucket(recording_id)]})
-    t = t.filter(pc.equal(t.column("recording_id"), recording_id))
-    if t.num_rows == 0:
-        console.print(f"[red]error:[/red] no recording {recording_id!r} in the lake {lake.uri} (and no such file)")
+    motions, skipped = read_motions(lake, [recording_id])
+    if recording_id not in motions:
+        why = skipped.get(recording_id, "not found")
+        console.print(f"[red]error:[/red] recording {recording_id!r} in the lake {lake.uri}: {why} (and no such file)")
         raise typer.Exit(2)
-    t = t.sort_by("frame")
-    pose = np.asarray(t.column("pose").combine_chunks().flatten()).reshape(-1, 27)
-    times = np.asarray(t.column("t"))
-    fps = 1.0 / float(np.median(np.diff(times))) if len(times) > 1 else 60.0
-    return Motion3p.from_pose27(pose, t0=float(times[0]), fps=round(fps, 6))
+    return motions[recording_id]
 
 
 @app.command()

@@ -1,4 +1,4 @@
-"""train_tracker stage: off by default; a tiny CPU run trains on lake recordings, logs metrics,
+"""train_tracker stage and `robosaber track`. The stage: off by default; a tiny CPU run trains on lake recordings, logs metrics,
 evaluates held-out recordings, names its weights, and a longer run resumes from the checkpoint."""
 
 from __future__ import annotations
@@ -106,3 +106,32 @@ def test_bad_init_path_fails_clearly(lake, tmp_path):
     run = _last_run(lake)
     assert run["status"] == "failed" and str(missing) in (run["error"] or ""), run
     assert res.exit_code != 0
+
+
+def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
+    import numpy as np
+
+    import pipeline.commands_track  # noqa: F401  (registers `track`)
+    from robosaber.formats.bsor import read_bsor
+    from robosaber.formats.xror import read_xror
+    from robosaber.motion.convert import recording_to_motion
+
+    bsor = real_data / "metaguard-simsaber" / "king-for-a-day" / "replay.bsor"
+    out_file = tmp_path / "phys.xror"
+    res = _invoke("track", str(bsor), "--seconds", "1.5", "--json", "--out", str(out_file))
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.output.strip().splitlines()[-1])
+    for key in ("mean_hand_error_m", "p95_hand_error_m", "mean_head_error_m", "falls", "resets", "scale"):
+        assert key in got
+    assert 0.0 < got["mean_hand_error_m"] < 0.5 and 0.7 < got["scale"] < 1.0  # a 1.74 m head, scaled down
+    # the physical motion comes back in the recording's own frame and size
+    raw = recording_to_motion(read_bsor(bsor.read_bytes()), fps=60.0)
+    phys = recording_to_motion(read_xror(out_file.read_bytes()), fps=60.0)
+    assert np.median(phys.pos[:, 0, 2]) == pytest.approx(np.median(raw.pos[: len(phys), 0, 2]), abs=0.1)
+
+    rid = _json(lake, "SELECT recording_id FROM replay_links WHERE usable LIMIT 1")[0]["recording_id"]
+    res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output.strip().splitlines()[-1])["recording"] == rid
+    res = runner.invoke(app, ["--lake", str(lake), "track", "no-such-recording"])
+    assert res.exit_code == 2 and "no-such-recording" in res.output
