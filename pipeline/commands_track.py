@@ -46,6 +46,8 @@ def track(
     seconds: Optional[float] = typer.Option(None, "--seconds", help="track only the first S seconds"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     out_file: Optional[Path] = typer.Option(None, "--out", help="write the physical 3p motion as XROR"),
+    video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.gif)"),
+    video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
     from robosaber.errors import InputError
@@ -99,6 +101,16 @@ def track(
         out_file.write_bytes(write_xror(motion_to_recording(from_body_frame(res.motion[0], centre, scale),
                                                                recording_id=out_file.stem)))
         result["out"] = str(out_file)
+    if video is not None:
+        from robosaber.tracker.render import render_clip
+
+        try:
+            render_clip(res.qpos[0], res.fps, video, body=BodyParams(hand_mass_scale=hand_mass_scale),
+                        t0=res.motion[0].t0, seconds=video_seconds)
+        except (InputError, RuntimeError) as exc:
+            console.print(f"[red]error:[/red] --video {video}: {exc}")
+            raise typer.Exit(2)
+        result["video"] = str(video)
     if as_json:
         print(json.dumps(result))
         return

@@ -148,6 +148,14 @@ class BodyParams:
         d["masses"] = dict(self.masses)
         return d
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "BodyParams":
+        """Inverse of :meth:`to_dict` (``masses`` as a name -> kg mapping)."""
+        d = dict(d)
+        if isinstance(d.get("masses"), dict):
+            d["masses"] = tuple(d["masses"].items())
+        return cls(**d)
+
     def geometry_key(self) -> tuple[float, float]:
         """Parameters that change the model's geometry (not just masses): worlds sharing this key
         can share one batched mujoco_warp model."""

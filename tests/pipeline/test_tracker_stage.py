@@ -118,12 +118,14 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
 
     bsor = real_data / "metaguard-simsaber" / "king-for-a-day" / "replay.bsor"
     out_file = tmp_path / "phys.xror"
-    res = _invoke("track", str(bsor), "--seconds", "1.5", "--json", "--out", str(out_file))
+    res = _invoke("track", str(bsor), "--seconds", "1.5", "--json", "--out", str(out_file),
+                  "--video", str(tmp_path / "clip.gif"), "--video-seconds", "0.5")
     assert res.exit_code == 0, res.output
     got = json.loads(res.output.strip().splitlines()[-1])
     for key in ("mean_hand_error_m", "p95_hand_error_m", "mean_head_error_m", "falls", "resets", "scale"):
         assert key in got
     assert 0.0 < got["mean_hand_error_m"] < 0.5 and 0.7 < got["scale"] < 1.0  # a 1.74 m head, scaled down
+    assert got["video"] == str(tmp_path / "clip.gif") and (tmp_path / "clip.gif").stat().st_size > 1000
     # the physical motion comes back in the recording's own frame and size
     raw = recording_to_motion(read_bsor(bsor.read_bytes()), fps=60.0)
     phys = recording_to_motion(read_xror(out_file.read_bytes()), fps=60.0)
