@@ -118,14 +118,12 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
 
     bsor = real_data / "metaguard-simsaber" / "king-for-a-day" / "replay.bsor"
     out_file = tmp_path / "phys.xror"
-    res = _invoke("track", str(bsor), "--seconds", "1.5", "--json", "--out", str(out_file),
-                  "--video", str(tmp_path / "clip.gif"), "--video-seconds", "0.5")
+    res = _invoke("track", str(bsor), "--seconds", "1.5", "--json", "--out", str(out_file))
     assert res.exit_code == 0, res.output
     got = json.loads(res.output.strip().splitlines()[-1])
     for key in ("mean_hand_error_m", "p95_hand_error_m", "mean_head_error_m", "falls", "resets", "scale"):
         assert key in got
     assert 0.0 < got["mean_hand_error_m"] < 0.5 and 0.7 < got["scale"] < 1.0  # a 1.74 m head, scaled down
-    assert got["video"] == str(tmp_path / "clip.gif") and (tmp_path / "clip.gif").stat().st_size > 1000
     # the physical motion comes back in the recording's own frame and size
     raw = recording_to_motion(read_bsor(bsor.read_bytes()), fps=60.0)
     phys = recording_to_motion(read_xror(out_file.read_bytes()), fps=60.0)
@@ -137,3 +135,17 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
     assert json.loads(res.output.strip().splitlines()[-1])["recording"] == rid
     res = runner.invoke(app, ["--lake", str(lake), "track", "no-such-recording"])
     assert res.exit_code == 2 and "no-such-recording" in res.output
+
+
+def test_track_command_video(tmp_path, real_data):
+    import pipeline.commands_track  # noqa: F401  (registers `track`)
+
+    bsor = real_data / "metaguard-simsaber" / "as-it-was" / "replay.bsor"
+    clip = tmp_path / "clip.gif"
+    res = runner.invoke(app, ["track", str(bsor), "--seconds", "1", "--json", "--video", str(clip), "--video-seconds", "0.5"])
+    if res.exit_code == 2 and "offscreen rendering failed" in res.output:
+        pytest.skip(f"no offscreen OpenGL here: {res.output.strip()[-200:]}")
+    assert res.exit_code == 0, res.output
+    assert json.loads(res.output.strip().splitlines()[-1])["video"] == str(clip) and clip.stat().st_size > 1000
+    res = runner.invoke(app, ["track", str(bsor), "--seconds", "1", "--video", str(tmp_path / "clip.mp4")])
+    assert res.exit_code == 2 and "GIF" in res.output
