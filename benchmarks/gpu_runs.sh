@@ -14,6 +14,10 @@
 #                      previous run's folder was carried as .gpu/tracker_run (copy the fetched files
 #                      there; `carry: [".gpu/tracker_run"]`). Default 420 s of training.
 #   tracker-eval       evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
+#   generator [SECONDS] train the Table-1 generator on the demo corpus exported beforehand on the CPU
+#                      side (`python benchmarks/generator_gpu_train.py export --lake ./lake --out
+#                      .gpu/gen/corpus.pkl.gz`, carry ".gpu/gen"), resuming from .gpu/gen/run when
+#                      carried back there, then play the held-out maps with 64 candidates vs argmax.
 #   speed              physics steps/s of our humanoid vs mujoco_warp testspeed (1024-32768 worlds),
 #                      and the generator's 3-minute-map play time with 64 candidates on CUDA.
 set -euo pipefail
@@ -23,7 +27,7 @@ export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || ech
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
-step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | speed}"
+step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed}"
 
 case "$step" in
   tracker)
@@ -41,6 +45,13 @@ case "$step" in
     if [ -f .gpu/tracker_run/policy.pt ]; then init=.gpu/tracker_run/policy.pt; fi
     python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds 0 --init "$init" \
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3
+    ;;
+  generator)
+    resume=()
+    if [ -d .gpu/gen/run ]; then resume=(--resume-from .gpu/gen/run); fi
+    python3 benchmarks/generator_gpu_train.py train --corpus .gpu/gen/corpus.pkl.gz --out "$OUT/gen" \
+      --preset paper --seconds "${2:-360}" --eval-candidates 64 --eval-difficulties 5 "${resume[@]}" \
+      2>&1 | tee "$OUT/gen/log.txt"
     ;;
   speed)
     timeout 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \

@@ -222,7 +222,10 @@ def simulate(
         dead_t = torch.zeros((B, N), dtype=torch.bool, device=dev)
     else:
         dead_t = torch.as_tensor(dead, device=dev).to(torch.bool)
-        dead_t = dead_t.reshape(-1, N).expand(B, N) if dead_t.dim() == 1 or dead_t.shape[0] == 1 else dead_t
+        if N == 0:  # a window without notes: reshape(-1, 0) is ambiguous, and nothing can be dead
+            dead_t = torch.zeros((B, 0), dtype=torch.bool, device=dev)
+        elif dead_t.dim() == 1 or dead_t.shape[0] == 1:
+            dead_t = dead_t.reshape(-1, N).expand(B, N)
         if dead_t.shape != (B, N):
             raise ValueError(f"dead must be (N,) or (B, N) = ({B}, {N}), got {tuple(dead_t.shape)}")
     dead_u8 = dead_t.to(torch.uint8).contiguous()

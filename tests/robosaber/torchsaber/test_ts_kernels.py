@@ -99,3 +99,14 @@ def test_frame_times_path_equals_uniform(helpers, rules):
     torch.testing.assert_close(a.reward, b.reward)
     with pytest.raises(ValueError):
         simulate(pos, quat, None, objs, cfg, frame_times=times.flip(0))
+
+
+def test_window_without_notes_accepts_an_empty_dead_mask(helpers):
+    """A chunk between notes (only bombs or nothing in reach) scores with a (N,) = (0,) dead mask."""
+    cfg = TorchSaberConfig.torchsaber()
+    objs = prepare_objects(helpers.random_difficulty(5, n_notes=10, t_max=10.0), cfg)
+    w = objs.window(30.0, 30.0 + 16 / 60)  # long after the last note
+    assert w.n_notes == 0
+    pos, quat = helpers.random_motion(5, B=1, F=17)
+    res = simulate(pos, quat, 30.0, w, cfg, dead=torch.zeros(0, dtype=torch.bool))
+    assert res.outcome.shape == (1, 0)

@@ -1,0 +1,168 @@
+"""Time-boxed generator training on a bare GPU machine, from a corpus exported from the lake.
+
+The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or Ray, so the
+``train_generator`` stage cannot read the lake there. Two steps instead:
+
+1. Here (any machine with the project installed), export the stage's training pairs and held-out
+   difficulties of a lake to one gzipped pickle (the same selection ``train_generator`` makes)::
+
+       python benchmarks/generator_gpu_train.py export --lake ./lake --out .gpu/gen/corpus.pkl.gz
+
+2. On the GPU (wheels staged per /work/shared/tools/gpu/README.md, carry ``.gpu/gen``)::
+
+       python3 benchmarks/generator_gpu_train.py train --corpus .gpu/gen/corpus.pkl.gz \\
+           --out $OUT/gen --preset paper --seconds 420 --eval-candidates 64
+
+   Training resumes from the newest ``step_*.pt`` in ``--out`` (carry the fetched folder back as
+   ``--out``'s source with ``--resume-from``); every ``--chunk-steps`` steps it checks the clock.
+   At the end it writes ``generator.pt`` (weights and config, what ``robosaber play --model``
+   reads), ``metrics.json`` and ``eval.json``: the held-out difficulties played with
+   ``--eval-candidates`` candidates and with argmax selection, scored by TorchSaber (r_TS) and
+   the game rules (score fraction), per difficulty, plus the wall time per play.
+"""
+
+from __future__ import annotations
+
+import argparse
+import gzip
+import json
+import pickle
+import shutil
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+
+def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
+    from pipeline.lake import Lake
+    from robosaber.formats.maps import read_map
+    from stages.train_generator import LakeRecordingPairs, select_data
+
+    lake = Lake(lake_root)
+    train_items, val_items, held = select_data(lake, holdout_maps, seed)
+    pairs = list(LakeRecordingPairs(lake.uri, train_items, fps=60.0))
+    raw = Path(lake.raw_dir)
+    val = [(f"{src}/{c}/{d}", read_map(raw / src).difficulty(d, c)) for src, c, d in val_items]
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    with gzip.open(out, "wb", compresslevel=6) as f:
+        pickle.dump({"pairs": pairs, "val": val, "held_out_maps": held, "lake": lake.uri,
+                     "versions": {t: lake.table_version(t) for t in ("replay_links", "replay_motion", "maps")}}, f)
+    frames = sum(len(m) for m, _ in pairs)
+    print(f"exported {len(pairs)} recordings ({frames / 3600:.1f} min at 60 fps) and {len(val)} held-out "
+          f"difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB)")
+
+
+def _config(preset: str, overrides: list[str], seed: int):
+    from robosaber.generator import GeneratorConfig, tiny
+
+    cfg = tiny() if preset == "tiny" else GeneratorConfig()
+    changes = {}
+    for o in overrides:
+        k, v = o.split("=", 1)
+        cur = getattr(cfg, k)
+        changes[k] = (v.lower() in ("1", "true", "yes")) if isinstance(cur, bool) else type(cur)(v) if isinstance(cur, (int, float)) else v
+    return cfg.replace(**changes, seed=seed)
+
+
+def _scores(motion, diff, height_m: float) -> tuple[float, float]:
+    from robosaber.torchsaber import TorchSaberConfig, score_motion
+
+    ts = score_motion(motion, diff, replace(TorchSaberConfig.torchsaber(), player_height=height_m)).to_numpy()
+    g = score_motion(motion, diff, replace(TorchSaberConfig.game(), player_height=height_m)).to_numpy()
+    return float(np.asarray(ts["r_ts"])[0]), float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
+
+
+def train_cmd(a) -> None:
+    from robosaber.generator import WindowStream, load_generator, train
+    from robosaber.generator.infer import play
+    from robosaber.generator.ts_scorer import TorchSaberScorer
+
+    t_start = time.time()
+    with gzip.open(a.corpus, "rb") as f:
+        corpus = pickle.load(f)
+    cfg = _config(a.preset, a.set or [], a.seed)
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if a.resume_from and not any(out.glob("step_*.pt")):
+        for p in Path(a.resume_from).glob("*"):
+            shutil.copy(p, out / p.name)
+    stream = WindowStream(corpus["pairs"], cfg, seed=cfg.seed)
+    done = max([int(p.stem.split("_")[1]) for p in out.glob("step_*.pt")], default=0)
+    print(f"{len(corpus['pairs'])} recordings, {len(corpus['val'])} held-out difficulties; resuming at step {done}; "
+          f"device {a.device}", flush=True)
+    metrics: list = []
+    res = None
+    while time.time() - t_start < a.seconds and done < a.max_steps:
+        target = min(done + a.chunk_steps, a.max_steps)
+        res = train(cfg.replace(checkpoint_every=a.chunk_steps, log_every=max(a.chunk_steps // 5, 1)), stream,
+                    checkpoint_dir=out, resume=True, max_steps=target, device=a.device)
+        done = res.step
+        metrics = res.metrics
+        last = {k: v for m in metrics for k, v in m.items()}
+        print(f"step {done} loss {last.get('loss', float('nan')):.4f} recon {last.get('recon', float('nan')):.4f} "
+              f"({time.time() - t_start:.0f} s)", flush=True)
+    ckpts = sorted(out.glob("step_*.pt"))
+    if not ckpts:
+        raise SystemExit("no checkpoint: nothing trained")
+    state = torch.load(ckpts[-1], map_location="cpu", weights_only=False)
+    torch.save({k: state[k] for k in ("model", "config", "step", "metrics")}, out / "generator.pt")
+    for old in ckpts[:-1]:  # keep the fetch-back small: the newest checkpoint resumes
+        old.unlink()
+    (out / "metrics.json").write_text(json.dumps(state.get("metrics", metrics), default=float))
+    model = load_generator(out / "generator.pt", device=a.device)
+    train_s = time.time() - t_start
+    rows = []
+    for name, diff in corpus["val"][: a.eval_difficulties]:
+        row = {"difficulty": name, "notes": int(len(diff.notes.time_s))}
+        for label, kw in (("candidates", {"n_candidates": a.eval_candidates}), ("argmax", {"argmax": True, "n_candidates": 1})):
+            t1 = time.time()
+            r = play(model, diff, lookahead_s=a.lookahead, seed=0, scorer=TorchSaberScorer.from_generator_config(cfg),
+                     device=a.device, **kw)
+            row[f"{label}_wall_s"] = time.time() - t1
+            row[f"{label}_ts"], row[f"{label}_score"] = _scores(r.motion, diff, cfg.player_height_m)
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    report = {"step": int(state["step"]), "train_s": train_s, "preset": a.preset, "overrides": a.set,
+              "device": torch.cuda.get_device_name(0) if torch.cuda.is_available() else "cpu", "eval": rows,
+              "mean": {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k not in ("difficulty", "notes")} if rows else {}}
+    (out / "eval.json").write_text(json.dumps(report, indent=1))
+    print(json.dumps(report["mean"], indent=1))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    e = sub.add_parser("export")
+    e.add_argument("--lake", required=True)
+    e.add_argument("--out", required=True)
+    e.add_argument("--holdout-maps", type=int, default=2)
+    e.add_argument("--seed", type=int, default=0)
+    t = sub.add_parser("train")
+    t.add_argument("--corpus", required=True)
+    t.add_argument("--out", required=True)
+    t.add_argument("--resume-from", default=None, help="folder with an earlier run's step_*.pt")
+    t.add_argument("--preset", choices=("tiny", "paper"), default="paper")
+    t.add_argument("--set", action="append", help="generator config field=value (repeatable)")
+    t.add_argument("--seconds", type=float, default=420.0)
+    t.add_argument("--max-steps", type=int, default=1_000_000)
+    t.add_argument("--chunk-steps", type=int, default=500)
+    t.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--eval-difficulties", type=int, default=8)
+    t.add_argument("--eval-candidates", type=int, default=64)
+    t.add_argument("--lookahead", type=float, default=2.0)
+    a = ap.parse_args()
+    if a.cmd == "export":
+        export(a.lake, a.out, a.holdout_maps, a.seed)
+    else:
+        train_cmd(a)
+
+
+if __name__ == "__main__":
+    main()
