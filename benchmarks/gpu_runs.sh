@@ -47,6 +47,7 @@ case "$step" in
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3
     ;;
   generator)
+    mkdir -p "$OUT/gen"
     resume=()
     if [ -d .gpu/gen/run ]; then resume=(--resume-from .gpu/gen/run); fi
     python3 benchmarks/generator_gpu_train.py train --corpus .gpu/gen/corpus.pkl.gz --out "$OUT/gen" \
