@@ -48,14 +48,15 @@ def test_unreachable_target_degrades_gracefully():
     assert np.min(res.err_pos[:, 1]) > 1.0
 
 
-def test_restart_escapes_a_wound_up_warm_start():
-    """A warm start stuck at the shoulder's joint limits is re-solved from the standing pose."""
-    motion = resample(swing_motion(1.0, seed=5), 30.0)
-    rt = Retargeter()
-    good = rt.solve(motion)
-    bad_init = good.qpos[0].copy()
-    for name in ("R_Shoulder_x", "R_Shoulder_y", "L_Shoulder_x", "L_Shoulder_y"):
-        j = mujoco.mj_name2id(rt.model, mujoco.mjtObj.mjOBJ_JOINT, name)
-        bad_init[rt.model.jnt_qposadr[j]] = rt.model.jnt_range[j, 1]
-    res = rt.solve(motion, q_init=bad_init)
-    assert np.max(res.err_pos) < 0.05
+def test_restart_escapes_limit_bound_minima(monkeypatch):
+    """Fast expert swings wind the warm-started shoulder into its limits; the restart from the
+    standing pose gets those frames back (seen: p95 error 0.21 m without, 0.02 m with)."""
+    import robosaber.tracker.retarget as R
+    from robosaber.tracker.data import player_motions
+
+    motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)  # the expert play
+    with_restart = Retargeter().solve(motion).err_pos
+    monkeypatch.setattr(R, "RESTART_ERR_M", float("inf"))
+    without = Retargeter().solve(motion).err_pos
+    assert np.percentile(without, 95) > 0.1
+    assert np.percentile(with_restart, 95) < 0.04 and with_restart.mean() < 0.01
