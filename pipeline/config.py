@@ -32,6 +32,8 @@ class RuntimeConfig(StrictModel):
     address: str | None = None
     #: CPUs for a local Ray; ``None`` = all cores of the machine.
     num_cpus: int | None = None
+    #: GPUs for a local Ray; ``None`` = the ones Ray detects.
+    num_gpus: int | None = None
     #: Object store size for a local Ray (MiB); the Ray default (30 % of RAM) is too greedy for laptops.
     object_store_mb: int = 512
     #: Run stage tasks in-process without Ray (debugging; the tests of the library use this).

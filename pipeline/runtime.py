@@ -18,11 +18,20 @@ from pipeline.config import RuntimeConfig
 log = logging.getLogger(__name__)
 
 
-def _run_chunk(fn: Callable[[Any], Any], items: Sequence[Any]) -> tuple[str, list[Any]]:
+def _run_chunk(fn: Callable[[Any], Any], items: Sequence[Any], batched: bool = False) -> tuple[str, list[Any]]:
     import ray
 
     node = ray.get_runtime_context().get_node_id()
-    return node, [fn(item) for item in items]
+    return node, _apply(fn, items, batched)
+
+
+def _apply(fn: Callable[[Any], Any], items: Sequence[Any], batched: bool) -> list[Any]:
+    if not batched:
+        return [fn(item) for item in items]
+    out = list(fn(list(items)))
+    if len(out) != len(items):
+        raise RuntimeError(f"batched function {getattr(fn, '__name__', fn)} returned {len(out)} results for {len(items)} items")
+    return out
 
 
 def _stream_udf(batch, fn):
@@ -65,6 +74,7 @@ class Runtime:
         else:
             ray.init(
                 num_cpus=self.config.num_cpus or os.cpu_count() or 1,
+                num_gpus=self.config.num_gpus,
                 object_store_memory=self.config.object_store_mb * 1024 * 1024,
                 include_dashboard=False,
                 log_to_driver=False,
@@ -104,13 +114,16 @@ class Runtime:
         desc: str = "working",
         chunk_size: int = 1,
         num_cpus: float = 1.0,
+        num_gpus: float = 0.0,
+        batched: bool = False,
         max_in_flight: int | None = None,
     ) -> list[Any]:
         """Apply ``fn`` to every item (in parallel on Ray), returning results in input order."""
         items = list(items)
         results: list[Any] = [None] * len(items)
         for i, r in self.imap_unordered(
-            fn, items, desc=desc, chunk_size=chunk_size, num_cpus=num_cpus, max_in_flight=max_in_flight
+            fn, items, desc=desc, chunk_size=chunk_size, num_cpus=num_cpus, num_gpus=num_gpus, batched=batched,
+            max_in_flight=max_in_flight,
         ):
             results[i] = r
         return results
@@ -123,30 +136,38 @@ class Runtime:
         desc: str = "working",
         chunk_size: int = 1,
         num_cpus: float = 1.0,
+        num_gpus: float = 0.0,
+        batched: bool = False,
         max_in_flight: int | None = None,
     ) -> Iterator[tuple[int, Any]]:
         """Yield ``(index, fn(item))`` as results complete, with at most ``max_in_flight`` chunks out.
 
         ``fn`` must be a module-level function (picklable). The driver holds only the results in
-        flight, so memory stays bounded however many items there are.
+        flight, so memory stays bounded however many items there are. Each Ray task runs one chunk
+        of ``chunk_size`` items with ``num_cpus`` CPUs and ``num_gpus`` GPUs (fractions share a GPU:
+        0.25 runs four tasks on one card). ``batched``: ``fn`` takes the chunk's list of items and
+        returns one result per item, so a task can batch its items on the GPU.
         """
         items = list(items)
         chunks = [list(range(i, min(i + chunk_size, len(items)))) for i in range(0, len(items), max(1, chunk_size))]
         with self._progress(desc, len(items)) as (progress, task):
             if not self.uses_ray:
                 for chunk in chunks:
-                    for i in chunk:
-                        yield i, fn(items[i])
+                    yield from zip(chunk, _apply(fn, [items[i] for i in chunk], batched))
                     self.nodes_used.add("local")
                     progress.advance(task, len(chunk))
                 return
             import ray
             from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
-            remote = ray.remote(num_cpus=num_cpus)(_run_chunk)
-            # Deal chunks round-robin over the nodes that have CPUs (soft affinity: a busy or dead
-            # node's chunk runs elsewhere), so short tasks do not all pile onto the head node.
-            cpu_nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n["Resources"].get("CPU", 0) > 0]
+            if num_gpus > 0 and ray.cluster_resources().get("GPU", 0) < num_gpus:
+                raise RuntimeError(f"{desc}: tasks need {num_gpus} GPU each but the Ray cluster has "
+                                   f"{ray.cluster_resources().get('GPU', 0)}")
+            remote = ray.remote(num_cpus=num_cpus, num_gpus=num_gpus)(_run_chunk)
+            # Deal chunks round-robin over the nodes that have the resource (soft affinity: a busy or
+            # dead node's chunk runs elsewhere), so short tasks do not all pile onto the head node.
+            res = "GPU" if num_gpus > 0 else "CPU"
+            cpu_nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive") and n["Resources"].get(res, 0) > 0]
             limit = max_in_flight or max(2, 2 * int(ray.cluster_resources().get("CPU", 1)))
             pending: dict[Any, int] = {}
             next_chunk = 0
@@ -156,7 +177,7 @@ class Runtime:
                     if len(cpu_nodes) > 1:
                         node = cpu_nodes[next_chunk % len(cpu_nodes)]
                         opts["scheduling_strategy"] = NodeAffinitySchedulingStrategy(node, soft=True)
-                    ref = remote.options(**opts).remote(fn, [items[i] for i in chunks[next_chunk]])
+                    ref = remote.options(**opts).remote(fn, [items[i] for i in chunks[next_chunk]], batched)
                     pending[ref] = next_chunk
                     next_chunk += 1
                 done, _ = ray.wait(list(pending), num_returns=1)
