@@ -41,7 +41,7 @@ def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> 
          "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(s), "device": cfg.device,
          "torch_threads": cfg.torch_threads}
         for a in agents
-        for s in dict.fromkeys(cfg.seeds)
+        for s in a["seeds"]
     ]
     results = []
     with Runtime(RuntimeConfig(use_ray=False)) as rt:
@@ -204,7 +204,7 @@ def playtest(
         "notes": n_notes,
         "notes per second": round(n_notes / bm.duration_s, 3) if bm.duration_s else None,
         "duration_s": bm.duration_s,
-        "agents": ", ".join(sorted({a["kind"] for a in agents})) + f" ({len(agents)} variant(s) x {len(set(pt_cfg.seeds))} seed(s))",
+        "agents": ", ".join(sorted({a["kind"] for a in agents})) + f" ({len(agents)} variant(s), {len(results)} run(s))",
         "predictions": pred_note,
     }
     for i, msg in enumerate(skipped):

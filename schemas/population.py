@@ -7,6 +7,7 @@
 * ``agent_note_outcomes``: the outcome of every note of every unit (optional, for hardest sections).
 * ``reports``: HTML reports the pipeline rendered into ``<lake>/reports/``.
 * ``psp_metrics``: personalised-score-prediction experiment results (MSE / Pearson r with SEs).
+* ``psp_predictions``: predicted scores of every human player on the map difficulties their scores did not train.
 """
 
 from __future__ import annotations
@@ -124,6 +125,40 @@ PSP_METRICS = register(
                 pa.field("standard_error", pa.float64()),
                 pa.field("n_fits", pa.int64()),
                 pa.field("n_pairs", pa.int64()),
+                pa.field("run_id", pa.string(), nullable=False),
+            ]
+        ),
+    )
+)
+
+PSP_PREDICTIONS = register(
+    TableSchema(
+        name="psp_predictions",
+        version=1,
+        key=("player_id", "map_hash", "characteristic", "difficulty"),
+        description="DeepFM predicted score of every human player on every map difficulty none of their own scores trained.",
+        schema=pa.schema(
+            [
+                # replays.user_id of the human player (synthetic demo users and real players alike)
+                pa.field("player_id", pa.string(), nullable=False),
+                pa.field("map_hash", pa.string(), nullable=False),
+                pa.field("characteristic", pa.string(), nullable=False),
+                pa.field("difficulty", pa.string(), nullable=False),
+                # "human": a human map of the split the player did not play; "novel": a map whose human
+                # scores never enter training
+                pa.field("map_split", pa.string(), nullable=False),
+                # predicted score as a fraction of the difficulty's maximum score (0..1), de-normalised from
+                # predicted_z through the training-score distribution
+                pa.field("predicted_score", pa.float64(), nullable=False),
+                # the prediction in the quantile-normalised (standard-normal) training space, mean over fits
+                pa.field("predicted_z", pa.float64(), nullable=False),
+                # the player's own best score (fraction of max) there when they played it (held out), else null
+                pa.field("observed_score", pa.float64()),
+                # 1 = weakest .. 10 = strongest: rank, among the predicted players, of the player's mean normal
+                # score over all their observed scores
+                pa.field("skill_decile", pa.int64(), nullable=False),
+                # the model configuration: population (agent runs), DeepFM settings and fits, as JSON
+                pa.field("configuration", pa.string(), nullable=False),
                 pa.field("run_id", pa.string(), nullable=False),
             ]
         ),

@@ -1,10 +1,12 @@
 """Stage ``playtest``: the Robo-Saber population plays every map difficulty of the lake.
 
 The population is a grid of agent variants from the config: lookahead times x {kinematic, physics,
-physics_heavy} x seeds (paper Sec. 6). Kinematic motion comes from the trained generator when a model
-is shipped (``generator_model``, default ``models/generator/``), otherwise from the scripted player
-(``robosaber.players``) with a skill preset whose ``lookahead_s`` is the variant's; ``agents.kind`` and
-``agents.model_version`` say which. Physics variants track that motion with the physics policy
+physics_heavy} x seeds (paper Sec. 6); the physics variants may run on a smaller sub-grid of their
+own (lookaheads, seeds, and the hardest difficulties of each map; see :class:`PlaytestConfig`).
+Kinematic motion comes from the trained generator when a model is shipped (``generator_model``,
+default ``models/generator/``), otherwise from the scripted player (``robosaber.players``) with a
+skill preset whose ``lookahead_s`` is the variant's; ``agents.kind`` and ``agents.model_version`` say
+which. Physics variants track that motion with the physics policy
 (``tracker_policy``, default ``models/tracker/policy.pt``); without a policy they are skipped and the
 run's message says so -- never replaced by something else.
 
@@ -31,6 +33,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
+from pydantic import Field
+
 from pipeline.config import StrictModel, config_hash
 from pipeline.stage import Stage, StageContext
 from schemas.population import AGENT_NOTE_OUTCOMES, AGENT_SCORES, AGENTS
@@ -41,13 +45,31 @@ Variant = Literal["kinematic", "physics", "physics_heavy"]
 
 
 class PlaytestConfig(StrictModel):
-    """The population grid and how units run. The defaults keep the demo small (4 runs per difficulty)."""
+    """The population grid and how units run.
+
+    The grid is ``variants x lookaheads x seeds`` on every difficulty, except that the physics
+    variants (``physics``, ``physics_heavy``) may have their own lookaheads, seeds and difficulties
+    (``physics_lookaheads``, ``physics_seeds``, ``physics_difficulties_per_map``; ``None`` = the same
+    as the kinematic ones: the paper's full product). A physics run costs 30-60 kinematic runs (C
+    MuJoCo on CPU: ~7 s for a 40-60 s map on one free core, ~10 s with two units per 2 cores), so the
+    defaults keep the demo within about 4 minutes on 2 cores: kinematic agents at 2 lookaheads x 2
+    seeds on every difficulty (4 runs each), the two physics agents at one lookahead and one seed on
+    each map's hardest difficulty -- enough for every step of the psp_eval diversity ablation
+    (lookahead, physics, hand mass, seeds) to have runs to measure.
+    """
 
     #: Lookahead times (s) of the variants; the paper uses 2.0, 1.5, 1.0 and 0.5.
     lookaheads: list[float] = [2.0, 1.0]
     #: Motion variants; the paper uses all three.
-    variants: list[Variant] = ["kinematic"]
+    variants: list[Variant] = ["kinematic", "physics", "physics_heavy"]
     seeds: list[int] = [0, 1]
+    #: Lookahead times (s) of the physics variants; ``None``: ``lookaheads``.
+    physics_lookaheads: list[float] | None = [1.0]
+    #: Seeds of the physics variants' runs; ``None``: ``seeds``.
+    physics_seeds: list[int] | None = [0]
+    #: The physics variants play only this many of each map's hardest difficulties (highest rank with
+    #: notes, per characteristic); ``None``: every difficulty the kinematic agents play.
+    physics_difficulties_per_map: int | None = Field(default=1, ge=1)
     #: Hand-mass multiplier of the ``physics_heavy`` variant (the paper's heavy hands use 20).
     heavy_hand_mass_scale: float = 20.0
     #: Difficulties to play (names such as ``Expert``); ``None`` plays every one.
@@ -129,7 +151,8 @@ def _skill_preset(name: str, lookahead_s: float):
 
 
 def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]]:
-    """The agents of the grid (rows of ``agents`` plus a ``definition`` dict) and skip messages.
+    """The agents of the grid (rows of ``agents`` plus a ``definition`` dict and the ``seeds`` the
+    agent runs with) and skip messages.
 
     The ``agent_id`` is readable (``scripted-kin-la2``, ``generator-phys-la1-hm20``) plus 8 hex of the
     definition's hash, so a changed model, preset or policy is a different agent.
@@ -146,7 +169,9 @@ def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]
         if physics and pol is None:
             skipped.append(f"{variant} variants skipped: no tracker policy at {cfg.tracker_policy!r}")
             continue
-        for la in dict.fromkeys(float(x) for x in cfg.lookaheads):
+        lookaheads = cfg.physics_lookaheads if physics and cfg.physics_lookaheads is not None else cfg.lookaheads
+        seeds = cfg.physics_seeds if physics and cfg.physics_seeds is not None else cfg.seeds
+        for la in dict.fromkeys(float(x) for x in lookaheads):
             if gen is not None:
                 motion = {"source": "generator", "sha256": gen_version, "n_candidates": cfg.n_candidates,
                           "scorer": cfg.generator_scorer if cfg.n_candidates > 1 else "none"}
@@ -176,6 +201,7 @@ def agent_variants(cfg: PlaytestConfig) -> tuple[list[dict[str, Any]], list[str]
                 "model_version": version,
                 "definition_json": text,
                 "definition": definition,
+                "seeds": [int(x) for x in dict.fromkeys(seeds)],
             })
     return agents, skipped
 
@@ -395,12 +421,39 @@ class _Sink:
             self._commit(final=True)
 
 
-def _in_grid(t: pa.Table, cfg: PlaytestConfig, agent_ids: set[str]) -> pa.ChunkedArray:
-    """Mask of the rows of ``t`` whose unit belongs to the configured grid (agent, seed, difficulty)."""
-    mask = pc.and_(
-        pc.is_in(t.column("agent_id"), pa.array(sorted(agent_ids), pa.string())),
-        pc.is_in(t.column("seed"), pa.array(sorted(set(cfg.seeds)), pa.int64())),
-    )
+def grid_difficulties(cfg: PlaytestConfig, diffs: list[dict[str, Any]], maps: set[str]) -> tuple[list[dict[str, Any]], set[str]]:
+    """(difficulty rows the kinematic agents play, sorted; ``<hash>|<characteristic>/<difficulty>`` keys
+    the physics agents play).
+
+    ``diffs``: rows of ``difficulties`` (``map_hash, characteristic, difficulty, n_notes, rank``);
+    ``maps``: hashes of the maps whose files are in the lake.
+    """
+    rows = [d for d in sorted(diffs, key=lambda r: (r["map_hash"], r["characteristic"], r["difficulty"]))
+            if d["map_hash"] in maps and d["characteristic"] in cfg.characteristics and d["n_notes"]
+            and (cfg.difficulties is None or d["difficulty"] in cfg.difficulties)]
+    by_map: dict[tuple[str, str], list[dict[str, Any]]] = {}
+    for d in rows:
+        by_map.setdefault((d["map_hash"], d["characteristic"]), []).append(d)
+    n = cfg.physics_difficulties_per_map
+    physics = {
+        f"{d['map_hash']}|{d['characteristic']}/{d['difficulty']}"
+        for group in by_map.values()
+        for d in sorted(group, key=lambda r: (-(r.get("rank") or 0), r["difficulty"]))[:n]
+    }
+    return rows, physics
+
+
+def _in_grid(t: pa.Table, cfg: PlaytestConfig, agents: list[dict[str, Any]], physics_diffs: set[str]) -> pa.ChunkedArray:
+    """Mask of the rows of ``t`` whose unit belongs to the configured grid (agent and its seeds,
+    difficulty; a physics agent's difficulty among ``physics_diffs``)."""
+    runs = sorted(f"{a['agent_id']}|{s}" for a in agents for s in a["seeds"])
+    key = pc.binary_join_element_wise(t.column("agent_id"), pc.cast(t.column("seed"), pa.string()), "|")
+    mask = pc.is_in(key, pa.array(runs, pa.string()))
+    physics_ids = pa.array(sorted(a["agent_id"] for a in agents if a["physics"]), pa.string())
+    diff_key = pc.binary_join_element_wise(t.column("map_hash"), pc.binary_join_element_wise(
+        t.column("characteristic"), t.column("difficulty"), "/"), "|")
+    mask = pc.and_(mask, pc.or_(pc.invert(pc.is_in(t.column("agent_id"), physics_ids)),
+                                pc.is_in(diff_key, pa.array(sorted(physics_diffs), pa.string()))))
     mask = pc.and_(mask, pc.is_in(t.column("characteristic"), pa.array(cfg.characteristics, pa.string())))
     if cfg.difficulties is not None:
         mask = pc.and_(mask, pc.is_in(t.column("difficulty"), pa.array(cfg.difficulties, pa.string())))
@@ -435,14 +488,17 @@ class Playtest(Stage):
         agents, skipped = agent_variants(cfg)
         agent_ids = {a["agent_id"] for a in agents}
         forced = _user_forced(ctx)
-        scores = ctx.lake.read("agent_scores", columns=["unit_id", "agent_id", "seed", "characteristic", "difficulty"])
+        maps = {r["map_hash"]: r["source"] for r in ctx.lake.read("maps", columns=["map_hash", "source"]).to_pylist()}
+        diffs = ctx.lake.read("difficulties", columns=["map_hash", "characteristic", "difficulty", "n_notes", "rank"]).to_pylist()
+        rows, physics_diffs = grid_difficulties(cfg, diffs, set(maps))
+        scores = ctx.lake.read("agent_scores", columns=["unit_id", "map_hash", "agent_id", "seed", "characteristic", "difficulty"])
         prev_agents = set(ctx.lake.read("agents", columns=["agent_id"]).column("agent_id").to_pylist())
         carry: dict[str, pa.Table] = {}
         if forced:
             done: set[str] = set()
             mode = "overwrite"
         else:
-            done = set(scores.filter(_in_grid(scores, cfg, agent_ids)).column("unit_id").to_pylist())
+            done = set(scores.filter(_in_grid(scores, cfg, agents, physics_diffs)).column("unit_id").to_pylist())
             mode = "append"
             if scores.num_rows > len(done) or prev_agents - agent_ids:
                 # a changed config: drop the rows of units no longer in the grid, in the same commit
@@ -450,20 +506,16 @@ class Playtest(Stage):
                 mode = "overwrite"
                 for name in ("agent_scores", "agent_note_outcomes"):
                     t = ctx.lake.read(name)
-                    carry[name] = t.filter(_in_grid(t, cfg, agent_ids))
+                    carry[name] = t.filter(_in_grid(t, cfg, agents, physics_diffs))
         new_agents = agents_table([a for a in agents if mode == "overwrite" or a["agent_id"] not in prev_agents])
 
-        maps = {r["map_hash"]: r["source"] for r in ctx.lake.read("maps", columns=["map_hash", "source"]).to_pylist()}
-        diffs = ctx.lake.read("difficulties", columns=["map_hash", "characteristic", "difficulty", "n_notes"]).to_pylist()
         items = []
-        for d in sorted(diffs, key=lambda r: (r["map_hash"], r["characteristic"], r["difficulty"])):
-            if d["map_hash"] not in maps or d["characteristic"] not in cfg.characteristics or not d["n_notes"]:
-                continue
-            if cfg.difficulties is not None and d["difficulty"] not in cfg.difficulties:
-                continue
+        for d in rows:
             key = f"{d['characteristic']}/{d['difficulty']}"
             for a in agents:
-                for seed in dict.fromkeys(cfg.seeds):
+                if a["physics"] and f"{d['map_hash']}|{key}" not in physics_diffs:
+                    continue
+                for seed in a["seeds"]:
                     if unit_id(d["map_hash"], key, a["agent_id"], seed) in done:
                         continue
                     items.append({

@@ -12,6 +12,17 @@ It runs :mod:`robosaber.psp.experiments` (diversity ablation, embedding sweep, b
 writes ``psp_metrics`` and the experiments page with its figures to ``<lake>/reports/psp/``. When the
 lake holds the demo truth (``synthetic_users``), it also reports how well each player's mean predicted
 score on novel maps ranks their true ability; the truth is read only for that comparison.
+
+An ablation step that adds nothing on this lake (e.g. ``+ physics`` when the playtest grid has no
+physics variant) is not fitted; the run's message and the report say which step was skipped and why.
+
+``psp_predictions`` (:func:`robosaber.psp.predictions.predict_unseen`): the full-diversity
+population (every agent run, seeds averaged) plus the human scores of the human maps train the
+DeepFM (``fit_seeds`` fits, predictions averaged); every human player seen in training gets a
+predicted score on every map difficulty with agent scores where none of their own scores was a
+training row, with their skill decile (1 = weakest) from their observed scores. The agent scores of
+this model are always the game-rule fractions of the maximum score, so every training score -- and
+the de-normalised prediction -- is a fraction of the difficulty's maximum score.
 """
 
 from __future__ import annotations
@@ -31,7 +42,7 @@ import pyarrow.compute as pc
 from pipeline.config import StrictModel
 from pipeline.lake import Lake
 from pipeline.stage import Stage, StageContext
-from schemas.population import PSP_METRICS
+from schemas.population import PSP_METRICS, PSP_PREDICTIONS
 
 REPORT_DIR = "reports/psp"
 
@@ -95,6 +106,10 @@ class PspEvalConfig(StrictModel):
     device: str = "cpu"
     #: Torch CPU threads while fitting; tiny full-batch fits are fastest on one thread.
     torch_threads: int = 1
+    #: Write ``psp_predictions`` (every human player on every map difficulty their scores did not train).
+    predictions: bool = True
+    #: Number of skill groups of ``psp_predictions.skill_decile`` (10: deciles).
+    skill_groups: int = 10
 
 
 def _query(con: duckdb.DuckDBPyConnection, sql: str, **flags: bool) -> pa.Table:
@@ -137,18 +152,91 @@ def make_split(human: pa.Table, agent: pa.Table, n_human_maps: int | None, fract
     return split, human.filter(pc.is_in(human.column("map_id"), known))
 
 
-def _dedupe_steps(steps, runs: pa.Table):
-    """Ablation steps whose run selection differs from the step before (an empty grid axis adds nothing)."""
+#: Why an ablation step can add nothing: the grid axis it adds is missing from the playtest runs.
+_STEP_NEEDS = {
+    "+ lookahead": "one kinematic lookahead only (playtest.lookaheads)",
+    "+ physics": "no physics runs with hand mass 1 (playtest.variants lacks 'physics', or no tracker policy)",
+    "+ hand mass": "no heavy-hand physics runs (playtest.variants lacks 'physics_heavy', or no tracker policy)",
+    "+ seeds": "one seed per variant only (playtest.seeds / playtest.physics_seeds)",
+}
+
+
+def _dedupe_steps(steps, runs: pa.Table) -> tuple[list, list[str]]:
+    """(ablation steps whose run selection differs from the step before, a message per skipped step).
+
+    A step that selects the same runs as the one before (an axis the grid lacks) is not fitted again:
+    it would only repeat the previous bar; the message says which step and why.
+    """
     from robosaber.psp.data import select_agent_runs
 
-    out, last = [], None
+    out, skipped, last = [], [], None
     for step in steps:
         sel = select_agent_runs(runs, step.predicate)
         key = tuple(sorted(zip(sel.column("agent_id").to_pylist(), sel.column("seed").to_pylist())))
         if key and key != last:
             out.append(step)
             last = key
-    return out
+        else:
+            why = _STEP_NEEDS.get(step.name, "it selects the same agent runs as the step before")
+            skipped.append(f"ablation step {step.name!r} skipped: {why}")
+    return out, skipped
+
+
+def _split_map_id(map_id: str) -> tuple[str, str, str]:
+    """``<hash>|<characteristic>/<difficulty>`` -> (hash, characteristic, difficulty)."""
+    h, rest = map_id.split("|", 1)
+    characteristic, difficulty = rest.split("/", 1)
+    return h, characteristic, difficulty
+
+
+def prediction_rows(cfg: PspEvalConfig, split, human: pa.Table, agent: pa.Table, runs: pa.Table, fc,
+                    run_id: str) -> tuple[pa.Table, str]:
+    """The ``psp_predictions`` table of the full population and a one-line summary.
+
+    ``human``: ``player_id, map_id, score`` (every human score; those outside the human maps are
+    kept as ``observed_score``); ``agent``: the game-rule agent scores; ``runs``: ``agent_runs``.
+    """
+    import json
+
+    from robosaber.psp.predictions import predict_unseen, skill_deciles
+
+    pred = predict_unseen(human, agent, split, fc, fit_seeds=tuple(cfg.fit_seeds))
+    players = pred.column("player_id").to_pylist()
+    # deciles among the players the table covers, so every decile has predictions
+    ranked = skill_deciles(human, cfg.skill_groups, players=sorted(set(players)))
+    deciles = dict(zip(ranked.column("player_id").to_pylist(), ranked.column("skill_decile").to_pylist()))
+    configuration = json.dumps({
+        "population": "full: every agent run, seeds averaged per map",
+        "agents": sorted(set(runs.column("agent_id").to_pylist())),
+        "n_runs": int(agent.num_rows),
+        "agent_score": "game",
+        "deepfm": {"embed_dim": fc.embed_dim, "mlp_dims": list(fc.mlp_dims), "dropout": fc.dropout, "lr": fc.lr,
+                   "epochs": fc.epochs},
+        "fit_seeds": list(cfg.fit_seeds),
+        "human_maps": len(split.human_maps),
+        "skill_groups": cfg.skill_groups,
+    }, sort_keys=True)
+    keys = [_split_map_id(m) for m in pred.column("map_id").to_pylist()]
+    table = pa.table({
+        "player_id": pa.array(players, pa.string()),
+        "map_hash": pa.array([k[0] for k in keys], pa.string()),
+        "characteristic": pa.array([k[1] for k in keys], pa.string()),
+        "difficulty": pa.array([k[2] for k in keys], pa.string()),
+        "map_split": pred.column("map_split"),
+        "predicted_score": pred.column("predicted_score"),
+        "predicted_z": pred.column("predicted_z"),
+        "observed_score": pred.column("observed_score"),
+        "skill_decile": pa.array([deciles[p] for p in players], pa.int64()),
+        "configuration": pa.array([configuration] * pred.num_rows, pa.string()),
+        "run_id": pa.array([run_id] * pred.num_rows, pa.string()),
+    }, schema=PSP_PREDICTIONS.schema)
+    n_players = len(set(players))
+    n_all = len(set(human.column("player_id").to_pylist()))
+    summary = (f"psp_predictions: {pred.num_rows} prediction(s) for {n_players} player(s) on "
+               f"{len(set(pred.column('map_id').to_pylist()))} map difficulties")
+    if n_players < n_all:
+        summary += f" ({n_all - n_players} player(s) without a score on a human map cannot be predicted)"
+    return table, summary
 
 
 def truth_rows(scatter: pa.Table, truth: pa.Table) -> list[dict]:
@@ -192,7 +280,7 @@ def _publish(lake: Lake, local_dir: Path, rel: str) -> None:
 class PspEval(Stage):
     name = "psp_eval"
     inputs = ("replays", "difficulties", "replay_links", "agents", "agent_scores", "synthetic_users")
-    outputs = ("psp_metrics",)
+    outputs = ("psp_metrics", "psp_predictions")
     Config = PspEvalConfig
     summary = "personalised score prediction experiments (ablation, embedding sweep, baselines) -> psp_metrics + report"
 
@@ -219,6 +307,7 @@ class PspEval(Stage):
         if human.num_rows == 0 or agent.num_rows == 0:
             ctx.message = f"nothing to evaluate: {human.num_rows} human score(s), {agent.num_rows} agent score(s)"
             ctx.write("psp_metrics", PSP_METRICS.empty(), mode="overwrite")
+            ctx.write("psp_predictions", PSP_PREDICTIONS.empty(), mode="overwrite")
             return
         split, human = make_split(human, agent, cfg.n_human_maps, cfg.human_map_fraction)
         fc = FitConfig(embed_dim=cfg.embed_dim, epochs=cfg.epochs, lr=cfg.lr, device=cfg.device)
@@ -230,7 +319,8 @@ class PspEval(Stage):
         todo = list(dict.fromkeys(cfg.experiments))
         try:
             if "diversity_ablation" in todo:
-                steps = _dedupe_steps(X.default_ablation_steps(runs), runs)
+                steps, skipped_steps = _dedupe_steps(X.default_ablation_steps(runs), runs)
+                notes += skipped_steps
                 tables["ablation"] = X.diversity_ablation(h, agent, runs, split, fc, fit_seeds=seeds, steps=steps)
             if "embedding_sweep" in todo:
                 tables["sweep"] = X.embedding_sweep(h, agent, split, fc, sizes=tuple(cfg.sweep_sizes), fit_seeds=seeds)
@@ -259,6 +349,15 @@ class PspEval(Stage):
                 if r.get(k) is not None and not math.isfinite(r[k]):
                     r[k] = None
         ctx.write("psp_metrics", pa.Table.from_pylist(rows, schema=PSP_METRICS.schema), mode="overwrite")
+        predictions = PSP_PREDICTIONS.empty()
+        if cfg.predictions:
+            game = agent if cfg.agent_score == "game" else psp_inputs(ctx.lake, cfg.usable_only, "game")["agent_scores"]
+            try:
+                predictions, line = prediction_rows(cfg, split, h, game, runs, fc, ctx.run_id)
+            except InputError as exc:
+                line = f"no psp_predictions: {exc}"
+            notes.append(line)
+        ctx.write("psp_predictions", predictions, mode="overwrite")
         report = None
         if any(k in tables for k in ("ablation", "sweep", "scatter", "baselines")):
             with tempfile.TemporaryDirectory() as tmp:
@@ -267,7 +366,8 @@ class PspEval(Stage):
                     shutil.rmtree(local, ignore_errors=True)
                 render_psp_report(local, ablation=tables.get("ablation"), sweep=tables.get("sweep"),
                                   scatter=tables.get("scatter") if "scatter" in todo else None,
-                                  baselines=tables.get("baselines"), synthetic=data["synthetic"])
+                                  baselines=tables.get("baselines"), synthetic=data["synthetic"],
+                                  notes=[n for n in notes if n.startswith("ablation step")])
                 _publish(ctx.lake, local, REPORT_DIR)
             report = f"{ctx.lake.abspath(REPORT_DIR)}/index.html"
         summary = (f"{human.num_rows} human score(s) on {len(set(h.column('map_id').to_pylist()))} map difficulties "

@@ -44,8 +44,12 @@ def render_psp_report(
     baselines: TableLike | None = None,
     synthetic: bool = False,
     title: str = "Personalised score prediction",
+    notes: list[str] | None = None,
 ) -> Path:
-    """Write the experiments page and return the path of its ``index.html``."""
+    """Write the experiments page and return the path of its ``index.html``.
+
+    ``notes``: lines shown under the ablation (e.g. which diversity steps were skipped and why).
+    """
     if all(t is None for t in (ablation, sweep, scatter, baselines)):
         raise InputError("render_psp_report", "no experiment tables given")
     out = Path(out_dir)
@@ -62,6 +66,7 @@ def render_psp_report(
         parts += ["<h2>Population diversity (Fig. 6)</h2>",
                   html.png_figure(f, "MSE as sources of Robo-Saber diversity are added; caps are standard errors.", "ablation"),
                   html.table(_wide(ablation, "ablation"), _RESULT_COLUMNS, "ablation")]
+        parts += [f"<p class=\"note\">{html.esc(n)}</p>" for n in notes or []]
     if sweep is not None:
         f = plot_embedding_sweep(sweep, fig_dir / "fig13_embedding_sweep.png")
         parts += ["<h2>Embedding size (Fig. 13)</h2>",

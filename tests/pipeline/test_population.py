@@ -1,5 +1,6 @@
 """Population stages on a tiny demo lake: report_corpus, playtest (units, resume after a killed run,
---force, skipped physics), psp_eval (metrics + report), and `robosaber playtest` (writes index.html)."""
+--force, skipped physics, physics on its own sub-grid), psp_eval (metrics, psp_predictions, report), and
+`robosaber playtest` (writes index.html)."""
 
 from __future__ import annotations
 
@@ -17,9 +18,11 @@ from pipeline.cli import app
 runner = CliRunner()
 
 BASE = ["--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600"]
-#: One scripted lookahead x two seeds: 2 units per difficulty (the generator path is tested per unit below).
+#: One scripted kinematic lookahead x two seeds: 2 units per difficulty (the generator and physics paths
+#: are tested per unit below).
+KIN = ["--set", "playtest.variants=[kinematic]", "--set", "playtest.generator_model=null"]
 POP = ["--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0,1]", "--set", "playtest.checkpoint_every=3",
-       "--set", "playtest.generator_model=null"]  # fmt: skip
+       *KIN]  # fmt: skip
 PSP = ["--set", "psp_eval.epochs=60", "--set", "psp_eval.fit_seeds=[0,1]", "--set", "psp_eval.sweep_sizes=[4,8]",
        "--set", "psp_eval.usable_only=false"]  # fmt: skip
 INGEST = ["scan_inbox", "ingest_maps", "ingest_replays", "ingest_truth", "link_replays"]
@@ -148,13 +151,24 @@ def test_physics_variants_are_skipped_without_a_policy_never_faked():
     assert {json.loads(a["definition_json"])["motion"]["skill"]["lookahead_s"] for a in agents} == {2.0, 0.5}
 
 
-def test_psp_eval_writes_metrics_and_report(played, tmp_path):
-    lake = tmp_path / "lake"
+@pytest.fixture(scope="module")
+def evaluated(played, tmp_path_factory) -> Path:
+    """The played lake after psp_eval."""
+    lake = tmp_path_factory.mktemp("evaluated") / "lake"
     shutil.copytree(played, lake)
     res = _run(lake, "psp_eval")
     assert res.exit_code == 0, res.output
+    return lake
+
+
+def test_psp_eval_writes_metrics_and_report(evaluated):
+    lake = evaluated
     run = _last(lake, "psp_eval")
     assert run["status"] == "succeeded", run
+    # a kinematic-only grid cannot measure the physics steps of the ablation: the run says so
+    for step in ("+ physics", "+ hand mass"):
+        assert f"ablation step '{step}' skipped: no " in run["message"], run["message"]
+    assert "ablation step '+ seeds' skipped" not in run["message"]
     rows = _json(lake, "SELECT experiment, configuration, metric, value FROM psp_metrics")
     experiments = {r["experiment"] for r in rows}
     assert {"diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"} <= experiments, run
@@ -163,6 +177,93 @@ def test_psp_eval_writes_metrics_and_report(played, tmp_path):
     assert {r["configuration"] for r in rows if r["experiment"] == "baselines"} >= {"DeepFM", "global mean"}
     page = (lake / "reports/psp/index.html").read_text()
     assert "synthetic-banner" in page and (lake / "reports/psp/figures/fig6_ablation.png").exists()
+
+
+def test_psp_predictions_cover_every_player_and_untrained_map_difficulty(evaluated):
+    lake = evaluated
+    rows = _json(lake, "SELECT * FROM psp_predictions")
+    assert rows, _last(lake, "psp_eval")
+    keys = [(r["player_id"], r["map_hash"], r["characteristic"], r["difficulty"]) for r in rows]
+    assert len(keys) == len(set(keys))
+    # every predicted player x every map difficulty the agents played, less the player's human-map scores
+    diffs = {(r["map_hash"], r["characteristic"], r["difficulty"])
+             for r in _json(lake, "SELECT DISTINCT map_hash, characteristic, difficulty FROM agent_scores")}
+    human_maps = {k[1:] for k, r in zip(keys, rows) if r["map_split"] == "human"}
+    played_by = {}
+    for r in _json(lake, "SELECT user_id, map_hash, coalesce(mode, 'Standard') AS c, difficulty FROM replays"):
+        played_by.setdefault(r["user_id"], set()).add((r["map_hash"], r["c"], r["difficulty"]))
+    players = {k[0] for k in keys}
+    assert players <= set(played_by) and len(players) >= 3
+    for p in players:
+        got = {k[1:] for k in keys if k[0] == p}
+        assert got == diffs - (played_by[p] & human_maps), p
+    # held-out scores only where the player played a novel map, and predictions in score-fraction units
+    for r in rows:
+        mine = (r["map_hash"], r["characteristic"], r["difficulty"]) in played_by[r["player_id"]]
+        assert (r["observed_score"] is not None) == mine and (not mine or r["map_split"] == "novel")
+        assert 0.0 <= r["predicted_score"] <= 1.0 and r["run_id"]
+    conf = json.loads(rows[0]["configuration"])
+    assert conf["population"].startswith("full") and conf["agents"] and len({r["configuration"] for r in rows}) == 1
+    # deciles from the observed scores (best fraction of max per map difficulty, normal scores, mean per
+    # player), 1 = weakest, ranked among the predicted players
+    from robosaber.psp.quantile import quantile_normalise
+
+    best = _json(lake, "SELECT r.user_id, max(CAST(r.stored_score AS DOUBLE) / d.max_score) AS s FROM replays r "
+                       "JOIN difficulties d ON d.map_hash = r.map_hash AND d.difficulty = r.difficulty "
+                       "AND d.characteristic = coalesce(r.mode, 'Standard') GROUP BY r.user_id, d.map_hash, d.characteristic, d.difficulty")
+    z = quantile_normalise([b["s"] for b in best])
+    skill = {}
+    for b, zi in zip(best, z):
+        skill.setdefault(b["user_id"], []).append(zi)
+    dec = {r["player_id"]: r["skill_decile"] for r in rows}
+    ranked = sorted(dec, key=lambda u: (sum(skill[u]) / len(skill[u]), u))
+    assert dec == {u: 10 * k // len(ranked) + 1 for k, u in enumerate(ranked)}
+    # the README's question: mean predicted score per difficulty for the weakest decile
+    q = ("SELECT difficulty, avg(predicted_score) AS mean_predicted FROM psp_predictions "
+         "WHERE skill_decile = 1 GROUP BY difficulty ORDER BY difficulty")
+    answer = _json(lake, q)
+    assert answer and {a["difficulty"] for a in answer} == {r["difficulty"] for r in rows if r["skill_decile"] == 1}
+    for a in answer:
+        vals = [r["predicted_score"] for r in rows if r["skill_decile"] == 1 and r["difficulty"] == a["difficulty"]]
+        assert a["mean_predicted"] == pytest.approx(sum(vals) / len(vals))
+
+
+def test_playtest_physics_variants_run_on_their_own_sub_grid():
+    from stages.playtest import PlaytestConfig, agent_variants, grid_difficulties
+
+    diffs = [{"map_hash": h, "characteristic": c, "difficulty": d, "n_notes": n, "rank": r}
+             for h, c, d, n, r in [("A", "Standard", "Easy", 10, 1), ("A", "Standard", "Expert", 30, 7),
+                                   ("A", "Standard", "Hard", 20, 5), ("A", "OneSaber", "Expert", 30, 7),
+                                   ("B", "Standard", "Normal", 12, 3), ("B", "Standard", "ExpertPlus", 0, 9),
+                                   ("C", "Standard", "Hard", 9, 5)]]
+    rows, phys = grid_difficulties(PlaytestConfig(), diffs, {"A", "B"})
+    assert [(r["map_hash"], r["difficulty"]) for r in rows] == [("A", "Easy"), ("A", "Expert"), ("A", "Hard"), ("B", "Normal")]
+    assert phys == {"A|Standard/Expert", "B|Standard/Normal"}  # the hardest with notes, per map
+    two = grid_difficulties(PlaytestConfig(physics_difficulties_per_map=2), diffs, {"A", "B"})[1]
+    assert two == {"A|Standard/Expert", "A|Standard/Hard", "B|Standard/Normal"}
+    assert len(grid_difficulties(PlaytestConfig(physics_difficulties_per_map=None), diffs, {"A", "B"})[1]) == 4
+
+    cfg = PlaytestConfig(lookaheads=[2.0, 1.0], seeds=[0, 1], physics_lookaheads=[1.0], physics_seeds=[0],
+                         generator_model=None)
+    agents, skipped = agent_variants(cfg)
+    if skipped:
+        pytest.skip(skipped[0])
+    grid = sorted((a["kind"], a["hand_mass_scale"], a["lookahead_s"], tuple(a["seeds"])) for a in agents)
+    assert grid == [("scripted-kinematic", 1.0, 1.0, (0, 1)), ("scripted-kinematic", 1.0, 2.0, (0, 1)),
+                    ("scripted-physics", 1.0, 1.0, (0,)), ("scripted-physics", 20.0, 1.0, (0,))]
+    full = agent_variants(cfg.model_copy(update={"physics_lookaheads": None, "physics_seeds": None}))[0]
+    assert sum(len(a["seeds"]) for a in full) == 3 * 2 * 2  # None: the full product
+    # rows kept on a config change: a physics agent's rows only on its seeds and difficulties
+    import pyarrow as pa
+
+    from stages.playtest import _in_grid
+
+    kin = next(a["agent_id"] for a in agents if not a["physics"])
+    phys = next(a["agent_id"] for a in agents if a["physics"])
+    t = pa.table({"map_hash": ["A", "A", "A", "A", "B"], "characteristic": ["Standard"] * 5,
+                  "difficulty": ["Easy", "Expert", "Expert", "Easy", "Easy"], "agent_id": [kin, phys, phys, phys, kin],
+                  "seed": pa.array([1, 0, 1, 0, 2], pa.int64())})
+    assert _in_grid(t, cfg, agents, {"A|Standard/Expert"}).to_pylist() == [True, True, False, False, False]
 
 
 def test_playtest_command_writes_the_report_with_profile_predictions(played, tmp_path):
@@ -183,8 +284,7 @@ def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_p
     maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
     out = tmp_path / "report"
     res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out", str(out),
-                  "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", "--set", "playtest.generator_model=null",
-                  "--json")
+                  "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", *KIN, "--json")
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["predictions"] == [] and "no predictions" in summary["predictions_note"]
@@ -197,7 +297,7 @@ def test_playtest_command_finds_a_lake_map_by_hash(played, tmp_path):
     m = _json(played, "SELECT map_hash FROM maps ORDER BY source LIMIT 1")[0]["map_hash"]
     out = tmp_path / "r"
     res = _invoke("--lake", str(played), "playtest", m.lower(), "--out", str(out), "--set", "playtest.lookaheads=[2.0]",
-                  "--set", "playtest.seeds=[0]", "--set", "playtest.generator_model=null", "--json")
+                  "--set", "playtest.seeds=[0]", *KIN, "--json")
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["map_id"].startswith(m + "|Standard/") and (out / "index.html").is_file()
