@@ -10,6 +10,7 @@ song with the hardest sections, and those predictions.
 from __future__ import annotations
 
 import json
+import tempfile
 from pathlib import Path
 from typing import Any, Optional
 
@@ -115,6 +116,41 @@ def locate_map(arg: str, cfg) -> Path:
     return Path(lake.raw_dir) / src
 
 
+def physics_clip(diff, agents: list[dict], section_start_s: float | None, seconds: float, dest: Path,
+                 device: str) -> tuple[Path | None, str]:
+    """A rendered clip of the physics agent (hands x1 if there is one) playing the map's hardest
+    section (from 1 s before ``section_start_s``, else from the first note), or ``(None, reason)``.
+
+    The agent's kinematic motion (seed 0) is tracked by its policy from the retargeted pose of the
+    clip's first frame; a failure to track or render never fails the playtest, it is reported."""
+    import numpy as np
+
+    from robosaber.motion.types import Motion3p
+    from robosaber.tracker.render import ClipNotes, render_clip
+    from robosaber.tracker.track import track
+    from stages.playtest import _body_for, _kinematic_motion, physics_backend
+
+    phys = sorted((a for a in agents if a["physics"]), key=lambda a: (a["hand_mass_scale"] != 1.0, a["agent_id"]))
+    if not phys:
+        return None, "no physics agent in the population"
+    agent = phys[0]
+    motion, height = _kinematic_motion(agent["definition"], diff, 0, device)
+    times = np.asarray(diff.notes.time_s, dtype=np.float64)
+    start = (section_start_s if section_start_s is not None else (float(times[0]) if len(times) else motion.t0)) - 1.0
+    i0 = int(np.clip(round((start - motion.t0) * motion.fps), 0, max(len(motion) - 2, 0)))
+    i1 = min(len(motion), i0 + int(round((seconds + 1.0) * motion.fps)))
+    seg = Motion3p(pos=motion.pos[i0:i1], quat=motion.quat[i0:i1], t0=motion.t0 + i0 / motion.fps, fps=motion.fps)
+    body = _body_for(agent["definition"], motion)
+    try:
+        res = track(seg, body, policy=agent["definition"]["tracker"]["path"], backend=physics_backend(device), device=device)
+        dest.mkdir(parents=True, exist_ok=True)
+        path = render_clip(res.qpos[0], res.fps, dest / "physics_clip.gif", body=body, t0=res.motion[0].t0,
+                           notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds)
+    except (RuntimeError, ValueError, OSError) as exc:
+        return None, f"could not render the physics clip: {exc}"
+    return path, f"{agent['agent_id']} (seed 0), {seg.t0:.1f}-{seg.t0 + seconds:.1f} s"
+
+
 def measured_profiles(scores: pa.Table) -> pa.Table:
     """``profile, n_players, predicted_score`` rows holding each agent's *measured* mean score."""
     by: dict[str, list[float]] = {}
@@ -138,6 +174,7 @@ def playtest(
     config: Optional[Path] = typer.Option(None, "--config", help="YAML config file (playtest.* and psp_eval.* options)"),
     set_: list[str] = typer.Option([], "--set", help="dotted override, e.g. playtest.seeds=[0,1,2]"),
     as_json: bool = typer.Option(False, "--json", help="print a JSON summary instead of a table"),
+    clip_seconds: float = typer.Option(6.0, "--clip-seconds", help="length of the rendered physics clip (0: none)"),
 ) -> None:
     """Playtest a map with the Robo-Saber population; predict scores per player skill group; write the HTML report."""
     from rich.table import Table
@@ -210,16 +247,23 @@ def playtest(
     for i, msg in enumerate(skipped):
         meta[f"skipped {i + 1}"] = msg
     dest = out_dir or Path(f"playtest-{bm.hash[:8]}-{diff.difficulty}")
-    try:
-        index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes, predictions=pred,
-                                       synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
-                                       score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
-    except InputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(1)
     from robosaber.reports import hardest_sections
 
     hard = hardest_sections(notes, window_s, 3).to_pylist()
+    with tempfile.TemporaryDirectory(prefix="robosaber-clip-") as work:
+        clip, clip_note = (None, "off (--clip-seconds 0)") if clip_seconds <= 0 else physics_clip(
+            diff, agents, hard[0]["start_s"] if hard else None, clip_seconds, Path(work), pt_cfg.device)
+        meta["clip"] = clip_note
+        if clip is None:
+            console.print(f"[yellow]no clip: {clip_note}[/yellow]")
+        try:  # the report copies the clip next to its page
+            index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes,
+                                           predictions=pred, clip_path=clip,
+                                           synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
+                                           score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
+        except InputError as exc:
+            console.print(f"[red]error:[/red] {exc}")
+            raise typer.Exit(1)
     summary = {
         "report": str(index),
         "map_id": map_id,
@@ -228,6 +272,7 @@ def playtest(
         "hardest_sections": [{"start_s": h["start_s"], "end_s": h["end_s"], "miss_rate": h["miss_rate"]} for h in hard],
         "predictions": pred.select(["profile", "predicted_score"]).to_pylist() if predicted else [],
         "predictions_note": pred_note,
+        "clip": str(Path(index).parent / "clip.gif") if clip is not None else None,
     }
     if as_json:
         print(json.dumps(summary, default=str))

@@ -93,8 +93,13 @@ class PlaytestConfig(StrictModel):
     note_outcomes: bool = True
     #: Commit completed units every this many units (resume granularity).
     checkpoint_every: int = 50
-    #: Torch device for the generator and the tracker.
+    #: Torch device for the generator and the tracker (``cuda``: the tracker runs on MuJoCo Warp).
     device: str = "cpu"
+    #: Units per Ray task; the physics units of a task are tracked in one batch (many MuJoCo Warp
+    #: worlds on CUDA), so on a GPU use many (e.g. 64).
+    units_per_task: int = Field(default=1, ge=1)
+    #: GPU share of each task when ``device`` is ``cuda`` (0.25: four tasks share a card).
+    gpus_per_task: float = Field(default=0.25, gt=0.0)
     #: Torch CPU threads per unit: each Ray task holds one CPU, and more threads only oversubscribe
     #: the cores (a generator unit ran 12x slower with 2 threads than with 1 on 2 busy cores).
     torch_threads: int = 1
@@ -251,22 +256,42 @@ def _kinematic_motion(definition: dict, diff, seed: int, device: str):
     return play(diff, skill, int(seed)), float(skill.height_m)
 
 
-def _physics_motion(definition: dict, motion, device: str):
-    """The motion as the physics policy tracks it, back at the input's frame rate; (motion, falls, resets)."""
+def physics_backend(device: str) -> str:
+    """Tracker backend for a torch device: MuJoCo Warp (many worlds in one batch) on CUDA, C MuJoCo on CPU."""
+    return "mujoco_warp" if str(device).startswith("cuda") else "mujoco"
+
+
+def _body_for(definition: dict, motion):
+    from robosaber.tracker.body import BodyParams
+
+    # rounded to 1 cm so units of one agent share a body geometry (one MuJoCo Warp batch)
+    head_h = round(float(np.clip(np.median(motion.pos[:, 0, 2]), 0.8, 2.2)), 2)
+    return BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
+
+
+def _physics_motions(definitions: list[dict], motions: list, device: str) -> list[tuple]:
+    """The motions as the physics policy tracks them, back at each input's frame rate:
+    ``[(motion, falls, resets)]``. Units sharing a policy are tracked in one ``track`` call (one
+    batch of worlds per body geometry on MuJoCo Warp)."""
     from robosaber.motion.resample import resample_poses, uniform_grid
     from robosaber.motion.types import Motion3p
-    from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track
 
-    head_h = float(np.clip(np.median(motion.pos[:, 0, 2]), 0.8, 2.2))
-    body = BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
-    out = track(motion, body, policy=definition["tracker"]["path"], device=device)
-    sim = out.motion[0]
-    t_sim = sim.t0 + np.arange(len(sim)) / sim.fps
-    grid = uniform_grid(float(t_sim[0]), float(t_sim[-1]), motion.fps)
-    pos, quat = resample_poses(t_sim, sim.pos, sim.quat, grid)
-    tracked = Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=motion.fps)
-    return tracked, int(out.falls[0]), int(out.resets[0])
+    out: list[tuple | None] = [None] * len(motions)
+    by_policy: dict[str, list[int]] = {}
+    for i, d in enumerate(definitions):
+        by_policy.setdefault(d["tracker"]["path"], []).append(i)
+    for policy, idx in by_policy.items():
+        res = track([motions[i] for i in idx], [_body_for(definitions[i], motions[i]) for i in idx], policy=policy,
+                    backend=physics_backend(device), device=device)
+        for k, i in enumerate(idx):
+            sim, src = res.motion[k], motions[i]
+            t_sim = sim.t0 + np.arange(len(sim)) / sim.fps
+            grid = uniform_grid(float(t_sim[0]), float(t_sim[-1]), src.fps)
+            pos, quat = resample_poses(t_sim, sim.pos, sim.quat, grid)
+            tracked = Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=src.fps)
+            out[i] = (tracked, int(res.falls[k]), int(res.resets[k]))
+    return out
 
 
 OUTCOME_NAMES = {1: "good", 2: "bad", 3: "miss", 4: "miss"}  # torchsaber.score codes; pending = never cut
@@ -304,48 +329,76 @@ def score_play(motion, diff, height_m: float) -> dict[str, Any]:
 
 
 def play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
-    """Play and score one unit (a Ray task); returns the ``agent_scores`` row plus ``notes``, or an error.
+    """Play and score one unit; returns the ``agent_scores`` row plus ``notes``, or an error message.
 
     ``args``: ``map_path`` (folder or zip), ``map_hash``, ``characteristic``, ``difficulty`` (name),
     ``agent_id``, ``definition`` (of :func:`agent_variants`), ``seed``, ``device``, ``torch_threads``.
     """
+    return play_units([args])[0]
+
+
+def play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
+    """Play and score a batch of units (one Ray task): kinematic motion unit by unit, then every
+    physics unit of the batch tracked together (one MuJoCo Warp batch on CUDA), then scoring.
+
+    ``wall_time_s`` of a physics unit is its own kinematic and scoring time plus an equal share of
+    the batch's tracking time. Errors of one unit (unreadable map or difficulty) come back as strings
+    and never stop the others."""
     import torch
 
+    if not batch:
+        return []
     threads = torch.get_num_threads()
-    torch.set_num_threads(max(1, int(args.get("torch_threads", 1))))
+    torch.set_num_threads(max(1, int(batch[0].get("torch_threads", 1))))
     try:
-        return _play_unit(args)
+        return _play_units(batch)
     finally:
         torch.set_num_threads(threads)
 
 
-def _play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
+def _play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
     from robosaber.errors import InputError
 
-    t0 = time.perf_counter()
-    try:
-        diff = _read_map(args["map_path"]).difficulty(args["difficulty"], args["characteristic"])
-    except (InputError, KeyError, OSError) as exc:
-        return f"cannot read {args['characteristic']}/{args['difficulty']}: {exc}"
-    definition = args["definition"]
-    motion, height = _kinematic_motion(definition, diff, args["seed"], args["device"])
-    falls = resets = None
-    if definition["physics"]:
-        motion, falls, resets = _physics_motion(definition, motion, args["device"])
-    scored = score_play(motion, diff, height)
-    diff_key = f"{args['characteristic']}/{args['difficulty']}"
-    return {
-        "map_hash": args["map_hash"],
-        "characteristic": args["characteristic"],
-        "difficulty": args["difficulty"],
-        "agent_id": args["agent_id"],
-        "seed": int(args["seed"]),
-        **scored,
-        "wall_time_s": time.perf_counter() - t0,
-        "falls": falls,
-        "resets": resets,
-        "unit_id": unit_id(args["map_hash"], diff_key, args["agent_id"], args["seed"]),
-    }
+    out: list[dict[str, Any] | str | None] = [None] * len(batch)
+    ready: dict[int, tuple] = {}
+    for i, args in enumerate(batch):
+        t0 = time.perf_counter()
+        try:
+            diff = _read_map(args["map_path"]).difficulty(args["difficulty"], args["characteristic"])
+        except (InputError, KeyError, OSError) as exc:
+            out[i] = f"cannot read {args['characteristic']}/{args['difficulty']}: {exc}"
+            continue
+        motion, height = _kinematic_motion(args["definition"], diff, args["seed"], args["device"])
+        ready[i] = (diff, motion, height, time.perf_counter() - t0)
+    phys = [i for i in ready if batch[i]["definition"]["physics"]]
+    tracked: dict[int, tuple] = {}
+    share = 0.0
+    if phys:
+        t0 = time.perf_counter()
+        got = _physics_motions([batch[i]["definition"] for i in phys], [ready[i][1] for i in phys], batch[phys[0]]["device"])
+        share = (time.perf_counter() - t0) / len(phys)
+        tracked = dict(zip(phys, got))
+    for i, (diff, motion, height, spent) in ready.items():
+        args = batch[i]
+        t0 = time.perf_counter()
+        falls = resets = None
+        if i in tracked:
+            motion, falls, resets = tracked[i]
+        scored = score_play(motion, diff, height)
+        diff_key = f"{args['characteristic']}/{args['difficulty']}"
+        out[i] = {
+            "map_hash": args["map_hash"],
+            "characteristic": args["characteristic"],
+            "difficulty": args["difficulty"],
+            "agent_id": args["agent_id"],
+            "seed": int(args["seed"]),
+            **scored,
+            "wall_time_s": spent + (time.perf_counter() - t0) + (share if i in tracked else 0.0),
+            "falls": falls,
+            "resets": resets,
+            "unit_id": unit_id(args["map_hash"], diff_key, args["agent_id"], args["seed"]),
+        }
+    return out  # type: ignore[return-value]
 
 
 def unit_tables(results: list[dict[str, Any]]) -> tuple[pa.Table, pa.Table]:
@@ -527,7 +580,11 @@ class Playtest(Stage):
         ctx.rows_in = len(items)
         sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes, carry)
         failed = 0
-        for i, res in ctx.runtime.imap_unordered(play_unit, items, desc="playtesting"):
+        if cfg.units_per_task > 1:  # physics units of one agent next to each other: one body per batch
+            items.sort(key=lambda it: (it["definition"]["physics"], it["agent_id"]))
+        gpus = cfg.gpus_per_task if str(cfg.device).startswith("cuda") else 0.0
+        for i, res in ctx.runtime.imap_unordered(play_units, items, desc="playtesting", chunk_size=cfg.units_per_task,
+                                                 batched=True, num_gpus=gpus):
             if isinstance(res, str):
                 failed += 1
                 ctx.quarantine(f"{items[i]['map_path']}:{items[i]['characteristic']}/{items[i]['difficulty']}", res)

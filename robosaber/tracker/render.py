@@ -153,7 +153,8 @@ def _render_job(folder: Path) -> None:
             r.update_scene(d, cam, opt)
             if "note_t" in data:
                 dt = data["note_t"] - t
-                for j in np.nonzero((dt > -0.15) & (dt < 1.5))[0]:
+                # notes fly in from 1.5 s out and vanish at the hit plane (cut or missed, they are past)
+                for j in np.nonzero((dt > -0.03) & (dt < 1.5))[0]:
                     x = meta["hit_x"] + dt[j] * meta["njs"]
                     rgba = NOTE_RGBA.get(int(data["note_c"][j]), (0.8, 0.8, 0.8, 1.0))
                     _add_box(r.scene, (x, data["note_y"][j], data["note_z"][j]), [NOTE_SIZE_M / 2] * 3, rgba)

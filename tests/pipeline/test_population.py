@@ -112,21 +112,21 @@ def test_killed_playtest_resumes_without_duplicates_and_force_redoes(ingested, t
     lake = tmp_path / "lake"
     shutil.copytree(ingested, lake)
     expected = _expected_units(lake)
-    real = P.play_unit
+    real = P.play_units
     calls = {"n": 0}
 
-    def dies_after_four(args):
-        calls["n"] += 1
+    def dies_after_four(batch):
+        calls["n"] += len(batch)
         if calls["n"] > 4:
             raise RuntimeError("worker killed")
-        return real(args)
+        return real(batch)
 
-    monkeypatch.setattr(P, "play_unit", dies_after_four)
+    monkeypatch.setattr(P, "play_units", dies_after_four)
     _run(lake, "playtest")
     assert _last(lake, "playtest")["status"] == "failed"
     # the first checkpoint (3 units) was committed before the crash
     assert _json(lake, "SELECT count(*) AS n FROM agent_scores")[0]["n"] == 3
-    monkeypatch.setattr(P, "play_unit", real)
+    monkeypatch.setattr(P, "play_units", real)
     res = _run(lake, "playtest")
     assert res.exit_code == 0, res.output
     assert _last(lake, "playtest")["message"].startswith(f"{expected - 3} new unit(s), 3 already done")
@@ -280,6 +280,26 @@ def test_playtest_command_writes_the_report_with_profile_predictions(played, tmp
     assert "Hardest sections" in page and (out / "figures/profile_predictions.png").exists()
 
 
+def test_playtest_command_renders_a_clip_of_the_physics_agent(played, tmp_path):
+    maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
+    out = tmp_path / "report"
+    res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out", str(out),
+                  "--set", "playtest.variants=[physics]", "--set", "playtest.generator_model=null",
+                  "--set", "playtest.physics_lookaheads=[1.0]", "--set", "playtest.physics_seeds=[0]",
+                  "--clip-seconds", "1.5", "--json")
+    assert res.exit_code == 0, res.output
+    summary = json.loads(res.output.strip().splitlines()[-1])
+    if summary["clip"] is None and "offscreen rendering failed" in res.output:
+        pytest.skip("no offscreen OpenGL here")
+    assert summary["clip"] == str(out / "clip.gif") and (out / "clip.gif").stat().st_size > 1000
+    page = (out / "index.html").read_text()
+    assert "clip.gif" in page and "scripted-phys-la1" in page  # the clip's caption names the agent
+    res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out",
+                  str(tmp_path / "r2"), "--set", "playtest.lookaheads=[2.0]", "--set", "playtest.seeds=[0]", *KIN, "--json")
+    assert res.exit_code == 0 and json.loads(res.output.strip().splitlines()[-1])["clip"] is None
+    assert "no physics agent" in (tmp_path / "r2" / "index.html").read_text()
+
+
 def test_playtest_command_without_lake_data_labels_measured_scores(played, tmp_path):
     maps = _json(played, "SELECT source FROM maps ORDER BY source LIMIT 1")
     out = tmp_path / "report"
@@ -304,7 +324,7 @@ def test_playtest_command_finds_a_lake_map_by_hash(played, tmp_path):
 
 
 def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
-    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, _physics_motion, agent_variants, score_play
+    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, _physics_motions, agent_variants, score_play
 
     from robosaber.players.maps import alternating_map
 
@@ -315,13 +335,48 @@ def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
     assert "+tracker:" in agents[0]["model_version"]
     diff = alternating_map(2.0, 3.0, seed=0)
     motion, height = _kinematic_motion(agents[0]["definition"], diff, 0, "cpu")
-    tracked, falls, resets = _physics_motion(agents[0]["definition"], motion, "cpu")
+    tracked, falls, resets = _physics_motions([agents[0]["definition"]], [motion], "cpu")[0]
     assert tracked.fps == motion.fps and abs(tracked.t0 - motion.t0) < 1.0 / motion.fps
     assert falls >= 0 and resets >= falls
     kin, phys = score_play(motion, diff, height), score_play(tracked, diff, height)
     n = len(diff.notes)
     assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
     assert kin["max_score"] == phys["max_score"] > 0
+
+
+def _short_map(tmp_path: Path) -> Path:
+    from robosaber.formats import mapgen
+
+    files = mapgen.generate_map(3, difficulties=("Expert",), duration_s=6.0, nps=2.0, version="3")
+    return mapgen.write_map_folder(files, tmp_path / "short-map")
+
+
+def test_batched_units_match_single_units_and_isolate_errors(tmp_path):
+    """play_units tracks a batch's physics units together; each result equals the unit played alone
+    (C MuJoCo worlds are independent), and a bad unit only fails itself."""
+    from stages.playtest import PROJECT_ROOT, PlaytestConfig, agent_variants, play_unit, play_units
+
+    if not (PROJECT_ROOT / "models/tracker/policy.pt").is_file():
+        pytest.skip("no tracker policy shipped under models/tracker/")
+    agents, _ = agent_variants(PlaytestConfig(variants=["kinematic", "physics"], lookaheads=[1.0], physics_seeds=None,
+                                              generator_model=None))
+    kin = next(a for a in agents if not a["physics"])
+    phys = next(a for a in agents if a["physics"])
+    map_dir = _short_map(tmp_path)
+
+    def unit(agent, seed, difficulty="Expert"):
+        return {"map_path": str(map_dir), "map_hash": "H", "characteristic": "Standard", "difficulty": difficulty,
+                "agent_id": agent["agent_id"], "definition": agent["definition"], "seed": seed, "device": "cpu",
+                "torch_threads": 1}
+
+    batch = [unit(phys, 0), unit(kin, 0), unit(phys, 1), unit(kin, 0, difficulty="NoSuchDifficulty")]
+    got = play_units(batch)
+    assert isinstance(got[3], str) and "NoSuchDifficulty" in got[3]
+    for i in (0, 1, 2):
+        alone = play_unit(batch[i])
+        assert got[i]["unit_id"] == alone["unit_id"] and got[i]["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
+        assert (got[i]["falls"] is None) == (not batch[i]["definition"]["physics"])
+    assert got[0]["unit_id"] != got[2]["unit_id"]
 
 
 def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, tmp_path):
