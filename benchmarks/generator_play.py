@@ -2,7 +2,8 @@
 
 Plays a procedurally generated 3-minute Expert map (``robosaber.formats.mapgen``; or a real map
 folder with ``--map``) with the default (Table 1) model, randomly initialised (timing does not
-depend on the weights), 64 candidates per chunk, and prints one row per setting: wall time, ms per
+depend on the weights; ``--model PATH`` times a trained model instead, e.g. the shipped tiny one in
+``models/generator``), 64 candidates per chunk, and prints one row per setting: wall time, ms per
 chunk step and the real-time factor (song seconds played per wall second). ``--maps`` plays that
 many rollouts batched in one call (seeds 0..M-1). ``--scorer torchsaber`` scores with TorchSaber
 when ``robosaber.torchsaber`` is importable (needs warp-lang), else the proximity scorer is used.
@@ -76,14 +77,24 @@ def main() -> None:
     ap.add_argument("--scorer", choices=("proximity", "torchsaber"), default="proximity")
     ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = leave)")
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--model", default=None, help="trained weights file or folder (default: random Table-1 model)")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
 
     dev = torch.device(args.device)
-    cfg = GeneratorConfig()
-    torch.manual_seed(0)
-    model = Generator(cfg).to(dev).eval()
+    if args.model:
+        from robosaber.generator import load_generator
+
+        p = Path(args.model)
+        model = load_generator(p / "generator.pt" if (p / "generator.pt").is_file() else p, device=dev)
+        cfg = model.cfg
+        model_label = f"{args.model} ("
+    else:
+        cfg = GeneratorConfig()
+        torch.manual_seed(0)
+        model = Generator(cfg).to(dev).eval()
+        model_label = "default config, random weights ("
     diff, label = _load_difficulty(args.map, args.duration, seed=1)
     scorer, scorer_name = _make_scorer(args.scorer, cfg)
     song_s = map_end_s(diff) + 1.0
@@ -94,7 +105,7 @@ def main() -> None:
     print(f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs (load {load}), torch threads {torch.get_num_threads()}, GPU {gpu}")
     print(f"# versions: python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}")
     print(f"# commit: {_git_commit()}")
-    print(f"# model: default config (T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
+    print(f"# model: {model_label}T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
           f"{sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters)")
     print(f"# map: {label}: {len(diff.notes)} notes, {len(diff.bombs)} bombs, {len(diff.walls)} walls, {song_s:.1f} s played, {steps} chunk steps")
     print()
