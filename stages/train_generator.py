@@ -52,6 +52,9 @@ CADENCE_FIELDS = ("log_every", "val_every", "checkpoint_every", "keep_checkpoint
 WEIGHTS_NAME = "generator.pt"
 META_NAME = "generator.json"
 RESULT_NAME = "result.json"
+#: Below this ``val_map_dependence`` the game encoder has collapsed onto the pose history (seen:
+#: 4e-6 for a collapsed tiny model, 0.1-0.2 for healthy ones).
+MIN_MAP_DEPENDENCE = 1e-3
 
 
 class TrainGeneratorConfig(StrictModel):
@@ -489,5 +492,9 @@ class TrainGenerator(Stage):
             parts.append(f"loss {last['loss']:.4f}")
         if "val_ts" in last:
             parts.append(f"held-out ts {last['val_ts']:.4f}")
+        if "val_map_dependence" in last:
+            dep = last["val_map_dependence"]
+            parts.append(f"map dependence {dep:.3g}" + (
+                " (WARNING: the game encoder ignores the map; retrain with another seed)" if dep < MIN_MAP_DEPENDENCE else ""))
         parts.append(f"weights {res['weights']}")
         ctx.message = "; ".join(parts)

@@ -60,6 +60,33 @@ def play_metrics(
     return out
 
 
+@torch.no_grad()
+def map_dependence(model: Generator, difficulties: Sequence[Difficulty], step_s: float = 0.25,
+                   lookahead_s: float = 2.0) -> float:
+    """How much the game encoder's code distribution follows the map: the standard deviation over
+    song time (anchors every ``step_s`` s, rest-pose history, so only the objects change) of
+    softmax(z_game), averaged over channels and categories. About 0 means the encoder ignores the
+    map (a collapsed model: its candidates are draws from one fixed distribution); trained models
+    that use the map sit around 0.1-0.2 on the demo corpus."""
+    from robosaber.generator.features import game_features, rest_pose
+    from robosaber.generator.infer import map_end_s
+    from robosaber.generator.model import GameBatch
+
+    cfg = model.cfg
+    dev = next(model.parameters()).device
+    keys = ("notes", "notes_mask", "bombs", "bombs_mask", "walls", "walls_mask")
+    stds = []
+    for d in difficulties:
+        ts = np.arange(0.0, map_end_s(d), step_s)
+        if len(ts) < 2:
+            continue
+        hist = torch.from_numpy(np.tile(rest_pose(cfg.player_height_m), (len(ts), cfg.history, 1))).to(dev)
+        f = game_features(d, ts, n=cfg.n_objects, lookahead_s=lookahead_s, floor_s=cfg.floor_s)
+        z = model.game_logits(GameBatch(*(torch.from_numpy(getattr(f, k)).to(dev) for k in keys), hist))
+        stds.append(float(z.softmax(-1).std(0).mean()))
+    return float(np.mean(stds)) if stds else 0.0
+
+
 def make_val_fn(
     difficulties: Sequence[Difficulty],
     scorer_factory: Callable[[], Scorer] | None = None,
@@ -67,10 +94,13 @@ def make_val_fn(
 ) -> Callable[[Generator, int], dict[str, float]]:
     """A ``val_fn(model, step)`` for :func:`robosaber.generator.train.train` that calls
     :func:`play_metrics` (keyword arguments as there; a fresh scorer from ``scorer_factory`` each
-    call, default the proximity scorer)."""
+    call, default the proximity scorer) and adds :func:`map_dependence` (logged as
+    ``val_map_dependence``)."""
 
     def val_fn(model: Generator, step: int) -> dict[str, float]:
         scorer = scorer_factory() if scorer_factory is not None else None
-        return play_metrics(model, difficulties, scorer=scorer, **kwargs)
+        out = play_metrics(model, difficulties, scorer=scorer, **kwargs)
+        out["map_dependence"] = map_dependence(model, difficulties, lookahead_s=kwargs.get("lookahead_s", 2.0))
+        return out
 
     return val_fn

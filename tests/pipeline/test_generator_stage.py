@@ -65,6 +65,8 @@ def test_stage_trains_logs_metrics_and_names_its_weights(lake):
     assert {r["step"] for r in rows if r["metric"] == "loss"} == {2, 4}
     val = [r for r in rows if r["metric"] == "val_ts"]
     assert [r["step"] for r in val] == [4] and 0.0 <= val[0]["value"] <= 1.0
+    dep = [r for r in rows if r["metric"] == "val_map_dependence"]
+    assert [r["step"] for r in dep] == [4] and dep[0]["value"] >= 0.0 and "map dependence" in run["message"]
     assert {r["run_id"] for r in rows} == {run["run_id"]}
     meta = json.loads((weights.parent / "generator.json").read_text())
     played = {r["map_hash"] for r in _json(lake, "SELECT DISTINCT map_hash FROM replay_links WHERE usable")}

@@ -155,4 +155,19 @@ def test_play_metrics_average_the_rollouts(model):
     singles = [play(model, d, n_candidates=4, seed=0) for d in ds]
     assert m["reward"] == pytest.approx(np.mean([r.reward.mean() for r in singles]), abs=1e-6)
     assert m["cut"] == pytest.approx(np.mean([r.note_dead.mean() for r in singles]))
-    assert make_val_fn(ds, n_candidates=4)(model, 0) == m
+    val = make_val_fn(ds, n_candidates=4)(model, 0)
+    assert {k: v for k, v in val.items() if k != "map_dependence"} == m and val["map_dependence"] > 0.0
+
+
+def test_map_dependence_flags_a_collapsed_game_encoder(model):
+    import copy
+
+    from robosaber.generator.evaluate import map_dependence
+
+    ds = [make_difficulty(duration_s=2.0), make_difficulty(duration_s=2.0, seed=3)]
+    assert map_dependence(model, ds) > 1e-3  # an untrained encoder still follows its inputs
+    collapsed = copy.deepcopy(model)
+    last = collapsed.game.head[-1]
+    torch.nn.init.zeros_(last.weight)  # logits = bias: the same code distribution whatever the map
+    torch.nn.init.normal_(last.bias)
+    assert map_dependence(collapsed, ds) < 1e-6
