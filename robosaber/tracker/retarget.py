@@ -142,7 +142,7 @@ class Retargeter:
             J = np.concatenate(rows, axis=0)
             err = np.concatenate(errs)
             A = J.T @ J
-            A[np.diag_indices_from(A)] += DAMPING
+            A.flat[:: A.shape[0] + 1] += DAMPING
             g = J.T @ err
             dq = np.linalg.solve(A, g)
             mujoco.mj_integratePos(m, q, dq, 1.0)
