@@ -52,8 +52,9 @@ CADENCE_FIELDS = ("log_every", "val_every", "checkpoint_every", "keep_checkpoint
 WEIGHTS_NAME = "generator.pt"
 META_NAME = "generator.json"
 RESULT_NAME = "result.json"
-#: Below this ``val_map_dependence`` the game encoder has collapsed onto the pose history (seen:
-#: 4e-6 for a collapsed tiny model, 0.1-0.2 for healthy ones).
+#: Below this ``val_map_dependence`` the game encoder does not follow the map: early in training
+#: (the demo's 200 tiny steps: 4e-4) or collapsed onto the pose history for good (4e-6 at 3000
+#: steps); healthy tiny models reach 0.1-0.2 by 1500 steps.
 MIN_MAP_DEPENDENCE = 1e-3
 
 
@@ -495,6 +496,6 @@ class TrainGenerator(Stage):
         if "val_map_dependence" in last:
             dep = last["val_map_dependence"]
             parts.append(f"map dependence {dep:.3g}" + (
-                " (WARNING: the game encoder ignores the map; retrain with another seed)" if dep < MIN_MAP_DEPENDENCE else ""))
+                " (WARNING: the game encoder does not follow the map: train longer, or with another seed if it stays)" if dep < MIN_MAP_DEPENDENCE else ""))
         parts.append(f"weights {res['weights']}")
         ctx.message = "; ".join(parts)
