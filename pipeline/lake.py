@@ -117,6 +117,18 @@ class Lake:
     def raw_dir(self) -> str:
         return self._p("raw")
 
+    def model_dir(self, kind: str) -> "Path":
+        """Local folder for trained models of ``kind`` (``generator``, ``tracker``):
+        ``<lake>/models/<kind>`` for a local lake; for an object-store lake, a per-lake user cache
+        (``~/.cache/robosaber/models/<hash of the lake URI>/<kind>``), since training writes
+        checkpoints with plain file I/O."""
+        from pathlib import Path
+
+        if self.local:
+            return Path(self.abspath("models")) / kind
+        cache = Path(os.path.expanduser("~/.cache/robosaber/models"))
+        return cache / hashlib.sha1(self.uri.encode()).hexdigest()[:12] / kind
+
     def abspath(self, rel: str) -> str:
         """Absolute path (or URI) of a lake-relative path, as DuckDB and pyarrow readers need."""
         p = self._p(rel)

@@ -126,11 +126,8 @@ def model_id(gen_cfg, input_versions: dict[str, str | None], holdout_maps: int) 
 
 
 def checkpoint_root(lake) -> Path:
-    """``<lake>/models/generator`` for a local lake; a per-lake user cache for object-store lakes."""
-    if lake.local:
-        return Path(lake.abspath("models")) / "generator"
-    cache = Path(os.path.expanduser("~/.cache/robosaber/models"))
-    return cache / hashlib.sha1(lake.uri.encode()).hexdigest()[:12] / "generator"
+    """Where this stage's runs keep their checkpoints (:meth:`pipeline.lake.Lake.model_dir`)."""
+    return Path(lake.model_dir("generator"))
 
 
 # ---------------------------------------------------------------------------- data selection

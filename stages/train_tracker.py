@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 import time
 from pathlib import Path
@@ -77,11 +76,8 @@ def _backend(device: str) -> str:
 
 
 def checkpoint_root(lake) -> Path:
-    """``<lake>/models/tracker`` for a local lake; a per-lake user cache for object-store lakes."""
-    if lake.local:
-        return Path(lake.abspath("models")) / "tracker"
-    cache = Path(os.path.expanduser("~/.cache/robosaber/models"))
-    return cache / hashlib.sha1(lake.uri.encode()).hexdigest()[:12] / "tracker"
+    """Where this stage's runs keep their checkpoints (:meth:`pipeline.lake.Lake.model_dir`)."""
+    return Path(lake.model_dir("tracker"))
 
 
 def split_recordings(recording_ids: list[str], holdout: int, seed: int) -> tuple[list[str], list[str]]:
