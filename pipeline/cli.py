@@ -50,7 +50,10 @@ def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig
 def _lake(cfg: PipelineConfig):
     from pipeline.lake import Lake
 
-    return Lake(cfg.lake)
+    if cfg.inbox:
+        # Ray workers (started from this process) open the lake by its URI alone
+        os.environ["ROBOSABER_INBOX"] = os.path.abspath(cfg.inbox)
+    return Lake(cfg.lake, inbox=cfg.inbox)
 
 
 def _print_outcomes(outcomes) -> None:

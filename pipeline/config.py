@@ -44,6 +44,9 @@ class PipelineConfig(StrictModel):
     """The whole resolved configuration of one ``robosaber`` invocation."""
 
     lake: str = Field(default="./lake", description="lake root: a folder or a pyarrow filesystem URI")
+    #: Local or mounted folder of raw inputs (``robosaber add`` copies there, ``scan_inbox`` lists it);
+    #: default ``<lake>/raw``; required for an object-store lake (``s3://...``).
+    inbox: str | None = None
     runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
     #: Per-stage options, validated by each stage's own config model when the graph is built.
     stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
@@ -86,7 +89,7 @@ def load_config(
 ) -> PipelineConfig:
     """Resolve the configuration from an optional YAML file, dotted overrides and a lake option.
 
-    An override whose first key is not ``lake`` or ``runtime`` addresses a stage
+    An override whose first key is not ``lake``, ``inbox`` or ``runtime`` addresses a stage
     (``ingest_maps.max_file_mb=5`` is ``stages.ingest_maps.max_file_mb``).
     """
     data: dict[str, Any] = {}
@@ -103,7 +106,7 @@ def load_config(
         data = loaded
     for text in overrides or []:
         keys, value = parse_override(text)
-        if keys[0] not in ("lake", "runtime", "stages"):
+        if keys[0] not in ("lake", "inbox", "runtime", "stages"):
             keys = ["stages", *keys]
         _set_path(data, keys, value)
     env_lake = os.environ.get("ROBOSABER_LAKE")

@@ -91,10 +91,19 @@ class LakeError(RuntimeError):
 
 
 class Lake:
-    """A lake rooted at a local folder or a filesystem URI (``s3://bucket/prefix``, ``gs://...``)."""
+    """A lake rooted at a local folder or a filesystem URI (``s3://bucket/prefix``, ``gs://...``).
 
-    def __init__(self, root: str | os.PathLike) -> None:
+    Tables live in the lake's filesystem. Raw inputs (the inbox: map folders and zips, recordings)
+    are read with plain file I/O by the readers, so they live in a local or mounted folder: ``inbox``
+    (or the ``ROBOSABER_INBOX`` environment variable, which Ray workers inherit), by default
+    ``<lake>/raw`` for a local lake. An object-store lake without one has no inbox, and using it
+    raises :class:`LakeError` rather than reading an empty local folder.
+    """
+
+    def __init__(self, root: str | os.PathLike, inbox: str | os.PathLike | None = None) -> None:
         root = str(root)
+        inbox = inbox if inbox is not None else os.environ.get("ROBOSABER_INBOX") or None
+        self._inbox = os.path.abspath(str(inbox)) if inbox is not None else None
         if "://" in root:
             self.fs, self.base = pafs.FileSystem.from_uri(root)
             self.local = isinstance(self.fs, pafs.LocalFileSystem)
@@ -105,8 +114,10 @@ class Lake:
             self.local = True
             self.uri = self.base
         self.fs.create_dir(self.base, recursive=True)
-        for sub in ("raw", "tables", "_log"):
+        for sub in ("tables", "_log") if not self.local else ("raw", "tables", "_log"):
             self.fs.create_dir(self._p(sub), recursive=True)
+        if self._inbox is not None:
+            os.makedirs(self._inbox, exist_ok=True)
         self._log_cache: dict[str, Commit] = {}
 
     # ----------------------------------------------------------------- paths
@@ -115,6 +126,12 @@ class Lake:
 
     @property
     def raw_dir(self) -> str:
+        """The inbox folder (local or mounted path): ``inbox`` if given, else ``<lake>/raw``."""
+        if self._inbox is not None:
+            return self._inbox
+        if not self.local:
+            raise LakeError(f"lake {self.uri} is an object store: its raw inputs need a local or mounted folder; "
+                            "set `inbox: /path` in the config (or --set inbox=/path, or ROBOSABER_INBOX)")
         return self._p("raw")
 
     def model_dir(self, kind: str) -> "Path":

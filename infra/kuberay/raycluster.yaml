@@ -1,5 +1,6 @@
 # A long-lived KubeRay RayCluster running the robosaber image; jobs are submitted to it with
 #   ray job submit --address http://robosaber-head-svc:8265 -- robosaber --lake s3://... run
+# Raw inputs are read from the ReadWriteMany claim `robosaber-inbox` at /mnt/inbox (ROBOSABER_INBOX).
 apiVersion: ray.io/v1
 kind: RayCluster
 metadata:
@@ -12,11 +13,18 @@ spec:
       num-cpus: "0"
     template:
       spec:
+        volumes:
+          - name: inbox
+            persistentVolumeClaim: {claimName: robosaber-inbox}
         containers:
           - name: ray-head
             image: ghcr.io/robosaber/robosaber:latest
             envFrom:
               - secretRef: {name: robosaber-lake-credentials}
+            env:
+              - {name: ROBOSABER_INBOX, value: /mnt/inbox}
+            volumeMounts:
+              - {name: inbox, mountPath: /mnt/inbox}
             resources:
               limits: {cpu: "4", memory: 16Gi}
             ports:
@@ -31,11 +39,18 @@ spec:
       rayStartParams: {}
       template:
         spec:
+          volumes:
+            - name: inbox
+              persistentVolumeClaim: {claimName: robosaber-inbox}
           containers:
             - name: ray-worker
               image: ghcr.io/robosaber/robosaber:latest
               envFrom:
                 - secretRef: {name: robosaber-lake-credentials}
+              env:
+                - {name: ROBOSABER_INBOX, value: /mnt/inbox}
+              volumeMounts:
+                - {name: inbox, mountPath: /mnt/inbox}
               resources:
                 limits: {cpu: "16", memory: 64Gi}
     - groupName: gpu
@@ -45,10 +60,17 @@ spec:
       rayStartParams: {}
       template:
         spec:
+          volumes:
+            - name: inbox
+              persistentVolumeClaim: {claimName: robosaber-inbox}
           containers:
             - name: ray-worker
               image: ghcr.io/robosaber/robosaber:latest-gpu
               envFrom:
                 - secretRef: {name: robosaber-lake-credentials}
+              env:
+                - {name: ROBOSABER_INBOX, value: /mnt/inbox}
+              volumeMounts:
+                - {name: inbox, mountPath: /mnt/inbox}
               resources:
                 limits: {cpu: "8", memory: 64Gi, nvidia.com/gpu: 1}

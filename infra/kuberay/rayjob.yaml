@@ -1,5 +1,7 @@
 # One batch run of the whole pipeline against the shared lake, on a cluster KubeRay creates for it
 # and tears down afterwards. `kubectl apply -f infra/kuberay/rayjob.yaml`
+# Tables live in the bucket; raw inputs (maps, recordings) are read from the ReadWriteMany volume
+# claim `robosaber-inbox`, mounted at /mnt/inbox on every pod (ROBOSABER_INBOX).
 apiVersion: ray.io/v1
 kind: RayJob
 metadata:
@@ -17,11 +19,18 @@ spec:
       rayStartParams: {dashboard-host: "0.0.0.0", num-cpus: "0"}
       template:
         spec:
+          volumes:
+            - name: inbox
+              persistentVolumeClaim: {claimName: robosaber-inbox}
           containers:
             - name: ray-head
               image: ghcr.io/robosaber/robosaber:latest
               envFrom:
                 - secretRef: {name: robosaber-lake-credentials}
+              env:
+                - {name: ROBOSABER_INBOX, value: /mnt/inbox}
+              volumeMounts:
+                - {name: inbox, mountPath: /mnt/inbox}
               resources:
                 limits: {cpu: "4", memory: 16Gi}
     workerGroupSpecs:
@@ -32,10 +41,17 @@ spec:
         rayStartParams: {}
         template:
           spec:
+            volumes:
+              - name: inbox
+                persistentVolumeClaim: {claimName: robosaber-inbox}
             containers:
               - name: ray-worker
                 image: ghcr.io/robosaber/robosaber:latest
                 envFrom:
                   - secretRef: {name: robosaber-lake-credentials}
+                env:
+                  - {name: ROBOSABER_INBOX, value: /mnt/inbox}
+                volumeMounts:
+                  - {name: inbox, mountPath: /mnt/inbox}
                 resources:
                   limits: {cpu: "16", memory: 64Gi}

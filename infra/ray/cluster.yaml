@@ -1,5 +1,6 @@
 # Ray cluster launcher config: `ray up infra/ray/cluster.yaml`, then
-#   ray job submit --address http://<head>:8265 -- robosaber --lake s3://robosaber-lake/prod run
+#   ray job submit --address http://<head>:8265 -- robosaber --lake s3://robosaber-lake/prod --set inbox=/mnt/inbox run
+# (raw inputs come from a folder every node mounts, e.g. an EFS/NFS share at /mnt/inbox)
 # Every node runs the robosaber image (infra/docker/Dockerfile) pushed to your registry.
 cluster_name: robosaber
 max_workers: 16

@@ -64,3 +64,17 @@ def test_container_and_timers_call_the_cli():
     assert "OnCalendar=" in (INFRA / "systemd/robosaber.timer").read_text()
     cron = [l for l in (INFRA / "cron/robosaber.cron").read_text().splitlines() if l and not l.startswith("#")]
     assert len(cron) == 1 and len(cron[0].split()[:5]) == 5 and ".venv/bin/robosaber run" in cron[0]
+
+
+@pytest.mark.parametrize("name", ["kuberay/rayjob.yaml", "kuberay/raycluster.yaml"])
+def test_every_ray_pod_mounts_the_inbox_an_s3_lake_needs(name):
+    """An object-store lake reads raw inputs from a local or mounted inbox (pipeline.lake.Lake)."""
+    doc = yaml.safe_load((INFRA / name).read_text())
+    spec = doc["spec"].get("rayClusterSpec", doc["spec"])
+    pods = [spec["headGroupSpec"]["template"]["spec"]] + [g["template"]["spec"] for g in spec["workerGroupSpecs"]]
+    for pod in pods:
+        claims = {v["name"]: v["persistentVolumeClaim"]["claimName"] for v in pod["volumes"]}
+        for c in pod["containers"]:
+            env = {e["name"]: e["value"] for e in c["env"]}
+            mounts = {m["name"]: m["mountPath"] for m in c["volumeMounts"]}
+            assert env["ROBOSABER_INBOX"] == mounts["inbox"] and claims["inbox"] == "robosaber-inbox"

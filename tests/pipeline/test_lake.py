@@ -126,3 +126,28 @@ def test_every_registered_schema_is_consistent():
     for spec in tables.values():
         assert spec.version >= 1
         assert spec.empty().schema.equals(spec.schema)
+
+
+def test_object_store_lake_needs_a_local_inbox(tmp_path, monkeypatch):
+    """Tables go to the lake's filesystem; raw inputs need a local or mounted folder, never a
+    silently empty local 'bucket/prefix/raw'."""
+    from pipeline.cli import _lake
+    from pipeline.config import load_config
+    from pipeline.lake import LakeError
+
+    monkeypatch.setenv("ROBOSABER_INBOX", "")  # empty = unset; records the original so teardown restores it
+    monkeypatch.chdir(tmp_path)
+    lake = Lake("mock:///bucket/lake")
+    assert not lake.local
+    with pytest.raises(LakeError, match="inbox"):
+        _ = lake.raw_dir
+    assert not (tmp_path / "bucket").exists()
+    inbox = tmp_path / "inbox"
+    assert Lake("mock:///bucket/lake", inbox=inbox).raw_dir == str(inbox) and inbox.is_dir()
+    # from the config: the workers' environment carries it too
+    cfg = load_config(None, [f"inbox={inbox}"], lake="mock:///bucket/lake")
+    assert _lake(cfg).raw_dir == str(inbox) and os.environ["ROBOSABER_INBOX"] == str(inbox)
+    assert Lake("mock:///bucket/lake").raw_dir == str(inbox)
+    # a local lake keeps its own raw/ unless an inbox is configured
+    monkeypatch.setenv("ROBOSABER_INBOX", "")
+    assert Lake(tmp_path / "local").raw_dir == str(tmp_path / "local" / "raw")
