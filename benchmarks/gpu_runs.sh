@@ -20,6 +20,8 @@
 #                      carried back there, then play the held-out maps with 64 candidates vs argmax.
 #   speed              physics steps/s of our humanoid vs mujoco_warp testspeed (1024-32768 worlds),
 #                      and the generator's 3-minute-map play time with 64 candidates on CUDA.
+#   population         playtest runs per GPU-hour (kinematic, physics, heavy hands; physics batched
+#                      over MuJoCo Warp worlds) and the projected cost of the paper's 400 x 60 study.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${OUT:?set OUT (the device tool does)}"
@@ -27,7 +29,7 @@ export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || ech
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
-step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed}"
+step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
 
 case "$step" in
   tracker)
@@ -58,6 +60,10 @@ case "$step" in
     timeout 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \
       --json "$OUT/tracker_speed.json" | tee "$OUT/tracker_speed.txt"
     timeout 200 python3 benchmarks/generator_play.py --device cuda --maps 1 8 32 | tee "$OUT/generator_play.txt"
+    ;;
+  population)
+    timeout 500 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 \
+      --batch 64 --study-map-s 180 --out "$OUT/population_cost_gpu.json" | tee "$OUT/population_cost_gpu.txt"
     ;;
   *)
     echo "unknown step $step" >&2
