@@ -67,8 +67,7 @@ def unplayed_map_sources(lake) -> list[str]:
 
 def train_variant(lake, name: str, seed: int, args) -> dict:
     """Train one variant the way the ``train_generator`` stage does (``train_job``)."""
-    from pipeline.runner import git_commit
-    from stages.train_generator import TrainGenerator, TrainGeneratorConfig, generator_config, model_id, select_data, train_job
+    from stages.train_generator import TrainGeneratorConfig, generator_config, make_job, train_job
 
     cfg = TrainGeneratorConfig(
         preset=args.preset,
@@ -81,30 +80,10 @@ def train_variant(lake, name: str, seed: int, args) -> dict:
         checkpoint_every=max(args.steps // 4, 1),
         num_cpus=args.threads,
     )
+    job = make_job(lake, cfg)
+    job["checkpoint_dir"] = str(Path(args.work) / f"{name}-seed{seed}-{job['model_id']}")
+    train_items = job["train_items"]
     gen_cfg = generator_config(cfg)
-    train_items, val_items, held = select_data(lake, cfg.holdout_maps, cfg.seed)
-    versions = {t: lake.table_version(t) for t in TrainGenerator.inputs}
-    mid = model_id(gen_cfg, versions, cfg.holdout_maps)
-    job = {
-        "lake_root": lake.uri,
-        "raw_dir": lake.raw_dir,
-        "train_items": train_items,
-        "val_items": val_items,
-        "holdout_map_hashes": held,
-        "generator": gen_cfg.to_dict(),
-        "model_id": mid,
-        "data_versions": versions,
-        "checkpoint_dir": str(Path(args.work) / f"{name}-seed{seed}-{mid}"),
-        "max_steps": cfg.max_steps,
-        "device": cfg.device,
-        "resume": cfg.resume,
-        "cache_mb": cfg.cache_mb,
-        "num_cpus": cfg.num_cpus,
-        "val_every": cfg.val_every,
-        "val_difficulties": cfg.val_difficulties,
-        "val_candidates": cfg.val_candidates,
-        "git_commit": git_commit(),
-    }
     out = train_job(job)
     out["train_items"] = train_items
     out["gen_cfg"] = gen_cfg

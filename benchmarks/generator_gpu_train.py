@@ -30,7 +30,6 @@ import pickle
 import shutil
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +41,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
     from pipeline.lake import Lake
     from robosaber.formats.maps import read_map
-    from stages.train_generator import LakeRecordingPairs, select_data
+    from stages.train_generator import INPUT_TABLES, LakeRecordingPairs, select_data
 
     lake = Lake(lake_root)
     train_items, val_items, held = select_data(lake, holdout_maps, seed)
@@ -52,7 +51,7 @@ def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(out, "wb", compresslevel=6) as f:
         pickle.dump({"pairs": pairs, "val": val, "held_out_maps": held, "lake": lake.uri,
-                     "versions": {t: lake.table_version(t) for t in ("replay_links", "replay_motion", "maps")}}, f)
+                     "versions": {t: lake.table_version(t) for t in INPUT_TABLES}}, f)
     frames = sum(len(m) for m, _ in pairs)
     print(f"exported {len(pairs)} recordings ({frames / 3600:.1f} min at 60 fps) and {len(val)} held-out "
           f"difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB)")
@@ -70,18 +69,11 @@ def _config(preset: str, overrides: list[str], seed: int):
     return cfg.replace(**changes, seed=seed)
 
 
-def _scores(motion, diff, height_m: float) -> tuple[float, float]:
-    from robosaber.torchsaber import TorchSaberConfig, score_motion
-
-    ts = score_motion(motion, diff, replace(TorchSaberConfig.torchsaber(), player_height=height_m)).to_numpy()
-    g = score_motion(motion, diff, replace(TorchSaberConfig.game(), player_height=height_m)).to_numpy()
-    return float(np.asarray(ts["r_ts"])[0]), float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
-
-
 def train_cmd(a) -> None:
     from robosaber.generator import WindowStream, load_generator, train
     from robosaber.generator.infer import play
     from robosaber.generator.ts_scorer import TorchSaberScorer
+    from robosaber.torchsaber.simulate import play_scores
 
     t_start = time.time()
     with gzip.open(a.corpus, "rb") as f:
@@ -125,7 +117,7 @@ def train_cmd(a) -> None:
             r = play(model, diff, lookahead_s=a.lookahead, seed=0, scorer=TorchSaberScorer.from_generator_config(cfg),
                      device=a.device, **kw)
             row[f"{label}_wall_s"] = time.time() - t1
-            row[f"{label}_ts"], row[f"{label}_score"] = _scores(r.motion, diff, cfg.player_height_m)
+            row[f"{label}_ts"], row[f"{label}_score"] = play_scores(r.motion, diff, cfg.player_height_m)
         rows.append(row)
         print(json.dumps(row), flush=True)
     report = {"step": int(state["step"]), "train_s": train_s, "preset": a.preset, "overrides": a.set,

@@ -131,16 +131,6 @@ def _score(motion, diff, height_m: float, device: str) -> float:
     return float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
 
 
-def _at_input_rate(sim, like):
-    from robosaber.motion.resample import resample_poses, uniform_grid
-    from robosaber.motion.types import Motion3p
-
-    t_sim = sim.t0 + np.arange(len(sim)) / sim.fps
-    grid = uniform_grid(float(t_sim[0]), float(t_sim[-1]), like.fps)
-    pos, quat = resample_poses(t_sim, sim.pos, sim.quat, grid)
-    return Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=like.fps)
-
-
 def _head_height(motion, bin_m: float) -> float:
     h = float(np.clip(np.median(motion.pos[:, 0, 2]), 0.8, 2.2))
     return round(h / bin_m) * bin_m if bin_m > 0 else h
@@ -150,6 +140,7 @@ def bench_variant(variant: str, jobs: list[tuple], a, policy) -> dict:
     """Time every run of ``variant`` (``jobs``: (difficulty, lookahead, seed)); one result row."""
     from robosaber.players.player import play
     from robosaber.players.skill import Skill
+    from robosaber.motion.resample import resample_motion
     from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track
 
@@ -169,7 +160,7 @@ def bench_variant(variant: str, jobs: list[tuple], a, policy) -> dict:
                 out = track(motion, body, policy=policy, backend="mujoco", device="cpu")
                 stats["falls"] += int(out.falls[0])
                 stats["resets"] += int(out.resets[0])
-                motion = _at_input_rate(out.motion[0], motion)
+                motion = resample_motion(out.motion[0], motion.fps)
             stats["score"].append(_score(motion, diff, float(skill.height_m), score_dev))
     else:
         for start in range(0, len(jobs), a.batch):
@@ -181,7 +172,7 @@ def bench_variant(variant: str, jobs: list[tuple], a, policy) -> dict:
             stats["falls"] += int(out.falls.sum())
             stats["resets"] += int(out.resets.sum())
             for (d, _, _), s, m, sim in zip(chunk, skills, motions, out.motion):
-                stats["score"].append(_score(_at_input_rate(sim, m), d, float(s.height_m), score_dev))
+                stats["score"].append(_score(resample_motion(sim, m.fps), d, float(s.height_m), score_dev))
     if cuda:
         torch.cuda.synchronize()
     wall = time.perf_counter() - t0
@@ -214,7 +205,9 @@ def main() -> None:
     if a.device.startswith("cuda") and not torch.cuda.is_available():
         raise SystemExit("--device cuda: torch sees no CUDA device")
     if a.physics_backend is None:
-        a.physics_backend = "mujoco_warp" if a.device.startswith("cuda") else "mujoco"
+        from robosaber.tracker.backends import backend_for
+
+        a.physics_backend = backend_for(a.device)
     if a.device == "cpu":
         torch.set_num_threads(1)
     from robosaber.tracker.policy import ActorCritic

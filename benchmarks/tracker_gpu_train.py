@@ -26,7 +26,6 @@ import argparse
 import json
 import sys
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -34,36 +33,20 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robosaber.motion.resample import resample_poses, uniform_grid  # noqa: E402
+from robosaber.motion.resample import resample_motion  # noqa: E402
 from robosaber.motion.types import Motion3p  # noqa: E402
 from robosaber.tracker.body import BodyParams  # noqa: E402
 from robosaber.tracker.data import player_episodes, recording_chunks  # noqa: E402
 from robosaber.tracker.evaluate import evaluate  # noqa: E402
 from robosaber.tracker.motions import swing_motions  # noqa: E402
 from robosaber.tracker.policy import ActorCritic, PolicyConfig  # noqa: E402
+from robosaber.torchsaber.simulate import play_scores  # noqa: E402
 from robosaber.tracker.track import track  # noqa: E402
 from robosaber.tracker.train import PPOConfig, train  # noqa: E402
 
 
 def _paths(s: str) -> list[str]:
     return [p for p in s.split(",") if p] if s else []
-
-
-def _at_fps(sim: Motion3p, fps: float) -> Motion3p:
-    """A tracked (control-rate) motion resampled to ``fps`` for scoring."""
-    t = sim.t0 + np.arange(len(sim)) / sim.fps
-    grid = uniform_grid(float(t[0]), float(t[-1]), fps)
-    pos, quat = resample_poses(t, sim.pos, sim.quat, grid)
-    return Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=fps)
-
-
-def _scores(motion: Motion3p, diff, height_m: float) -> tuple[float, float]:
-    """(TorchSaber r_TS, game score / max score) of ``motion`` on ``diff``."""
-    from robosaber.torchsaber import TorchSaberConfig, score_motion
-
-    ts = score_motion(motion, diff, replace(TorchSaberConfig.torchsaber(), player_height=height_m)).to_numpy()
-    g = score_motion(motion, diff, replace(TorchSaberConfig.game(), player_height=height_m)).to_numpy()
-    return float(np.asarray(ts["r_ts"])[0]), float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
 
 
 def main() -> None:
@@ -145,10 +128,10 @@ def main() -> None:
     if episodes:  # the paper's Fig. 3: kinematic vs physical vs physical with heavy hands
         fig3 = {"kinematic": [], "physics": [], f"physics_x{a.heavy:g}": []}
         for i, (motion, diff, height, skill) in enumerate(episodes):
-            fig3["kinematic"].append(_scores(motion, diff, height) + (skill,))
-            fig3["physics"].append(_scores(_at_fps(tracked_players[1.0][i], motion.fps), diff, height) + (skill,))
+            fig3["kinematic"].append(play_scores(motion, diff, height) + (skill,))
+            fig3["physics"].append(play_scores(resample_motion(tracked_players[1.0][i], motion.fps), diff, height) + (skill,))
             fig3[f"physics_x{a.heavy:g}"].append(
-                _scores(_at_fps(tracked_players[a.heavy][i], motion.fps), diff, height) + (skill,))
+                play_scores(resample_motion(tracked_players[a.heavy][i], motion.fps), diff, height) + (skill,))
         report["fig3"] = fig3
         print(f"== Fig. 3: held-out scripted plays ({len(episodes)}), mean over plays")
         print(f"{'input':<14} {'r_TS':>7} {'score frac':>11}")

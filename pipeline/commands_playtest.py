@@ -128,7 +128,8 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     from robosaber.motion.types import Motion3p
     from robosaber.tracker.render import ClipNotes, render_clip
     from robosaber.tracker.track import track
-    from stages.playtest import _body_for, _kinematic_motion, physics_backend
+    from robosaber.tracker.backends import backend_for
+    from stages.playtest import _body_for, _kinematic_motion
 
     phys = sorted((a for a in agents if a["physics"]), key=lambda a: (a["hand_mass_scale"] != 1.0, a["agent_id"]))
     if not phys:
@@ -142,7 +143,7 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     seg = Motion3p(pos=motion.pos[i0:i1], quat=motion.quat[i0:i1], t0=motion.t0 + i0 / motion.fps, fps=motion.fps)
     body = _body_for(agent["definition"], motion)
     try:
-        res = track(seg, body, policy=agent["definition"]["tracker"]["path"], backend=physics_backend(device), device=device)
+        res = track(seg, body, policy=agent["definition"]["tracker"]["path"], backend=backend_for(device), device=device)
         dest.mkdir(parents=True, exist_ok=True)
         path = render_clip(res.qpos[0], res.fps, dest / "physics_clip.gif", body=body, t0=res.motion[0].t0,
                            notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds)

@@ -55,6 +55,7 @@ def track(
     from robosaber.motion.convert import recording_to_motion
     from robosaber.motion.normalize import from_body_frame, to_body_frame
     from robosaber.motion.types import Motion3p
+    from robosaber.tracker.backends import backend_for
     from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track as run_track
 
@@ -73,7 +74,7 @@ def track(
         motion = Motion3p(motion.pos[:n], motion.quat[:n], motion.t0, motion.fps)
     motion, centre, scale = to_body_frame(motion)
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
-    backend = "mujoco_warp" if device == "cuda" else "mujoco"
+    backend = backend_for(device)
     res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
     pe = res.pos_err[0]
     hands = pe[:, 1:3].reshape(-1)

@@ -256,11 +256,6 @@ def _kinematic_motion(definition: dict, diff, seed: int, device: str):
     return play(diff, skill, int(seed)), float(skill.height_m)
 
 
-def physics_backend(device: str) -> str:
-    """Tracker backend for a torch device: MuJoCo Warp (many worlds in one batch) on CUDA, C MuJoCo on CPU."""
-    return "mujoco_warp" if str(device).startswith("cuda") else "mujoco"
-
-
 def _body_for(definition: dict, motion):
     from robosaber.tracker.body import BodyParams
 
@@ -273,8 +268,8 @@ def _physics_motions(definitions: list[dict], motions: list, device: str) -> lis
     """The motions as the physics policy tracks them, back at each input's frame rate:
     ``[(motion, falls, resets)]``. Units sharing a policy are tracked in one ``track`` call (one
     batch of worlds per body geometry on MuJoCo Warp)."""
-    from robosaber.motion.resample import resample_poses, uniform_grid
-    from robosaber.motion.types import Motion3p
+    from robosaber.motion.resample import resample_motion
+    from robosaber.tracker.backends import backend_for
     from robosaber.tracker.track import track
 
     out: list[tuple | None] = [None] * len(motions)
@@ -283,14 +278,9 @@ def _physics_motions(definitions: list[dict], motions: list, device: str) -> lis
         by_policy.setdefault(d["tracker"]["path"], []).append(i)
     for policy, idx in by_policy.items():
         res = track([motions[i] for i in idx], [_body_for(definitions[i], motions[i]) for i in idx], policy=policy,
-                    backend=physics_backend(device), device=device)
+                    backend=backend_for(device), device=device)
         for k, i in enumerate(idx):
-            sim, src = res.motion[k], motions[i]
-            t_sim = sim.t0 + np.arange(len(sim)) / sim.fps
-            grid = uniform_grid(float(t_sim[0]), float(t_sim[-1]), src.fps)
-            pos, quat = resample_poses(t_sim, sim.pos, sim.quat, grid)
-            tracked = Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=src.fps)
-            out[i] = (tracked, int(res.falls[k]), int(res.resets[k]))
+            out[i] = (resample_motion(res.motion[k], motions[i].fps), int(res.falls[k]), int(res.resets[k]))
     return out
 
 

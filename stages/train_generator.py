@@ -272,6 +272,42 @@ class LakeRecordingPairs:
 
 
 # ---------------------------------------------------------------------------- the training job
+#: The tables a training run reads (the stage's inputs; their versions enter the model id).
+INPUT_TABLES = ("replay_links", "replay_motion", "maps")
+
+
+def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
+    """The plain-value job :func:`train_job` runs for ``cfg`` on ``lake``: the data selection
+    (:func:`select_data`), the resolved generator config, the model id and its checkpoint folder
+    (``checkpoint_root(lake) / model_id``; a caller may point ``checkpoint_dir`` elsewhere)."""
+    from pipeline.runner import git_commit
+
+    gen_cfg = generator_config(cfg)
+    train_items, val_items, held = select_data(lake, cfg.holdout_maps, cfg.seed)
+    versions = {t: lake.table_version(t) for t in INPUT_TABLES}
+    mid = model_id(gen_cfg, versions, cfg.holdout_maps)
+    return {
+        "lake_root": lake.uri,
+        "raw_dir": lake.raw_dir,
+        "train_items": train_items,
+        "val_items": val_items,
+        "holdout_map_hashes": held,
+        "generator": gen_cfg.to_dict(),
+        "model_id": mid,
+        "data_versions": versions,
+        "checkpoint_dir": str(checkpoint_root(lake) / mid),
+        "max_steps": cfg.max_steps,
+        "device": cfg.device,
+        "resume": cfg.resume,
+        "cache_mb": cfg.cache_mb,
+        "num_cpus": cfg.num_cpus,
+        "val_every": cfg.val_every,
+        "val_difficulties": cfg.val_difficulties,
+        "val_candidates": cfg.val_candidates,
+        "git_commit": git_commit(),
+    }
+
+
 def export_weights(checkpoint: Path, dest: Path, meta: dict) -> Path:
     """Write the weights and config of a training checkpoint (no optimiser state) to ``dest``, and
     ``meta`` plus the file's content hash (``version``) to ``generator.json`` beside it."""
@@ -432,7 +468,7 @@ def metric_rows(mid: str, metrics: list[dict], run_id: str, earlier: dict[tuple[
 
 class TrainGenerator(Stage):
     name = "train_generator"
-    inputs = ("replay_links", "replay_motion", "maps")
+    inputs = INPUT_TABLES
     outputs = ("generator_metrics",)
     Config = TrainGeneratorConfig
     summary = "train the kinematic 3p generator on usable replays (checkpoints, resume, held-out TorchSaber score)"
@@ -444,38 +480,13 @@ class TrainGenerator(Stage):
             ctx.write("generator_metrics", pa.Table.from_pylist(old, schema=GENERATOR_METRICS.schema), mode="overwrite")
             ctx.message = "disabled (train_generator.enabled=false)"
             return
-        gen_cfg = generator_config(cfg)
-        train_items, val_items, held = select_data(ctx.lake, cfg.holdout_maps, cfg.seed)
-        ctx.rows_in = len(train_items)
-        if not train_items:
+        job = make_job(ctx.lake, cfg)
+        mid = job["model_id"]
+        ctx.rows_in = len(job["train_items"])
+        if not job["train_items"]:
             ctx.write("generator_metrics", pa.Table.from_pylist(old, schema=GENERATOR_METRICS.schema), mode="overwrite")
             ctx.message = "no usable replays outside the held-out maps: nothing trained"
             return
-        versions = {t: ctx.lake.table_version(t) for t in self.inputs}
-        mid = model_id(gen_cfg, versions, cfg.holdout_maps)
-        ckdir = checkpoint_root(ctx.lake) / mid
-        from pipeline.runner import git_commit
-
-        job = {
-            "lake_root": ctx.lake.uri,
-            "raw_dir": ctx.lake.raw_dir,
-            "train_items": train_items,
-            "val_items": val_items,
-            "holdout_map_hashes": held,
-            "generator": gen_cfg.to_dict(),
-            "model_id": mid,
-            "data_versions": versions,
-            "checkpoint_dir": str(ckdir),
-            "max_steps": cfg.max_steps,
-            "device": cfg.device,
-            "resume": cfg.resume,
-            "cache_mb": cfg.cache_mb,
-            "num_cpus": cfg.num_cpus,
-            "val_every": cfg.val_every,
-            "val_difficulties": cfg.val_difficulties,
-            "val_candidates": cfg.val_candidates,
-            "git_commit": git_commit(),
-        }
         res = _launch(ctx, job)
         for rid, why in sorted(res["skipped"].items()):
             ctx.quarantine(f"replay_motion:{rid}", f"not used for generator training: {why}")

@@ -71,10 +71,6 @@ class TrainTrackerConfig(StrictModel):
     export_to: str | None = None
 
 
-def _backend(device: str) -> str:
-    return "mujoco_warp" if device == "cuda" else "mujoco"
-
-
 def checkpoint_root(lake) -> Path:
     """Where this stage's runs keep their checkpoints (:meth:`pipeline.lake.Lake.model_dir`)."""
     return Path(lake.model_dir("tracker"))
@@ -172,7 +168,6 @@ class TrainTracker(Stage):
 
     @staticmethod
     def _chunks(ctx, cfg, motions, train_ids, held_ids):
-        from robosaber.errors import InputError
         from robosaber.tracker.data import motion_chunks
 
         training, heldout = [], []
@@ -184,7 +179,7 @@ class TrainTracker(Stage):
             limit = cfg.eval_chunks_per_recording if held else None
             try:
                 got = motion_chunks(motions[rid], chunk, cfg.skip_s, limit)
-            except (ValueError, InputError) as exc:  # a bad recording must not stop the run
+            except ValueError as exc:  # InputError included: a bad recording must not stop the run
                 ctx.quarantine(f"replay_motion:{rid}", f"not usable for the tracker: {exc}")
                 continue
             if not got:
@@ -196,6 +191,7 @@ class TrainTracker(Stage):
     def _train(cfg, lake_chunks, out: Path, init):
         from robosaber.tracker.data import player_motions
         from robosaber.tracker.motions import swing_motions
+        from robosaber.tracker.backends import backend_for
         from robosaber.tracker.policy import PolicyConfig
         from robosaber.tracker.train import PPOConfig, train
 
@@ -206,7 +202,7 @@ class TrainTracker(Stage):
             motions += swing_motions(cfg.swings, duration_s=cfg.play_duration_s, seed=cfg.seed)
         if not motions:
             raise ValueError("train_tracker: no training motion (no usable lake recording, scripted_plays = swings = 0)")
-        ppo = PPOConfig(nworld=cfg.nworld, iterations=cfg.iterations, backend=_backend(cfg.device), device=cfg.device,
+        ppo = PPOConfig(nworld=cfg.nworld, iterations=cfg.iterations, backend=backend_for(cfg.device), device=cfg.device,
                         save_every=max(cfg.save_every, 1), lr=cfg.lr, seed=cfg.seed,
                         hand_mass_scales=tuple(cfg.hand_mass_scales), policy=PolicyConfig())
         t0 = time.time()
@@ -216,6 +212,7 @@ class TrainTracker(Stage):
 
     @staticmethod
     def _evaluate(cfg, policy, heldout, iteration: int) -> dict[str, dict]:
+        from robosaber.tracker.backends import backend_for
         from robosaber.tracker.body import BodyParams
         from robosaber.tracker.evaluate import evaluate
         from robosaber.tracker.track import track
@@ -224,6 +221,6 @@ class TrainTracker(Stage):
         for scale in dict.fromkeys((1.0, float(cfg.heavy_hand_mass_scale))):
             for name, pol in (("ik_baseline", None), ("ppo", policy.eval())):
                 met = evaluate(track(heldout, BodyParams(hand_mass_scale=scale), policy=pol,
-                                     backend=_backend(cfg.device), device=cfg.device))
+                                     backend=backend_for(cfg.device), device=cfg.device))
                 out[f"heldout/{name}/hands_x{scale:g}"] = {"iteration": iteration, **_flat_metrics(met)}
         return out

@@ -35,13 +35,8 @@ def scale_to_height(motion: Motion3p, target_m: float = REFERENCE_HEIGHT_M) -> M
     coordinates to match the height of the character" and what a physics body of that height needs
     (a shift alone leaves a tall player's hands out of a shorter body's reach). Rotations unchanged.
     """
-    pos = motion.pos.astype(np.float64)
-    head_z = float(np.median(pos[:, HEAD, 2]))
-    if not np.isfinite(head_z) or head_z <= 0.0:
-        raise ValueError(f"median head height {head_z} m is not positive: cannot scale to {target_m} m")
-    centre = np.array([*np.median(pos[:, HEAD, 0:2], axis=0), 0.0])
-    pos = centre + (pos - centre) * (target_m / head_z)
-    return Motion3p(pos=pos, quat=motion.quat, t0=motion.t0, fps=motion.fps)
+    body, centre, _ = to_body_frame(motion, target_m)
+    return Motion3p(pos=body.pos + centre, quat=motion.quat, t0=motion.t0, fps=motion.fps)
 
 
 def to_body_frame(motion: Motion3p, target_m: float = REFERENCE_HEIGHT_M) -> tuple[Motion3p, np.ndarray, float]:

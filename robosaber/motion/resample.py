@@ -86,3 +86,15 @@ def resample_poses(
     a = np.broadcast_to(alpha[:, None], (len(times), quat.shape[1]))
     out_quat = slerp(quat[lo], quat[hi], a)
     return out_pos, out_quat
+
+
+def resample_motion(motion, fps: float):
+    """A :class:`~robosaber.motion.types.Motion3p` on a uniform ``fps`` grid over its own time span
+    (first frame kept; positions lerped, quaternions slerped), as float32. Used to bring motion
+    simulated at the tracker's control rate back to the 60 fps that scoring expects."""
+    from robosaber.motion.types import Motion3p
+
+    t = motion.t0 + np.arange(len(motion)) / motion.fps
+    grid = uniform_grid(float(t[0]), float(t[-1]), fps)
+    pos, quat = resample_poses(t, motion.pos, motion.quat, grid)
+    return Motion3p(pos=pos.astype(np.float32), quat=quat.astype(np.float32), t0=float(grid[0]), fps=fps)

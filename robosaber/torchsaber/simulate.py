@@ -403,3 +403,16 @@ def score_motion(
     t_end = motion.t0 + (len(motion) - 1) / motion.fps
     objs = objs.window(motion.t0, t_end)
     return simulate(torch.from_numpy(motion.pos), torch.from_numpy(motion.quat), motion.t0, objs, config, backend=backend)
+
+
+def play_scores(motion: Motion3p, difficulty: Difficulty, player_height_m: float) -> tuple[float, float]:
+    """``(r_TS, score fraction)`` of one whole motion: TorchSaber's score under the ``torchsaber``
+    rules, and the game rules' score divided by the difficulty's maximum (0 for a failed play, as
+    the game scores it), both for a player of height setting ``player_height_m`` (metres)."""
+    from dataclasses import replace
+
+    from robosaber.torchsaber.config import TorchSaberConfig
+
+    ts = score_motion(motion, difficulty, replace(TorchSaberConfig.torchsaber(), player_height=player_height_m)).to_numpy()
+    g = score_motion(motion, difficulty, replace(TorchSaberConfig.game(), player_height=player_height_m)).to_numpy()
+    return float(np.asarray(ts["r_ts"])[0]), float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)

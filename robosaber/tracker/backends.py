@@ -263,6 +263,12 @@ class WarpBackend:
         self._graph = None
 
 
+def backend_for(device: str) -> str:
+    """The physics backend for a torch device: ``mujoco_warp`` (many worlds batched on the GPU) for
+    CUDA devices, ``mujoco`` (C MuJoCo, 5-10x faster than mujoco_warp on a CPU) otherwise."""
+    return "mujoco_warp" if str(device).startswith("cuda") else "mujoco"
+
+
 def make_backend(models: list[mujoco.MjModel], substeps: int, backend: str = "mujoco",
                  device: str = "cpu", **kw) -> MuJoCoBackend | WarpBackend:
     """``backend``: ``'mujoco'`` (C MuJoCo, CPU only) or ``'mujoco_warp'`` (``device`` cpu or cuda)."""

@@ -10,15 +10,15 @@ scoring the physical trajectories (the paper's Fig. 3).
 
 ``recording_chunks`` cuts real recordings (BSOR or XROR files, or already-read ``Recording``
 objects) into chunks for training and evaluation, scaled so the median head height is the body's
-(:func:`robosaber.motion.normalize.scale_to_height`: a tall player's reach shrinks with them, which
+(:func:`robosaber.motion.normalize.to_body_frame`: a tall player's reach shrinks with them, which
 a shift alone would not do) and recentred.
 """
 
 from __future__ import annotations
 
-import numpy as np
-
 from pathlib import Path
+
+import numpy as np
 
 from robosaber.errors import InputError
 from robosaber.motion.types import REFERENCE_HEIGHT_M, Motion3p
@@ -59,16 +59,6 @@ def player_motions(count: int, duration_s: float = 8.0, seed: int = 0, nps_range
     return [e[0] for e in player_episodes(count, duration_s, seed, nps_range, head_height_m, skills)]
 
 
-def read_recording(path: str | Path):
-    """A BSOR (``.bsor``) or XROR (any other suffix) file as a ``Recording``."""
-    from robosaber.formats.bsor import read_bsor
-    from robosaber.formats.xror import read_xror
-
-    p = Path(path)
-    data = p.read_bytes()
-    return read_bsor(data, source=str(p)) if p.suffix.lower() == ".bsor" else read_xror(data, source=str(p))
-
-
 def motion_chunks(motion: Motion3p, chunk_s: float = 20.0, skip_s: float = 5.0, max_chunks: int | None = None,
                   head_height_m: float = REFERENCE_HEIGHT_M) -> list[Motion3p]:
     """Consecutive ``chunk_s``-second chunks of ``motion`` (raw player coordinates) after dropping the
@@ -93,10 +83,9 @@ def recording_chunks(recordings: list, chunk_s: float = 20.0, skip_s: float = 5.
                      head_height_m: float = REFERENCE_HEIGHT_M, fps: float = 60.0) -> list[Motion3p]:
     """:func:`motion_chunks` of each recording (paths or ``Recording`` objects) resampled to ``fps``;
     at most ``max_chunks`` per recording. Raises when no recording yields a chunk."""
+    from robosaber.formats.recording import read_recording
     from robosaber.motion.convert import recording_to_motion
 
-    if chunk_s <= 0:
-        raise InputError("recording_chunks", f"chunk_s must be positive, got {chunk_s}")
     out: list[Motion3p] = []
     for rec in recordings:
         rec = read_recording(rec) if isinstance(rec, (str, Path)) else rec
