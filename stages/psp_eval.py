@@ -120,15 +120,19 @@ def _query(con: duckdb.DuckDBPyConnection, sql: str, **flags: bool) -> pa.Table:
 
 def psp_inputs(lake: Lake, usable_only: bool = True, agent_score: str = "game") -> dict[str, pa.Table]:
     """``human_scores`` (player_id, map_id, score, n_plays), ``agent_scores`` (agent_id, map_id, seed,
-    score) and ``agent_runs`` (agent_id, lookahead_s, physics, hand_mass_scale, seed) from the lake,
-    plus ``synthetic`` (one bool). Never reads ``synthetic_users``."""
+    score by ``agent_score``), ``agent_game_scores`` (the same with the game-rule score fraction,
+    which ``psp_predictions`` needs whatever ``agent_score`` is) and ``agent_runs`` (agent_id,
+    lookahead_s, physics, hand_mass_scale, seed) from the lake, plus ``synthetic`` (one bool), all
+    from one read of the tables. Never reads ``synthetic_users``."""
     con = duckdb.connect()
     try:
         for name in ("replays", "difficulties", "replay_links", "agents", "agent_scores"):
             con.register(name, lake.read(name))
+        agent = _query(con, AGENT_SQL, ts_score=agent_score == "torchsaber")
         return {
             "human_scores": _query(con, HUMAN_SQL, usable_only=usable_only),
-            "agent_scores": _query(con, AGENT_SQL, ts_score=agent_score == "torchsaber"),
+            "agent_scores": agent,
+            "agent_game_scores": agent if agent_score == "game" else _query(con, AGENT_SQL, ts_score=False),
             "agent_runs": _query(con, RUNS_SQL),
             "synthetic": bool(con.sql(SYNTHETIC_SQL).fetchall()[0][0]),
         }
@@ -351,9 +355,8 @@ class PspEval(Stage):
         ctx.write("psp_metrics", pa.Table.from_pylist(rows, schema=PSP_METRICS.schema), mode="overwrite")
         predictions = PSP_PREDICTIONS.empty()
         if cfg.predictions:
-            game = agent if cfg.agent_score == "game" else psp_inputs(ctx.lake, cfg.usable_only, "game")["agent_scores"]
             try:
-                predictions, line = prediction_rows(cfg, split, h, game, runs, fc, ctx.run_id)
+                predictions, line = prediction_rows(cfg, split, h, data["agent_game_scores"], runs, fc, ctx.run_id)
             except InputError as exc:
                 line = f"no psp_predictions: {exc}"
             notes.append(line)
