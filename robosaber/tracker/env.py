@@ -152,8 +152,85 @@ def _refs(args: tuple):
     return reference_poses(*args)
 
 
+class _ReferenceCache:
+    """Process-wide LRU of IK references, keyed by (body geometry, motion content, IK iterations).
+
+    The references depend on segment lengths only, so the heavy-hands variant of a motion, or the
+    IK baseline and the policy evaluated on the same motions, reuse one solve instead of repeating
+    the CPU IK (about half the cost of a physics run). Bounded by ``ROBOSABER_IK_CACHE_MB``
+    (default 512 MB; 0 turns it off)."""
+
+    def __init__(self) -> None:
+        from collections import OrderedDict
+
+        self.items: "OrderedDict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]]" = OrderedDict()
+        self.nbytes = 0
+        self.hits = 0
+        self.misses = 0
+
+    @staticmethod
+    def limit_bytes() -> int:
+        import os
+
+        return int(float(os.environ.get("ROBOSABER_IK_CACHE_MB", "512")) * 2**20)
+
+    @staticmethod
+    def key(geometry: BodyParams, motion: Motion3p, iters: int) -> tuple:
+        import hashlib
+
+        h = hashlib.blake2b(digest_size=16)
+        for a in (motion.pos, motion.quat):
+            a = np.ascontiguousarray(a)
+            h.update(str((a.dtype.str, a.shape)).encode())
+            h.update(a.tobytes())
+        h.update(repr((float(motion.fps), float(motion.t0))).encode())
+        return geometry.geometry_key(), h.hexdigest(), int(iters)
+
+    def get(self, key: tuple):
+        hit = self.items.get(key)
+        if hit is None:
+            self.misses += 1
+            return None
+        self.hits += 1
+        self.items.move_to_end(key)
+        return hit
+
+    def put(self, key: tuple, refs: tuple) -> None:
+        size = sum(int(a.nbytes) for a in refs)
+        limit = self.limit_bytes()
+        if size > limit or key in self.items:
+            return
+        self.items[key] = refs
+        self.nbytes += size
+        while self.nbytes > limit:
+            _, old = self.items.popitem(last=False)
+            self.nbytes -= sum(int(a.nbytes) for a in old)
+
+    def clear(self) -> None:
+        self.items.clear()
+        self.nbytes = self.hits = self.misses = 0
+
+
+#: The process's IK reference cache (see :class:`_ReferenceCache`).
+REFERENCE_CACHE = _ReferenceCache()
+
+
 def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
-    """IK references ``(qpos, qvel, body xpos)`` of every motion, in order, on ``ik_workers`` processes."""
+    """IK references ``(qpos, qvel, body xpos)`` of every motion, in order: from
+    :data:`REFERENCE_CACHE` where solved before, the rest on ``ik_workers`` processes."""
+    keys = [REFERENCE_CACHE.key(geometry, m, iters) for m in motions]
+    out = [REFERENCE_CACHE.get(k) for k in keys]
+    todo = [i for i, r in enumerate(out) if r is None]
+    if todo:
+        solved = _solve_all(geometry, [motions[i] for i in todo], iters, workers)
+        for i, r in zip(todo, solved):
+            out[i] = r
+            REFERENCE_CACHE.put(keys[i], r)
+    return out
+
+
+def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
+    """IK references of every motion, in order, on ``ik_workers`` processes."""
     n = ik_workers(len(motions), workers)
     jobs = [(geometry, m, iters) for m in motions]
     if n == 1:

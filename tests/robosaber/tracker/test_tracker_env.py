@@ -53,3 +53,42 @@ def test_track_mode_stops_at_motion_end():
     for _ in range(n + 3):
         env.step(torch.zeros(1, ACT_DIM))
     assert bool(env.finished[0]) and int(env.frame[0]) == n - 1
+
+
+def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatch):
+    from robosaber.tracker import env as env_mod
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.retarget import reference_poses, resample
+
+    cache = env_mod.REFERENCE_CACHE
+    cache.clear()
+    motions = swing_motions(2, 1.0, seed=3)
+    light = BodyParams(height_m=1.6)
+    heavy = light.with_(hand_mass_scale=20.0)
+    first = env_mod._retarget_all(light, motions, 2, 1)
+    assert (cache.hits, cache.misses) == (0, 2)
+    again = env_mod._retarget_all(heavy, motions, 2, 1)  # masses do not change the IK
+    assert (cache.hits, cache.misses) == (2, 2)
+    for a, b in zip(first, again):
+        assert all(x is y for x, y in zip(a, b))
+    fresh = reference_poses(light, motions[0], 2)
+    assert all(np.array_equal(x, y) for x, y in zip(first[0], fresh))
+    # another height, motion or iteration count is a new solve
+    env_mod._retarget_all(BodyParams(height_m=1.7), motions[:1], 2, 1)
+    env_mod._retarget_all(light, [resample(motions[0], 30.0)], 2, 1)
+    env_mod._retarget_all(light, motions[:1], 3, 1)
+    assert cache.misses == 5
+    # the bound evicts the oldest entries; 0 turns the cache off
+    one = sum(a.nbytes for a in first[0])
+    monkeypatch.setenv("ROBOSABER_IK_CACHE_MB", str(1.5 * one / 2**20))
+    cache.clear()
+    env_mod._retarget_all(light, motions, 2, 1)
+    assert len(cache.items) == 1 and cache.nbytes == one
+    env_mod._retarget_all(light, motions[1:], 2, 1)
+    assert cache.hits == 1
+    monkeypatch.setenv("ROBOSABER_IK_CACHE_MB", "0")
+    cache.clear()
+    env_mod._retarget_all(light, motions, 2, 1)
+    env_mod._retarget_all(light, motions, 2, 1)
+    assert cache.hits == 0 and not cache.items and cache.nbytes == 0
+    cache.clear()
