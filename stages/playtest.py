@@ -264,6 +264,17 @@ def _body_for(definition: dict, motion):
     return BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
 
 
+def _batch_order(item: dict) -> tuple:
+    """Sort key for batched tasks: kinematic units first, then physics units grouped by the
+    kinematic motion they track (motion source, lookahead, map difficulty, seed), so the hand-mass
+    variants of one motion share a task: one MuJoCo Warp batch (same body geometry, masses per
+    world) and one IK solve (``robosaber.tracker.env.REFERENCE_CACHE``)."""
+    d = item["definition"]
+    return (bool(d["physics"]), json.dumps(d["motion"], sort_keys=True), float(d["lookahead_s"]), item["map_hash"],
+            item["characteristic"], item["difficulty"], int(item["seed"]), float(d.get("hand_mass_scale", 1.0)),
+            item["agent_id"])
+
+
 def _physics_motions(definitions: list[dict], motions: list, device: str) -> list[tuple]:
     """The motions as the physics policy tracks them, back at each input's frame rate:
     ``[(motion, falls, resets)]``. Units sharing a policy are tracked in one ``track`` call (one
@@ -570,8 +581,8 @@ class Playtest(Stage):
         ctx.rows_in = len(items)
         sink = _Sink(ctx, cfg.checkpoint_every, mode, new_agents, cfg.note_outcomes, carry)
         failed = 0
-        if cfg.units_per_task > 1:  # physics units of one agent next to each other: one body per batch
-            items.sort(key=lambda it: (it["definition"]["physics"], it["agent_id"]))
+        if cfg.units_per_task > 1:
+            items.sort(key=_batch_order)
         gpus = cfg.gpus_per_task if str(cfg.device).startswith("cuda") else 0.0
         for i, res in ctx.runtime.imap_unordered(play_units, items, desc="playtesting", chunk_size=cfg.units_per_task,
                                                  batched=True, num_gpus=gpus):

@@ -405,3 +405,26 @@ def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, 
     scored = score_play(motion, diff, height)
     assert scored["n_good"] + scored["n_bad"] + scored["n_miss"] == len(diff.notes)
     assert 0.0 <= scored["ts_score"] <= 1.0
+
+
+def test_batch_order_puts_hand_mass_variants_of_one_motion_together():
+    """With batched tasks, the x1 and x20 units of one (motion, lookahead, map difficulty, seed) are
+    neighbours, so a task tracks them in one batch and solves their IK once; kinematic units come first."""
+    from stages.playtest import PlaytestConfig, _batch_order, agent_variants
+
+    agents, _ = agent_variants(PlaytestConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 1.0],
+                                              physics_seeds=None, generator_model=None))
+    items = [{"map_hash": h, "characteristic": "Standard", "difficulty": d, "agent_id": a["agent_id"],
+              "definition": a["definition"], "seed": s}
+             for h in ("B", "A") for d in ("Hard", "Expert") for a in agents for s in (1, 0)]
+    items.sort(key=_batch_order)
+    n_kin = sum(not it["definition"]["physics"] for it in items)
+    assert n_kin and all(not it["definition"]["physics"] for it in items[:n_kin])
+    phys = items[n_kin:]
+    assert len(phys) % 2 == 0
+    for light, heavy in zip(phys[0::2], phys[1::2]):
+        same = ("map_hash", "difficulty", "seed")
+        assert all(light[k] == heavy[k] for k in same)
+        assert light["definition"]["lookahead_s"] == heavy["definition"]["lookahead_s"]
+        assert light["definition"]["motion"] == heavy["definition"]["motion"]
+        assert (light["definition"]["hand_mass_scale"], heavy["definition"]["hand_mass_scale"]) == (1.0, 20.0)
