@@ -40,8 +40,18 @@ core while another job held the other core; 5 demo-like maps of 50.7 s mean)::
     physics_heavy      5      35.4    7.08          509      0      66      0.888         15.7
     full study: 400 maps x 60 runs (20 per variant), 51 s songs: 32.1 core-hours = 16.1 hours on this 2-core machine
 
-With ``--study-map-s 180`` (3-minute songs) the same throughput projects to 3.55x that, about 114
-core-hours. About half of a physics run is the tracker's IK retargeting of the motion (CPU, one
+Since commit a1dc2c8 the tracker keeps IK references per process
+(``robosaber.tracker.env.REFERENCE_CACHE``), so the heavy-hands run of a motion reuses the IK of its
+x1 run (same machine and flags, commit a1dc2c8, idle machine)::
+
+    variant         runs   seconds   s/run  runs/core-h  falls  resets game score study core-h
+    kinematic          5       0.3    0.06       55,461      0       0      0.962          0.1
+    physics            5      30.3    6.05          595      0      31      0.881         13.4
+    physics_heavy      5      19.6    3.91          920      0      66      0.888          8.7
+    full study: 400 maps x 60 runs (20 per variant), 51 s songs: 22.3 core-hours = 11.1 hours on this 2-core machine
+
+With ``--study-map-s 180`` (3-minute songs) the same throughput projects to 3.55x that, about 79
+core-hours (114 before the cache). About half of an uncached physics run is the tracker's IK retargeting of the motion (CPU, one
 frame at a time), a seventh C MuJoCo and the rest the environment and policy steps; on CUDA the IK
 still runs on the host CPU, so it bounds runs per GPU-hour unless the host has many cores. The
 demo's playtest stage measured 11.4 s per physics run with two units on the 2 cores under Ray (each
