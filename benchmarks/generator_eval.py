@@ -79,9 +79,25 @@ def gen_method(n: int) -> str:
     return f"generator ({n} cand.)"
 
 
-def _row(method: str, label: str, summary: dict, seed: int, lookahead: float, wall: float) -> dict:
+ROWS = ("bottom", "middle", "top")  # note layers 0, 1, 2
+
+
+def row_misses(difficulty, game: dict) -> dict[str, float]:
+    """Fraction of each row's notes (layer 0 bottom .. 2 top) the game rules count as missed
+    (``miss`` or never cut); NaN for a row without notes."""
+    from robosaber.torchsaber import score as S
+
+    outcome = np.asarray(game["outcome"])[0]
+    missed = (outcome == S.MISS) | (outcome == S.PENDING)
+    layer = np.asarray(difficulty.notes.layer)
+    return {f"miss_{name}": float(missed[layer == k].mean()) if (layer == k).any() else float("nan")
+            for k, name in enumerate(ROWS)}
+
+
+def _row(method: str, label: str, summary: dict, seed: int, lookahead: float, wall: float,
+         misses: dict[str, float] | None = None) -> dict:
     n = max(summary["n_notes"], 1)
-    return {
+    return {**(misses or {}),
         "method": method,
         "map": label,
         "seed": seed,
@@ -269,17 +285,17 @@ def main() -> None:
         for la in lookaheads:
             for n in args.candidates:
                 for seed in args.seeds:
-                    s, _, _ = play_map(model, d, lookahead_s=la, n_candidates=n, seed=seed, device=args.device)
-                    rows.append(_row(gen_method(n), label, s, seed, la, s["wall_time_s"]))
+                    s, _, g = play_map(model, d, lookahead_s=la, n_candidates=n, seed=seed, device=args.device)
+                    rows.append(_row(gen_method(n), label, s, seed, la, s["wall_time_s"], row_misses(d, g)))
             if not args.no_argmax:
-                s, _, _ = play_map(model, d, lookahead_s=la, argmax=True, device=args.device)
-                rows.append(_row(ARGMAX, label, s, 0, la, s["wall_time_s"]))
+                s, _, g = play_map(model, d, lookahead_s=la, argmax=True, device=args.device)
+                rows.append(_row(ARGMAX, label, s, 0, la, s["wall_time_s"], row_misses(d, g)))
         if not args.no_expert:
             t0 = time.perf_counter()
             motion = scripted_play(d, Skill.expert(height_m=height), 0)
             wall = time.perf_counter() - t0
-            s, _ = score_play(motion, d, height)
-            rows.append(_row(EXPERT, label, s, 0, float("nan"), wall))
+            s, g = score_play(motion, d, height)
+            rows.append(_row(EXPERT, label, s, 0, float("nan"), wall, row_misses(d, g)))
         got = rows[first:]
         print(f"  {label}: " + "  ".join(
             f"{m} ts={np.mean([r['ts'] for r in got if r['method'] == m]):.3f}" for m in dict.fromkeys(r["method"] for r in got)
@@ -292,7 +308,7 @@ def main() -> None:
     print(f"model {version}; {len(diffs)} held-out difficulties; candidates {args.candidates}; seeds {args.seeds}; "
           f"lookaheads {lookaheads} s; {time.perf_counter() - t_all:.0f} s in all")
     print()
-    cols = ("ts", "score_frac", "good", "bad", "miss", "bombs_hit", "walls_hit", "wall_s")
+    cols = ("ts", "score_frac", "good", "bad", "miss", *(f"miss_{r}" for r in ROWS), "bombs_hit", "walls_hit", "wall_s")
     print(f"| player | lookahead s | " + " | ".join(cols[:1]) + " | ts SE | " + " | ".join(cols[1:]) + " | failed |")
     print("|---|---:|" + "---:|" * (len(cols) + 2))
     for method in methods:
