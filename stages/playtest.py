@@ -78,9 +78,9 @@ class PlaytestConfig(StrictModel):
     #: Skill preset of the scripted player used when no generator model is shipped.
     scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
     #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
-    #: root; used when set and present. Off by default: the shipped demo generator is a small CPU
-    #: model far weaker than the scripted players (see models/generator/MODEL_CARD.md) and slow on
-    #: CPU, so the demo's kinematic agents are scripted players.
+    #: root; used when set and present. Off by default: a play of the shipped generator takes about 2 s
+    #: on one CPU core with 64 candidates against 0.06 s for a scripted player (and it scores 0.93 of
+    #: the scripted expert, models/generator/MODEL_CARD.md), so the demo's kinematic agents are scripted.
     #: ``--set playtest.generator_model=models/generator`` turns it on.
     generator_model: str | None = None
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
