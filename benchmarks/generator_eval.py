@@ -208,12 +208,14 @@ def plot_fig4(rows: list[dict], methods: list[str], lookahead: float, path: Path
             ax.bar(x + (j - (len(bars) - 1) / 2) * w, vals, w, yerr=np.nan_to_num(errs), capsize=2,
                    color=colours[j % len(colours)], label=method)
         ex = per_map_mean(rows, EXPERT, key)
-        ax.plot(x, [ex.get(m, np.nan) for m in maps], "k_", markersize=18, markeredgewidth=2, label=EXPERT)
+        if ex:
+            ax.plot(x, [ex.get(m, np.nan) for m in maps], "k_", markersize=18, markeredgewidth=2, label=EXPERT)
         ax.set_ylabel(label)
         ax.set_ylim(0, 1.05)
         ax.grid(axis="y", alpha=0.3)
-    axes[1].legend(fontsize=7, ncol=2, loc="center left")  # the lower panel has room between bars and ticks
-    axes[0].set_title(title, fontsize=9)
+    # above the panels, so it covers no bar whatever the scores
+    axes[0].legend(fontsize=7, ncol=len(bars) + 1, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    axes[0].set_title(title, fontsize=9, pad=16)
     axes[1].set_xticks(x, [m.replace("/", "\n") for m in maps], fontsize=7)
     axes[1].set_xlabel("held-out map difficulty")
     return save_png(fig, path)
