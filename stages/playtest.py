@@ -264,15 +264,20 @@ def _body_for(definition: dict, motion):
     return BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
 
 
+def _motion_key(item: dict) -> tuple:
+    """What determines a unit's kinematic motion: motion source, lookahead, map difficulty, seed."""
+    d = item["definition"]
+    return (json.dumps(d["motion"], sort_keys=True), float(d["lookahead_s"]), item["map_hash"],
+            item["characteristic"], item["difficulty"], int(item["seed"]))
+
+
 def _batch_order(item: dict) -> tuple:
     """Sort key for batched tasks: kinematic units first, then physics units grouped by the
-    kinematic motion they track (motion source, lookahead, map difficulty, seed), so the hand-mass
-    variants of one motion share a task: one MuJoCo Warp batch (same body geometry, masses per
-    world) and one IK solve (``robosaber.tracker.env.REFERENCE_CACHE``)."""
+    kinematic motion they track (:func:`_motion_key`), so the hand-mass variants of one motion share
+    a task: one kinematic play, one MuJoCo Warp batch (same body geometry, masses per world) and one
+    IK solve (``robosaber.tracker.env.REFERENCE_CACHE``)."""
     d = item["definition"]
-    return (bool(d["physics"]), json.dumps(d["motion"], sort_keys=True), float(d["lookahead_s"]), item["map_hash"],
-            item["characteristic"], item["difficulty"], int(item["seed"]), float(d.get("hand_mass_scale", 1.0)),
-            item["agent_id"])
+    return (bool(d["physics"]), *_motion_key(item), float(d.get("hand_mass_scale", 1.0)), item["agent_id"])
 
 
 def _physics_motions(definitions: list[dict], motions: list, device: str) -> list[tuple]:
@@ -339,11 +344,12 @@ def play_unit(args: dict[str, Any]) -> dict[str, Any] | str:
 
 
 def play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
-    """Play and score a batch of units (one Ray task): kinematic motion unit by unit, then every
-    physics unit of the batch tracked together (one MuJoCo Warp batch on CUDA), then scoring.
+    """Play and score a batch of units (one Ray task): each distinct kinematic motion once
+    (:func:`_motion_key`), then every physics unit of the batch tracked together (one MuJoCo Warp
+    batch on CUDA), then scoring.
 
-    ``wall_time_s`` of a physics unit is its own kinematic and scoring time plus an equal share of
-    the batch's tracking time. Errors of one unit (unreadable map or difficulty) come back as strings
+    ``wall_time_s`` of a unit is an equal share of its motion's kinematic time among the units that
+    share it, its own scoring time and, for a physics unit, an equal share of the batch's tracking time. Errors of one unit (unreadable map or difficulty) come back as strings
     and never stop the others."""
     import torch
 
@@ -362,6 +368,9 @@ def _play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
 
     out: list[dict[str, Any] | str | None] = [None] * len(batch)
     ready: dict[int, tuple] = {}
+    # units of one motion (e.g. the x1 and x20 hand-mass variants) play it once and share its time
+    played: dict[tuple, tuple] = {}
+    sharers: dict[tuple, list[int]] = {}
     for i, args in enumerate(batch):
         t0 = time.perf_counter()
         try:
@@ -369,8 +378,16 @@ def _play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
         except (InputError, KeyError, OSError) as exc:
             out[i] = f"cannot read {args['characteristic']}/{args['difficulty']}: {exc}"
             continue
-        motion, height = _kinematic_motion(args["definition"], diff, args["seed"], args["device"])
-        ready[i] = (diff, motion, height, time.perf_counter() - t0)
+        key = _motion_key(args)
+        if key not in played:
+            played[key] = (*_kinematic_motion(args["definition"], diff, args["seed"], args["device"]),
+                           time.perf_counter() - t0)
+        sharers.setdefault(key, []).append(i)
+        ready[i] = (diff, key)
+    for key, idx in sharers.items():
+        motion, height, spent = played[key]
+        for i in idx:
+            ready[i] = (ready[i][0], motion, height, spent / len(idx))
     phys = [i for i in ready if batch[i]["definition"]["physics"]]
     tracked: dict[int, tuple] = {}
     share = 0.0

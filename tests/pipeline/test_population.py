@@ -428,3 +428,27 @@ def test_batch_order_puts_hand_mass_variants_of_one_motion_together():
         assert light["definition"]["lookahead_s"] == heavy["definition"]["lookahead_s"]
         assert light["definition"]["motion"] == heavy["definition"]["motion"]
         assert (light["definition"]["hand_mass_scale"], heavy["definition"]["hand_mass_scale"]) == (1.0, 20.0)
+
+
+def test_units_of_one_motion_in_a_batch_play_it_once(tmp_path, monkeypatch):
+    """The x1 and x20 units of one (motion, lookahead, difficulty, seed) share one kinematic play;
+    their results equal each unit played alone."""
+    import stages.playtest as pt
+
+    if not (pt.PROJECT_ROOT / "models/tracker/policy.pt").is_file():
+        pytest.skip("no tracker policy shipped under models/tracker/")
+    agents, _ = pt.agent_variants(pt.PlaytestConfig(variants=["physics", "physics_heavy"], lookaheads=[1.0],
+                                                    physics_seeds=None, generator_model=None))
+    map_dir = _short_map(tmp_path)
+    batch = [{"map_path": str(map_dir), "map_hash": "H", "characteristic": "Standard", "difficulty": "Expert",
+              "agent_id": a["agent_id"], "definition": a["definition"], "seed": 0, "device": "cpu", "torch_threads": 1}
+             for a in agents]
+    assert len(batch) == 2
+    calls = []
+    real = pt._kinematic_motion
+    monkeypatch.setattr(pt, "_kinematic_motion", lambda *a: calls.append(a) or real(*a))
+    got = pt.play_units(batch)
+    assert len(calls) == 1
+    for unit, res in zip(batch, got):
+        alone = pt.play_unit(unit)
+        assert res["unit_id"] == alone["unit_id"] and res["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
