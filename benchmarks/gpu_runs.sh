@@ -39,7 +39,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${OUT:?set OUT (the device tool does)}"
 export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}"
-if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ]; then REAL_DATA=.gpu/real; fi
+if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ] && [ "${1:-}" != stage-real ]; then REAL_DATA=.gpu/real; fi
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
@@ -47,10 +47,11 @@ step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | generator [SECO
 
 case "$step" in
   stage-real)
-    src=../shared/data/real
-    for f in metaguard-simsaber/{bang,naughty-little-demon,as-it-was,king-for-a-day}/replay.bsor metaguard-xror/sample{1,2}.bsor; do
-      mkdir -p ".gpu/real/$(dirname "$f")"
-      cp "$src/$f" ".gpu/real/$f"
+    # exactly the files TRAIN_REAL and EVAL_REAL name, at the same paths under .gpu/real
+    for f in ${TRAIN_REAL//,/ } ${EVAL_REAL//,/ }; do
+      rel="${f#"$R"/}"
+      mkdir -p ".gpu/real/$(dirname "$rel")"
+      cp "$f" ".gpu/real/$rel"
     done
     du -sh .gpu/real
     ;;
