@@ -110,15 +110,11 @@ def probe_model(a) -> None:
 
 
 def train_vae(a) -> None:
-    from robosaber.generator import tiny
+    from generator_gpu_train import _config  # the same field=value parsing as the training script
+
     from robosaber.generator.model import ChunkVAE, argmax_onehot, gumbel_onehot
 
-    base = tiny()
-    changes = {}
-    for o in a.set or []:
-        key, v = o.split("=", 1)
-        changes[key] = type(getattr(base, key))(v)
-    cfg = tiny(**changes)
+    cfg = _config("tiny", a.set or [], a.seed)
     torch.manual_seed(a.seed)
     w = load_windows(a.corpus, cfg, a.per_recording, a.seed)
     keys = torch.tensor(np.stack([x["keyframes"] for x in w]))
