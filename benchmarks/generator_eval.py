@@ -87,8 +87,7 @@ def row_misses(difficulty, game: dict) -> dict[str, float]:
     (``miss`` or never cut); NaN for a row without notes."""
     from robosaber.torchsaber import score as S
 
-    outcome = np.asarray(game["outcome"])[0]
-    missed = (outcome == S.MISS) | (outcome == S.PENDING)
+    missed = S.missed(np.asarray(game["outcome"])[0])
     layer = np.asarray(difficulty.notes.layer)
     return {f"miss_{name}": float(missed[layer == k].mean()) if (layer == k).any() else float("nan")
             for k, name in enumerate(ROWS)}

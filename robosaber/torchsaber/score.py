@@ -19,6 +19,11 @@ NONE, GOOD, BAD, MISS, PENDING, DEAD = 0, 1, 2, 3, 4, 5
 OUTCOME_NAMES = ("none", "good", "bad", "miss", "pending", "dead")
 
 
+def missed(outcome):
+    """Notes the player failed: a miss, or still pending (never cut) at the end; torch or numpy."""
+    return (outcome == MISS) | (outcome == PENDING)
+
+
 def decide_notes(
     codes: torch.Tensor,
     kstart: torch.Tensor,

@@ -362,7 +362,7 @@ def simulate(
         n_opportunities=n_opp,
         n_good=good.sum(-1),
         n_bad=(d["outcome"] == S.BAD).sum(-1),
-        n_miss=((d["outcome"] == S.MISS) | (d["outcome"] == S.PENDING)).sum(-1),
+        n_miss=S.missed(d["outcome"]).sum(-1),
         codes=codes,
         kstart=kstart_n,
         **extra,
