@@ -38,7 +38,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -49,18 +48,10 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from pipeline.commands_generator import load_model, play_map, score_play  # noqa: E402
+from _common import git_commit  # noqa: E402
 
 EXPERT = "scripted expert"
 ARGMAX = "argmax"
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "robosaber/generator"], capture_output=True, text=True).stdout
-        return out + ("+dirty" if dirty.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def machine_lines(device: str, threads: int) -> list[str]:
@@ -71,7 +62,7 @@ def machine_lines(device: str, threads: int) -> list[str]:
         f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} cores ({platform.processor() or 'cpu'}, "
         f"load {load}), device {device}, torch threads {threads}",
         f"python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}, "
-        f"matplotlib {matplotlib.__version__}, commit {_git_commit()}",
+        f"matplotlib {matplotlib.__version__}, commit {git_commit('robosaber/generator')}",
     ]
 
 
@@ -310,7 +301,7 @@ def main() -> None:
           f"lookaheads {lookaheads} s; {time.perf_counter() - t_all:.0f} s in all")
     print()
     cols = ("ts", "score_frac", "good", "bad", "miss", *(f"miss_{r}" for r in ROWS), "bombs_hit", "walls_hit", "wall_s")
-    print(f"| player | lookahead s | " + " | ".join(cols[:1]) + " | ts SE | " + " | ".join(cols[1:]) + " | failed |")
+    print("| player | lookahead s | " + " | ".join(cols[:1]) + " | ts SE | " + " | ".join(cols[1:]) + " | failed |")
     print("|---|---:|" + "---:|" * (len(cols) + 2))
     for method in methods:
         las = [float("nan")] if method == EXPERT else lookaheads

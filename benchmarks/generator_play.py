@@ -17,7 +17,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -30,15 +29,7 @@ from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.infer import map_end_s, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import ProximityScorer
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "robosaber/generator"], capture_output=True, text=True)
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
+from _common import git_commit  # noqa: E402
 
 
 def _load_difficulty(map_path: str | None, duration_s: float, seed: int):
@@ -104,12 +95,12 @@ def main() -> None:
     load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
     print(f"# machine: {platform.node()} {platform.machine()} {os.cpu_count()} CPUs (load {load}), torch threads {torch.get_num_threads()}, GPU {gpu}")
     print(f"# versions: python {platform.python_version()}, torch {torch.__version__}, numpy {np.__version__}")
-    print(f"# commit: {_git_commit()}")
+    print(f"# commit: {git_commit('robosaber/generator')}")
     print(f"# model: {model_label}T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
           f"{sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters)")
     print(f"# map: {label}: {len(diff.notes)} notes, {len(diff.bombs)} bombs, {len(diff.walls)} walls, {song_s:.1f} s played, {steps} chunk steps")
     print()
-    print(f"| device | scorer | rollouts | candidates | wall s | ms / step | song s / wall s (all rollouts) | notes cut (rollout 0) |")
+    print("| device | scorer | rollouts | candidates | wall s | ms / step | song s / wall s (all rollouts) | notes cut (rollout 0) |")
     print("|---|---|---|---|---|---|---|---|")
     # warm-up (kernel caches, allocator)
     play_many(model, [diff], [0], n_candidates=args.candidates, scorer=scorer, device=dev, end_s=5.0)

@@ -39,27 +39,19 @@ import gzip
 import os
 import pickle
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from _common import git_commit  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 HAND_POS = [9, 10, 11, 18, 19, 20]  # pose27 layout: per point position (3) then 6-D rotation (6)
 HAND_Z = [11, 20]
 PCT = (1, 5, 25, 50, 75, 95, 99)
-
-
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              cwd=Path(__file__).resolve().parents[1]).stdout.strip() or "unknown"
-    except OSError:
-        return os.environ.get("GIT_COMMIT", "unknown")
 
 
 def hand_error(x: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
@@ -157,7 +149,7 @@ def main() -> None:
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     print(f"machine: {platform.node()} {platform.machine()} {os.cpu_count()} cores, torch {torch.__version__}, "
-          f"numpy {np.__version__}, python {platform.python_version()}, threads {a.threads}, commit {_commit()}")
+          f"numpy {np.__version__}, python {platform.python_version()}, threads {a.threads}, commit {git_commit('robosaber/generator')}")
     if a.train_vae:
         train_vae(a)
     else:

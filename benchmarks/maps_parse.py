@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -25,19 +24,9 @@ import pyarrow
 
 from robosaber.formats import mapgen
 from robosaber.formats.maps import map_tables, read_map
+from _common import git_commit  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=REPO)
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "robosaber/formats/maps", "robosaber/game"], capture_output=True, text=True, cwd=REPO
-        )
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _rate(paths: list[Path], seconds: float, tables: bool) -> tuple[float, float, float, int]:
@@ -79,7 +68,7 @@ def main() -> None:
         sets[f"generated v{v} (zips)"] = [mapgen.write_map_zip(f, Path(tmp.name) / f"v{v}_{i}.zip") for i, f in enumerate(files)]
 
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor() or ''} cores={os.cpu_count()}")
-    print(f"python {sys.version.split()[0]}  numpy {np.__version__}  pyarrow {pyarrow.__version__}  commit {_git_commit()}")
+    print(f"python {sys.version.split()[0]}  numpy {np.__version__}  pyarrow {pyarrow.__version__}  commit {git_commit('robosaber/formats/maps', 'robosaber/game')}")
     print("one process, one thread; maps/s per core = maps per CPU second of this process\n")
     head = (
         f"{'map set':30s} {'maps':>4s} {'notes/map':>9s} {'maps/s/core':>11s} {'ms/map':>7s} {'notes/s':>9s}"

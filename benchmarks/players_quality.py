@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import tempfile
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ from robosaber.players.player import play
 from robosaber.players.skill import PRESETS
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.simulate import score_motion
+from _common import git_commit  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: Real maps with the human replay's difficulty and stored score (../shared/data/real/README.md).
@@ -38,15 +38,6 @@ REAL = {
     "bang": ("Normal", 352363),
     "king-for-a-day": ("ExpertPlus", 1107043),
 }
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=REPO)
-        dirty = subprocess.run(["git", "status", "--porcelain", "robosaber/players"], capture_output=True, text=True, cwd=REPO)
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _evaluate(diff, skill, backend: str, seed: int = 0) -> dict[str, float]:
@@ -89,7 +80,7 @@ def main() -> None:
     print("# players_quality")
     print(f"machine: {platform.node()} {platform.machine()} {platform.processor() or ''} ({os.cpu_count()} logical CPUs)")
     print(f"python {platform.python_version()}, numpy {np.__version__}, torch {torch.__version__}, warp {warp.__version__}")
-    print(f"git commit: {_git_commit()}; TorchSaber backend: {args.backend}; demo maps: v3 Expert, {args.duration:.0f} s, {args.maps} seeds per nps")
+    print(f"git commit: {git_commit('robosaber/players')}; TorchSaber backend: {args.backend}; demo maps: v3 Expert, {args.duration:.0f} s, {args.maps} seeds per nps")
     print()
     print("| preset | nps target | nps actual | r_TS (torchsaber) | good cuts (game) | bad / map | miss / map | score / max (game) | plan s / map |")
     print("|---|---|---|---|---|---|---|---|---|")

@@ -64,27 +64,17 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
+from _common import git_commit  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {"kinematic": None, "physics": 1.0, "physics_heavy": 20.0}  # hand-mass scale of the tracked body
 DEMO_DIFFICULTIES = ("Easy", "Normal", "Hard", "Expert", "ExpertPlus")
-
-
-def _git_commit() -> str:
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=ROOT)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "robosaber", "benchmarks/population_cost.py"],
-                               capture_output=True, text=True, cwd=ROOT).stdout.strip()
-        return head.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return os.environ.get("GIT_COMMIT", "unknown")
 
 
 def machine(device: str) -> dict:
@@ -93,7 +83,7 @@ def machine(device: str) -> dict:
 
     info = {"host": platform.node(), "python": platform.python_version(), "numpy": np.__version__,
             "torch": torch.__version__, "warp": warp.__version__, "mujoco": mujoco.__version__,
-            "commit": os.environ.get("GIT_COMMIT") or _git_commit(), "cores": os.cpu_count()}
+            "commit": git_commit('robosaber', 'benchmarks/population_cost.py'), "cores": os.cpu_count()}
     try:
         import mujoco_warp
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import time
 from dataclasses import replace
@@ -28,6 +27,7 @@ from robosaber.psp.evaluate import pearson_r
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.synthetic import synthetic_psp
+from _common import git_commit  # noqa: E402
 
 
 def _cpu_name() -> str:
@@ -38,17 +38,6 @@ def _cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or "unknown"
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
-                             cwd=Path(__file__).resolve().parent)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "robosaber/psp", "benchmarks/psp_fit.py"],
-                               capture_output=True, text=True, cwd=Path(__file__).resolve().parent).stdout.strip()
-        return out.stdout.strip() + ("+dirty" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main() -> None:
@@ -94,7 +83,7 @@ def main() -> None:
     rows = [
         ("machine", f"{platform.node()} / {_cpu_name()} / {os.cpu_count()} logical CPUs"),
         ("python / torch / numpy / pyarrow", f"{platform.python_version()} / {torch.__version__} / {np.__version__} / {pa.__version__}"),
-        ("git commit", _git_commit()),
+        ("git commit", git_commit('robosaber/psp', 'benchmarks/psp_fit.py')),
         ("device / torch threads", f"{args.device} / {config.threads}"),
         ("maps (human / novel)", f"{args.maps} ({len(study.split.human_maps)} / {len(study.split.novel_maps)})"),
         ("players in model (humans + 12 agents)", str(n_players)),

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import tempfile
 import time
@@ -34,22 +33,9 @@ from robosaber.formats.bsor import read_bsor, write_bsor
 from robosaber.formats.recording import make_synthetic_recording, recording_tables
 from robosaber.formats.xror import read_xror, write_xror
 from robosaber.motion.convert import recording_to_motion
+from _common import git_commit  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
-
-
-def _git_commit() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True, cwd=REPO
-        )
-        dirty = subprocess.run(
-            ["git", "status", "--porcelain", "robosaber/formats", "robosaber/motion"],
-            capture_output=True, text=True, cwd=REPO,
-        )  # fmt: skip
-        return out.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def _inputs(data_dir: Path, tmp: Path) -> tuple[list[Path], list[Path], str]:
@@ -123,7 +109,7 @@ def main() -> None:
           f"({os.cpu_count()} logical CPUs, load avg {os.getloadavg()[0]:.2f})")
     print(f"python    : {sys.version.split()[0]}  numpy {np.__version__}  pyarrow {pyarrow.__version__}  "
           f"fpzip {getattr(fpzip, '__version__', '?')}")
-    print(f"git commit: {_git_commit()}")
+    print(f"git commit: {git_commit('robosaber/formats', 'robosaber/motion')}")
     print(f"inputs    : {what}")
     print()
     print(f"{'stage':32s} {'files':>5s} {'MB':>7s} {'seconds':>8s} {'rec/s':>8s} {'MB/s':>8s} {'x file read':>11s}")

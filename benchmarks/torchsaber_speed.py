@@ -21,7 +21,6 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -35,6 +34,7 @@ os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1]
 from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id  # noqa: E402
 from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up  # noqa: E402
 from robosaber.torchsaber.simulate import window_start  # noqa: E402
+from _common import git_commit  # noqa: E402
 
 
 def random_map(seconds: float, seed: int = 0) -> Difficulty:
@@ -94,14 +94,6 @@ def min_bytes(pos: torch.Tensor, quat: torch.Tensor, objs, n_traj: int) -> int:
     """
     tensors = [pos, quat, objs.note_f, objs.note_i, objs.bomb_f, objs.bomb_i, objs.wall_f]
     return sum(t.numel() * t.element_size() for t in tensors) + n_traj * objs.n_notes * 12 * 4
-
-
-def commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
-                              cwd=Path(__file__).resolve().parents[1]).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
 
 
 def main() -> None:
@@ -174,13 +166,13 @@ def main() -> None:
     gpu = torch.cuda.get_device_name() if dev.startswith("cuda") else "-"
     print("# TorchSaber speed")
     print(f"machine: {platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | gpu {gpu}")
-    print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit()}")
+    print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {git_commit('robosaber/torchsaber')}")
     print(f"device {dev} | rules {args.rules} | keypoints {cfg.n_keypoints} | kernel load/compile {compile_s:.2f} s")
     print(f"song: {args.song_batch} x {args.song_frames} frames vs {objs.n_notes} notes, {objs.n_bombs} bombs, {objs.n_walls} walls")
     print(f"chunk: {C} candidates x {Fc} frames vs {win.n_notes} notes, {win.n_bombs} bombs, {win.n_walls} walls (2 s lookahead window)")
     print()
-    print(f"| workload | backend | seconds/call | pair tests/s | segment-box tests/s | chunks/s |")
-    print(f"|---|---|---|---|---|---|")
+    print("| workload | backend | seconds/call | pair tests/s | segment-box tests/s | chunks/s |")
+    print("|---|---|---|---|---|---|")
     for name, be, t, p, s, c in rows:
         print(f"| {name} | {be} | {t:.5f} | {p:,.0f} | {s:,.0f} | {'' if c is None else f'{c:,.1f}'} |")
     for line in checks:

@@ -32,7 +32,6 @@ import argparse
 import json
 import os
 import platform
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -47,6 +46,7 @@ from robosaber.formats.maps import read_map  # noqa: E402
 from robosaber.formats.recording import read_recording  # noqa: E402
 from robosaber.torchsaber import TorchSaberConfig, warm_up  # noqa: E402
 from robosaber.torchsaber.validate import compare_with_recording  # noqa: E402
+from _common import git_commit  # noqa: E402
 
 
 def load(real: Path) -> list[tuple[str, object, object]]:
@@ -110,10 +110,7 @@ def main() -> None:
 
     warm_up("cpu")
     items = load(args.real)
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT).stdout.strip()
-    except OSError:
-        commit = "unknown"
+    commit = git_commit('robosaber/torchsaber')
     print("# TorchSaber validation against recorded replays")
     print(f"machine: {platform.node()} | {platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()}")
     print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit}")

@@ -32,13 +32,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
 import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from robosaber.tracker.backends import make_backend  # noqa: E402
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, humanoid_xml  # noqa: E402
+from _common import git_commit  # noqa: E402
 
 
 def _sync(device: str) -> None:
@@ -115,7 +115,7 @@ def machine() -> dict:
     import mujoco
 
     info = {"host": platform.node(), "python": platform.python_version(), "torch": torch.__version__,
-            "mujoco": mujoco.__version__, "commit": os.environ.get("GIT_COMMIT") or _git()}
+            "mujoco": mujoco.__version__, "commit": git_commit('robosaber/tracker')}
     try:
         import mujoco_warp
         import warp
@@ -135,13 +135,6 @@ def machine() -> dict:
         info["cpu"] = platform.processor() or platform.machine()
         info["cores"] = os.cpu_count()
     return info
-
-
-def _git() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        return "?"
 
 
 def main() -> None:
