@@ -67,7 +67,8 @@ def main() -> None:
     ap.add_argument("--eval-chunks-per-recording", type=int, default=3)
     ap.add_argument("--device", default="cuda")
     ap.add_argument("--backend", default="mujoco_warp")
-    ap.add_argument("--hand-mass-scales", default="1.0,20.0", help="hand-mass scales trained on")
+    ap.add_argument("--hand-mass-scales", default="1.0",
+                    help="hand-mass scales trained on (default hands only, as the paper: x20 is a test-time body)")
     ap.add_argument("--heavy", type=float, default=20.0, help="hand-mass scale of the heavy evaluation")
     ap.add_argument("--lr", type=float, default=1e-4)
     ap.add_argument("--save-every", type=int, default=20)

@@ -54,7 +54,10 @@ class TrainTrackerConfig(StrictModel):
     save_every: int = 10
     lr: float = 1e-4
     seed: int = 0
-    hand_mass_scales: list[float] = [1.0, 20.0]
+    #: Hand-mass scales the training worlds cycle over. Default hands only, as the paper does: its
+    #: heavy-hands player is PHC's policy run on a body with hand mass x20, so the policy has not
+    #: learnt to compensate and fast swings really suffer (training on x20 too erases that effect).
+    hand_mass_scales: list[float] = [1.0]
     heavy_hand_mass_scale: float = 20.0
     #: Seconds per training chunk of a lake recording (after the first ``skip_s``).
     chunk_s: float = 10.0
