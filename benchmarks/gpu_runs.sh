@@ -8,9 +8,10 @@
 # and writes its results under $OUT (at most 8 files come back, two folders deep).
 #
 # Fewest calls (the machine goes back 30 s after a call, and each start costs minutes of device time):
-#   1. carry [".gpu/p1"]:                 bash .gpu/p1/stage.sh
+#   1. carry [".gpu/p1"]:                 bash .gpu/p1/stage.sh; bash benchmarks/gpu_runs.sh generator-play
 #   2. carry [".gpu/p2", ".gpu/p3", ...]: bash .gpu/p2/stage.sh; bash .gpu/p3/stage.sh && export
-#      PYTHONPATH=/tmp/site && bash benchmarks/gpu_runs.sh measure   (p2 + p3 + the tree fit one transfer)
+#      PYTHONPATH=/tmp/site && bash benchmarks/gpu_runs.sh measure-physics   (p2 + p3 + the tree fit one
+#      transfer); `measure` does both steps where the site is staged already.
 #   3. the training steps below, one call each.
 # The device gets the working tree only, not ../shared: the tracker steps read the real replays from
 # .gpu/real when it exists (made by `bash benchmarks/gpu_runs.sh stage-real` here; carry ".gpu/real").
@@ -18,9 +19,12 @@
 # Steps:
 #   stage-real         (here, not on the device) copy the 6 real replays the tracker steps use into
 #                      .gpu/real (10 MB, ignored by git).
-#   measure            population, then generator play timing, then physics speed, each capped so
-#                      the whole step ends within about 7 minutes; the cheapest call that measures
-#                      every benchmark number the open issues ask for besides training.
+#   generator-play     (torch only, so it can share the first staging call) the generator's 3-minute
+#                      map with 64 candidates on CUDA: shipped model x 1/8/32 maps, Table-1 size x 1/8,
+#                      and with the TorchSaber scorer when warp is importable.
+#   measure-physics    population runs per GPU-hour, then physics speed vs testspeed (~6 minutes).
+#   measure            generator-play, then measure-physics, each capped so the whole step ends within
+#                      about 7 minutes; every benchmark number the open issues ask for besides training.
 #   tracker [SECONDS]  fine-tune the shipped tracker policy on scripted plays of all skills, synthetic
 #                      swings and chunks of 3 real replays, then evaluate on held-out plays and the 3
 #                      other replays with hands x1 and x20 (and Fig. 3 scores). Resumes when the
@@ -43,7 +47,7 @@ if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ] && [ "${1:-}" != stage-real ]; th
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
-step="${1:?usage: gpu_runs.sh tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
+step="${1:?usage: gpu_runs.sh stage-real | generator-play | measure-physics | measure | tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
 
 case "$step" in
   stage-real)
@@ -55,18 +59,28 @@ case "$step" in
     done
     du -sh .gpu/real
     ;;
-  measure)
+  generator-play)
+    # torch only: runs before (or without) the warp staging. The shipped model and the Table-1 size,
+    # 64 candidates, a 3-minute map; the TorchSaber scorer once warp is importable.
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader || true
+    { timeout 60 python3 benchmarks/generator_play.py --device cuda --model models/generator --maps 1 8 32 2>&1
+      timeout 60 python3 benchmarks/generator_play.py --device cuda --maps 1 8 2>&1
+      if python3 -c "import warp" 2>/dev/null; then
+        timeout 60 python3 benchmarks/generator_play.py --device cuda --model models/generator --scorer torchsaber --maps 1 8 2>&1
+      fi; } | grep -v "^Module" > "$OUT/generator_play${TAG:-}.txt" || true
+    grep "^|\|^#" "$OUT/generator_play${TAG:-}.txt" || true
+    ;;
+  measure-physics)
     timeout 200 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
       --study-map-s 180 --out "$OUT/population_cost_gpu.json" 2>&1 | grep -v "^Module" > "$OUT/population_cost_gpu.txt" || true
     tail -n 9 "$OUT/population_cost_gpu.txt"
-    { timeout 45 python3 benchmarks/generator_play.py --device cuda --maps 1 8 32 2>&1
-      timeout 45 python3 benchmarks/generator_play.py --device cuda --scorer torchsaber --maps 1 8 2>&1; } \
-      | grep -v "^Module" > "$OUT/generator_play.txt" || true
-    grep "^|\|^#" "$OUT/generator_play.txt" || true
     timeout 150 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,16384,32768 --steps 40 \
       --testspeed-nstep 200 --json "$OUT/tracker_speed.json" 2>&1 | grep -v "^Module" > "$OUT/tracker_speed.txt" || true
     tail -n 16 "$OUT/tracker_speed.txt"
+    ;;
+  measure)
+    bash "$0" generator-play
+    bash "$0" measure-physics
     ;;
   tracker)
     mkdir -p "$OUT/run"
