@@ -300,12 +300,10 @@ def _physics_motions(definitions: list[dict], motions: list, device: str) -> lis
     return out
 
 
-OUTCOME_NAMES = {1: "good", 2: "bad", 3: "miss", 4: "miss"}  # torchsaber.score codes; pending = never cut
-
-
 def score_play(motion, diff, height_m: float) -> dict[str, Any]:
     """TorchSaber on one motion: torchsaber-rule r_TS, game-rule totals and per-note outcomes."""
     from robosaber.torchsaber import TorchSaberConfig, prepare_objects, score_motion
+    from robosaber.torchsaber.score import PLAYER_OUTCOMES
 
     game_cfg = replace(TorchSaberConfig.game(), player_height=height_m)
     ts_cfg = replace(TorchSaberConfig.torchsaber(), player_height=height_m)
@@ -318,9 +316,9 @@ def score_play(motion, diff, height_m: float) -> dict[str, Any]:
     outcome = np.asarray(g["outcome"])[0]
     times = np.asarray(diff.notes.time_s, dtype=np.float64)
     notes = [
-        (first + j, float(times[first + j]), OUTCOME_NAMES[int(o)])
+        (first + j, float(times[first + j]), PLAYER_OUTCOMES[int(o)])
         for j, o in enumerate(outcome.tolist())
-        if int(o) in OUTCOME_NAMES
+        if int(o) in PLAYER_OUTCOMES
     ]
     return {
         "ts_score": float(np.asarray(t["r_ts"])[0]),

@@ -17,6 +17,9 @@ from robosaber.torchsaber.config import TorchSaberConfig
 
 NONE, GOOD, BAD, MISS, PENDING, DEAD = 0, 1, 2, 3, 4, 5
 OUTCOME_NAMES = ("none", "good", "bad", "miss", "pending", "dead")
+#: A decided note as the player sees it: a pending (never cut) note is a miss, as the released
+#: TorchSaber counts it; notes not appeared or dead have no label.
+PLAYER_OUTCOMES = {GOOD: "good", BAD: "bad", MISS: "miss", PENDING: "miss"}
 
 
 def missed(outcome):

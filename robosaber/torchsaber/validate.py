@@ -176,8 +176,7 @@ def compare_with_recording(
         else:
             row = j
             o = int(res["outcome"][0, j])
-            # a pending (never cut) note is a miss, as the released TorchSaber counts it
-            sim_o = S.OUTCOME_NAMES[o] if o in (S.GOOD, S.BAD) else "miss"
+            sim_o = S.PLAYER_OUTCOMES.get(o, "miss")
         d: dict[str, Any] = {
             "note_id": int(ev.note_id[e]),
             "time_s": float(ev.spawn_time[e]),
