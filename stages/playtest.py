@@ -365,10 +365,10 @@ def _play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
     from robosaber.errors import InputError
 
     out: list[dict[str, Any] | str | None] = [None] * len(batch)
-    ready: dict[int, tuple] = {}
+    ready: dict[int, tuple] = {}  # unit -> (difficulty, motion key)
     # units of one motion (e.g. the x1 and x20 hand-mass variants) play it once and share its time
-    played: dict[tuple, tuple] = {}
-    sharers: dict[tuple, list[int]] = {}
+    played: dict[tuple, tuple] = {}  # motion key -> (motion, height, kinematic seconds)
+    sharers: dict[tuple, int] = {}
     for i, args in enumerate(batch):
         t0 = time.perf_counter()
         try:
@@ -380,22 +380,20 @@ def _play_units(batch: list[dict[str, Any]]) -> list[dict[str, Any] | str]:
         if key not in played:
             played[key] = (*_kinematic_motion(args["definition"], diff, args["seed"], args["device"]),
                            time.perf_counter() - t0)
-        sharers.setdefault(key, []).append(i)
+        sharers[key] = sharers.get(key, 0) + 1
         ready[i] = (diff, key)
-    for key, idx in sharers.items():
-        motion, height, spent = played[key]
-        for i in idx:
-            ready[i] = (ready[i][0], motion, height, spent / len(idx))
     phys = [i for i in ready if batch[i]["definition"]["physics"]]
     tracked: dict[int, tuple] = {}
     share = 0.0
     if phys:
         t0 = time.perf_counter()
-        got = _physics_motions([batch[i]["definition"] for i in phys], [ready[i][1] for i in phys], batch[phys[0]]["device"])
+        got = _physics_motions([batch[i]["definition"] for i in phys], [played[ready[i][1]][0] for i in phys], batch[phys[0]]["device"])
         share = (time.perf_counter() - t0) / len(phys)
         tracked = dict(zip(phys, got))
-    for i, (diff, motion, height, spent) in ready.items():
+    for i, (diff, key) in ready.items():
         args = batch[i]
+        motion, height, spent = played[key]
+        spent /= sharers[key]
         t0 = time.perf_counter()
         falls = resets = None
         if i in tracked:
