@@ -67,8 +67,8 @@ case "$step" in
       timeout 60 python3 benchmarks/generator_play.py --device cuda --maps 1 8 2>&1
       if python3 -c "import warp" 2>/dev/null; then
         timeout 60 python3 benchmarks/generator_play.py --device cuda --model models/generator --scorer torchsaber --maps 1 8 2>&1
-      fi; } | grep -v "^Module" > "$OUT/generator_play${TAG:-}.txt" || true
-    grep "^|\|^#" "$OUT/generator_play${TAG:-}.txt" || true
+      fi; } | grep -v "^Module" > "$OUT/generator_play.txt" || true
+    grep "^|\|^#" "$OUT/generator_play.txt" || true
     ;;
   measure-physics)
     timeout 200 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
