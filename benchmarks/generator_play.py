@@ -29,7 +29,7 @@ from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.infer import map_end_s, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import ProximityScorer
-from _common import git_commit  # noqa: E402
+from _common import ResultFile, git_commit, machine_info  # noqa: E402
 
 
 def _load_difficulty(map_path: str | None, duration_s: float, seed: int):
@@ -69,6 +69,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = leave)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--model", default=None, help="trained weights file or folder (default: random Table-1 model)")
+    ap.add_argument("--json", default="", help="write the result file here (rewritten after every row), "
+                    "e.g. benchmarks/results/generator_play_cuda.json; an existing file of the same "
+                    "benchmark gets these rows appended")
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -99,6 +102,7 @@ def main() -> None:
     print(f"# model: {model_label}T {cfg.chunk_frames}, C x D {cfg.channels} x {cfg.categories}, d_model {cfg.d_model}, "
           f"{sum(p.numel() for p in model.parameters()) / 1e6:.1f} M parameters)")
     print(f"# map: {label}: {len(diff.notes)} notes, {len(diff.bombs)} bombs, {len(diff.walls)} walls, {song_s:.1f} s played, {steps} chunk steps")
+    out = ResultFile(args.json, "generator_play", machine_info(str(dev), "robosaber/generator"), append=True)
     print()
     print("| device | scorer | rollouts | candidates | wall s | ms / step | song s / wall s (all rollouts) | notes cut (rollout 0) |")
     print("|---|---|---|---|---|---|---|---|")
@@ -113,10 +117,16 @@ def main() -> None:
             if dev.type == "cuda":
                 torch.cuda.synchronize(dev)
             wall = time.perf_counter() - t
+            out.add({"device": args.device, "scorer": scorer_name, "model": model_label.rstrip(" ("),
+                     "parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "map": label,
+                     "song_s": song_s, "notes": len(diff.notes), "rollouts": m, "candidates": args.candidates,
+                     "wall_s": wall, "ms_per_step": 1000 * wall / steps, "song_s_per_wall_s": m * song_s / wall,
+                     "notes_cut_rollout0": int(res[0].note_dead.sum())})
             print(
                 f"| {args.device} | {scorer_name} | {m} | {args.candidates} | {wall:.2f} | {1000 * wall / steps:.1f} | "
                 f"{m * song_s / wall:.1f} | {int(res[0].note_dead.sum())}/{len(diff.notes)} |"
             )
+    out.finish()
 
 
 if __name__ == "__main__":

@@ -1,53 +1,59 @@
 #!/usr/bin/env bash
-# The GPU runs the open issues need, each one device command of a few minutes (the device tool's
-# limit is 10 minutes a command). Stage the wheels first (../shared/tools/gpu/README.md: pack.sh,
-# then one call per part with its carry); every step below then runs as
+# The GPU runs the project's measurements and training need, each one command of a few minutes on a
+# bare CUDA machine (a CUDA torch plus warp-lang, mujoco and mujoco-warp importable; see the README's
+# "GPU machines"). Every step writes its results under $OUT as they come (JSON result files rewritten
+# after every row, plus the log of each sub-step), so a machine taken back mid-run loses nothing
+# already measured; copy the JSON files into benchmarks/results/ to commit them. A failed sub-step is
+# reported, the next one still runs, and the script exits 1 at the end.
 #
-#   test -f /tmp/site/.ready && export PYTHONPATH=/tmp/site && bash benchmarks/gpu_runs.sh STEP
-#
-# and writes its results under $OUT (at most 8 files come back, two folders deep).
-#
-# Fewest calls (the machine goes back 30 s after a call, and each start costs minutes of device time):
-#   1. carry [".gpu/p1"]:                 bash .gpu/p1/stage.sh; bash benchmarks/gpu_runs.sh generator-play
-#   2. carry [".gpu/p2", ".gpu/p3", ...]: bash .gpu/p2/stage.sh; bash .gpu/p3/stage.sh && export
-#      PYTHONPATH=/tmp/site && bash benchmarks/gpu_runs.sh measure-physics   (p2 + p3 + the tree fit one
-#      transfer); `measure` does both steps where the site is staged already.
-#   3. the training steps below, one call each.
-# The device gets the working tree only, not ../shared: the tracker steps read the real replays from
-# .gpu/real when it exists (made by `bash benchmarks/gpu_runs.sh stage-real` here; carry ".gpu/real").
+#   OUT=/tmp/out bash benchmarks/gpu_runs.sh STEP
 #
 # Steps:
-#   stage-real         (here, not on the device) copy the 6 real replays the tracker steps use into
-#                      .gpu/real (10 MB, ignored by git).
-#   generator-play     (torch only, so it can share the first staging call) the generator's 3-minute
-#                      map with 64 candidates on CUDA: shipped model x 1/8/32 maps, Table-1 size x 1/8,
-#                      and with the TorchSaber scorer when warp is importable.
-#   measure-physics    population runs per GPU-hour, then physics speed vs testspeed (~6 minutes).
-#   measure            generator-play, then measure-physics, each capped so the whole step ends within
-#                      about 7 minutes; every benchmark number the open issues ask for besides training.
-#   tracker [SECONDS]  fine-tune the shipped tracker policy on scripted plays of all skills, synthetic
-#                      swings and chunks of 3 real replays, then evaluate on held-out plays and the 3
-#                      other replays with hands x1 and x20 (and Fig. 3 scores). Resumes when the
-#                      previous run's folder was carried as .gpu/tracker_run (copy the fetched files
-#                      there; `carry: [".gpu/tracker_run"]`). Default 420 s of training.
-#   tracker-eval       evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
-#   generator [SECONDS] train the Table-1 generator on the demo corpus exported beforehand on the CPU
-#                      side (`python benchmarks/generator_gpu_train.py export --lake ./lake --out
-#                      .gpu/gen/corpus.pkl.gz`, carry ".gpu/gen"), resuming from .gpu/gen/run when
-#                      carried back there, then play the held-out maps with 64 candidates vs argmax.
-#   speed              physics steps/s of our humanoid vs mujoco_warp testspeed (1024-32768 worlds),
-#                      and the generator's 3-minute-map play time with 64 candidates on CUDA.
-#   population         playtest runs per GPU-hour (kinematic, physics, heavy hands; physics batched
-#                      over MuJoCo Warp worlds) and the projected cost of the paper's 400 x 60 study.
+#   measure-generator   the generator's 3-minute map with 64 candidates (torch only, so it can run
+#                       before warp is installed): shipped model x 1/8/32 rollouts, Table-1 size x 1/8,
+#                       and with the TorchSaber scorer when warp is importable -> generator_play_cuda.json
+#   measure-torchsaber  TorchSaber Warp kernels vs the torch reference and torch.compile of it, chunk and
+#                       song workloads, warp == reference check on the GPU -> torchsaber_speed_cuda.json
+#   measure-tracker     our humanoid's physics steps/s through the project's backend vs mujoco_warp
+#                       testspeed's humanoid, 1024-32768 worlds, and the tracking env -> tracker_speed_cuda.json
+#   measure-population  playtest runs per GPU-hour (kinematic, physics, heavy hands; physics batched over
+#                       MuJoCo Warp worlds) and the paper's 400 x 60 study cost -> population_cost_cuda.json
+#   measure-physics     measure-torchsaber then measure-tracker; measure: all four
+#   stage-real          (on the development machine) copy the real replays the tracker steps use into
+#                       .gpu/real (ignored by git; carry it to the device)
+#   tracker [SECONDS]   fine-tune the shipped tracker policy on scripted plays of all skills, synthetic
+#                       swings and chunks of 3 real replays, then evaluate on held-out plays and the 3
+#                       other replays with hands x1 and x20 (and Fig. 3 scores). Resumes from
+#                       .gpu/tracker_run when a previous run's files are put there. Default 420 s.
+#   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
+#   generator [SECONDS] train the Table-1 generator on a corpus exported beforehand
+#                       (`python benchmarks/generator_gpu_train.py export --lake ./lake --out
+#                       .gpu/gen/corpus.pkl.gz`), resuming from .gpu/gen/run when present, then play the
+#                       held-out maps with 64 candidates vs argmax.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-: "${OUT:?set OUT (the device tool does)}"
+: "${OUT:?set OUT, the folder results go to}"
+mkdir -p "$OUT"
+# the project and the benchmarks' helpers importable without installing the package
+export PYTHONPATH="$PWD:$PWD/benchmarks${PYTHONPATH:+:$PYTHONPATH}"
 export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}"
 if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ] && [ "${1:-}" != stage-real ]; then REAL_DATA=.gpu/real; fi
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
-step="${1:?usage: gpu_runs.sh stage-real | generator-play | measure-physics | measure | tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
+failed=()
+# run_step NAME SECONDS CMD...: run CMD under a time cap, its output to $OUT/NAME.txt (and the
+# terminal, without Warp's per-module compile lines); a failure is remembered, the next step still runs
+run_step() {
+  local name=$1 cap=$2 rc; shift 2
+  echo "== $name (cap ${cap}s): $*"
+  set +e
+  timeout "$cap" "$@" 2>&1 | grep --line-buffered -v "^Module" | tee "$OUT/$name.txt"
+  rc=${PIPESTATUS[0]}
+  set -e
+  if [ "$rc" -ne 0 ]; then echo "== $name FAILED (exit $rc)"; failed+=("$name"); fi
+}
+step="${1:?usage: gpu_runs.sh stage-real | measure-generator | measure-torchsaber | measure-tracker | measure-population | measure-physics | measure | tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
 
 case "$step" in
   stage-real)
@@ -59,28 +65,36 @@ case "$step" in
     done
     du -sh .gpu/real
     ;;
-  generator-play)
+  generator-play|measure-generator)
     # torch only: runs before (or without) the warp staging. The shipped model and the Table-1 size,
     # 64 candidates, a 3-minute map; the TorchSaber scorer once warp is importable.
-    nvidia-smi --query-gpu=name,driver_version --format=csv,noheader || true
-    { timeout 60 python3 benchmarks/generator_play.py --device cuda --model models/generator --maps 1 8 32 2>&1
-      timeout 60 python3 benchmarks/generator_play.py --device cuda --maps 1 8 2>&1
-      if python3 -c "import warp" 2>/dev/null; then
-        timeout 60 python3 benchmarks/generator_play.py --device cuda --model models/generator --scorer torchsaber --maps 1 8 2>&1
-      fi; } | grep -v "^Module" > "$OUT/generator_play.txt" || true
-    grep "^|\|^#" "$OUT/generator_play.txt" || true
+    nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
+    J="$OUT/generator_play_cuda.json"
+    run_step generator_shipped 150 python3 benchmarks/generator_play.py --device cuda --model models/generator --maps 1 8 32 --json "$J"
+    run_step generator_table1 120 python3 benchmarks/generator_play.py --device cuda --maps 1 8 --json "$J"
+    if python3 -c "import warp" 2>/dev/null; then
+      run_step generator_ts 150 python3 benchmarks/generator_play.py --device cuda --model models/generator --scorer torchsaber --maps 1 8 --json "$J"
+    fi
+    ;;
+  measure-torchsaber)
+    run_step torchsaber 240 python3 benchmarks/torchsaber_speed.py --device cuda --check --json "$OUT/torchsaber_speed_cuda.json"
+    ;;
+  measure-tracker)
+    run_step tracker_speed 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \
+      --steps 40 --testspeed-nstep 1000 --json "$OUT/tracker_speed_cuda.json"
+    ;;
+  measure-population)
+    run_step population 300 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
+      --study-map-s 180 --out "$OUT/population_cost_cuda.json"
     ;;
   measure-physics)
-    timeout 200 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
-      --study-map-s 180 --out "$OUT/population_cost_gpu.json" 2>&1 | grep -v "^Module" > "$OUT/population_cost_gpu.txt" || true
-    tail -n 9 "$OUT/population_cost_gpu.txt"
-    timeout 150 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,16384,32768 --steps 40 \
-      --testspeed-nstep 200 --json "$OUT/tracker_speed.json" 2>&1 | grep -v "^Module" > "$OUT/tracker_speed.txt" || true
-    tail -n 16 "$OUT/tracker_speed.txt"
+    bash "$0" measure-torchsaber || failed+=(measure-torchsaber)
+    bash "$0" measure-tracker || failed+=(measure-tracker)
     ;;
   measure)
-    bash "$0" generator-play
-    bash "$0" measure-physics
+    bash "$0" measure-generator || failed+=(measure-generator)
+    bash "$0" measure-physics || failed+=(measure-physics)
+    bash "$0" measure-population || failed+=(measure-population)
     ;;
   tracker)
     mkdir -p "$OUT/run"
@@ -88,7 +102,7 @@ case "$step" in
     python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3 \
-      2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration=" || true
+      2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
     rm -f "$OUT/run/metrics.jsonl.tmp"
     ;;
   tracker-eval)
@@ -106,17 +120,12 @@ case "$step" in
       --preset paper --seconds "${2:-360}" --eval-candidates 64 --eval-difficulties 5 "${resume[@]}" \
       2>&1 | tee "$OUT/gen/log.txt"
     ;;
-  speed)
-    timeout 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \
-      --json "$OUT/tracker_speed.json" | tee "$OUT/tracker_speed.txt"
-    timeout 200 python3 benchmarks/generator_play.py --device cuda --maps 1 8 32 | tee "$OUT/generator_play.txt"
-    ;;
-  population)
-    timeout 500 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 \
-      --batch 64 --study-map-s 180 --out "$OUT/population_cost_gpu.json" | tee "$OUT/population_cost_gpu.txt"
-    ;;
   *)
     echo "unknown step $step" >&2
     exit 2
     ;;
 esac
+if [ ${#failed[@]} -gt 0 ]; then
+  echo "failed steps: ${failed[*]}" >&2
+  exit 1
+fi

@@ -70,7 +70,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import git_commit  # noqa: E402
+from _common import ResultFile, git_commit, machine_info  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 VARIANTS = {"kinematic": None, "physics": 1.0, "physics_heavy": 20.0}  # hand-mass scale of the tracked body
@@ -200,7 +200,8 @@ def main() -> None:
     ap.add_argument("--study-map-s", type=float, default=None, help="song length of a study map (s); default: these maps'")
     ap.add_argument("--warmup", action=argparse.BooleanOptionalAction, default=True,
                     help="one untimed run per variant first (Warp kernel compilation, policy load)")
-    ap.add_argument("--out", default="", help="also write the rows and machine as JSON to this file")
+    ap.add_argument("--out", default="", help="write the result file here (rewritten after every variant), "
+                    "e.g. benchmarks/results/population_cost_cuda.json")
     a = ap.parse_args()
     if a.device.startswith("cuda") and not torch.cuda.is_available():
         raise SystemExit("--device cuda: torch sees no CUDA device")
@@ -219,6 +220,8 @@ def main() -> None:
     jobs = [(d, la, s) for d in maps for la in lookaheads for s in range(a.seeds)]
     info = machine(a.device)
     print("machine:", json.dumps(info), flush=True)
+    result = ResultFile(a.out, "population_cost", {**machine_info(a.device, "robosaber", "benchmarks/population_cost.py"), **info},
+                        vars(a))
     rows = []
     for variant in [v for v in a.variants.split(",") if v]:
         if variant not in VARIANTS:
@@ -226,6 +229,7 @@ def main() -> None:
         if a.warmup:
             bench_variant(variant, jobs[:1], a, policy)
         rows.append(bench_variant(variant, jobs, a, policy))
+        result.add(rows[-1])
         print(json.dumps(rows[-1]), flush=True)
     study_s = a.study_map_s or float(np.mean([r["song_s_per_run"] for r in rows]))
     unit = "GPU" if a.device.startswith("cuda") else "core"
@@ -251,9 +255,9 @@ def main() -> None:
           + (f" = {total / cores:,.1f} hours on this {cores}-core machine" if unit == "core" else "")
           + ("" if len(rows) == len(VARIANTS) else f" (only the {len(rows)} variant(s) measured)"))
     print("machine:", json.dumps(info))
-    if a.out:
-        Path(a.out).write_text(json.dumps({"machine": info, "args": vars(a), "study_map_s": study_s,
-                                           "study_device_hours": total, "rows": rows}, indent=1, default=str))
+    result.data["rows"] = rows
+    result.finish(study_map_s=study_s, study_maps=a.study_maps, study_runs_per_map=a.study_runs_per_variant * len(VARIANTS),
+                  study_device_hours=total, study_unit=f"{unit}-hours")
 
 
 if __name__ == "__main__":

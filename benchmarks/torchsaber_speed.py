@@ -11,16 +11,20 @@ random map with NJS 18 and about 8 notes, 2 bombs and 1.5 walls per second:
   objects of a 2 s lookahead window (``SimObjects.window``), one full ``simulate`` call (kernels and
   scoring) per chunk; reported as chunks per second.
 
+Each workload runs on three backends: ``warp`` (the kernels), ``reference`` (the plain torch
+implementation) and ``reference_compiled`` (``torch.compile`` of the reference's object and wall
+tests; its first call, which compiles, is reported apart).
+
 Usage: ``python benchmarks/torchsaber_speed.py [--device cpu|cuda] [--rules torchsaber|game]
-[--repeats 5] [--song-frames 6000]``. Prints a table with machine, versions and commit. Kernel compile
-time is excluded (``warm_up``) and reported separately.
+[--repeats 5] [--song-frames 6000] [--json benchmarks/results/torchsaber_speed_cuda.json]``. Prints a
+table with machine, versions and commit. Kernel compile time is excluded (``warm_up``) and reported
+separately.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -34,7 +38,7 @@ os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1]
 from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id  # noqa: E402
 from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up  # noqa: E402
 from robosaber.torchsaber.simulate import window_start  # noqa: E402
-from _common import git_commit  # noqa: E402
+from _common import ResultFile, machine_info  # noqa: E402
 
 
 def random_map(seconds: float, seed: int = 0) -> Difficulty:
@@ -96,6 +100,46 @@ def min_bytes(pos: torch.Tensor, quat: torch.Tensor, objs, n_traj: int) -> int:
     return sum(t.numel() * t.element_size() for t in tensors) + n_traj * objs.n_notes * 12 * 4
 
 
+class CompiledReference:
+    """``torch.compile`` of the reference's two heavy functions (object and wall tests), swapped into
+    the module ``simulate`` calls while active, so a ``backend="reference"`` call runs compiled."""
+
+    def __init__(self) -> None:
+        from robosaber.torchsaber import reference as R
+
+        self.R = R
+        self.orig = (R.object_hits, R.wall_tests)
+        self.compiled = (torch.compile(R.object_hits, dynamic=False), torch.compile(R.wall_tests, dynamic=False))
+
+    def __enter__(self) -> "CompiledReference":
+        self.R.object_hits, self.R.wall_tests = self.compiled
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.R.object_hits, self.R.wall_tests = self.orig
+
+
+def _measure(label: str, fn, repeats: int, dev: str, compiled: CompiledReference | None = None) -> tuple[float | None, float, str | None]:
+    """(median seconds per call, seconds of the first call incl. compilation, error)."""
+    try:
+        t = time.perf_counter()
+        if compiled is None:
+            fn()
+        else:
+            with compiled:
+                fn()
+        if dev.startswith("cuda"):
+            torch.cuda.synchronize()
+        first = time.perf_counter() - t
+        if compiled is None:
+            return timed(fn, repeats, dev), first, None
+        with compiled:
+            return timed(fn, repeats, dev), first, None
+    except Exception as e:  # noqa: BLE001 - a backend that cannot run this workload is a row with its error
+        print(f"# {label}: {type(e).__name__}: {e}", file=sys.stderr)
+        return None, 0.0, f"{type(e).__name__}: {str(e)[:400]}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
@@ -106,7 +150,11 @@ def main() -> None:
     ap.add_argument("--candidates", type=int, default=64)
     ap.add_argument("--chunk-frames", type=int, default=16)
     ap.add_argument("--skip-reference-song", action="store_true", help="the reference needs GBs for long songs")
+    ap.add_argument("--compile", action=argparse.BooleanOptionalAction, default=True,
+                    help="also time torch.compile of the reference")
     ap.add_argument("--check", action="store_true", help="also check warp == reference bit for bit on this device")
+    ap.add_argument("--json", default="", help="write the result file here (rewritten after every row), "
+                    "e.g. benchmarks/results/torchsaber_speed_cuda.json")
     args = ap.parse_args()
     import warp as wp
 
@@ -114,23 +162,20 @@ def main() -> None:
     base = TorchSaberConfig.torchsaber if args.rules == "torchsaber" else TorchSaberConfig.game
     cfg = base(device=dev)
     compile_s = warm_up(dev)
+    info = machine_info(dev, "robosaber/torchsaber")
+    out = ResultFile(args.json, "torchsaber_speed", info, vars(args))
     secs = args.song_frames / cfg.fps
     diff = random_map(secs + 2)
     objs = prepare_objects(diff, cfg)
+    compiled = CompiledReference() if args.compile else None
+    peak = copy_bandwidth(dev)
+    out.set(copy_bandwidth_bytes_per_s=peak, warp_kernel_load_s=compile_s)
 
-    rows = []
     # whole song
     pos, quat = random_motion(args.song_batch, args.song_frames, dev)
     kst, width = window_start(objs.note_f[:, 0], torch.zeros(args.song_batch, device=dev), cfg, args.song_frames)
     k = kst.long()[..., None] + torch.arange(width, device=dev)
     pairs = int(((k >= 1) & (k < args.song_frames)).sum())
-    seg_tests = pairs * 2 * cfg.n_keypoints * 2
-    t_w = timed(lambda: simulate(pos, quat, 0.0, objs, cfg), args.repeats, dev)
-    rows.append(("song", "warp", t_w, pairs / t_w, seg_tests / t_w, None))
-    if not args.skip_reference_song and args.song_frames * objs.n_notes <= 4_000_000:
-        t_r = timed(lambda: simulate(pos, quat, 0.0, objs, cfg, backend="reference"), max(1, args.repeats // 2), dev)
-        rows.append(("song", "reference", t_r, pairs / t_r, seg_tests / t_r, None))
-
     # candidate chunks
     C, Fc = args.candidates, args.chunk_frames + 1
     cpos, cquat = random_motion(C, Fc, dev, seed=2)
@@ -140,16 +185,40 @@ def main() -> None:
     kst, width = window_start(win.note_f[:, 0], torch.full((C,), t0 - objs.t_ref, device=dev), cfg, Fc)
     k = kst.long()[..., None] + torch.arange(width, device=dev)
     cpairs = int(((k >= 1) & (k < Fc)).sum())
-    reps = max(args.repeats * 10, 20)
-    t_cw = timed(lambda: simulate(cpos, cquat, t0, win, cfg, dead=dead), reps, dev)
-    t_cr = timed(lambda: simulate(cpos, cquat, t0, win, cfg, dead=dead, backend="reference"), reps, dev)
-    rows.append(("chunk", "warp", t_cw, cpairs / t_cw, cpairs * 2 * cfg.n_keypoints * 2 / t_cw, 1.0 / t_cw))
-    rows.append(("chunk", "reference", t_cr, cpairs / t_cr, cpairs * 2 * cfg.n_keypoints * 2 / t_cr, 1.0 / t_cr))
-    peak = copy_bandwidth(dev)
-    bandwidth = {
-        "song": min_bytes(pos, quat, objs, args.song_batch) / t_w,
-        "chunk": min_bytes(cpos, cquat, win, C) / t_cw,
+
+    workloads = {
+        "song": dict(fn=lambda be: simulate(pos, quat, 0.0, objs, cfg, backend=be), pairs=pairs, reps=args.repeats,
+                     bytes=min_bytes(pos, quat, objs, args.song_batch),
+                     desc=f"{args.song_batch} x {args.song_frames} frames vs {objs.n_notes} notes, {objs.n_bombs} bombs, {objs.n_walls} walls",
+                     reference=not args.skip_reference_song and args.song_frames * objs.n_notes <= 4_000_000),
+        "chunk": dict(fn=lambda be: simulate(cpos, cquat, t0, win, cfg, dead=dead, backend=be), pairs=cpairs,
+                      reps=max(args.repeats * 10, 20), bytes=min_bytes(cpos, cquat, win, C),
+                      desc=f"{C} candidates x {Fc} frames vs {win.n_notes} notes, {win.n_bombs} bombs, {win.n_walls} walls (2 s lookahead window)",
+                      reference=True),
     }
+    for name, w in workloads.items():
+        times: dict[str, float | None] = {}
+        backends = [("warp", "warp", None)]
+        if w["reference"]:
+            backends.append(("reference", "reference", None))
+            if compiled is not None:
+                backends.append(("reference_compiled", "reference", compiled))
+        for label, be, comp in backends:
+            t, first, err = _measure(f"{name}/{label}", lambda be=be: w["fn"](be), w["reps"] if label == "warp" else max(1, w["reps"] // 2), dev, comp)
+            times[label] = t
+            row = {"workload": name, "backend": label, "description": w["desc"], "seconds_per_call": t,
+                   "first_call_s": first, "error": err}
+            if t:
+                row.update(pair_tests_per_s=w["pairs"] / t,
+                           segment_box_tests_per_s=w["pairs"] * 2 * cfg.n_keypoints * 2 / t,
+                           min_bytes_per_s=w["bytes"] / t, bandwidth_fraction=w["bytes"] / t / peak)
+                if name == "chunk":
+                    row["chunks_per_s"] = 1.0 / t
+            out.add(row)
+        summary = {"workload": name, "summary": True,
+                   "warp_vs_reference": (times["reference"] / times["warp"]) if times.get("reference") and times.get("warp") else None,
+                   "warp_vs_compiled": (times["reference_compiled"] / times["warp"]) if times.get("reference_compiled") and times.get("warp") else None}
+        out.add(summary)
 
     checks = []
     if args.check:
@@ -162,30 +231,32 @@ def main() -> None:
             same = bool(torch.equal(a.codes, b.codes) and torch.equal(a.outcome, b.outcome))
             same = same and bool(torch.allclose(a.reward, b.reward, atol=1e-5, equal_nan=True))
             contacts = int(((a.codes >> 9) != 0).sum())
-            checks.append(f"check {label}: warp == reference on {dev}: {same} ({contacts} contact frames)")
-    gpu = torch.cuda.get_device_name() if dev.startswith("cuda") else "-"
+            checks.append({"check": label, "warp_equals_reference": same, "contact_frames": contacts})
+    out.finish(checks=checks)
     print("# TorchSaber speed")
-    print(f"machine: {platform.node()} | {platform.processor() or platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | gpu {gpu}")
-    print(f"versions: python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {git_commit('robosaber/torchsaber')}")
-    print(f"device {dev} | rules {args.rules} | keypoints {cfg.n_keypoints} | kernel load/compile {compile_s:.2f} s")
-    print(f"song: {args.song_batch} x {args.song_frames} frames vs {objs.n_notes} notes, {objs.n_bombs} bombs, {objs.n_walls} walls")
-    print(f"chunk: {C} candidates x {Fc} frames vs {win.n_notes} notes, {win.n_bombs} bombs, {win.n_walls} walls (2 s lookahead window)")
+    print(f"machine: {info['device']} | {info['cores']} cpus | torch threads {torch.get_num_threads()}")
+    print(f"versions: {info['versions']} | commit {info['commit']}")
+    print(f"device {dev} | rules {args.rules} | keypoints {cfg.n_keypoints} | warp kernel load/compile {compile_s:.2f} s")
     print()
-    print("| workload | backend | seconds/call | pair tests/s | segment-box tests/s | chunks/s |")
-    print("|---|---|---|---|---|---|")
-    for name, be, t, p, s, c in rows:
-        print(f"| {name} | {be} | {t:.5f} | {p:,.0f} | {s:,.0f} | {'' if c is None else f'{c:,.1f}'} |")
-    for line in checks:
-        print(line)
-    by = {(r[0], r[1]): r[2] for r in rows}
-    print()
-    for name in ("song", "chunk"):
-        if (name, "reference") in by:
-            print(f"{name}: warp is {by[(name, 'reference')] / by[(name, 'warp')]:.1f}x faster than the torch reference")
-    print()
+    print("| workload | backend | seconds/call | first call s | pair tests/s | segment-box tests/s | chunks/s | bandwidth % |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in out.data["rows"]:
+        if r.get("summary"):
+            continue
+        t = r["seconds_per_call"]
+        if t is None:
+            print(f"| {r['workload']} | {r['backend']} | error: {r['error'][:60]} | | | | | |")
+            continue
+        print(f"| {r['workload']} | {r['backend']} | {t:.5f} | {r['first_call_s']:.1f} | {r['pair_tests_per_s']:,.0f} | "
+              f"{r['segment_box_tests_per_s']:,.0f} | {format(r['chunks_per_s'], ',.1f') if 'chunks_per_s' in r else ''} | "
+              f"{100 * r['bandwidth_fraction']:.2f} |")
+    for r in out.data["rows"]:
+        if r.get("summary"):
+            print(f"{r['workload']}: warp vs reference {r['warp_vs_reference'] or float('nan'):.1f}x, "
+                  f"vs torch.compile {r['warp_vs_compiled'] or float('nan'):.1f}x")
+    for c in checks:
+        print(f"check {c['check']}: warp == reference on {dev}: {c['warp_equals_reference']} ({c['contact_frames']} contact frames)")
     print(f"memory bandwidth of {dev} (measured tensor copy): {peak / 1e9:,.1f} GB/s")
-    for name, bw in bandwidth.items():
-        print(f"{name}: warp moves at least {bw / 1e9:,.3f} GB/s = {100 * bw / peak:.2f} % of it (a lower bound)")
 
 
 if __name__ == "__main__":

@@ -10,10 +10,10 @@ Prints a table (machine, versions, git commit, numbers):
 * ``testspeed``: ``mujoco_warp.testspeed`` (its own loop, random controls) on the bundled
   ``test_data/humanoid/humanoid.xml`` and on our humanoid's MJCF, same GPU, same world counts.
 
-GPU (after staging wheels per /work/shared/tools/gpu/README.md)::
+GPU (a CUDA torch plus warp-lang, mujoco and mujoco-warp installed), writing the committed result::
 
     GIT_COMMIT=$(git rev-parse --short HEAD) python benchmarks/tracker_speed.py --device cuda \\
-        --nworlds 1024,4096,8192,16384,32768
+        --nworlds 1024,4096,8192,16384,32768 --json benchmarks/results/tracker_speed_cuda.json
 
 CPU (C MuJoCo backend only)::
 
@@ -24,8 +24,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -38,7 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from robosaber.tracker.backends import make_backend  # noqa: E402
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, humanoid_xml  # noqa: E402
-from _common import git_commit  # noqa: E402
+from _common import ResultFile, machine_info  # noqa: E402
 
 
 def _sync(device: str) -> None:
@@ -111,30 +109,18 @@ def run_testspeed(xml_path: str, nworld: int, nstep: int, extra: list[str]) -> d
             "wall_s": time.time() - t0, "raw": {k: met.get(k) for k in keys}}
 
 
-def machine() -> dict:
-    import mujoco
-
-    info = {"host": platform.node(), "python": platform.python_version(), "torch": torch.__version__,
-            "mujoco": mujoco.__version__, "commit": git_commit('robosaber/tracker')}
-    try:
-        import mujoco_warp
-        import warp
-
-        info["warp"], info["mujoco_warp"] = warp.__version__, getattr(mujoco_warp, "__version__", "?")
-    except ImportError:
-        pass
-    if torch.cuda.is_available():
-        info["gpu"] = torch.cuda.get_device_name(0)
-        try:
-            info["driver"] = subprocess.run(["nvidia-smi", "--query-gpu=driver_version", "--format=csv,noheader"],
-                                            capture_output=True, text=True).stdout.strip()
-        except OSError:
-            pass
-        info["cuda"] = torch.version.cuda
-    else:
-        info["cpu"] = platform.processor() or platform.machine()
-        info["cores"] = os.cpu_count()
-    return info
+def _row(results: list[dict], nworld: int) -> dict:
+    """One row of the committed result: our humanoid's physics steps/s and testspeed's at ``nworld``."""
+    by = {r["case"]: r for r in results if r.get("nworld") == nworld}
+    ours = by.get("ours/backend", {}).get("physics_steps_per_s")
+    ts = by.get("testspeed/humanoid", {}).get("physics_steps_per_s")
+    ts_ours = by.get("testspeed/robosaber_humanoid", {}).get("physics_steps_per_s")
+    env = by.get("ours/env", {})
+    return {"nworlds": nworld, "ours_steps_per_s": ours, "testspeed_steps_per_s": ts,
+            "testspeed_ours_mjcf_steps_per_s": ts_ours,
+            "ours_vs_testspeed": (ours / ts) if ours and ts else None,
+            "env_control_steps_per_s": env.get("control_steps_per_s"),
+            "errors": [r["error"] for r in by.values() if "error" in r] or None}
 
 
 def main() -> None:
@@ -142,46 +128,59 @@ def main() -> None:
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument("--nworlds", default="1024,4096,8192,16384,32768")
     ap.add_argument("--steps", type=int, default=100, help="control steps per timing (8 physics steps each)")
-    ap.add_argument("--env-nworld", type=int, default=8192)
-    ap.add_argument("--testspeed-nstep", type=int, default=500)
+    ap.add_argument("--env-nworlds", default="8192", help="world counts for the full tracking environment")
+    ap.add_argument("--testspeed-nstep", type=int, default=1000)
     ap.add_argument("--no-testspeed", action="store_true")
     ap.add_argument("--nconmax", type=int, default=32)
     ap.add_argument("--njmax", type=int, default=160)
-    ap.add_argument("--json", default="", help="also write all rows to this file")
+    ap.add_argument("--json", default="", help="write the result file here (rewritten after every row), "
+                    "e.g. benchmarks/results/tracker_speed_cuda.json")
     a = ap.parse_args()
-    rows = []
-    info = machine()
+    worlds = [int(x) for x in a.nworlds.split(",") if x]
+    env_worlds = {int(x) for x in a.env_nworlds.split(",") if x}
+    info = machine_info(a.device, "robosaber/tracker")
+    out = ResultFile(a.json, "tracker_speed", info, vars(a))
     print("machine:", json.dumps(info))
-    for n in [int(x) for x in a.nworlds.split(",")]:
-        rows.append(bench_backend(n, a.device, a.steps, a.nconmax, a.njmax))
-        print(json.dumps(rows[-1]), flush=True)
-    rows.append(bench_env(min(a.env_nworld, max(int(x) for x in a.nworlds.split(","))), a.device, a.steps // 2))
-    print(json.dumps(rows[-1]), flush=True)
+    bundled = ours_xml = None
     if a.device != "cpu" and not a.no_testspeed:
         import mujoco_warp
 
         bundled = str(Path(mujoco_warp.__file__).parent / "test_data" / "humanoid" / "humanoid.xml")
-        ours = Path(tempfile.mkdtemp()) / "robosaber_humanoid.xml"
-        ours.write_text(humanoid_xml())
-        for n in [int(x) for x in a.nworlds.split(",")]:
+        ours_xml = Path(tempfile.mkdtemp()) / "robosaber_humanoid.xml"
+        ours_xml.write_text(humanoid_xml())
+    raw: list[dict] = []
+    for n in worlds:
+        raw.append(bench_backend(n, a.device, a.steps, a.nconmax, a.njmax))
+        print(json.dumps(raw[-1]), flush=True)
+        if n in env_worlds:
+            raw.append(bench_env(n, a.device, max(a.steps // 2, 1)))
+            print(json.dumps(raw[-1]), flush=True)
+        if bundled:
             # the bundled humanoid under random controls overflows its line search in a few worlds;
-            # testspeed aborts on that by default (stack-notes.md), so let it continue
-            rows.append(run_testspeed(bundled, n, a.testspeed_nstep,
-                                      ["--nconmax=24", "--njmax=64", "--overflow_behavior=continue"]))
-            print(json.dumps(rows[-1]), flush=True)
-            rows.append(run_testspeed(str(ours), n, a.testspeed_nstep, [f"--nconmax={a.nconmax}", f"--njmax={a.njmax}",
-                                                                        "--overflow_behavior=continue"]))
-            print(json.dumps(rows[-1]), flush=True)
+            # testspeed aborts on that by default, so let it continue
+            raw.append(run_testspeed(bundled, n, a.testspeed_nstep,
+                                     ["--nconmax=24", "--njmax=64", "--overflow_behavior=continue"]))
+            print(json.dumps(raw[-1]), flush=True)
+            raw.append(run_testspeed(str(ours_xml), n, a.testspeed_nstep,
+                                     [f"--nconmax={a.nconmax}", f"--njmax={a.njmax}", "--overflow_behavior=continue"]))
+            print(json.dumps(raw[-1]), flush=True)
+        out.set(raw=raw)
+        out.add(_row(raw, n))
+    out.finish()
     print(f"\n{'case':<32} {'worlds':>7} {'physics steps/s':>16} {'control steps/s':>16}")
-    for r in rows:
+    for r in raw:
         ps = r.get("physics_steps_per_s")
         cs = r.get("control_steps_per_s")
         ps_s = "" if ps is None else f"{ps:,.0f}"
         cs_s = "" if cs is None else f"{cs:,.0f}"
         print(f"{r['case']:<32} {r['nworld']:>7} {ps_s:>16} {cs_s:>16}" + ("  ERROR" if "error" in r else ""))
+    print("\n| worlds | ours steps/s | testspeed steps/s | ours / testspeed | env control steps/s |")
+    print("|---|---|---|---|---|")
+    for r in out.data["rows"]:
+        f = (lambda v, k=",.0f": "" if v is None else format(v, k))
+        print(f"| {r['nworlds']} | {f(r['ours_steps_per_s'])} | {f(r['testspeed_steps_per_s'])} | "
+              f"{f(r['ours_vs_testspeed'], '.2f')} | {f(r['env_control_steps_per_s'])} |")
     print("machine:", json.dumps(info))
-    if a.json:
-        Path(a.json).write_text(json.dumps({"machine": info, "rows": rows}, indent=1, default=str))
 
 
 if __name__ == "__main__":
