@@ -8,8 +8,8 @@ chunk step and the real-time factor (song seconds played per wall second). ``--m
 many rollouts batched in one call (seeds 0..M-1). ``--scorer torchsaber`` scores with TorchSaber
 when ``robosaber.torchsaber`` is importable (needs warp-lang), else the proximity scorer is used.
 
-    python benchmarks/generator_play.py                     # CPU
-    python benchmarks/generator_play.py --device cuda --maps 1 8 32
+    python -m benchmarks.generator_play                     # CPU
+    python -m benchmarks.generator_play --device cuda --maps 1 8 32
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.infer import map_end_s, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import ProximityScorer
-from _common import ResultFile, git_commit, machine_info  # noqa: E402
+from benchmarks._common import ResultFile, git_commit, machine_info
 
 
 def _load_difficulty(map_path: str | None, duration_s: float, seed: int):

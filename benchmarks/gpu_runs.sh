@@ -27,7 +27,7 @@
 #                       .gpu/tracker_run when a previous run's files are put there. Default 420 s.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
 #   generator [SECONDS] train the Table-1 generator on a corpus exported beforehand
-#                       (`python benchmarks/generator_gpu_train.py export --lake ./lake --out
+#                       (`python -m experiments.generator_gpu_train export --lake ./lake --out
 #                       .gpu/gen/corpus.pkl.gz`), resuming from .gpu/gen/run when present, then play the
 #                       held-out maps with 64 candidates vs argmax.
 set -euo pipefail
@@ -35,7 +35,7 @@ cd "$(dirname "$0")/.."
 : "${OUT:?set OUT, the folder results go to}"
 mkdir -p "$OUT"
 # the project and the benchmarks' helpers importable without installing the package
-export PYTHONPATH="$PWD:$PWD/benchmarks${PYTHONPATH:+:$PYTHONPATH}"
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
 export GIT_COMMIT="${GIT_COMMIT:-$(git rev-parse --short HEAD 2>/dev/null || echo unknown)}"
 if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ] && [ "${1:-}" != stage-real ]; then REAL_DATA=.gpu/real; fi
 R="${REAL_DATA:-../shared/data/real}"
@@ -70,21 +70,21 @@ case "$step" in
     # 64 candidates, a 3-minute map; the TorchSaber scorer once warp is importable.
     nvidia-smi --query-gpu=name,driver_version --format=csv,noheader
     J="$OUT/generator_play_cuda.json"
-    run_step generator_shipped 150 python3 benchmarks/generator_play.py --device cuda --model models/generator --maps 1 8 32 --json "$J"
-    run_step generator_table1 120 python3 benchmarks/generator_play.py --device cuda --maps 1 8 --json "$J"
+    run_step generator_shipped 150 python3 -m benchmarks.generator_play --device cuda --model models/generator --maps 1 8 32 --json "$J"
+    run_step generator_table1 120 python3 -m benchmarks.generator_play --device cuda --maps 1 8 --json "$J"
     if python3 -c "import warp" 2>/dev/null; then
-      run_step generator_ts 150 python3 benchmarks/generator_play.py --device cuda --model models/generator --scorer torchsaber --maps 1 8 --json "$J"
+      run_step generator_ts 150 python3 -m benchmarks.generator_play --device cuda --model models/generator --scorer torchsaber --maps 1 8 --json "$J"
     fi
     ;;
   measure-torchsaber)
-    run_step torchsaber 240 python3 benchmarks/torchsaber_speed.py --device cuda --check --json "$OUT/torchsaber_speed_cuda.json"
+    run_step torchsaber 240 python3 -m benchmarks.torchsaber_speed --device cuda --check --json "$OUT/torchsaber_speed_cuda.json"
     ;;
   measure-tracker)
-    run_step tracker_speed 300 python3 benchmarks/tracker_speed.py --device cuda --nworlds 1024,4096,8192,16384,32768 \
+    run_step tracker_speed 300 python3 -m benchmarks.tracker_speed --device cuda --nworlds 1024,4096,8192,16384,32768 \
       --steps 40 --testspeed-nstep 1000 --json "$OUT/tracker_speed_cuda.json"
     ;;
   measure-population)
-    run_step population 300 python3 benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
+    run_step population 300 python3 -m benchmarks.population_cost --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \
       --study-map-s 180 --out "$OUT/population_cost_cuda.json"
     ;;
   measure-physics)
@@ -99,7 +99,7 @@ case "$step" in
   tracker)
     mkdir -p "$OUT/run"
     if [ -f .gpu/tracker_run/ckpt_latest.pt ]; then cp .gpu/tracker_run/* "$OUT/run/"; fi
-    python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
+    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3 \
       2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
@@ -109,14 +109,14 @@ case "$step" in
     mkdir -p "$OUT/run"
     init=models/tracker/policy.pt
     if [ -f .gpu/tracker_run/policy.pt ]; then init=.gpu/tracker_run/policy.pt; fi
-    python3 benchmarks/tracker_gpu_train.py --out "$OUT/run" --seconds 0 --init "$init" \
+    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds 0 --init "$init" \
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3
     ;;
   generator)
     mkdir -p "$OUT/gen"
     resume=()
     if [ -d .gpu/gen/run ]; then resume=(--resume-from .gpu/gen/run); fi
-    python3 benchmarks/generator_gpu_train.py train --corpus .gpu/gen/corpus.pkl.gz --out "$OUT/gen" \
+    python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz --out "$OUT/gen" \
       --preset paper --seconds "${2:-360}" --eval-candidates 64 --eval-difficulties 5 "${resume[@]}" \
       2>&1 | tee "$OUT/gen/log.txt"
     ;;

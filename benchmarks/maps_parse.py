@@ -6,7 +6,7 @@ all five difficulties, read both as folders and as zips. Each row: map set, maps
 process, one thread: the per-core rate), CPU ms per map, notes (colour notes + chain links) per
 second, maps per wall second, and maps per CPU second including ``map_tables``.
 
-    python benchmarks/maps_parse.py [--seconds 3] [--real-data PATH]
+    python -m benchmarks.maps_parse [--seconds 3] [--real-data PATH]
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import pyarrow
 
 from robosaber.formats import mapgen
 from robosaber.formats.maps import map_tables, read_map
-from _common import git_commit  # noqa: E402
+from benchmarks._common import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -7,7 +7,7 @@ replay. Each row: preset, nominal nps (and the measured nps), r_TS under the ``t
 (released code), the game rule set's good-cut rate, bad cuts and misses per map, game score / max
 score, and planning time per map (CPU seconds, one core).
 
-    python benchmarks/players_quality.py [--duration 40] [--maps 2] [--backend warp] [--real-data PATH]
+    python -m benchmarks.players_quality [--duration 40] [--maps 2] [--backend warp] [--real-data PATH]
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from robosaber.players.player import play
 from robosaber.players.skill import PRESETS
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.simulate import score_motion
-from _common import git_commit  # noqa: E402
+from benchmarks._common import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 #: Real maps with the human replay's difficulty and stored score (../shared/data/real/README.md).

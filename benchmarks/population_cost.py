@@ -1,10 +1,11 @@
 """Benchmark: playtest throughput (runs per device-hour) of the kinematic, physics and heavy-hand
 physics agents, and the projected cost of the paper's full population study.
 
-One *run* is what the ``playtest`` stage does per (map difficulty, agent, seed) unit: the scripted
-player's 3p motion at the agent's lookahead (``robosaber.players``), for the physics variants
-tracked by the shipped policy (``models/tracker/policy.pt``) with hand mass x1 (``physics``) or x20
-(``physics_heavy``), then scored by TorchSaber with the ``torchsaber`` and ``game`` rules. Maps are
+One *run* is what the ``playtest`` stage does per (map difficulty, agent, seed) unit, through the
+same library code (:mod:`robosaber.population`): the scripted player's 3p motion at the agent's
+lookahead, for the physics variants tracked by the shipped policy (``models/tracker/policy.pt``)
+with hand mass x1 (``physics``) or x20 (``physics_heavy``), then scored by TorchSaber with the
+``torchsaber`` and ``game`` rules. Maps are
 demo-like: alternating-hand difficulties (``robosaber.players.maps.alternating_map``) at the demo
 corpus' notes per second and NJS (``robosaber.synthetic.corpus.NPS``/``NJS``, Easy..ExpertPlus)
 and durations between its 40 and 60 s. Needs only torch, numpy, warp-lang, mujoco (and mujoco-warp
@@ -24,8 +25,8 @@ per map over the 3 variants, each map lasting ``--study-map-s`` seconds (default
 maps' mean duration; the cost of a run is taken as proportional to the song length), in
 device-hours = sum over variants of runs / (runs per device-hour).
 
-    python benchmarks/population_cost.py --device cpu --maps 3 --seeds 1 --out /tmp/cost_cpu.json
-    python benchmarks/population_cost.py --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \\
+    python -m benchmarks.population_cost --device cpu --maps 3 --seeds 1 --out /tmp/cost_cpu.json
+    python -m benchmarks.population_cost --device cuda --maps 5 --lookaheads 2,1 --seeds 2 --batch 64 \\
         --study-map-s 180 --out population_cost_gpu.json
 
 Prints one table with the machine, package versions and git commit; never part of the test run.
@@ -70,10 +71,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _common import ResultFile, git_commit, machine_info  # noqa: E402
+from benchmarks._common import ResultFile, git_commit, machine_info
 
 ROOT = Path(__file__).resolve().parents[1]
-VARIANTS = {"kinematic": None, "physics": 1.0, "physics_heavy": 20.0}  # hand-mass scale of the tracked body
+#: The paper's three variants (the registry may hold more: ``robosaber.population.BODY_VARIANTS``).
+VARIANTS = ("kinematic", "physics", "physics_heavy")
 DEMO_DIFFICULTIES = ("Easy", "Normal", "Hard", "Expert", "ExpertPlus")
 
 
@@ -120,67 +122,51 @@ def demo_maps(n: int, seed: int = 0) -> list:
     return out
 
 
-def _score(motion, diff, height_m: float, device: str) -> float:
-    """Both rule sets on one motion, as the stage's ``score_play``; returns the game score fraction."""
-    from robosaber.torchsaber import TorchSaberConfig, prepare_objects, score_motion
+def _units(variant: str, jobs: list[tuple], a) -> list:
+    """The stage's units of ``variant`` for ``jobs`` ((difficulty, lookahead, seed)), scripted expert motion."""
+    from robosaber.population import PopulationConfig, Unit, build_agents
 
-    game = replace(TorchSaberConfig.game(), player_height=height_m, device=device)
-    ts = replace(TorchSaberConfig.torchsaber(), player_height=height_m, device=device)
-    g = score_motion(motion, diff, game, objects=prepare_objects(diff, game)).to_numpy()
-    score_motion(motion, diff, ts).to_numpy()
-    return float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)
+    lookaheads = sorted({la for _, la, _ in jobs})
+    seeds = sorted({s for _, _, s in jobs})
+    cfg = PopulationConfig(variants=[variant], lookaheads=lookaheads, seeds=seeds, physics_lookaheads=None,
+                           physics_seeds=None, generator_model=None, tracker_policy=a.policy, device=a.device)
+    agents, skipped = build_agents(cfg)
+    if skipped:
+        raise SystemExit(skipped[0])
+    by_la = {ag.lookahead_s: ag for ag in agents}
+    return [Unit.of(by_la[float(la)], seed, f"bench{i}", d.characteristic, d.difficulty, beatmap=d, device=a.device)
+            for i, (d, la, seed) in enumerate(jobs)]
 
 
-def _head_height(motion, bin_m: float) -> float:
-    h = float(np.clip(np.median(motion.pos[:, 0, 2]), 0.8, 2.2))
-    return round(h / bin_m) * bin_m if bin_m > 0 else h
+def bench_variant(variant: str, jobs: list[tuple], a) -> dict:
+    """Time every run of ``variant`` (``jobs``: (difficulty, lookahead, seed)) through the library's
+    unit code (:func:`robosaber.population.play_units`, as the ``playtest`` stage runs it); one row.
 
+    CPU: one unit per call (one Ray task per unit in the stage). MuJoCo Warp: ``--batch`` units per
+    call, tracked as one batch of worlds per body geometry (heights binned to ``--height-bin-m``)."""
+    from robosaber.population import play_units
 
-def bench_variant(variant: str, jobs: list[tuple], a, policy) -> dict:
-    """Time every run of ``variant`` (``jobs``: (difficulty, lookahead, seed)); one result row."""
-    from robosaber.players.player import play
-    from robosaber.players.skill import Skill
-    from robosaber.motion.resample import resample_motion
-    from robosaber.tracker.body import BodyParams
-    from robosaber.tracker.track import track
-
-    scale = VARIANTS[variant]
+    units = _units(variant, jobs, a)
     cuda = a.device.startswith("cuda")
-    score_dev = a.device if cuda else "cpu"
-    batched = a.physics_backend == "mujoco_warp"
+    batch = a.batch if a.physics_backend == "mujoco_warp" else 1
     song_s = sum(float(d.notes.time_s[-1]) + 2.0 for d, _, _ in jobs)
-    stats = {"falls": 0, "resets": 0, "score": []}
     t0 = time.perf_counter()
-    if scale is None or not batched:
-        for diff, la, seed in jobs:
-            skill = Skill.expert(lookahead_s=la)
-            motion = play(diff, skill, seed)
-            if scale is not None:
-                body = BodyParams(height_m=_head_height(motion, 0.0), hand_mass_scale=scale)
-                out = track(motion, body, policy=policy, backend="mujoco", device="cpu")
-                stats["falls"] += int(out.falls[0])
-                stats["resets"] += int(out.resets[0])
-                motion = resample_motion(out.motion[0], motion.fps)
-            stats["score"].append(_score(motion, diff, float(skill.height_m), score_dev))
-    else:
-        for start in range(0, len(jobs), a.batch):
-            chunk = jobs[start:start + a.batch]
-            skills = [Skill.expert(lookahead_s=la) for _, la, _ in chunk]
-            motions = [play(d, s, seed) for (d, _, seed), s in zip(chunk, skills)]
-            bodies = [BodyParams(height_m=_head_height(m, a.height_bin_m), hand_mass_scale=scale) for m in motions]
-            out = track(motions, bodies, policy=policy, backend="mujoco_warp", device=a.device if cuda else "cpu")
-            stats["falls"] += int(out.falls.sum())
-            stats["resets"] += int(out.resets.sum())
-            for (d, _, _), s, m, sim in zip(chunk, skills, motions, out.motion):
-                stats["score"].append(_score(resample_motion(sim, m.fps), d, float(s.height_m), score_dev))
+    results = []
+    for start in range(0, len(units), batch):
+        results += play_units(units[start:start + batch], height_bin_m=a.height_bin_m if cuda else None,
+                              score_device=a.device if cuda else "cpu")
     if cuda:
         torch.cuda.synchronize()
     wall = time.perf_counter() - t0
+    bad = [r for r in results if isinstance(r, str)]
+    if bad:
+        raise SystemExit(f"{variant}: {bad[0]}")
     n = len(jobs)
     per_hour = 3600.0 * n / wall
     return {"variant": variant, "runs": n, "seconds": wall, "s_per_run": wall / n, "song_s_per_run": song_s / n,
-            "runs_per_device_hour": per_hour, "mean_game_score": float(np.mean(stats["score"])),
-            "falls": stats["falls"], "resets": stats["resets"]}
+            "runs_per_device_hour": per_hour,
+            "mean_game_score": float(np.mean([r["game_score"] / max(r["max_score"], 1) for r in results])),
+            "falls": int(sum(r["falls"] or 0 for r in results)), "resets": int(sum(r["resets"] or 0 for r in results))}
 
 
 def main() -> None:
@@ -211,10 +197,6 @@ def main() -> None:
         a.physics_backend = backend_for(a.device)
     if a.device == "cpu":
         torch.set_num_threads(1)
-    from robosaber.tracker.policy import ActorCritic
-
-    dev = a.device if a.device.startswith("cuda") else "cpu"
-    policy = ActorCritic.load(a.policy, device=dev).eval()
     maps = demo_maps(a.maps)
     lookaheads = [float(x) for x in a.lookaheads.split(",") if x]
     jobs = [(d, la, s) for d in maps for la in lookaheads for s in range(a.seeds)]
@@ -224,11 +206,13 @@ def main() -> None:
                         vars(a))
     rows = []
     for variant in [v for v in a.variants.split(",") if v]:
-        if variant not in VARIANTS:
-            raise SystemExit(f"unknown variant {variant!r} (known: {', '.join(VARIANTS)})")
+        from robosaber.population import BODY_VARIANTS
+
+        if variant not in BODY_VARIANTS:
+            raise SystemExit(f"unknown variant {variant!r} (known: {', '.join(BODY_VARIANTS)})")
         if a.warmup:
-            bench_variant(variant, jobs[:1], a, policy)
-        rows.append(bench_variant(variant, jobs, a, policy))
+            bench_variant(variant, jobs[:1], a)
+        rows.append(bench_variant(variant, jobs, a))
         result.add(rows[-1])
         print(json.dumps(rows[-1]), flush=True)
     study_s = a.study_map_s or float(np.mean([r["song_s_per_run"] for r in rows]))

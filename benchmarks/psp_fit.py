@@ -5,7 +5,7 @@ maps, 12 Robo-Saber variants x 5 seeds on every map. Times training-row assembly
 (paper settings unless overridden), prediction on the novel maps, and reports MSE / Pearson r next to
 the global-mean baseline. Prints one table; not part of the test run.
 
-    python benchmarks/psp_fit.py [--players 3000] [--epochs 2000] [--threads N] [--device cpu]
+    python -m benchmarks.psp_fit [--players 3000] [--epochs 2000] [--threads N] [--device cpu]
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from robosaber.psp.evaluate import pearson_r
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.synthetic import synthetic_psp
-from _common import git_commit  # noqa: E402
+from benchmarks._common import git_commit
 
 
 def _cpu_name() -> str:

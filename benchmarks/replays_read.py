@@ -12,7 +12,7 @@ folder is absent) in one process, one thread, and times each stage on the same b
 
 MB/s counts input file bytes. Prints one table; not part of the test run.
 
-    python benchmarks/replays_read.py [--repeat 5] [--data PATH]
+    python -m benchmarks.replays_read [--repeat 5] [--data PATH]
 """
 
 from __future__ import annotations
@@ -30,10 +30,11 @@ import numpy as np
 
 from robosaber.formats.boxrr import iter_tar_recordings, read_member, write_user_tar
 from robosaber.formats.bsor import read_bsor, write_bsor
-from robosaber.formats.recording import make_synthetic_recording, recording_tables
+from robosaber.synthetic.recording import make_synthetic_recording
+from stages.ingest_replays import recording_tables
 from robosaber.formats.xror import read_xror, write_xror
 from robosaber.motion.convert import recording_to_motion
-from _common import git_commit  # noqa: E402
+from benchmarks._common import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 

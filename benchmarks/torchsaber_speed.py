@@ -15,7 +15,7 @@ Each workload runs on three backends: ``warp`` (the kernels), ``reference`` (the
 implementation) and ``reference_compiled`` (``torch.compile`` of the reference's object and wall
 tests; its first call, which compiles, is reported apart).
 
-Usage: ``python benchmarks/torchsaber_speed.py [--device cpu|cuda] [--rules torchsaber|game]
+Usage: ``python -m benchmarks.torchsaber_speed [--device cpu|cuda] [--rules torchsaber|game]
 [--repeats 5] [--song-frames 6000] [--json benchmarks/results/torchsaber_speed_cuda.json]``. Prints a
 table with machine, versions and commit. Kernel compile time is excluded (``warm_up``) and reported
 separately.
@@ -32,13 +32,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1] / ".warp_cache"))
 
-from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id  # noqa: E402
-from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up  # noqa: E402
-from robosaber.torchsaber.simulate import window_start  # noqa: E402
-from _common import ResultFile, machine_info  # noqa: E402
+from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id
+from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up
+from robosaber.torchsaber.simulate import window_start
+from benchmarks._common import ResultFile, machine_info
 
 
 def random_map(seconds: float, seed: int = 0) -> Difficulty:
@@ -156,7 +155,6 @@ def main() -> None:
     ap.add_argument("--json", default="", help="write the result file here (rewritten after every row), "
                     "e.g. benchmarks/results/torchsaber_speed_cuda.json")
     args = ap.parse_args()
-    import warp as wp
 
     dev = args.device
     base = TorchSaberConfig.torchsaber if args.rules == "torchsaber" else TorchSaberConfig.game

@@ -23,7 +23,7 @@ and the note-plane swing ratings: the winner is unchanged and far ahead, 3914 vs
 Threads: ``--threads 1`` (default) times each replay on one torch thread. The validation's tensors
 are small, and on a shared 2-core machine torch's intra-op thread pool costs far more than it
 gives (king-for-a-day: 0.07 s on one thread, 1.8-2.1 s on two while other jobs run).
-Usage: ``python benchmarks/torchsaber_validation.py [--real PATH] [--tune] [--json out.json] [--threads N]``.
+Usage: ``python -m benchmarks.torchsaber_validation [--real PATH] [--tune] [--json out.json] [--threads N]``.
 """
 
 from __future__ import annotations
@@ -32,21 +32,19 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
 
-import torch  # noqa: E402
+import torch
 
-from robosaber.formats.maps import read_map  # noqa: E402
-from robosaber.formats.recording import read_recording  # noqa: E402
-from robosaber.torchsaber import TorchSaberConfig, warm_up  # noqa: E402
-from robosaber.torchsaber.validate import compare_with_recording  # noqa: E402
-from _common import git_commit  # noqa: E402
+from robosaber.formats.maps import read_map
+from robosaber.formats.recording import read_recording
+from robosaber.torchsaber import TorchSaberConfig, warm_up
+from robosaber.torchsaber.validate import compare_with_recording
+from benchmarks._common import git_commit
 
 
 def load(real: Path) -> list[tuple[str, object, object]]:

@@ -12,12 +12,12 @@ Prints a table (machine, versions, git commit, numbers):
 
 GPU (a CUDA torch plus warp-lang, mujoco and mujoco-warp installed), writing the committed result::
 
-    GIT_COMMIT=$(git rev-parse --short HEAD) python benchmarks/tracker_speed.py --device cuda \\
+    GIT_COMMIT=$(git rev-parse --short HEAD) python -m benchmarks.tracker_speed --device cuda \\
         --nworlds 1024,4096,8192,16384,32768 --json benchmarks/results/tracker_speed_cuda.json
 
 CPU (C MuJoCo backend only)::
 
-    python benchmarks/tracker_speed.py --device cpu --nworlds 2,8
+    python -m benchmarks.tracker_speed --device cpu --nworlds 2,8
 """
 
 from __future__ import annotations
@@ -32,11 +32,10 @@ from pathlib import Path
 
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robosaber.tracker.backends import make_backend  # noqa: E402
-from robosaber.tracker.body import BodyParams, SimConfig, build_model, humanoid_xml  # noqa: E402
-from _common import ResultFile, machine_info  # noqa: E402
+from robosaber.tracker.backends import make_backend
+from robosaber.tracker.body import BodyParams, SimConfig, build_model, humanoid_xml
+from benchmarks._common import ResultFile, machine_info
 
 
 def _sync(device: str) -> None:

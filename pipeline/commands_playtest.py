@@ -30,19 +30,19 @@ def pick_difficulty(bm, name: Optional[str], characteristic: str):
     return max(cands, key=lambda d: d.rank)
 
 
-def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> tuple[list[dict], list[dict], list[str]]:
-    """Run the ``playtest`` stage's grid on one difficulty in-process; (results, agents, skip messages)."""
+def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> tuple[list[dict], list, list[str]]:
+    """Run the population of ``cfg`` (a :class:`robosaber.population.PopulationConfig`) on one
+    difficulty in-process; (results, agents, skip messages)."""
     from pipeline.config import RuntimeConfig
     from pipeline.runtime import Runtime
-    from stages.playtest import agent_variants, play_unit
+    from robosaber.population import Unit, build_agents, play_unit
 
-    agents, skipped = agent_variants(cfg)
+    agents, skipped = build_agents(cfg)
     items = [
-        {"map_path": str(map_path), "map_hash": bm.hash, "characteristic": diff.characteristic, "difficulty": diff.difficulty,
-         "agent_id": a["agent_id"], "definition": a["definition"], "seed": int(s), "device": cfg.device,
-         "torch_threads": cfg.torch_threads}
+        Unit.of(a, s, bm.hash, diff.characteristic, diff.difficulty, map_path=str(map_path), device=cfg.device,
+                torch_threads=cfg.torch_threads)
         for a in agents
-        for s in a["seeds"]
+        for s in a.seeds
     ]
     results = []
     with Runtime(RuntimeConfig(use_ray=False)) as rt:
@@ -60,13 +60,14 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     ``new_scores``: ``agent_id, map_id, seed, score``. Never reads ``synthetic_users``.
     """
     import pyarrow.compute as pc
-    import torch
+
+    from robosaber.run_support import torch_threads
 
     from robosaber.errors import InputError
     from robosaber.psp.data import MapSplit, training_rows
     from robosaber.psp.fit import FitConfig, fit
     from robosaber.psp.profiles import predict_profiles, skill_profiles
-    from stages.psp_eval import psp_inputs
+    from pipeline.queries import psp_inputs
 
     data = psp_inputs(lake, psp_cfg.usable_only, psp_cfg.agent_score)
     human, agent = data["human_scores"], data["agent_scores"]
@@ -84,12 +85,8 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     human_maps = frozenset(human.column("map_id").to_pylist())
     split = MapSplit(human_maps=human_maps, novel_maps=frozenset(set(agent.column("map_id").to_pylist()) - human_maps))
     train = training_rows(human.select(["player_id", "map_id", "score"]), agent, split)
-    threads = torch.get_num_threads()
-    torch.set_num_threads(max(1, psp_cfg.torch_threads))
-    try:
+    with torch_threads(psp_cfg.torch_threads):
         model = fit(train, FitConfig(embed_dim=psp_cfg.embed_dim, epochs=psp_cfg.epochs, lr=psp_cfg.lr, device=psp_cfg.device), seed=0)
-    finally:
-        torch.set_num_threads(threads)
     n_players = len(set(human.column("player_id").to_pylist()))
     groups = max(1, min(n_profiles, n_players))
     try:
@@ -129,27 +126,27 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     from robosaber.tracker.render import ClipNotes, render_clip
     from robosaber.tracker.track import track
     from robosaber.tracker.backends import backend_for
-    from stages.playtest import _body_for, _kinematic_motion
+    from robosaber.population import body_for, kinematic_motion
 
-    phys = sorted((a for a in agents if a["physics"]), key=lambda a: (a["hand_mass_scale"] != 1.0, a["agent_id"]))
+    phys = sorted((a for a in agents if a.physics), key=lambda a: (a.hand_mass_scale != 1.0, a.agent_id))
     if not phys:
         return None, "no physics agent in the population"
     agent = phys[0]
-    motion, height = _kinematic_motion(agent["definition"], diff, 0, device)
+    motion, height = kinematic_motion(agent.definition, diff, 0, device)
     times = np.asarray(diff.notes.time_s, dtype=np.float64)
     start = (section_start_s if section_start_s is not None else (float(times[0]) if len(times) else motion.t0)) - 1.0
     i0 = int(np.clip(round((start - motion.t0) * motion.fps), 0, max(len(motion) - 2, 0)))
     i1 = min(len(motion), i0 + int(round((seconds + 1.0) * motion.fps)))
     seg = Motion3p(pos=motion.pos[i0:i1], quat=motion.quat[i0:i1], t0=motion.t0 + i0 / motion.fps, fps=motion.fps)
-    body = _body_for(agent["definition"], motion)
+    body = body_for(agent.definition, motion)
     try:
-        res = track(seg, body, policy=agent["definition"]["tracker"]["path"], backend=backend_for(device), device=device)
+        res = track(seg, body, policy=agent.definition["tracker"]["path"], backend=backend_for(device), device=device)
         dest.mkdir(parents=True, exist_ok=True)
         path = render_clip(res.qpos[0], res.fps, dest / "physics_clip.gif", body=body, t0=res.motion[0].t0,
                            notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds)
     except (RuntimeError, ValueError, OSError) as exc:
         return None, f"could not render the physics clip: {exc}"
-    return path, f"{agent['agent_id']} (seed 0), {seg.t0:.1f}-{seg.t0 + seconds:.1f} s"
+    return path, f"{agent.agent_id} (seed 0), {seg.t0:.1f}-{seg.t0 + seconds:.1f} s"
 
 
 def measured_profiles(scores: pa.Table) -> pa.Table:
@@ -183,14 +180,13 @@ def playtest(
     from robosaber.errors import InputError
     from robosaber.formats.maps import read_map
     from robosaber.reports import render_playtest_report
-    from stages.playtest import PlaytestConfig
-    from stages.psp_eval import PspEvalConfig
+    from pipeline.graph import stage_config
 
     cfg = _config(config, set_)
     map_path = locate_map(map_arg, cfg)
     try:
-        pt_cfg = PlaytestConfig.model_validate(cfg.stages.get("playtest", {}))
-        psp_cfg = PspEvalConfig.model_validate(cfg.stages.get("psp_eval", {}))
+        pt_cfg = stage_config("playtest", cfg.stages)
+        psp_cfg = stage_config("psp_eval", cfg.stages)
     except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}")
         raise typer.Exit(2)
@@ -242,7 +238,7 @@ def playtest(
         "notes": n_notes,
         "notes per second": round(n_notes / bm.duration_s, 3) if bm.duration_s else None,
         "duration_s": bm.duration_s,
-        "agents": ", ".join(sorted({a["kind"] for a in agents})) + f" ({len(agents)} variant(s), {len(results)} run(s))",
+        "agents": ", ".join(sorted({a.kind for a in agents})) + f" ({len(agents)} variant(s), {len(results)} run(s))",
         "predictions": pred_note,
     }
     for i, msg in enumerate(skipped):

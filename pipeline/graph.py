@@ -89,3 +89,13 @@ def default_graph() -> Graph:
     from stages import ALL_STAGES
 
     return Graph(list(ALL_STAGES))
+
+
+def stage_config(name: str, stages_section: dict) -> "object":
+    """The typed config of stage ``name`` from a resolved config's ``stages`` section (its defaults
+    where the section has no entry), validated by the stage's own ``Config`` model.
+
+    Commands that run a stage's library code in-process (``robosaber playtest``) take the stage's
+    options through this, so they never import a stage module. Raises ``ValueError`` on bad options.
+    """
+    return default_graph().get(name).Config.model_validate(stages_section.get(name, {}))

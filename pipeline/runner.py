@@ -27,6 +27,7 @@ import pyarrow as pa
 
 import robosaber
 from pipeline.catalog import refresh_catalog
+from robosaber.run_support import git_commit
 from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
@@ -47,17 +48,6 @@ class StageOutcome:
     wall_time_s: float
     message: str
     error: str | None = None
-
-
-def git_commit() -> str | None:
-    root = Path(__file__).resolve().parents[1]
-    try:
-        out = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=5
-        )
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip() or None if out.returncode == 0 else None
 
 
 class Runner:

@@ -17,11 +17,14 @@ from __future__ import annotations
 
 from typing import Any, Iterator
 
+import numpy as np
 import pyarrow as pa
 
 from pipeline.config import StrictModel
 from pipeline.stage import Stage, StageContext
-from schemas.replays import motion_bucket
+from robosaber.errors import InputError
+from robosaber.game.recording import EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, Recording
+from schemas.replays import REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA, REPLAYS_SCHEMA, motion_bucket
 
 
 class IngestReplaysConfig(StrictModel):
@@ -33,7 +36,7 @@ class IngestReplaysConfig(StrictModel):
 
 def _one_recording(rec, source: str, cfg: tuple[int, float]) -> tuple[str, Any]:
     """One read recording -> ("ok", tables) or ("bad", (source, reason))."""
-    from robosaber.formats.recording import qc_check, recording_tables
+    from robosaber.formats.qc import qc_check
 
     min_frames, fps = cfg
     qc = qc_check(rec, min_frames=min_frames)
@@ -51,6 +54,110 @@ def _one_recording(rec, source: str, cfg: tuple[int, float]) -> tuple[str, Any]:
             "bucket", pa.array([motion_bucket(rec.recording_id)] * motion.num_rows, pa.string())
         ),
     }
+
+
+def frame_rate_stats(rec: Recording) -> tuple[float, float]:
+    """``(duration_s, fps)`` of the usable raw frames: last minus first kept time, 1 / median dt."""
+    from robosaber.motion.resample import clean_times
+
+    t = rec.frames[:, 0].astype(np.float64)
+    t = t[clean_times(t)]
+    if len(t) < 2:
+        return 0.0, 0.0
+    return float(t[-1] - t[0]), float(1.0 / np.median(np.diff(t)))
+
+
+def recording_tables(
+    rec: Recording,
+    fps: float = 60.0,
+    normalize_height: bool = False,
+    recenter: bool = False,
+) -> dict:
+    """The lake rows of one recording as pyarrow tables: ``replays``, ``replay_events``, ``replay_motion``.
+
+    ``replays``: one row (:data:`REPLAYS_SCHEMA`); ``recomputed_score`` from
+    :func:`robosaber.game.replay_score.recompute_score`; ``frame_count`` raw frames; ``duration_s`` and
+    ``fps`` of the usable raw frames. ``replay_events``: one row per note event in file order
+    (:data:`REPLAY_EVENTS_SCHEMA`); cut details are null for misses, bombs and garbage blocks, vectors
+    split into ``_x/_y/_z`` columns (Unity frame); ``cut_score`` is the points before the multiplier.
+    ``replay_motion`` (:data:`REPLAY_MOTION_SCHEMA`): the uniformly resampled motion, one row per
+    frame, ``t`` song time (s), ``pose`` a ``fixed_size_list<float32>[27]`` laid out as
+    :meth:`Motion3p.to_pose27 <robosaber.motion.types.Motion3p.to_pose27>`: for head, left, right in
+    turn, position xyz then the 6-D rotation (first two rotation-matrix columns), TorchSaber frame
+    (+x forward, +y left, +z up, metres); empty when fewer than two usable frames exist.
+    """
+    from robosaber.game.replay_score import note_cut_scores, recompute_score
+    from robosaber.motion.convert import recording_to_motion
+
+    replays_schema, events_schema, motion_schema = REPLAYS_SCHEMA, REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA
+    ev = rec.notes
+    duration, rate = frame_rate_stats(rec)
+    row = {
+        "recording_id": rec.recording_id, "user_id": rec.user_id, "source": rec.source,
+        "app_version": rec.app_version, "game_version": rec.game_version,
+        "mod_version": rec.mod_version, "platform": rec.platform,
+        "tracking_system": rec.tracking_system, "headset": rec.headset,
+        "controller": rec.controller, "map_hash": rec.map_hash, "difficulty": rec.difficulty,
+        "difficulty_rank": rec.difficulty_rank, "mode": rec.mode, "modifiers": list(rec.modifiers),
+        "left_handed": rec.left_handed, "height": rec.height, "stored_score": rec.stored_score,
+        "recomputed_score": recompute_score(rec), "frame_count": rec.frame_count,
+        "duration_s": duration, "fps": rate, "n_good": ev.count(EVENT_GOOD),
+        "n_bad": ev.count(EVENT_BAD), "n_miss": ev.count(EVENT_MISS), "n_bombs": ev.count(EVENT_BOMB),
+        "n_wall_hits": len(rec.walls), "qc_flags": list(rec.qc_flags), "synthetic": rec.synthetic,
+    }  # fmt: skip
+    replays = pa.Table.from_pylist([row], schema=replays_schema)
+
+    n = len(ev)
+    has_cut = np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD)) & ~ev.garbage
+    no_cut = ~has_cut
+
+    def cut_col(values: np.ndarray, typ):
+        return pa.array(values, type=typ, mask=no_cut)
+
+    cols = {
+        "recording_id": pa.array([rec.recording_id] * n, pa.string()),
+        "event_index": pa.array(np.arange(n, dtype=np.int32)),
+        "order": pa.array(ev.order.astype(np.int32)),
+        "note_id": pa.array(ev.note_id.astype(np.int32)),
+        "event_time": pa.array(ev.event_time.astype(np.float32)),
+        "spawn_time": pa.array(ev.spawn_time.astype(np.float32)),
+        "event_type": pa.array(ev.event_type.astype(np.int8)),
+    }
+    for name in ("speed_ok", "direction_ok", "saber_type_ok", "was_cut_too_soon"):
+        cols[name] = cut_col(getattr(ev, name), pa.bool_())
+    cols["saber_speed"] = cut_col(ev.saber_speed, pa.float32())
+    for k, axis in enumerate("xyz"):
+        cols[f"saber_dir_{axis}"] = cut_col(ev.saber_dir[:, k], pa.float32())
+    cols["saber_type"] = cut_col(ev.saber_type.astype(np.int32), pa.int32())
+    for name in ("time_deviation", "cut_dir_deviation"):
+        cols[name] = cut_col(getattr(ev, name), pa.float32())
+    for vec in ("cut_point", "cut_normal"):
+        for k, axis in enumerate("xyz"):
+            cols[f"{vec}_{axis}"] = cut_col(getattr(ev, vec)[:, k], pa.float32())
+    for name in ("cut_distance_to_center", "cut_angle", "before_cut_rating", "after_cut_rating"):
+        cols[name] = cut_col(getattr(ev, name), pa.float32())
+    cols["cut_score"] = pa.array(note_cut_scores(rec).astype(np.int32))
+    cols["garbage"] = pa.array(ev.garbage)
+    cols["saber_speed_repaired"] = pa.array(ev.saber_speed_repaired)
+    events = pa.Table.from_pydict(cols, schema=events_schema)
+
+    try:
+        motion = recording_to_motion(rec, fps=fps, normalize_height=normalize_height, recenter=recenter)
+    except InputError:
+        motion_table = motion_schema.empty_table()
+    else:
+        m = len(motion)
+        pose = motion.to_pose27().reshape(-1)
+        motion_table = pa.Table.from_arrays(
+            [
+                pa.array([rec.recording_id] * m, pa.string()),
+                pa.array(np.arange(m, dtype=np.int32)),
+                pa.array(motion.times),
+                pa.FixedSizeListArray.from_arrays(pa.array(pose, pa.float32()), 27),
+            ],
+            schema=motion_schema,
+        )
+    return {"replays": replays, "replay_events": events, "replay_motion": motion_table}
 
 
 METADATA_CHUNK = 50_000

@@ -1,9 +1,9 @@
 """Stage ``psp_eval``: personalised score prediction experiments on the lake's human and agent scores.
 
-Training data come from DuckDB queries over the lake tables (:data:`HUMAN_SQL`, :data:`AGENT_SQL`,
-:data:`RUNS_SQL`): a human's score on a map difficulty is their best ``replays.stored_score /
-difficulties.max_score``; an agent's score is ``game_score / max_score`` of its run (or its TorchSaber
-``ts_score``). A map difficulty is one "map" of the model (``<hash>|<characteristic>/<difficulty>``).
+Training data come from DuckDB queries over the lake tables (:func:`pipeline.queries.psp_inputs`):
+a human's score on a map difficulty is their best ``replays.stored_score / difficulties.max_score``;
+an agent's score is ``game_score / max_score`` of its run (or its TorchSaber ``ts_score``). A map
+difficulty is one "map" of the model (``<hash>|<characteristic>/<difficulty>``).
 The map difficulties with the most human players are the *human maps* (their human scores train the
 model); the others are *novel* and only their agent scores are seen -- the humans' true scores there
 are the targets (paper Sec. 6).
@@ -34,54 +34,17 @@ import tempfile
 from pathlib import Path
 from typing import Literal
 
-import duckdb
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
 
 from pipeline.config import StrictModel
 from pipeline.lake import Lake
+from pipeline.queries import psp_inputs
 from pipeline.stage import Stage, StageContext
 from schemas.population import PSP_METRICS, PSP_PREDICTIONS
 
 REPORT_DIR = "reports/psp"
-
-HUMAN_SQL = """
-SELECT r.user_id AS player_id,
-       r.map_hash || '|' || d.characteristic || '/' || d.difficulty AS map_id,
-       max(CAST(r.stored_score AS DOUBLE) / d.max_score) AS score,
-       count(*) AS n_plays
-FROM replays r
-JOIN difficulties d
-  ON d.map_hash = r.map_hash AND d.difficulty = r.difficulty AND d.characteristic = coalesce(r.mode, 'Standard')
-LEFT JOIN replay_links l ON l.recording_id = r.recording_id
-WHERE r.stored_score IS NOT NULL AND d.max_score > 0 AND r.user_id IS NOT NULL
-  AND ($USABLE_ONLY = FALSE OR coalesce(l.usable, FALSE))
-GROUP BY 1, 2
-ORDER BY 2, 1
-"""
-
-AGENT_SQL = """
-SELECT agent_id,
-       map_hash || '|' || characteristic || '/' || difficulty AS map_id,
-       seed,
-       CASE WHEN $TS_SCORE THEN ts_score ELSE CAST(game_score AS DOUBLE) / max_score END AS score
-FROM agent_scores
-WHERE max_score > 0
-ORDER BY 2, 1, 3
-"""
-
-RUNS_SQL = """
-SELECT DISTINCT a.agent_id, a.lookahead_s, a.physics, a.hand_mass_scale, s.seed
-FROM agents a JOIN agent_scores s ON s.agent_id = a.agent_id
-ORDER BY 1, 5
-"""
-
-SYNTHETIC_SQL = """
-SELECT coalesce(bool_or(coalesce(synthetic, false) OR coalesce(platform, '') = 'synthetic'
-                        OR coalesce(mod_version, '') LIKE 'robosaber-synthetic%'), false)
-FROM replays
-"""
 
 Experiment = Literal["diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"]
 
@@ -110,34 +73,6 @@ class PspEvalConfig(StrictModel):
     predictions: bool = True
     #: Number of skill groups of ``psp_predictions.skill_decile`` (10: deciles).
     skill_groups: int = 10
-
-
-def _query(con: duckdb.DuckDBPyConnection, sql: str, **flags: bool) -> pa.Table:
-    for k, v in flags.items():
-        sql = sql.replace(f"${k.upper()}", "TRUE" if v else "FALSE")
-    return con.sql(sql).to_arrow_table()
-
-
-def psp_inputs(lake: Lake, usable_only: bool = True, agent_score: str = "game") -> dict[str, pa.Table]:
-    """``human_scores`` (player_id, map_id, score, n_plays), ``agent_scores`` (agent_id, map_id, seed,
-    score by ``agent_score``), ``agent_game_scores`` (the same with the game-rule score fraction,
-    which ``psp_predictions`` needs whatever ``agent_score`` is) and ``agent_runs`` (agent_id,
-    lookahead_s, physics, hand_mass_scale, seed) from the lake, plus ``synthetic`` (one bool), all
-    from one read of the tables. Never reads ``synthetic_users``."""
-    con = duckdb.connect()
-    try:
-        for name in ("replays", "difficulties", "replay_links", "agents", "agent_scores"):
-            con.register(name, lake.read(name))
-        agent = _query(con, AGENT_SQL, ts_score=agent_score == "torchsaber")
-        return {
-            "human_scores": _query(con, HUMAN_SQL, usable_only=usable_only),
-            "agent_scores": agent,
-            "agent_game_scores": agent if agent_score == "game" else _query(con, AGENT_SQL, ts_score=False),
-            "agent_runs": _query(con, RUNS_SQL),
-            "synthetic": bool(con.sql(SYNTHETIC_SQL).fetchall()[0][0]),
-        }
-    finally:
-        con.close()
 
 
 def make_split(human: pa.Table, agent: pa.Table, n_human_maps: int | None, fraction: float):
@@ -289,14 +224,10 @@ class PspEval(Stage):
     summary = "personalised score prediction experiments (ablation, embedding sweep, baselines) -> psp_metrics + report"
 
     def run(self, ctx: StageContext) -> None:
-        import torch
+        from robosaber.run_support import torch_threads
 
-        threads = torch.get_num_threads()
-        torch.set_num_threads(max(1, ctx.config.torch_threads))
-        try:
+        with torch_threads(ctx.config.torch_threads):
             self._run(ctx)
-        finally:
-            torch.set_num_threads(threads)
 
     def _run(self, ctx: StageContext) -> None:
         from robosaber.errors import InputError

@@ -43,7 +43,8 @@ from typing import Any, Iterator, Literal
 
 import pyarrow as pa
 
-from pipeline.config import StrictModel, config_hash
+from pipeline import training
+from pipeline.config import StrictModel
 from pipeline.stage import Stage, StageContext
 from schemas.generator import GENERATOR_METRICS
 
@@ -121,13 +122,12 @@ def generator_config(cfg: TrainGeneratorConfig):
 
 def model_id(gen_cfg, input_versions: dict[str, str | None], holdout_maps: int) -> str:
     """Hash of what determines the trained numbers: config (minus cadence) and the training data."""
-    d = {k: v for k, v in gen_cfg.to_dict().items() if k not in CADENCE_FIELDS}
-    return config_hash({"generator": d, "data": input_versions, "holdout_maps": holdout_maps})
+    return training.model_id("generator", gen_cfg.to_dict(), CADENCE_FIELDS, data=input_versions, holdout_maps=holdout_maps)
 
 
 def checkpoint_root(lake) -> Path:
-    """Where this stage's runs keep their checkpoints (:meth:`pipeline.lake.Lake.model_dir`)."""
-    return Path(lake.model_dir("generator"))
+    """Where this stage's runs keep their checkpoints (:func:`pipeline.training.checkpoint_dir`)."""
+    return training.checkpoint_dir(lake, "generator")
 
 
 # ---------------------------------------------------------------------------- data selection
@@ -280,7 +280,7 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
     """The plain-value job :func:`train_job` runs for ``cfg`` on ``lake``: the data selection
     (:func:`select_data`), the resolved generator config, the model id and its checkpoint folder
     (``checkpoint_root(lake) / model_id``; a caller may point ``checkpoint_dir`` elsewhere)."""
-    from pipeline.runner import git_commit
+    from robosaber.run_support import git_commit
 
     gen_cfg = generator_config(cfg)
     train_items, val_items, held = select_data(lake, cfg.holdout_maps, cfg.seed)
@@ -353,6 +353,7 @@ def train_job(job: dict, on_log=None) -> dict:
     import torch
 
     from robosaber.generator import GeneratorConfig, WindowStream, train
+    from robosaber.run_support import torch_threads
 
     if job["device"] == "cuda" and not torch.cuda.is_available():
         raise RuntimeError("train_generator.device is cuda but this worker has no CUDA device")
@@ -366,11 +367,9 @@ def train_job(job: dict, on_log=None) -> dict:
     existing = sorted(ckdir.glob("step_*.pt"))
     if existing:
         resumed = int(existing[-1].stem.split("_")[1])
-    threads = torch.get_num_threads()
-    torch.set_num_threads(max(job["num_cpus"], 1))
     pairs = LakeRecordingPairs(job["lake_root"], job["train_items"], fps=gen_cfg.fps, cache_mb=job["cache_mb"])
     t0 = time.perf_counter()
-    try:
+    with torch_threads(job["num_cpus"]):
         result = train(
             gen_cfg,
             WindowStream(pairs, gen_cfg, seed=gen_cfg.seed),
@@ -381,8 +380,6 @@ def train_job(job: dict, on_log=None) -> dict:
             device=job["device"],
             on_log=on_log,
         )
-    finally:
-        torch.set_num_threads(threads)
     if result.checkpoint is None:
         raise RuntimeError(f"training ended without a checkpoint in {ckdir}")
     weights = export_weights(
@@ -454,18 +451,6 @@ def _launch(ctx: StageContext, job: dict) -> dict:
 
 
 # ---------------------------------------------------------------------------- the stage
-def metric_rows(mid: str, metrics: list[dict], run_id: str, earlier: dict[tuple[int, str], str]) -> list[dict]:
-    """Long-format rows of a metric log; steps logged by earlier runs keep those runs' ids."""
-    rows = []
-    for m in metrics:
-        step = int(m["step"])
-        for k, v in m.items():
-            if k == "step":
-                continue
-            rows.append({"model_id": mid, "step": step, "metric": k, "value": float(v), "run_id": earlier.get((step, k), run_id)})
-    return rows
-
-
 class TrainGenerator(Stage):
     name = "train_generator"
     inputs = INPUT_TABLES
@@ -490,8 +475,8 @@ class TrainGenerator(Stage):
         res = _launch(ctx, job)
         for rid, why in sorted(res["skipped"].items()):
             ctx.quarantine(f"replay_motion:{rid}", f"not used for generator training: {why}")
-        earlier = {(r["step"], r["metric"]): r["run_id"] for r in old if r["model_id"] == mid}
-        rows = [r for r in old if r["model_id"] != mid] + metric_rows(mid, res["metrics"], ctx.run_id, earlier)
+        earlier = training.earlier_runs(old, mid)
+        rows = [r for r in old if r["model_id"] != mid] + training.metric_rows(mid, res["metrics"], ctx.run_id, earlier)
         ctx.write("generator_metrics", pa.Table.from_pylist(rows, schema=GENERATOR_METRICS.schema), mode="overwrite")
         last = {k: v for m in res["metrics"] for k, v in m.items()}
         parts = [f"model {mid} step {res['step']}"]

@@ -30,7 +30,8 @@ from typing import Literal
 
 import pyarrow as pa
 
-from pipeline.config import StrictModel, config_hash
+from pipeline import training
+from pipeline.config import StrictModel
 from pipeline.stage import Stage, StageContext
 from schemas.tracker import TRACKER_METRICS
 
@@ -75,8 +76,8 @@ class TrainTrackerConfig(StrictModel):
 
 
 def checkpoint_root(lake) -> Path:
-    """Where this stage's runs keep their checkpoints (:meth:`pipeline.lake.Lake.model_dir`)."""
-    return Path(lake.model_dir("tracker"))
+    """Where this stage's runs keep their checkpoints (:func:`pipeline.training.checkpoint_dir`)."""
+    return training.checkpoint_dir(lake, "tracker")
 
 
 def split_recordings(recording_ids: list[str], holdout: int, seed: int) -> tuple[list[str], list[str]]:
@@ -93,18 +94,6 @@ def _init_path(cfg: TrainTrackerConfig) -> Path | None:
     if not p.exists():
         raise FileNotFoundError(f"train_tracker.init_from: no policy file at {p}")
     return p
-
-
-def _metric_rows(mid: str, split: str, rows: list[dict], run_id: str, earlier: dict) -> list[dict]:
-    out = []
-    for rec in rows:
-        it = int(rec["iteration"])
-        for k, v in rec.items():
-            if k == "iteration" or not isinstance(v, (int, float)):
-                continue
-            out.append({"model_id": mid, "split": split, "iteration": it, "metric": k, "value": float(v),
-                        "run_id": earlier.get((split, it, k), run_id)})
-    return out
 
 
 def _flat_metrics(met) -> dict[str, float]:
@@ -141,20 +130,19 @@ class TrainTracker(Stage):
         motions, skipped = read_motions(ctx.lake, train_ids + held_ids, fps=60.0)
         for rid, why in sorted(skipped.items()):
             ctx.quarantine(f"replay_motion:{rid}", f"not used for tracker training: {why}")
-        training, heldout = self._chunks(ctx, cfg, motions, train_ids, held_ids)
+        chunks, heldout = self._chunks(ctx, cfg, motions, train_ids, held_ids)
 
         versions = {t: ctx.lake.table_version(t) for t in self.inputs}
-        ident = {k: v for k, v in cfg.model_dump().items() if k not in CADENCE_FIELDS}
-        mid = config_hash({"tracker": ident, "data": versions, "train": train_ids, "init": str(init)})
+        mid = training.model_id("tracker", cfg.model_dump(), CADENCE_FIELDS, data=versions, train=train_ids, init=str(init))
         out = checkpoint_root(ctx.lake) / mid
-        res, n_train = self._train(cfg, training, out, init)
-        earlier = {(r["split"], r["iteration"], r["metric"]): r["run_id"] for r in old if r["model_id"] == mid}
+        res, n_train = self._train(cfg, chunks, out, init)
+        earlier = training.earlier_runs(old, mid, "iteration", with_split=True)
         rows = [r for r in old if r["model_id"] != mid]
         history = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines() if line.strip()]
-        rows += _metric_rows(mid, "train", history, ctx.run_id, earlier)
+        rows += training.metric_rows(mid, history, ctx.run_id, earlier, "iteration", split="train")
         evals = self._evaluate(cfg, res.policy, heldout, res.iteration) if heldout else {}
         for split, rec in evals.items():
-            rows += _metric_rows(mid, split, [rec], ctx.run_id, {})
+            rows += training.metric_rows(mid, [rec], ctx.run_id, {}, "iteration", split=split)
         ctx.write("tracker_metrics", pa.Table.from_pylist(rows, schema=TRACKER_METRICS.schema), mode="overwrite")
         ctx.rows_out = len(rows)
         policy = out / "policy.pt"

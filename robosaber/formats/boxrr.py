@@ -23,7 +23,7 @@ from typing import IO, Any, Iterator, Mapping, Optional, Union
 import bson
 
 from robosaber.errors import InputError
-from robosaber.formats.recording import Recording
+from robosaber.game.recording import Recording
 
 METADATA_PATH = "metadata/replays.bson.gz"
 #: Real records are 1.0-1.5 MB; anything far larger is refused instead of loaded.

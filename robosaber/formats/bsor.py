@@ -30,27 +30,8 @@ from typing import Optional
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.formats.recording import (
-    EVENT_BAD,
-    EVENT_GOOD,
-    FLAG_BAD_TIMESTAMP,
-    FLAG_GARBAGE_BAD_CUTS,
-    FLAG_SABER_SPEED_REPAIRED,
-    FLAG_STRING_LENGTH_QUIRK,
-    FLAG_TRAILING_BYTES,
-    Heights,
-    NoteEvents,
-    Pauses,
-    Recording,
-    WallHits,
-    corrupt_saber_speed,
-    normalise_difficulty,
-    normalise_hash,
-    parse_modifiers,
-    recording_id_from_name,
-    repair_saber_speed,
-    split_versions,
-)
+from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, FLAG_BAD_TIMESTAMP, FLAG_GARBAGE_BAD_CUTS, FLAG_SABER_SPEED_REPAIRED, FLAG_STRING_LENGTH_QUIRK, FLAG_TRAILING_BYTES, Heights, NoteEvents, Pauses, Recording, WallHits
+from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, recording_id_from_name, repair_saber_speed, split_versions
 
 MAGIC = 0x442D3D69
 VERSION = 1

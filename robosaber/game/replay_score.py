@@ -18,7 +18,7 @@ from robosaber.game.objects import ScoringType
 from robosaber.game.scoring import SCORE_DEFS, ComboMultiplier, cut_score
 
 if TYPE_CHECKING:
-    from robosaber.formats.recording import Recording
+    from robosaber.game.recording import Recording
     from robosaber.game.objects import Difficulty
 
 _EVENT_GOOD = 0

@@ -19,7 +19,7 @@ from typing import Optional
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.formats.recording import NoteEvents, Recording
+from robosaber.game.recording import NoteEvents, Recording
 from robosaber.motion.frames import (
     join_frames,
     split_frames,

@@ -12,8 +12,7 @@ them back to score units through the training distribution (or another reference
 from __future__ import annotations
 
 import copy
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -21,6 +20,7 @@ import pyarrow as pa
 import torch
 
 from robosaber.errors import InputError
+from robosaber.run_support import torch_threads
 from robosaber.psp.deepfm import DeepFM
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.tables import TableLike, as_str, columns
@@ -63,20 +63,6 @@ class FitConfig:
             raise InputError("FitConfig", "need at least one field")
         if self.threads is not None and self.threads < 1:
             raise InputError("FitConfig", f"threads must be >= 1 or None, got {self.threads}")
-
-
-@contextmanager
-def torch_threads(n: int | None) -> Iterator[None]:
-    """Run the block with ``n`` torch intra-op threads (``None``: unchanged), then restore."""
-    if n is None:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)
 
 
 @dataclass

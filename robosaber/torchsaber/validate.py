@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.formats.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, Recording
+from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, Recording
 from robosaber.game.mirror import mirror_difficulty
 from robosaber.game.objects import Difficulty
 from robosaber.game.replay_score import recompute_score, scoring_type_of

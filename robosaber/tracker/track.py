@@ -71,13 +71,10 @@ def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_p
     or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``."""
     # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
     # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
-    threads = torch.get_num_threads()
-    if device == "cpu":
-        torch.set_num_threads(1)
-    try:
+    from robosaber.run_support import torch_threads
+
+    with torch_threads(1 if device == "cpu" else None):
         return _track(motions, body_params, policy, backend, device, sim, reset_dist_m)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _as_motions(motions) -> list[Motion3p]:

@@ -139,18 +139,6 @@ def test_killed_playtest_resumes_without_duplicates_and_force_redoes(ingested, t
     assert _json(lake, "SELECT count(*) AS n FROM agents")[0]["n"] == 1
 
 
-def test_physics_variants_are_skipped_without_a_policy_never_faked():
-    from stages.playtest import PlaytestConfig, agent_variants
-
-    cfg = PlaytestConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 0.5],
-                         tracker_policy="no/such/policy.pt", generator_model="no/such/generator")
-    agents, skipped = agent_variants(cfg)
-    assert [a["kind"] for a in agents] == ["scripted-kinematic"] * 2
-    assert len(skipped) == 2 and all("no tracker policy" in s for s in skipped)
-    assert len({a["agent_id"] for a in agents}) == 2
-    assert {json.loads(a["definition_json"])["motion"]["skill"]["lookahead_s"] for a in agents} == {2.0, 0.5}
-
-
 @pytest.fixture(scope="module")
 def evaluated(played, tmp_path_factory) -> Path:
     """The played lake after psp_eval."""
@@ -229,7 +217,8 @@ def test_psp_predictions_cover_every_player_and_untrained_map_difficulty(evaluat
 
 
 def test_playtest_physics_variants_run_on_their_own_sub_grid():
-    from stages.playtest import PlaytestConfig, agent_variants, grid_difficulties
+    from robosaber.population import build_agents
+    from stages.playtest import PlaytestConfig, grid_difficulties
 
     diffs = [{"map_hash": h, "characteristic": c, "difficulty": d, "n_notes": n, "rank": r}
              for h, c, d, n, r in [("A", "Standard", "Easy", 10, 1), ("A", "Standard", "Expert", 30, 7),
@@ -245,21 +234,16 @@ def test_playtest_physics_variants_run_on_their_own_sub_grid():
 
     cfg = PlaytestConfig(lookaheads=[2.0, 1.0], seeds=[0, 1], physics_lookaheads=[1.0], physics_seeds=[0],
                          generator_model=None)
-    agents, skipped = agent_variants(cfg)
+    agents, skipped = build_agents(cfg)
     if skipped:
         pytest.skip(skipped[0])
-    grid = sorted((a["kind"], a["hand_mass_scale"], a["lookahead_s"], tuple(a["seeds"])) for a in agents)
-    assert grid == [("scripted-kinematic", 1.0, 1.0, (0, 1)), ("scripted-kinematic", 1.0, 2.0, (0, 1)),
-                    ("scripted-physics", 1.0, 1.0, (0,)), ("scripted-physics", 20.0, 1.0, (0,))]
-    full = agent_variants(cfg.model_copy(update={"physics_lookaheads": None, "physics_seeds": None}))[0]
-    assert sum(len(a["seeds"]) for a in full) == 3 * 2 * 2  # None: the full product
     # rows kept on a config change: a physics agent's rows only on its seeds and difficulties
     import pyarrow as pa
 
     from stages.playtest import _in_grid
 
-    kin = next(a["agent_id"] for a in agents if not a["physics"])
-    phys = next(a["agent_id"] for a in agents if a["physics"])
+    kin = next(a.agent_id for a in agents if not a.physics)
+    phys = next(a.agent_id for a in agents if a.physics)
     t = pa.table({"map_hash": ["A", "A", "A", "A", "B"], "characteristic": ["Standard"] * 5,
                   "difficulty": ["Easy", "Expert", "Expert", "Easy", "Easy"], "agent_id": [kin, phys, phys, phys, kin],
                   "seed": pa.array([1, 0, 1, 0, 2], pa.int64())})
@@ -323,67 +307,7 @@ def test_playtest_command_finds_a_lake_map_by_hash(played, tmp_path):
     assert summary["map_id"].startswith(m + "|Standard/") and (out / "index.html").is_file()
 
 
-def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
-    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, _physics_motions, agent_variants, score_play
-
-    from robosaber.players.maps import alternating_map
-
-    if not (PROJECT_ROOT / "models/tracker/policy.pt").is_file():
-        pytest.skip("no tracker policy shipped under models/tracker/")
-    agents, skipped = agent_variants(PlaytestConfig(variants=["physics_heavy"], lookaheads=[1.0], generator_model=None))
-    assert not skipped and agents[0]["kind"] == "scripted-physics" and agents[0]["hand_mass_scale"] == 20.0
-    assert "+tracker:" in agents[0]["model_version"]
-    diff = alternating_map(2.0, 3.0, seed=0)
-    motion, height = _kinematic_motion(agents[0]["definition"], diff, 0, "cpu")
-    tracked, falls, resets = _physics_motions([agents[0]["definition"]], [motion], "cpu")[0]
-    assert tracked.fps == motion.fps and abs(tracked.t0 - motion.t0) < 1.0 / motion.fps
-    assert falls >= 0 and resets >= falls
-    kin, phys = score_play(motion, diff, height), score_play(tracked, diff, height)
-    n = len(diff.notes)
-    assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
-    assert kin["max_score"] == phys["max_score"] > 0
-
-
-def _short_map(tmp_path: Path) -> Path:
-    from robosaber.formats import mapgen
-
-    files = mapgen.generate_map(3, difficulties=("Expert",), duration_s=6.0, nps=2.0, version="3")
-    return mapgen.write_map_folder(files, tmp_path / "short-map")
-
-
-def test_batched_units_match_single_units_and_isolate_errors(tmp_path):
-    """play_units tracks a batch's physics units together; each result equals the unit played alone
-    (C MuJoCo worlds are independent), and a bad unit only fails itself."""
-    from stages.playtest import PROJECT_ROOT, PlaytestConfig, agent_variants, play_unit, play_units
-
-    if not (PROJECT_ROOT / "models/tracker/policy.pt").is_file():
-        pytest.skip("no tracker policy shipped under models/tracker/")
-    agents, _ = agent_variants(PlaytestConfig(variants=["kinematic", "physics"], lookaheads=[1.0], physics_seeds=None,
-                                              generator_model=None))
-    kin = next(a for a in agents if not a["physics"])
-    phys = next(a for a in agents if a["physics"])
-    map_dir = _short_map(tmp_path)
-
-    def unit(agent, seed, difficulty="Expert"):
-        return {"map_path": str(map_dir), "map_hash": "H", "characteristic": "Standard", "difficulty": difficulty,
-                "agent_id": agent["agent_id"], "definition": agent["definition"], "seed": seed, "device": "cpu",
-                "torch_threads": 1}
-
-    batch = [unit(phys, 0), unit(kin, 0), unit(phys, 1), unit(kin, 0, difficulty="NoSuchDifficulty")]
-    got = play_units(batch)
-    assert isinstance(got[3], str) and "NoSuchDifficulty" in got[3]
-    for i in (0, 1, 2):
-        alone = play_unit(batch[i])
-        assert got[i]["unit_id"] == alone["unit_id"] and got[i]["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
-        assert (got[i]["falls"] is None) == (not batch[i]["definition"]["physics"])
-    assert got[0]["unit_id"] != got[2]["unit_id"]
-
-
-def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, tmp_path):
-    from stages.playtest import PROJECT_ROOT, PlaytestConfig, _kinematic_motion, agent_variants, score_play
-
-    from robosaber.players.maps import alternating_map
-
+def test_config_change_prunes_units_no_longer_in_the_grid(played, tmp_path):
     # a changed grid (another lookahead) keeps the common agent's units and drops nothing else by mistake
     lake = tmp_path / "lake"
     shutil.copytree(played, lake)
@@ -394,61 +318,3 @@ def test_generator_unit_with_the_shipped_model_and_config_change_prunes(played, 
     assert stats == {"n": before, "a": 2, "s": 0}  # seed 1 dropped, the 0.5 s agent added
     assert _json(lake, "SELECT count(*) AS n FROM agents")[0]["n"] == 2
     assert _json(lake, "SELECT max(seed) AS s FROM agent_note_outcomes")[0]["s"] == 0
-
-    if not (PROJECT_ROOT / "models/generator/generator.pt").is_file():
-        pytest.skip("no generator shipped under models/generator/")
-    agents, _ = agent_variants(PlaytestConfig(lookaheads=[2.0], n_candidates=4, generator_model="models/generator"))
-    assert agents[0]["kind"] == "generator-kinematic" and agents[0]["model_version"].startswith("generator:")
-    assert "path" not in json.loads(agents[0]["definition_json"])["motion"]  # ids do not depend on the checkout
-    diff = alternating_map(2.0, 3.0, seed=0)
-    motion, height = _kinematic_motion(agents[0]["definition"], diff, 0, "cpu")
-    scored = score_play(motion, diff, height)
-    assert scored["n_good"] + scored["n_bad"] + scored["n_miss"] == len(diff.notes)
-    assert 0.0 <= scored["ts_score"] <= 1.0
-
-
-def test_batch_order_puts_hand_mass_variants_of_one_motion_together():
-    """With batched tasks, the x1 and x20 units of one (motion, lookahead, map difficulty, seed) are
-    neighbours, so a task tracks them in one batch and solves their IK once; kinematic units come first."""
-    from stages.playtest import PlaytestConfig, _batch_order, agent_variants
-
-    agents, _ = agent_variants(PlaytestConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 1.0],
-                                              physics_seeds=None, generator_model=None))
-    items = [{"map_hash": h, "characteristic": "Standard", "difficulty": d, "agent_id": a["agent_id"],
-              "definition": a["definition"], "seed": s}
-             for h in ("B", "A") for d in ("Hard", "Expert") for a in agents for s in (1, 0)]
-    items.sort(key=_batch_order)
-    n_kin = sum(not it["definition"]["physics"] for it in items)
-    assert n_kin and all(not it["definition"]["physics"] for it in items[:n_kin])
-    phys = items[n_kin:]
-    assert len(phys) % 2 == 0
-    for light, heavy in zip(phys[0::2], phys[1::2]):
-        same = ("map_hash", "difficulty", "seed")
-        assert all(light[k] == heavy[k] for k in same)
-        assert light["definition"]["lookahead_s"] == heavy["definition"]["lookahead_s"]
-        assert light["definition"]["motion"] == heavy["definition"]["motion"]
-        assert (light["definition"]["hand_mass_scale"], heavy["definition"]["hand_mass_scale"]) == (1.0, 20.0)
-
-
-def test_units_of_one_motion_in_a_batch_play_it_once(tmp_path, monkeypatch):
-    """The x1 and x20 units of one (motion, lookahead, difficulty, seed) share one kinematic play;
-    their results equal each unit played alone."""
-    import stages.playtest as pt
-
-    if not (pt.PROJECT_ROOT / "models/tracker/policy.pt").is_file():
-        pytest.skip("no tracker policy shipped under models/tracker/")
-    agents, _ = pt.agent_variants(pt.PlaytestConfig(variants=["physics", "physics_heavy"], lookaheads=[1.0],
-                                                    physics_seeds=None, generator_model=None))
-    map_dir = _short_map(tmp_path)
-    batch = [{"map_path": str(map_dir), "map_hash": "H", "characteristic": "Standard", "difficulty": "Expert",
-              "agent_id": a["agent_id"], "definition": a["definition"], "seed": 0, "device": "cpu", "torch_threads": 1}
-             for a in agents]
-    assert len(batch) == 2
-    calls = []
-    real = pt._kinematic_motion
-    monkeypatch.setattr(pt, "_kinematic_motion", lambda *a: calls.append(a) or real(*a))
-    got = pt.play_units(batch)
-    assert len(calls) == 1
-    for unit, res in zip(batch, got):
-        alone = pt.play_unit(unit)
-        assert res["unit_id"] == alone["unit_id"] and res["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)

@@ -9,15 +9,8 @@ import pytest
 
 from robosaber.errors import InputError
 from robosaber.formats.bsor import read_bsor, write_bsor
-from robosaber.formats.recording import (
-    EVENT_BAD,
-    EVENT_BOMB,
-    EVENT_GOOD,
-    EVENT_MISS,
-    FLAG_STRING_LENGTH_QUIRK,
-    NoteEvents,
-    make_synthetic_recording,
-)
+from robosaber.game.recording import EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, FLAG_STRING_LENGTH_QUIRK, NoteEvents
+from robosaber.synthetic.recording import make_synthetic_recording
 
 # (relative path, frames, good, bad, miss, bombs, heights, score, map hash, platform)
 REAL = [

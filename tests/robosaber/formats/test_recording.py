@@ -8,26 +8,12 @@ import pytest
 
 from robosaber.errors import InputError, NotBeatSaberError
 from robosaber.formats.bsor import write_bsor
-from robosaber.formats.recording import (
-    REPLAY_EVENTS_SCHEMA,
-    REPLAY_MOTION_SCHEMA,
-    REPLAYS_SCHEMA,
-    EVENT_BAD,
-    EVENT_GOOD,
-    EVENT_MISS,
-    NoteEvents,
-    corrupt_saber_speed,
-    make_synthetic_recording,
-    normalise_difficulty,
-    normalise_hash,
-    parse_modifiers,
-    qc_check,
-    qc_read,
-    read_recording,
-    recording_tables,
-    repair_saber_speed,
-    sniff_source,
-)
+from schemas.replays import REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA, REPLAYS_SCHEMA
+from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, NoteEvents
+from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, read_recording, repair_saber_speed, sniff_source
+from robosaber.synthetic.recording import make_synthetic_recording
+from robosaber.formats.qc import qc_check, qc_read
+from stages.ingest_replays import recording_tables
 from robosaber.formats.xror import write_xror
 from robosaber.motion.types import Motion3p
 

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robosaber.formats.recording import EVENT_BOMB, EVENT_GOOD, EVENT_MISS, make_synthetic_recording, read_recording
+from robosaber.game.recording import EVENT_BOMB, EVENT_GOOD, EVENT_MISS
+from robosaber.synthetic.recording import make_synthetic_recording
+from robosaber.formats.recording import read_recording
 from robosaber.game.replay_score import (
     decode_note_id,
     match_map_notes,

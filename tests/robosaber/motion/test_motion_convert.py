@@ -8,7 +8,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robosaber.errors import InputError
-from robosaber.formats.recording import make_synthetic_recording, read_recording
+from robosaber.synthetic.recording import make_synthetic_recording
+from robosaber.formats.recording import read_recording
 from robosaber.formats.xror import read_xror, write_xror
 from robosaber.motion.convert import frames_to_motion, motion_to_frames, motion_to_recording, recording_to_motion
 from robosaber.motion.frames import (

@@ -90,7 +90,7 @@ def test_smoothed_blade_speed_is_the_recorded_saber_speed(real_data):
     import numpy as np
     import torch
 
-    from robosaber.formats.recording import EVENT_GOOD
+    from robosaber.game.recording import EVENT_GOOD
     from robosaber.torchsaber import kernels as K
     from robosaber.torchsaber import reference as R
     from robosaber.torchsaber.swing import blade_frames

@@ -6,11 +6,11 @@ The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or
 1. Here (any machine with the project installed), export the stage's training pairs and held-out
    difficulties of a lake to one gzipped pickle (the same selection ``train_generator`` makes)::
 
-       python benchmarks/generator_gpu_train.py export --lake ./lake --out .gpu/gen/corpus.pkl.gz
+       python -m experiments.generator_gpu_train export --lake ./lake --out .gpu/gen/corpus.pkl.gz
 
 2. On the GPU (wheels staged per /work/shared/tools/gpu/README.md, carry ``.gpu/gen``)::
 
-       python3 benchmarks/generator_gpu_train.py train --corpus .gpu/gen/corpus.pkl.gz \\
+       python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz \\
            --out $OUT/gen --preset paper --seconds 420 --eval-candidates 64
 
    Training resumes from the newest ``step_*.pt`` in ``--out`` (carry the fetched folder back as
@@ -28,14 +28,12 @@ import gzip
 import json
 import pickle
 import shutil
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 
 def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:

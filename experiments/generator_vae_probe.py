@@ -13,8 +13,8 @@ model reports, in metres (world frame, z up):
 ``--batch`` chunks a step) with the given config, printing the held-out reconstruction error every
 1000 steps: a quick test of whether a VAE size can represent the data at all.
 
-    python benchmarks/generator_vae_probe.py --corpus .gpu/gen/corpus.pkl.gz --model models/generator
-    python benchmarks/generator_vae_probe.py --corpus .gpu/gen/corpus.pkl.gz --train-vae 9000 \\
+    python -m experiments.generator_vae_probe --corpus .gpu/gen/corpus.pkl.gz --model models/generator
+    python -m experiments.generator_vae_probe --corpus .gpu/gen/corpus.pkl.gz --train-vae 9000 \\
         --set channels=32 --set categories=8 --set d_model=64 --set ff_dim=128 --lr 1e-3
 
 Results, 2-core VM (CPU, 1 thread, torch 2.13.0+cpu, commit 4b9e1ad), demo corpus (58 recordings;
@@ -39,15 +39,13 @@ import gzip
 import os
 import pickle
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
-from _common import git_commit  # noqa: E402
+from benchmarks._common import git_commit
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 HAND_POS = [9, 10, 11, 18, 19, 20]  # pose27 layout: per point position (3) then 6-D rotation (6)
 HAND_Z = [11, 20]
@@ -102,7 +100,7 @@ def probe_model(a) -> None:
 
 
 def train_vae(a) -> None:
-    from generator_gpu_train import _config  # the same field=value parsing as the training script
+    from experiments.generator_gpu_train import _config  # the same field=value parsing as the training script
 
     from robosaber.generator.model import ChunkVAE, argmax_onehot, gumbel_onehot
 

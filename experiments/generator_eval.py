@@ -26,9 +26,9 @@ Fig. 4 comparison; ties, e.g. two failed plays both scoring 0, are counted apart
   difficulties x seeds; positive: more lookahead, higher score);
 * ``--per-map`` prints one row per play; ``--json FILE`` saves every row.
 
-    python benchmarks/generator_eval.py --model models/generator --maps /tmp/lake/raw/maps/demo-1{0,1,2,3}* \\
+    python -m experiments.generator_eval --model models/generator --maps /tmp/lake/raw/maps/demo-1{0,1,2,3}* \\
         --candidates 16 64 --plot /tmp/fig4.png
-    python benchmarks/generator_eval.py --maps ... --candidates 16 --lookaheads 2.0,1.5,1.0,0.5 --seeds 0 1 2 \\
+    python -m experiments.generator_eval --maps ... --candidates 16 --lookaheads 2.0,1.5,1.0,0.5 --seeds 0 1 2 \\
         --lookahead-plot /tmp/lookahead.png
 """
 
@@ -38,17 +38,15 @@ import argparse
 import json
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from pipeline.commands_generator import load_model, play_map, score_play  # noqa: E402
-from _common import git_commit  # noqa: E402
+from pipeline.commands_generator import load_model, play_map, score_play
+from benchmarks._common import git_commit
 
 EXPERT = "scripted expert"
 ARGMAX = "argmax"

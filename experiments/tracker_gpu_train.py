@@ -11,7 +11,7 @@ their maps with TorchSaber next to the kinematic input (the paper's Fig. 3).
 
 GPU, one command (wheels staged per /work/shared/tools/gpu/README.md)::
 
-    python benchmarks/tracker_gpu_train.py --out $OUT/run --seconds 300 --nworld 4096 \\
+    python -m experiments.tracker_gpu_train --out $OUT/run --seconds 300 --nworld 4096 \\
         --init models/tracker/policy.pt --motions 32 --players 96 \\
         --real-train ../shared/data/real/metaguard-simsaber/bang/replay.bsor,... \\
         --real-eval ../shared/data/real/metaguard-simsaber/as-it-was/replay.bsor,...
@@ -24,25 +24,23 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from robosaber.motion.resample import resample_motion  # noqa: E402
-from robosaber.motion.types import Motion3p  # noqa: E402
-from robosaber.tracker.body import BodyParams  # noqa: E402
-from robosaber.tracker.data import player_episodes, recording_chunks  # noqa: E402
-from robosaber.tracker.evaluate import evaluate  # noqa: E402
-from robosaber.tracker.motions import swing_motions  # noqa: E402
-from robosaber.tracker.policy import ActorCritic, PolicyConfig  # noqa: E402
-from robosaber.torchsaber.simulate import play_scores  # noqa: E402
-from robosaber.tracker.track import track  # noqa: E402
-from robosaber.tracker.train import PPOConfig, train  # noqa: E402
+from robosaber.motion.resample import resample_motion
+from robosaber.motion.types import Motion3p
+from robosaber.tracker.body import BodyParams
+from robosaber.tracker.data import player_episodes, recording_chunks
+from robosaber.tracker.evaluate import evaluate
+from robosaber.tracker.motions import swing_motions
+from robosaber.tracker.policy import ActorCritic, PolicyConfig
+from robosaber.torchsaber.simulate import play_scores
+from robosaber.tracker.track import track
+from robosaber.tracker.train import PPOConfig, train
 
 
 def _paths(s: str) -> list[str]:

@@ -29,26 +29,23 @@ Prints the machine, versions, commit, training wall time per variant and a table
 standard errors (over held-out difficulties x training seeds; for ``recon``, ``pred``, ``z_dep`` over
 training seeds, blank with one seed); ``--plot FILE.png`` draws the Fig. 12-style bars.
 
-    python benchmarks/generator_ablation.py --lake /tmp/gen_lake --steps 1000 --plot /tmp/ablation.png
-    python benchmarks/generator_ablation.py --lake L --steps 20000 --device cuda --train-seeds 0 1 2   # GPU
+    python -m experiments.generator_ablation --lake /tmp/gen_lake --steps 1000 --plot /tmp/ablation.png
+    python -m experiments.generator_ablation --lake L --steps 20000 --device cuda --train-seeds 0 1 2   # GPU
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from generator_eval import game_dependence, machine_lines, sem  # noqa: E402
-from pipeline.commands_generator import load_model, play_map  # noqa: E402
+from experiments.generator_eval import game_dependence, machine_lines, sem
+from pipeline.commands_generator import load_model, play_map
 
 #: Variant name -> generator-config overrides (``train_generator.overrides``).
 VARIANTS: dict[str, dict] = {

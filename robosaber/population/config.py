@@ -1,0 +1,61 @@
+"""Typed settings of a playtest population: which agent variants play, at which lookaheads and
+seeds, with which models, on which device.
+
+A pydantic model (unknown keys are refused) so the pipeline's ``playtest`` stage config can extend
+it with its own fields (grid selection, checkpoints, batching) and the CLI and benchmarks can build
+one from plain values. Paths of models are relative to the project root unless absolute.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+
+class PopulationConfig(BaseModel):
+    """The agents of a population (paper Sec. 6): variants x lookaheads x seeds, and their models."""
+
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
+
+    #: Lookahead times (s) of the variants; the paper uses 2.0, 1.5, 1.0 and 0.5.
+    lookaheads: list[float] = [2.0, 1.0]
+    #: Body variants by registered name (:data:`robosaber.population.variants.BODY_VARIANTS`); the
+    #: paper uses all three of ``kinematic``, ``physics`` and ``physics_heavy``.
+    variants: list[str] = ["kinematic", "physics", "physics_heavy"]
+    seeds: list[int] = [0, 1]
+    #: Lookahead times (s) of the physics variants; ``None``: ``lookaheads``.
+    physics_lookaheads: list[float] | None = [1.0]
+    #: Seeds of the physics variants' runs; ``None``: ``seeds``.
+    physics_seeds: list[int] | None = [0]
+    #: Hand-mass multiplier of the ``physics_heavy`` variant (the paper's heavy hands use 20).
+    heavy_hand_mass_scale: float = 20.0
+    #: Skill preset of the scripted player used when no generator model is shipped.
+    scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
+    #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
+    #: root; used when set and present. Off by default: a play of the shipped generator takes about 2 s
+    #: on one CPU core with 64 candidates against 0.06 s for a scripted player (and it scores 0.93 of
+    #: the scripted expert, models/generator/MODEL_CARD.md), so the demo's kinematic agents are scripted.
+    #: ``--set playtest.generator_model=models/generator`` turns it on.
+    generator_model: str | None = None
+    #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
+    tracker_policy: str | None = "models/tracker/policy.pt"
+    #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
+    #: eq. 8 reward (the paper's loop, as ``robosaber play``) or the cheaper proximity scorer.
+    n_candidates: int = 64
+    generator_scorer: Literal["torchsaber", "proximity"] = "torchsaber"
+    #: Torch device for the generator and the tracker (``cuda``: the tracker runs on MuJoCo Warp).
+    device: str = "cpu"
+    #: Torch CPU threads per unit: each Ray task holds one CPU, and more threads only oversubscribe
+    #: the cores (a generator unit ran 12x slower with 2 threads than with 1 on 2 busy cores).
+    torch_threads: int = Field(default=1, ge=1)
+
+    @field_validator("variants")
+    @classmethod
+    def _known_variants(cls, names: list[str]) -> list[str]:
+        from robosaber.population.variants import BODY_VARIANTS
+
+        unknown = [n for n in names if n not in BODY_VARIANTS]
+        if unknown:
+            raise ValueError(f"unknown variant(s) {', '.join(map(repr, unknown))}; known: {', '.join(BODY_VARIANTS)}")
+        return names

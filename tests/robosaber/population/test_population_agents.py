@@ -1,0 +1,84 @@
+"""The population's agents: the variant registries, ids, sub-grids and skipped variants."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from robosaber.population import (
+    BODY_VARIANTS,
+    BodyVariant,
+    PopulationConfig,
+    Unit,
+    batch_order,
+    build_agents,
+    register_body,
+)
+from robosaber.population.models import PROJECT_ROOT
+
+
+def test_physics_variants_are_skipped_without_a_policy_never_faked():
+    cfg = PopulationConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 0.5],
+                           tracker_policy="no/such/policy.pt", generator_model="no/such/generator")
+    agents, skipped = build_agents(cfg)
+    assert [a.kind for a in agents] == ["scripted-kinematic"] * 2
+    assert len(skipped) == 2 and all("no tracker policy" in s for s in skipped)
+    assert len({a.agent_id for a in agents}) == 2
+    assert {json.loads(a.definition_json)["motion"]["skill"]["lookahead_s"] for a in agents} == {2.0, 0.5}
+
+
+def test_agent_ids_are_stable_and_content_addressed():
+    """The ids hash the definition (no paths), so they are the same on every machine and release;
+    this one was the id of the demo's scripted 2 s agent before the population became a library."""
+    agents, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[2.0], generator_model=None))
+    assert agents[0].agent_id == "scripted-kin-la2-0e066b21"
+    assert agents[0].row()["definition_json"] == agents[0].definition_json
+    again, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[2.0], generator_model=None))
+    assert again[0].agent_id == agents[0].agent_id
+
+
+def test_physics_sub_grid_and_full_product():
+    cfg = PopulationConfig(lookaheads=[2.0, 1.0], seeds=[0, 1], physics_lookaheads=[1.0], physics_seeds=[0],
+                           generator_model=None)
+    agents, skipped = build_agents(cfg)
+    if skipped:
+        pytest.skip(skipped[0])
+    grid = sorted((a.kind, a.hand_mass_scale, a.lookahead_s, a.seeds) for a in agents)
+    assert grid == [("scripted-kinematic", 1.0, 1.0, (0, 1)), ("scripted-kinematic", 1.0, 2.0, (0, 1)),
+                    ("scripted-physics", 1.0, 1.0, (0,)), ("scripted-physics", 20.0, 1.0, (0,))]
+    full = build_agents(cfg.model_copy(update={"physics_lookaheads": None, "physics_seeds": None}))[0]
+    assert sum(len(a.seeds) for a in full) == 3 * 2 * 2  # None: the full product
+
+
+def test_unknown_variant_is_refused_with_the_known_ones():
+    with pytest.raises(ValueError, match="unknown variant.*'physics_wobbly'.*kinematic"):
+        PopulationConfig(variants=["physics_wobbly"])
+
+
+def test_a_new_body_variant_is_one_registration(monkeypatch):
+    """Registering a body variant is all it takes for the grid to build its agents."""
+    monkeypatch.setitem(BODY_VARIANTS, "physics_light", BodyVariant("physics_light", True, lambda cfg: 0.5))
+    if not (PROJECT_ROOT / "models/tracker/policy.pt").is_file():
+        pytest.skip("no tracker policy shipped under models/tracker/")
+    agents, _ = build_agents(PopulationConfig(variants=["physics_light"], lookaheads=[1.0], generator_model=None))
+    assert agents[0].physics and agents[0].hand_mass_scale == 0.5 and agents[0].agent_id.startswith("scripted-phys-la1-hm0.5-")
+    assert register_body is not None
+
+
+def test_batch_order_puts_hand_mass_variants_of_one_motion_together():
+    """With batched tasks, the x1 and x20 units of one (motion, lookahead, map difficulty, seed) are
+    neighbours, so a task tracks them in one batch and solves their IK once; kinematic units come first."""
+    agents, _ = build_agents(PopulationConfig(variants=["kinematic", "physics", "physics_heavy"], lookaheads=[2.0, 1.0],
+                                              physics_seeds=None, generator_model=None))
+    items = [Unit.of(a, s, h, "Standard", d) for h in ("B", "A") for d in ("Hard", "Expert") for a in agents for s in (1, 0)]
+    items.sort(key=batch_order)
+    n_kin = sum(not it.physics for it in items)
+    assert n_kin and all(not it.physics for it in items[:n_kin])
+    phys = items[n_kin:]
+    assert len(phys) % 2 == 0
+    for light, heavy in zip(phys[0::2], phys[1::2]):
+        assert (light.map_hash, light.difficulty, light.seed) == (heavy.map_hash, heavy.difficulty, heavy.seed)
+        assert light.definition["lookahead_s"] == heavy.definition["lookahead_s"]
+        assert light.definition["motion"] == heavy.definition["motion"]
+        assert (light.definition["hand_mass_scale"], heavy.definition["hand_mass_scale"]) == (1.0, 20.0)

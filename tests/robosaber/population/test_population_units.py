@@ -1,0 +1,110 @@
+"""Playing, tracking and scoring units, alone and batched."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import robosaber.population.units as U
+from robosaber.population import PopulationConfig, Unit, build_agents, kinematic_motion, play_unit, play_units, score_play
+from robosaber.population.models import PROJECT_ROOT
+from robosaber.population.units import track_motions
+
+needs_policy = pytest.mark.skipif(not (PROJECT_ROOT / "models/tracker/policy.pt").is_file(),
+                                  reason="no tracker policy shipped under models/tracker/")
+
+
+def _short_map(tmp_path: Path) -> Path:
+    from robosaber.formats import mapgen
+
+    files = mapgen.generate_map(3, difficulties=("Expert",), duration_s=6.0, nps=2.0, version="3")
+    return mapgen.write_map_folder(files, tmp_path / "short-map")
+
+
+@needs_policy
+def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
+    from robosaber.players.maps import alternating_map
+
+    agents, skipped = build_agents(PopulationConfig(variants=["physics_heavy"], lookaheads=[1.0], generator_model=None))
+    assert not skipped and agents[0].kind == "scripted-physics" and agents[0].hand_mass_scale == 20.0
+    assert "+tracker:" in agents[0].model_version
+    diff = alternating_map(2.0, 3.0, seed=0)
+    motion, height = kinematic_motion(agents[0].definition, diff, 0, "cpu")
+    tracked, falls, resets = track_motions([agents[0].definition], [motion], "cpu")[0]
+    assert tracked.fps == motion.fps and abs(tracked.t0 - motion.t0) < 1.0 / motion.fps
+    assert falls >= 0 and resets >= falls
+    kin, phys = score_play(motion, diff, height), score_play(tracked, diff, height)
+    n = len(diff.notes)
+    assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
+    assert kin["max_score"] == phys["max_score"] > 0
+
+
+@needs_policy
+def test_batched_units_match_single_units_and_isolate_errors(tmp_path):
+    """play_units tracks a batch's physics units together; each result equals the unit played alone
+    (C MuJoCo worlds are independent), and a bad unit only fails itself."""
+    agents, _ = build_agents(PopulationConfig(variants=["kinematic", "physics"], lookaheads=[1.0], physics_seeds=None,
+                                              generator_model=None))
+    kin = next(a for a in agents if not a.physics)
+    phys = next(a for a in agents if a.physics)
+    map_dir = str(_short_map(tmp_path))
+
+    def unit(agent, seed, difficulty="Expert"):
+        return Unit.of(agent, seed, "H", "Standard", difficulty, map_path=map_dir)
+
+    batch = [unit(phys, 0), unit(kin, 0), unit(phys, 1), unit(kin, 0, difficulty="NoSuchDifficulty")]
+    got = play_units(batch)
+    assert isinstance(got[3], str) and "NoSuchDifficulty" in got[3]
+    for i in (0, 1, 2):
+        alone = play_unit(batch[i])
+        assert got[i]["unit_id"] == alone["unit_id"] and got[i]["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
+        assert (got[i]["falls"] is None) == (not batch[i].physics)
+    assert got[0]["unit_id"] != got[2]["unit_id"]
+
+
+@needs_policy
+def test_units_of_one_motion_in_a_batch_play_it_once(tmp_path, monkeypatch):
+    """The x1 and x20 units of one (motion, lookahead, difficulty, seed) share one kinematic play;
+    their results equal each unit played alone."""
+    agents, _ = build_agents(PopulationConfig(variants=["physics", "physics_heavy"], lookaheads=[1.0],
+                                              physics_seeds=None, generator_model=None))
+    map_dir = str(_short_map(tmp_path))
+    batch = [Unit.of(a, 0, "H", "Standard", "Expert", map_path=map_dir) for a in agents]
+    assert len(batch) == 2
+    calls = []
+    real = U.kinematic_motion
+    monkeypatch.setattr(U, "kinematic_motion", lambda *a: calls.append(a) or real(*a))
+    got = play_units(batch)
+    assert len(calls) == 1
+    for unit, res in zip(batch, got):
+        alone = play_unit(unit)
+        assert res["unit_id"] == alone["unit_id"] and res["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
+
+
+def test_a_unit_can_carry_its_difficulty_instead_of_a_map_path():
+    from robosaber.players.maps import alternating_map
+
+    agents, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[2.0], generator_model=None))
+    diff = alternating_map(2.0, 3.0, seed=0)
+    res = play_unit(Unit.of(agents[0], 0, "H", "Standard", diff.difficulty, beatmap=diff))
+    assert res["n_good"] + res["n_bad"] + res["n_miss"] == len(diff.notes)
+    with pytest.raises(ValueError, match="neither a map path nor a difficulty"):
+        play_unit(Unit.of(agents[0], 0, "H", "Standard", "Expert"))
+
+
+def test_generator_unit_with_the_shipped_model():
+    from robosaber.players.maps import alternating_map
+
+    if not (PROJECT_ROOT / "models/generator/generator.pt").is_file():
+        pytest.skip("no generator shipped under models/generator/")
+    agents, _ = build_agents(PopulationConfig(lookaheads=[2.0], variants=["kinematic"], n_candidates=4,
+                                              generator_model="models/generator"))
+    assert agents[0].kind == "generator-kinematic" and agents[0].model_version.startswith("generator:")
+    assert "path" not in json.loads(agents[0].definition_json)["motion"]  # ids do not depend on the checkout
+    diff = alternating_map(2.0, 3.0, seed=0)
+    motion, height = kinematic_motion(agents[0].definition, diff, 0, "cpu")
+    scored = score_play(motion, diff, height)
+    assert scored["n_good"] + scored["n_bad"] + scored["n_miss"] == len(diff.notes)
+    assert 0.0 <= scored["ts_score"] <= 1.0
