@@ -8,10 +8,10 @@ The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or
 
        python -m experiments.generator_gpu_train export --lake ./lake --out .gpu/gen/corpus.pkl.gz
 
-2. On the GPU (wheels staged per /work/shared/tools/gpu/README.md, carry ``.gpu/gen``)::
+2. On the GPU machine (a CUDA torch plus warp-lang; the README's "GPU machines"), with the corpus copied there::
 
        python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz \\
-           --out $OUT/gen --preset paper --seconds 420 --eval-candidates 64
+           --out runs/gen --preset paper --seconds 420 --eval-candidates 64
 
    Training resumes from the newest ``step_*.pt`` in ``--out`` (carry the fetched folder back as
    ``--out``'s source with ``--resume-from``); every ``--chunk-steps`` steps it checks the clock.

@@ -9,12 +9,12 @@ baseline and the trained policy, with hands x1 and x``--heavy`` separately, prin
 (kind, hand mass) and scores the physical trajectories of the held-out scripted plays against
 their maps with TorchSaber next to the kinematic input (the paper's Fig. 3).
 
-GPU, one command (wheels staged per /work/shared/tools/gpu/README.md)::
+GPU, one command (a CUDA torch plus warp-lang, mujoco and mujoco-warp; the README's "GPU machines")::
 
-    python -m experiments.tracker_gpu_train --out $OUT/run --seconds 300 --nworld 4096 \\
+    python -m experiments.tracker_gpu_train --out runs/run --seconds 300 --nworld 4096 \\
         --init models/tracker/policy.pt --motions 32 --players 96 \\
-        --real-train ../shared/data/real/metaguard-simsaber/bang/replay.bsor,... \\
-        --real-eval ../shared/data/real/metaguard-simsaber/as-it-was/replay.bsor,...
+        --real-train REAL_DATA/metaguard-simsaber/bang/replay.bsor,... \\
+        --real-eval REAL_DATA/metaguard-simsaber/as-it-was/replay.bsor,...
 
 ``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``). To resume
 on a fresh machine, carry the fetched run folder back and pass it as ``--out``.
@@ -32,6 +32,7 @@ import torch
 
 
 from robosaber.motion.resample import resample_motion
+from robosaber.run_support import portable_args
 from robosaber.motion.types import Motion3p
 from robosaber.tracker.body import BodyParams
 from robosaber.tracker.data import player_episodes, recording_chunks
@@ -79,7 +80,7 @@ def main() -> None:
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
                     policy=PolicyConfig())
-    report: dict = {"args": vars(a)}
+    report: dict = {"args": portable_args(vars(a))}
     if a.seconds > 0:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
         if a.players:

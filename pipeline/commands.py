@@ -76,8 +76,8 @@ def score(
     cfg = TorchSaberConfig.game() if rules == "game" else TorchSaberConfig.torchsaber()
     result = compare_with_recording(rec, diff, cfg)
     if as_json:
-        if not notes:
-            result = {**result, "notes": result["notes"]}
+        if not notes:  # per-note rows only on request, as in the table output
+            result = {k: v for k, v in result.items() if k != "notes"}
         print(json.dumps(result, default=str))
         return
     t = Table(title=f"{replay.name}: {bm.song_name} ({rec.difficulty}), rules={rules}")

@@ -57,7 +57,6 @@ class Runtime:
         self.quiet = quiet
         self._started = False
         self.nodes_used: set[str] = set()
-        self._remote = None
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Runtime":

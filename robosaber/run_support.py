@@ -65,6 +65,32 @@ def atomic_torch_save(obj: Any, path: str | os.PathLike) -> Path:
     return dest
 
 
+def portable_args(args: dict[str, Any]) -> dict[str, Any]:
+    """A run's arguments as they may be recorded in a model card or result file: absolute paths
+    inside the checkout become relative to it, other absolute paths keep only their last two parts
+    (``.../run/policy.pt``), so no record names a folder of the machine it ran on. Comma-separated
+    path lists are handled element by element."""
+
+    def one(text: str) -> str:
+        p = Path(text)
+        if not p.is_absolute():
+            return text
+        try:
+            return str(p.resolve().relative_to(REPO_ROOT))
+        except ValueError:
+            return str(Path("...", *p.parts[-2:]))
+
+    out: dict[str, Any] = {}
+    for k, v in args.items():
+        if isinstance(v, str) and "/" in v:
+            out[k] = ",".join(one(x) for x in v.split(","))
+        elif isinstance(v, Path):
+            out[k] = one(str(v))
+        else:
+            out[k] = v
+    return out
+
+
 @contextmanager
 def torch_threads(n: int | None) -> Iterator[None]:
     """Run the block with ``n`` torch CPU threads (at least 1; ``None`` leaves them), then restore.

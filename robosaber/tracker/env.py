@@ -33,14 +33,13 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-import mujoco
 import numpy as np
 import torch
 
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
-from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids, set_hand_mass_scale
+from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
 from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
@@ -293,8 +292,6 @@ class TrackingEnv:
         self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters)
         self.dt = 1.0 / self.sim.control_hz
         m0 = models[0]
-        d0 = mujoco.MjData(m0)
-        mujoco.mj_forward(m0, d0)
         self._head_h = torch.tensor([p.height_m for p in params], device=self.device)
         self._lo = torch.tensor(m0.jnt_range[1:, 0], device=self.device, dtype=torch.float32)
         self._hi = torch.tensor(m0.jnt_range[1:, 1], device=self.device, dtype=torch.float32)

@@ -14,9 +14,9 @@ iteration, RNG state; rewritten every ``save_every`` iterations and at the end) 
 (the policy alone, for :func:`robosaber.tracker.track.track`). Calling :func:`train` again on the
 same ``out_dir`` resumes from ``ckpt_latest.pt`` and continues to ``iterations`` in total.
 
-GPU (one command, after staging wheels per /work/shared/tools/gpu/README.md)::
+GPU (one command; a CUDA torch plus warp-lang, mujoco and mujoco-warp, see the README's "GPU machines")::
 
-    python -m robosaber.tracker.train --out $OUT/run --nworld 4096 --iterations 200 \\
+    python -m robosaber.tracker.train --out runs/run --nworld 4096 --iterations 200 \\
         --backend mujoco_warp --device cuda --synthetic 32 --players 32
 """
 

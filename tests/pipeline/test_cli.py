@@ -82,10 +82,13 @@ def test_score_command_on_a_real_replay(real_data):
     res = _invoke("score", str(d / "replay.bsor"), "--map", str(d / "map"), "--json")
     assert res.exit_code == 0, res.output
     out = json.loads(res.output)
-    for key in ("rules", "ts_score", "simulated_score", "stored_score", "recomputed_score", "note_agreement", "notes"):
+    for key in ("rules", "ts_score", "simulated_score", "stored_score", "recomputed_score", "note_agreement"):
         assert key in out
     assert out["stored_score"] == out["recomputed_score"] == 11766
-    assert out["note_agreement"] == 1.0 and len(out["notes"]) == 21
+    assert out["note_agreement"] == 1.0 and "notes" not in out  # per-note rows only with --notes
+    res = _invoke("score", str(d / "replay.bsor"), "--map", str(d / "map"), "--json", "--notes")
+    assert res.exit_code == 0, res.output
+    assert len(json.loads(res.output)["notes"]) == 21
 
 
 def test_real_inputs_ingest_end_to_end(real_data, tmp_path):
