@@ -14,6 +14,10 @@ never from the name alone:
 A folder that is not a map is walked and each entry added by its own kind; a BOXRR-23 root
 (``users/`` + ``metadata/``) keeps its layout. Anything unrecognised is reported, never dropped
 silently.
+
+Placement is atomic: every entry is first copied (or hard-linked, for ``robosaber fetch``'s cached
+downloads) under ``raw/.incoming/``, which :func:`list_inbox` never reads, then renamed to its inbox
+path, so a concurrent ``scan_inbox`` sees either nothing or the whole file or folder.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import os
 import shutil
 import struct
 import tarfile
+import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -108,6 +113,44 @@ class Added:
 
 
 GENERIC_NAMES = {"map", "replay", "recording", "song", "level"}
+#: Staging folder under the inbox for atomic placement (same filesystem, so a rename is atomic).
+INCOMING_DIR = ".incoming"
+
+
+def place(raw_dir: str | os.PathLike, src: str | os.PathLike, dest_rel: str, *, link: bool = False) -> Path:
+    """Put a copy of ``src`` (file or folder) at ``<raw>/<dest_rel>`` atomically; returns the path.
+
+    The copy is made under ``raw/.incoming/`` and renamed into place, replacing a file already
+    there. ``link=True`` hard-links a file instead of copying it (the fetch cache and the inbox then
+    share the bytes) and falls back to a copy across filesystems.
+    """
+    raw, src = Path(raw_dir), Path(src)
+    dest = raw / dest_rel
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    staging = raw / INCOMING_DIR
+    staging.mkdir(parents=True, exist_ok=True)
+    tmp = staging / f"{uuid.uuid4().hex}-{dest.name}"
+    try:
+        if src.is_dir():
+            shutil.copytree(src, tmp)
+        else:
+            linked = False
+            if link:
+                try:
+                    os.link(src, tmp)
+                    linked = True
+                except OSError:  # another filesystem, or links not supported: copy
+                    pass
+            if not linked:
+                shutil.copy2(src, tmp)
+        os.replace(tmp, dest)
+    except BaseException:
+        if tmp.is_dir():
+            shutil.rmtree(tmp, ignore_errors=True)
+        elif tmp.exists():
+            tmp.unlink()
+        raise
+    return dest
 
 
 def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike], _top: bool = True) -> list[Added]:
@@ -134,40 +177,57 @@ def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike], _top:
     return out
 
 
+def add_input(raw_dir: str | os.PathLike, path: str | os.PathLike, *, name: str | None = None, link: bool = False) -> Added:
+    """Add one file or map folder by its detected kind, under ``name`` instead of its own file name
+    when given (``link``: see :func:`place`); kind None = rejected, nothing placed."""
+    p = Path(path)
+    kind = detect_kind(p) if p.exists() else None
+    if kind is None or kind in ("boxrr_tar", "boxrr_metadata"):
+        return Added(str(p), None, None, "not a map, BSOR or XROR recording" if p.exists() else "does not exist")
+    return _copy(Path(raw_dir), p, kind, name=name, link=link)
+
+
+def add_boxrr_file(raw_dir: str | os.PathLike, path: str | os.PathLike, shard: str, rel: str, *, link: bool = False) -> Added:
+    """Add a BOXRR-23 user tar or metadata stream at ``raw/boxrr/<shard>/<rel>`` (the dataset's own
+    layout, e.g. ``users/0/<user>.tar``); the same bytes already there are left alone."""
+    raw, p = Path(raw_dir), Path(path)
+    kind = detect_kind(p)
+    if kind not in ("boxrr_tar", "boxrr_metadata"):
+        return Added(str(p), None, None, "not a BOXRR-23 tar or metadata stream")
+    dest_rel = str(Path("boxrr") / shard / rel)
+    dest = raw / dest_rel
+    if dest.is_file() and _same(p, dest):
+        return Added(str(p), kind, dest_rel, "already in the inbox")
+    place(raw, p, dest_rel, link=link)
+    return Added(str(p), kind, dest_rel)
+
+
 def _add_boxrr_root(raw: Path, root: Path) -> list[Added]:
     out = []
     for p in sorted(root.rglob("*")):
         if p.is_file():
-            kind = detect_kind(p)
-            if kind in ("boxrr_tar", "boxrr_metadata"):
-                rel = p.relative_to(root)
-                dest = raw / "boxrr" / root.name / rel
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(p, dest)
-                out.append(Added(str(p), kind, str(dest.relative_to(raw))))
-            else:
-                out.append(Added(str(p), None, None, "not a BOXRR-23 tar or metadata stream"))
+            out.append(add_boxrr_file(raw, p, root.name, str(p.relative_to(root))))
     return out
 
 
-def _copy(raw: Path, src: Path, kind: str) -> Added:
+def _copy(raw: Path, src: Path, kind: str, name: str | None = None, link: bool = False) -> Added:
     dest_dir = raw / KIND_DIRS[kind]
     dest_dir.mkdir(parents=True, exist_ok=True)
-    name = src.name
-    if src.stem.lower() in GENERIC_NAMES and src.resolve().parent.name:
-        # "king-for-a-day/replay.bsor" -> "king-for-a-day-replay.bsor": the id readers derive from
-        # the file name should say which recording it is
-        name = f"{src.resolve().parent.name}-{src.name}"
+    if name is None:
+        name = src.name
+        if src.stem.lower() in GENERIC_NAMES and src.resolve().parent.name:
+            # "king-for-a-day/replay.bsor" -> "king-for-a-day-replay.bsor": the id readers derive
+            # from the file name should say which recording it is
+            name = f"{src.resolve().parent.name}-{src.name}"
     dest = dest_dir / name
     if dest.exists():
         if _same(src, dest):
             return Added(str(src), kind, str(dest.relative_to(raw)), "already in the inbox")
         stem, suffix = dest.stem, dest.suffix
         dest = dest_dir / f"{stem}-{_digest(src)[:8]}{suffix}"
-    if src.is_dir():
-        shutil.copytree(src, dest)
-    else:
-        shutil.copy2(src, dest)
+        if dest.exists() and _same(src, dest):
+            return Added(str(src), kind, str(dest.relative_to(raw)), "already in the inbox")
+    place(raw, src, str(dest.relative_to(raw)), link=link)
     return Added(str(src), kind, str(dest.relative_to(raw)))
 
 
