@@ -5,7 +5,7 @@ import the reader's schema constants, so the reader and the lake cannot drift ap
 """
 
 from schemas import core  # noqa: F401  (registers runs, quarantine, inbox_files, ingested_inputs)
-from schemas import generator, maps, population, replays, scores, tracker  # noqa: F401,E402
+from schemas import generator, inputs, maps, population, replays, scores, tracker  # noqa: F401,E402
 from schemas.registry import SchemaMismatch, TableSchema, all_tables, get, register, validate
 
 __all__ = ["SchemaMismatch", "TableSchema", "all_tables", "get", "register", "validate"]
