@@ -1,8 +1,9 @@
 """The ``robosaber`` command line.
 
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
-Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
-later modules register (``score``, ``play``, ``track``, ``playtest``).
+Commands: ``run``, ``demo``, ``add``, ``fetch`` (:mod:`pipeline.commands_fetch`), ``sql``, ``tables``,
+``stages``, and the domain commands that later modules register (``score``, ``play``, ``track``,
+``playtest``).
 """
 
 from __future__ import annotations
@@ -17,9 +18,13 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from pipeline.commands_fetch import fetch_app
 from pipeline.config import ConfigError, PipelineConfig, load_config
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Robo-Saber: playtest Beat Saber maps with simulated players.")
+# `robosaber fetch ...` fills the inbox as `add` does; attached here rather than with the domain
+# commands because scheduled runs (infra/) call it and the manifests' tests import this app alone.
+app.add_typer(fetch_app, name="fetch")
 # Piped output (CI logs, files) gets a wide fixed width instead of rich's 80-column default.
 console = Console(stderr=True, width=None if sys.stderr.isatty() else 160)
 out = Console(width=None if sys.stdout.isatty() else 200)
