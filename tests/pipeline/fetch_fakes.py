@@ -77,12 +77,12 @@ class FakeServer:
             def log_message(self, *args: object) -> None:  # keep test output clean
                 pass
 
-            def do_GET(self) -> None:  # noqa: N802 (http.server's naming)
+            def do_GET(self) -> None:
                 server._serve(self)
 
         self.httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
         self.httpd.daemon_threads = True
-        self.thread = threading.Thread(target=self.httpd.serve_forever, daemon=True)
+        self.thread = threading.Thread(target=self.httpd.serve_forever, kwargs={"poll_interval": 0.02}, daemon=True)
         self.thread.start()
 
     @property
@@ -150,6 +150,13 @@ class FakeServer:
 
     @staticmethod
     def _send(h: BaseHTTPRequestHandler, status: int, body: bytes, headers: dict[str, str], drop: int | None = None) -> None:
+        try:
+            FakeServer._write(h, status, body, headers, drop)
+        except (BrokenPipeError, ConnectionResetError):  # the client gave up first (timeout tests)
+            h.close_connection = True
+
+    @staticmethod
+    def _write(h: BaseHTTPRequestHandler, status: int, body: bytes, headers: dict[str, str], drop: int | None) -> None:
         h.send_response(status)
         for k, v in headers.items():
             h.send_header(k, v)
