@@ -75,6 +75,7 @@ def _session(common: Common) -> Iterator[object]:
 
 def _finish(session) -> None:
     """Record provenance, print what was fetched, skipped and failed; exit 1 on any failure."""
+    from rich.markup import escape
     from rich.table import Table
 
     from pipeline import cli
@@ -88,22 +89,24 @@ def _finish(session) -> None:
     if session.inputs:
         cli.out.print(t)
     for what, why in session.skipped:
-        cli.console.print(f"[yellow]{what}: {why}[/yellow]")
+        cli.console.print(f"[yellow]{escape(what)}: {escape(why)}[/yellow]", soft_wrap=True)
     rows = session.commit()
     if rows:
         cli.console.print(f"{rows} new row(s) in the inputs table; next: robosaber run")
     elif not session.inputs and not session.skipped and not session.errors:
         cli.console.print("nothing to fetch")
-    for message in session.errors:
-        cli.console.print(f"[red]error:[/red] {message}")
+    for message in session.errors:  # one line each (log-friendly), brackets in URLs are not markup
+        cli.console.print(f"[red]error:[/red] {escape(message)}", soft_wrap=True)
     if session.errors:
         raise typer.Exit(1)
 
 
 def _usage(message: str) -> None:
+    from rich.markup import escape
+
     from pipeline import cli
 
-    cli.console.print(f"[red]error:[/red] {message}")
+    cli.console.print(f"[red]error:[/red] {escape(message)}", soft_wrap=True)
     raise typer.Exit(2)
 
 

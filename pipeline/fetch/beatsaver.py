@@ -172,17 +172,19 @@ def pick_maps(session: FetchSession, api: str, n: int, *, latest: bool = False, 
     out: list[tuple[dict, dict]] = []
     seen: set[str] = set()
     for docs in pages:
-        for d in docs:
+        fresh = [d for d in docs if d.get("id") not in seen]
+        if not fresh:  # a page of maps already seen: the listing is not moving on
+            break
+        for d in fresh:
+            seen.add(d.get("id"))
             try:
                 v = pick_version(d)
             except FetchError:
                 continue
-            if d.get("id") in seen or not nps_ok(v, min_nps, max_nps):
-                continue
-            seen.add(d.get("id"))
-            out.append((d, v))
-            if len(out) >= n:
-                return out
+            if nps_ok(v, min_nps, max_nps):
+                out.append((d, v))
+                if len(out) >= n:
+                    return out
     return out
 
 

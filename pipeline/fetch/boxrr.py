@@ -37,7 +37,7 @@ from __future__ import annotations
 import hashlib
 import os
 import re
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -104,9 +104,14 @@ def _unquote_etag(value: str | None) -> str:
     return v.strip('"').lower()
 
 
-def check(local: Path, sha256: str, size: int, rf: RemoteFile, sums: dict[str, str],
+def check(local: Path, sha256: str, size: int, rf: RemoteFile, sums: Callable[[], dict[str, str]],
           responses: list[dict[str, str]], what: str) -> tuple[str | None, str | None]:
-    """Verify a file against what its source publishes; returns (verified_by, checksum)."""
+    """Verify a file against what its source publishes (module docstring's order); returns
+    (verified_by, checksum), (None, None) when nothing is published.
+
+    ``sums`` gives the ``SHA256SUMS`` entries; it is only asked when the Hub vouches for nothing,
+    so a re-fetch of files the Hub publishes checksums of sends no request at all.
+    """
     if rf.size is not None and size != rf.size:
         raise FetchError(f"{what}: {size} bytes, but the dataset lists {rf.size}; nothing was added")
     claims: list[tuple[str, str]] = []
@@ -115,8 +120,6 @@ def check(local: Path, sha256: str, size: int, rf: RemoteFile, sums: dict[str, s
     linked = next((_unquote_etag(h["x-linked-etag"]) for h in responses if "x-linked-etag" in h), "")
     if _HEX64.match(linked):
         claims.append(("hub_sha256", linked))
-    if rf.path in sums:
-        claims.append(("sha256sums", sums[rf.path]))
     for by, value in claims:
         if value != sha256:
             raise FetchError(f"{what}: sha256 {sha256} does not match the published {value} ({by}); nothing was added")
@@ -129,6 +132,11 @@ def check(local: Path, sha256: str, size: int, rf: RemoteFile, sums: dict[str, s
         if got != tag:
             raise FetchError(f"{what}: git blob id {got} does not match the published {tag}; nothing was added")
         return "hub_git_sha1", tag
+    listed = sums().get(rf.path)
+    if listed is not None:
+        if listed != sha256:
+            raise FetchError(f"{what}: sha256 {sha256} does not match {listed} in {SUMS_FILE}; nothing was added")
+        return "sha256sums", listed
     return None, None
 
 
@@ -192,7 +200,12 @@ class HubSource:
         cached: CachedFile
         cached, from_cache = self.session.download(url, what=what, label=rf.path)
         try:
-            by, value = check(cached.path, cached.sha256, cached.size, rf, self.sums(), cached.responses, what)
+            prior = cached.extra.get("verified")  # (by, value) this file matched when downloaded
+            if prior and prior[0] and (rf.sha256 is None or rf.sha256.lower() == cached.sha256):
+                by, value = prior
+            else:
+                by, value = check(cached.path, cached.sha256, cached.size, rf, self.sums, cached.responses, what)
+                self.session.cache.annotate(url, verified=[by, value])
             rel, note = self.session.place(cached.path, kind=kind, what=what, boxrr=(shard, rf.path))
         except FetchError:
             self.session.forget(url)
@@ -225,7 +238,7 @@ class MirrorSource:
         if not path.is_file():
             raise FetchError(f"{what}: not found in the mirror {self.root}")
         sha = file_sha256(path)
-        by, value = check(path, sha, path.stat().st_size, rf, self.sums(), [], what)
+        by, value = check(path, sha, path.stat().st_size, rf, self.sums, [], what)
         rel, note = self.session.place(path, kind=kind, what=what, boxrr=(shard, rf.path))
         return FetchedInput(SOURCE, rf.path, kind, rel, path.resolve().as_uri(), sha, path.stat().st_size,
                             datetime.now(UTC).isoformat(), False, note, verified_by=by, checksum=value)

@@ -20,7 +20,7 @@ import json
 import os
 import shutil
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -69,6 +69,8 @@ class CachedFile:
     sha256: str
     fetched_at: str
     responses: list[dict[str, str]]
+    #: What the source said about the file once it was checked (e.g. the checksum it matched).
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def header(self, name: str) -> str | None:
         name = name.lower()
@@ -101,7 +103,8 @@ class FetchCache:
                 return None
         except (OSError, ValueError, KeyError):
             return None
-        return CachedFile(data, m["url"], m["size"], m["sha256"], m["fetched_at"], m.get("responses", []))
+        return CachedFile(data, m["url"], m["size"], m["sha256"], m["fetched_at"], m.get("responses", []),
+                          m.get("extra", {}))
 
     def store(self, url: str, part: Path, *, sha256: str, responses: list[dict[str, str]]) -> CachedFile:
         """Adopt the complete (and verified) partial file ``part`` as the download of ``url``."""
@@ -113,6 +116,17 @@ class FetchCache:
         meta = {"url": url, "size": size, "sha256": sha256, "fetched_at": when, "responses": responses}
         write_atomic(data.with_name(data.name + ".json"), json.dumps(meta, indent=1).encode())
         return CachedFile(data, url, size, sha256, when, responses)
+
+    def annotate(self, url: str, **extra: Any) -> None:
+        """Remember facts about a finished download in its sidecar (e.g. the checksum it matched)."""
+        data = self._file(url)
+        meta = data.with_name(data.name + ".json")
+        try:
+            m = json.loads(meta.read_text())
+        except (OSError, ValueError):
+            return
+        m["extra"] = {**m.get("extra", {}), **extra}
+        write_atomic(meta, json.dumps(m, indent=1).encode())
 
     def discard(self, url: str) -> None:
         """Forget ``url``'s download, finished or partial (e.g. after a failed verification)."""
