@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shlex
 from pathlib import Path
 
@@ -20,8 +21,22 @@ def _cli_accepts(argv: list[str]) -> None:
     assert res.exit_code == 0, f"{argv}: {res.output}"
 
 
+def _shell_robosaber_commands(script: str) -> list[list[str]]:
+    """The robosaber invocations of a shell line (``a; b && c >> log``), as argv lists."""
+    found = []
+    for part in re.split(r";|&&|\|\|", script):
+        argv = shlex.split(part)
+        at = next((i for i, a in enumerate(argv) if a == "robosaber" or a.endswith("/bin/robosaber")), None)
+        if at is None:
+            continue
+        argv = argv[at:]
+        end = next((i for i, a in enumerate(argv) if a.startswith((">", "2>"))), len(argv))
+        found.append(["robosaber", *argv[1:end]])
+    return found
+
+
 def _robosaber_commands(obj) -> list[list[str]]:
-    """Every robosaber command line found in a parsed YAML document."""
+    """Every robosaber command line found in a parsed YAML document (``sh -c`` scripts included)."""
     found = []
     if isinstance(obj, dict):
         for k, v in obj.items():
@@ -29,6 +44,8 @@ def _robosaber_commands(obj) -> list[list[str]]:
                 found.append(shlex.split(v))
             elif k == "command" and isinstance(v, list) and "robosaber" in v:
                 found.append(v[v.index("robosaber") :])
+            elif k == "command" and isinstance(v, list) and v[-2:-1] == ["-c"]:
+                found += _shell_robosaber_commands(v[-1])
             else:
                 found += _robosaber_commands(v)
     elif isinstance(obj, list):
@@ -47,6 +64,8 @@ def test_yaml_parses_and_entrypoints_are_real(name):
         assert docs[0]["kind"] == "RayJob" and _robosaber_commands(docs)
     if name == "kuberay/cronjob.yaml":
         assert docs[0]["kind"] == "CronJob" and _robosaber_commands(docs)
+        # the nightly job fetches new inputs before it runs the stage graph
+        assert [argv[3:4] for argv in _robosaber_commands(docs)] == [["fetch"], ["run"]]
     if name == "ray/cluster.yaml":
         assert docs[0]["head_node_type"] in docs[0]["available_node_types"]
 
@@ -61,9 +80,17 @@ def test_container_and_timers_call_the_cli():
     argv = shlex.split(exec_line.split("=", 1)[1])
     assert argv[0].endswith("/robosaber")
     _cli_accepts(["robosaber", *argv[1:]])
+    pre = [shlex.split(l.split("=", 1)[1].lstrip("-")) for l in service.splitlines() if l.startswith("ExecStartPre=")]
+    assert pre and all(a[0].endswith("/robosaber") and a[1] == "fetch" for a in pre)  # fetch before the run
+    for a in pre:
+        _cli_accepts(["robosaber", *a[1:]])
     assert "OnCalendar=" in (INFRA / "systemd/robosaber.timer").read_text()
     cron = [l for l in (INFRA / "cron/robosaber.cron").read_text().splitlines() if l and not l.startswith("#")]
     assert len(cron) == 1 and len(cron[0].split()[:5]) == 5 and ".venv/bin/robosaber run" in cron[0]
+    cron_cmds = _shell_robosaber_commands(" ".join(cron[0].split()[5:]))
+    assert [c[1] for c in cron_cmds] == ["fetch", "run"]
+    for argv in cron_cmds:
+        _cli_accepts(argv)
 
 
 @pytest.mark.parametrize("name", ["kuberay/rayjob.yaml", "kuberay/raycluster.yaml"])
