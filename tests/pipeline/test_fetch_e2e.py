@@ -61,6 +61,10 @@ def test_beatleader_score_to_linked_replay(fake_server, real_data, tmp_path):  #
     assert rows[1]["verified_by"] == "beatsaver_version_hash" and rows[1]["checksum"] == h
     meta = json.loads(q("SELECT metadata_json FROM inputs WHERE source = 'beatleader'")[0]["metadata_json"])
     assert meta["id"] == 1234567 and meta["song"]["hash"] == h.lower()
+    # the README's provenance queries: where each ingested replay and map came from
+    assert q("SELECT r.recording_id, i.source_id, l.usable FROM inputs i JOIN replays r ON r.source_path = i.inbox_path "
+             "JOIN replay_links l USING (recording_id)") == [{"recording_id": "beatleader-1234567", "source_id": "1234567", "usable": True}]
+    assert q("SELECT m.map_hash, i.source_id FROM inputs i JOIN maps m ON m.source = i.inbox_path") == [{"map_hash": h, "source_id": "2f0a1"}]
 
     res = _cli(*fetch)  # after the run the map is in the lake: not even the cache is needed
     assert res.exit_code == 0 and "already in the lake" in res.output, res.output
