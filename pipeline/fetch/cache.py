@@ -6,6 +6,7 @@ Layout (``<root>``: ``--cache-dir``, else ``ROBOSABER_FETCH_CACHE``, else
     <root>/files/<k[:2]>/<k>        a finished download, <k> = sha256 of its URL
     <root>/files/<k[:2]>/<k>.json   what it is: URL, size (bytes), sha256, time, response headers
     <root>/partial/<k>.part         a download in progress (resumed by the next fetch)
+    <root>/partial/<k>.lock         held while one fetch downloads <k> (others sharing the cache wait)
     <root>/api/<k[:2]>/<k>.json     an API record (score, map detail) by its full URL
 
 A finished download only appears by renaming its complete partial file, and its sidecar is written
@@ -20,10 +21,17 @@ import json
 import os
 import shutil
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
+
+try:
+    import fcntl
+except ImportError:  # not POSIX: downloads are not locked against a second fetch on the same cache
+    fcntl = None  # type: ignore[assignment]
 
 
 def default_cache_dir() -> Path:
@@ -92,6 +100,21 @@ class FetchCache:
         path = self.root / "partial" / f"{_key(url)}.part"
         path.parent.mkdir(parents=True, exist_ok=True)
         return path
+
+    @contextmanager
+    def lock(self, url: str) -> Iterator[None]:
+        """Hold the download of ``url`` for this process: a second fetch sharing the cache waits,
+        then finds the finished file instead of writing the same partial file at the same time."""
+        path = self.root / "partial" / f"{_key(url)}.lock"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "a") as f:
+            if fcntl is not None:
+                fcntl.flock(f, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                if fcntl is not None:
+                    fcntl.flock(f, fcntl.LOCK_UN)
 
     def lookup(self, url: str) -> CachedFile | None:
         """The finished download of ``url``, or None (also when its file is gone or the wrong size)."""

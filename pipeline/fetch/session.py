@@ -90,9 +90,13 @@ class FetchSession:
         hit = self.cache.lookup(url)
         if hit is not None:
             return hit, True
-        part = self.cache.part(url)
-        dl = self.client.download(url, part, what=what, label=label)
-        return self.cache.store(url, part, sha256=file_sha256(part), responses=dl.responses), False
+        with self.cache.lock(url):
+            hit = self.cache.lookup(url)  # another fetch may have finished it while this one waited
+            if hit is not None:
+                return hit, True
+            part = self.cache.part(url)
+            dl = self.client.download(url, part, what=what, label=label)
+            return self.cache.store(url, part, sha256=file_sha256(part), responses=dl.responses), False
 
     def forget(self, url: str) -> None:
         self.cache.discard(url)

@@ -3,6 +3,7 @@ dropped connections and byte-range resume, the download cache."""
 
 from __future__ import annotations
 
+import io
 import os
 import time
 from datetime import UTC, datetime, timedelta
@@ -157,3 +158,38 @@ def test_cache_serves_a_second_fetch_and_forgets_on_discard(tmp_path):
     assert cache.get_json("http://x/api?a=1") == {"k": [1]} and cache.get_json("http://x/api?a=2") is None
     cache.discard("http://x/f")
     assert cache.lookup("http://x/f") is None
+
+
+def test_progress_bar_on_a_long_download(fake_server, tmp_path):  # noqa: F811
+    from rich.console import Console
+
+    fake_server.add_file("/big", BODY)
+    buf = io.StringIO()
+    c = HttpClient(HttpSettings(progress=True, progress_min_bytes=1000, rates={}, default_rate=1000.0),
+                   console=Console(file=buf, force_terminal=True, width=100))
+    c.download(fake_server.base + "/big", tmp_path / "big.part", what="big", label="users/0/x.tar")
+    assert "users/0/x.tar" in buf.getvalue() and (tmp_path / "big.part").read_bytes() == BODY
+
+
+def test_two_fetches_sharing_a_cache_download_once(fake_server, tmp_path):  # noqa: F811
+    import threading
+
+    from pipeline.fetch.session import FetchSession
+    from pipeline.lake import Lake
+
+    fake_server.add_file("/f", BODY).delay_s = 0.3
+    lake = Lake(tmp_path / "lake")
+    cache = FetchCache(tmp_path / "cache")
+    got = []
+
+    def one() -> None:
+        s = FetchSession(lake, _client(), cache)
+        got.append(s.download(fake_server.base + "/f", what="f"))
+
+    threads = [threading.Thread(target=one) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert fake_server.count("/f") == 1 and sorted(from_cache for _, from_cache in got) == [False, True]
+    assert all(f.path.read_bytes() == BODY for f, _ in got)

@@ -78,6 +78,9 @@ def test_beatsaver_by_key_and_hash_verified_and_cached(fake_server, maps, tmp_pa
     assert res.exit_code == 0, res.output
     assert [x.path for x in s.hits[hits:]] == [f"/bs/maps/hash/{h.lower()}"]
     assert len(_inputs(lake)) == 1  # same bytes, same inbox path: no second provenance row
+    hits = len(s.hits)
+    res = _cli("--lake", str(lake), "fetch", "beatsaver", DEMON_KEY, "--refresh", *common)  # asks the API again
+    assert res.exit_code == 0 and [x.path for x in s.hits[hits:]] == [f"/bs/maps/id/{DEMON_KEY}"], res.output
 
 
 def test_beatsaver_zip_whose_hash_does_not_match_its_version(fake_server, maps, tmp_path):  # noqa: F811
@@ -235,3 +238,29 @@ def test_boxrr_local_mirror_verified_by_sha256sums(tmp_path):
     res = _cli("--lake", str(tmp_path / "lake2"), "fetch", "boxrr", "--user", user, "--no-metadata",
                "--base", str(root), "--cache-dir", str(tmp_path / "cache"), *FAST)
     assert res.exit_code == 1 and "does not match" in res.output and "SHA256SUMS" in res.output
+
+
+def test_boxrr_hub_listing_follows_pages(fake_server, tmp_path):  # noqa: F811
+    from pipeline.fetch.boxrr import HubSource
+    from pipeline.fetch.cache import FetchCache
+    from pipeline.fetch.http import HttpClient, HttpSettings
+    from pipeline.fetch.session import FetchSession
+    from pipeline.lake import Lake
+
+    s = fake_server
+    api = "/api/datasets/cschell/boxrr-23/tree/main"
+    entry = lambda p: {"type": "file", "oid": "0" * 40, "size": 10, "path": p, "lfs": {"oid": "a" * 64, "size": 10, "pointerSize": 134}}
+    s.add_json(f"{api}/users", sample("hub_tree_users.json"))
+    s.add_json(f"{api}/users/0", [entry("users/0/0b.tar"), entry("users/0/0a.tar")],
+               headers={"Link": f'<{s.base}{api}/users/0?cursor=p2>; rel="next"'})
+    s.add_json(f"{api}/users/0?cursor=p2", [entry("users/0/0c.tar"), {"type": "file", "path": "users/0/notes.txt", "size": 1}])
+    s.add_json(f"{api}/users/9", [entry("users/9/9a.tar")])
+    session = FetchSession(Lake(tmp_path / "lake"), HttpClient(HttpSettings(rates={}, default_rate=1000.0, progress=False)),
+                           FetchCache(tmp_path / "cache"))
+    hub = HubSource(session, s.base + "/datasets/cschell/boxrr-23", "main")
+    got = hub.list_users(3)
+    assert [f.path for f in got] == ["users/0/0a.tar", "users/0/0b.tar", "users/0/0c.tar"]
+    assert got[0].sha256 == "a" * 64 and got[0].size == 10
+    assert [f.path for f in hub.list_users(10)][-1] == "users/9/9a.tar"
+    assert hub.url("users/0/0a.tar") == s.base + "/datasets/cschell/boxrr-23/resolve/main/users/0/0a.tar"
+    assert HubSource(session, s.base + "/some/mirror", "main").tree_url("users") is None
