@@ -12,23 +12,26 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
+
+if TYPE_CHECKING:
+    from pipeline.fetch.session import FetchSession
 
 fetch_app = typer.Typer(
     no_args_is_help=True,
     help="Fetch real inputs into the inbox: BeatSaver maps, BeatLeader replays, BOXRR-23 shards (then: robosaber run).",
 )
 
-CacheDir = Annotated[Path | None, typer.Option("--cache-dir", envvar="ROBOSABER_FETCH_CACHE",
-                                                  help="download cache folder [default: ~/.cache/robosaber/fetch]")]
+CacheDir = Annotated[Path | None, typer.Option(
+    "--cache-dir", envvar="ROBOSABER_FETCH_CACHE", help="download cache folder [default: ~/.cache/robosaber/fetch]")]
 Retries = Annotated[int, typer.Option("--retries", min=0, help="extra attempts on 429, 5xx, timeouts, dropped connections")]
-Backoff = Annotated[float, typer.Option("--backoff", min=0.0, envvar="ROBOSABER_FETCH_BACKOFF",
-                                        help="first backoff pause (s), doubled per attempt")]
+Backoff = Annotated[float, typer.Option(
+    "--backoff", min=0.0, envvar="ROBOSABER_FETCH_BACKOFF", help="first backoff pause (s), doubled per attempt")]
 Timeout = Annotated[float, typer.Option("--timeout", min=0.1, help="connect and read timeout (s)")]
-Rate = Annotated[float | None, typer.Option("--rate", min=0.01,
-                                               help="requests per second per host [default: each service's published limit]")]
+Rate = Annotated[float | None, typer.Option(
+    "--rate", min=0.01, help="requests per second per host [default: each service's published limit]")]
 NoProgress = Annotated[bool, typer.Option("--no-progress", help="no progress bars")]
 Refresh = Annotated[bool, typer.Option("--refresh", help="ask the API again for records already in the cache")]
 
@@ -47,7 +50,7 @@ class Common:
 
 
 @contextmanager
-def _session(common: Common) -> Iterator[object]:
+def _session(common: Common) -> Iterator[FetchSession]:
     """A :class:`~pipeline.fetch.session.FetchSession` on the CLI's lake; closes its client."""
     from pipeline import cli
     from pipeline.fetch.cache import FetchCache, default_cache_dir
@@ -73,7 +76,7 @@ def _session(common: Common) -> Iterator[object]:
         client.close()
 
 
-def _finish(session) -> None:
+def _finish(session: FetchSession) -> None:
     """Record provenance, print what was fetched, skipped and failed; exit 1 on any failure."""
     from rich.markup import escape
     from rich.table import Table
@@ -139,7 +142,7 @@ def fetch_beatsaver(
         _finish(session)
 
 
-def _pick_and_fetch(session, api: str, what: str, **pick) -> None:
+def _pick_and_fetch(session: FetchSession, api: str, what: str, **pick: object) -> None:
     from pipeline.fetch import beatsaver
 
     picks: list = []

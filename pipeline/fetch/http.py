@@ -266,7 +266,10 @@ class HttpClient:
         show = self.settings.progress and (total is None or total - start >= self.settings.progress_min_bytes)
         with open(part, "ab" if start else "wb") as f, self._progress(label, total, start, show) as advance:
             for chunk in resp.raw.stream(CHUNK_BYTES, decode_content=False):
-                f.write(chunk)
+                try:
+                    f.write(chunk)
+                except OSError as exc:  # a full or read-only disk is no dropped connection: no retry
+                    raise FetchError(f"{label}: cannot write {part}: {exc}") from None
                 advance(len(chunk))
             f.flush()
             os.fsync(f.fileno())
