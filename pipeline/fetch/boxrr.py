@@ -30,6 +30,10 @@ Checksums, in this order (``verified_by`` in the ``inputs`` table):
 With none of them the file is added unverified (``verified_by`` empty, its sha256 recorded). A
 mismatch is an error and the file is not added (and forgotten by the cache). Downloads resume with
 byte ranges (:mod:`pipeline.fetch.http`).
+
+``huggingface_hub`` is not used: it speaks the same ``resolve`` URLs and ``HF_ENDPOINT`` (which the
+default base honours), but keeps its own cache layout and HTTP stack, so its files could not share
+this fetch's cache, hard links into the inbox, rate limits, retries and provenance.
 """
 
 from __future__ import annotations
