@@ -1,8 +1,8 @@
 """The ``robosaber`` command line.
 
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
-Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
-later modules register (``score``, ``play``, ``track``, ``playtest``).
+Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the commands that later
+modules register (``doctor``, ``score``, ``play``, ``track``, ``playtest``).
 """
 
 from __future__ import annotations
@@ -310,7 +310,7 @@ def _register_domain_commands() -> None:
     """Domain commands live in their own modules and attach themselves to ``app``."""
     import importlib
 
-    for mod in ("pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator", "pipeline.commands_playtest"):
+    for mod in ("pipeline.commands_doctor", "pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator", "pipeline.commands_playtest"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
