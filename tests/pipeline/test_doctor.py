@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import replace
+from datetime import UTC, datetime
 
 import pytest
 from typer.testing import CliRunner
@@ -95,6 +96,29 @@ def test_a_check_that_raises_fails_and_exits_1(monkeypatch, tmp_path):
     # the table escapes the message's brackets instead of reading them as markup
     res = _doctor(tmp_path / "lake", "--quick")
     assert res.exit_code == 1 and "driver [exploded]" in res.stdout and "1 fail" in res.stdout
+
+
+def _quarantine_row(lake: Lake) -> None:
+    """Commit one real row (a quarantined input) to ``lake``."""
+    import pyarrow as pa
+
+    row = {"source": "maps/x.zip", "stage": "ingest_maps", "reason": "bad", "run_id": "r1",
+           "quarantined_at": datetime(2026, 1, 1, tzinfo=UTC), "content_hash": None}
+    txn = lake.transaction("r1", "ingest_maps")
+    txn.write("quarantine", pa.Table.from_pylist([row], schema=schemas.get("quarantine").schema))
+    txn.commit()
+
+
+def test_a_written_lake_at_the_code_versions_is_ok(monkeypatch, tmp_path):
+    lake = Lake(tmp_path / "lake")
+    _quarantine_row(lake)
+    _only(monkeypatch, "lake", "disk", "schemas", "lock")
+    res = _doctor(lake.uri, "--json")
+    assert res.exit_code == 0, res.output
+    checks = _checks(res)
+    assert all(c["status"] == "ok" for c in checks.values()), checks
+    assert "last ingest_maps at 20" in checks["lake"]["detail"]
+    assert checks["schemas"]["detail"].startswith(f"1 of {len(schemas.all_tables())} tables hold data")
 
 
 def test_wrong_schema_version_in_the_lake_fails_with_the_rebuild(monkeypatch, tmp_path):
