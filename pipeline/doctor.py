@@ -634,10 +634,10 @@ def check_schemas(opts: DoctorOptions) -> Check:
 def lake_lock(uri: str) -> str | None:
     """Who holds the lake's write lock (``<lake>/_lock``): a one-line description, or None when no
     lock is held. The only place that knows where the lock lives and what it holds."""
-    fs, base, _ = lake_fs(uri)
-    path = base.rstrip("/") + "/" + LOCK_FILE
     import pyarrow.fs as pafs
 
+    fs, base, _ = lake_fs(uri)
+    path = base.rstrip("/") + "/" + LOCK_FILE
     info = fs.get_file_info(path)
     if info.type == pafs.FileType.NotFound:
         return None
