@@ -2,7 +2,7 @@
 
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
 Commands: ``run``, ``demo``, ``add``, ``fetch`` (:mod:`pipeline.commands_fetch`), ``sql``, ``tables``,
-``stages``, and the domain commands that later modules register (``score``, ``play``, ``track``,
+``stages``, and the commands that later modules register (``doctor``, ``score``, ``play``, ``track``,
 ``playtest``).
 """
 
@@ -315,7 +315,7 @@ def _register_domain_commands() -> None:
     """Domain commands live in their own modules and attach themselves to ``app``."""
     import importlib
 
-    for mod in ("pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator", "pipeline.commands_playtest"):
+    for mod in ("pipeline.commands_doctor", "pipeline.commands", "pipeline.commands_track", "pipeline.commands_generator", "pipeline.commands_playtest"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:
