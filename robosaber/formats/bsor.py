@@ -20,6 +20,9 @@ Quirks handled (all recorded in ``Recording.qc_flags``):
 * Quest bad-cut blocks are garbage (platform ``oculus``, or flag bytes other than 0/1): flagged per
   row, cut details set to NaN, raw 72 bytes kept for the writer.
 * Unknown bytes after the last known section: flagged (``bsor_trailing_bytes``), not an error.
+* A file that ends after the note events (inside walls, heights, pauses, saber offsets or custom
+  data): what was read is kept and flagged ``bsor_truncated:<section>``; the frames and notes are
+  whole, so the recording plays and scores. A file cut inside the info, frames or notes is an error.
 """
 
 from __future__ import annotations
@@ -30,7 +33,21 @@ from typing import Optional
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, FLAG_BAD_TIMESTAMP, FLAG_GARBAGE_BAD_CUTS, FLAG_SABER_SPEED_REPAIRED, FLAG_STRING_LENGTH_QUIRK, FLAG_TRAILING_BYTES, Heights, NoteEvents, Pauses, Recording, WallHits
+from robosaber.game.recording import (
+    EVENT_BAD,
+    EVENT_GOOD,
+    FLAG_BAD_TIMESTAMP,
+    FLAG_GARBAGE_BAD_CUTS,
+    FLAG_SABER_SPEED_REPAIRED,
+    FLAG_STRING_LENGTH_QUIRK,
+    FLAG_TRAILING_BYTES,
+    FLAG_TRUNCATED,
+    Heights,
+    NoteEvents,
+    Pauses,
+    Recording,
+    WallHits,
+)
 from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, recording_id_from_name, repair_saber_speed, split_versions
 
 MAGIC = 0x442D3D69
@@ -55,6 +72,8 @@ class _Reader:
         self.source = source
         self.pos = 0
         self.quirk = False
+        #: bytes after the last known section (flagged, not an error)
+        self.trailing = 0
 
     def fail(self, problem: str, offset: Optional[int] = None) -> InputError:
         at = self.pos if offset is None else offset
@@ -242,35 +261,11 @@ def read_bsor(data: bytes, source: str = "<bytes>", recording_id: Optional[str] 
 
     _expect_tag(r, 2)
     notes = _read_notes(r, info["platform"])
-    _expect_tag(r, 3)
-    walls = r.array(WALL_DTYPE, r.i32("wall count"), "walls")
-    _expect_tag(r, 4)
-    heights = r.array(HEIGHT_DTYPE, r.i32("height count"), "heights")
-    _expect_tag(r, 5)
-    pauses = r.array(PAUSE_DTYPE, r.i32("pause count"), "pauses")
-
-    offsets: Optional[np.ndarray] = None
-    custom: dict[str, bytes] = {}
-    seen: set[int] = set()
-    while r.pos < len(data):
-        at = r.pos
-        tag = data[at]
-        if tag not in (6, 7) or tag in seen:
-            flags.append(f"{FLAG_TRAILING_BYTES}:{len(data) - at}")
-            break
-        seen.add(tag)
-        r.pos += 1
-        if tag == 6:
-            offsets = r.array(np.dtype("<f4"), 14, "saber offsets").reshape(2, 7)
-        else:
-            for _ in range(_count(r, r.i32("custom data count"), 8, "custom data")):
-                key = r.string("custom data key", next_string_after=-1)
-                length = r.i32("custom data length")
-                if length < 0:
-                    raise r.fail(f"negative custom data length {length}")
-                r.need(length, "custom data value")
-                custom[key] = bytes(data[r.pos : r.pos + length])
-                r.pos += length
+    walls, heights, pauses, offsets, custom, cut = _read_tail(r)
+    if cut:
+        flags.append(f"{FLAG_TRUNCATED}:{cut}")
+    if r.trailing:
+        flags.append(f"{FLAG_TRAILING_BYTES}:{r.trailing}")
 
     if r.quirk:
         flags.append(FLAG_STRING_LENGTH_QUIRK)
@@ -325,13 +320,90 @@ def read_bsor(data: bytes, source: str = "<bytes>", recording_id: Optional[str] 
     )
 
 
-def _count(r: _Reader, n: int, min_item_bytes: int, what: str) -> int:
-    if n < 0 or n * min_item_bytes > len(r.data) - r.pos:
-        raise r.fail(f"bad {what} count {n}")
-    return n
+class _Truncated(Exception):
+    """The file ends inside an optional section (after the note events)."""
+
+    def __init__(self, section: str) -> None:
+        super().__init__(section)
+        self.section = section
 
 
-# --------------------------------------------------------------------------------------------- writer
+def _tail_array(r: _Reader, tag: int, dtype: np.dtype, what: str) -> np.ndarray:
+    """A required-by-spec but non-essential section (walls, heights, pauses): its tag, count and
+    items; a file that ends inside it raises :class:`_Truncated` after keeping nothing of it."""
+    if r.pos >= len(r.data):
+        raise _Truncated(what)
+    _expect_tag(r, tag)
+    if r.pos + 4 > len(r.data):
+        raise _Truncated(what)
+    count = r.i32(f"{what} count")
+    if count < 0:
+        raise r.fail(f"negative {what} count {count}")
+    if r.pos + dtype.itemsize * count > len(r.data):
+        raise _Truncated(what)
+    return r.array(dtype, count, what)
+
+
+def _read_tail(r: _Reader) -> tuple:
+    """Sections 3-7 (walls, heights, pauses, then the optional saber offsets and custom data).
+
+    Returns ``(walls, heights, pauses, offsets, custom, truncated_section)``. The frames and notes
+    before them are what playing back and scoring need, so a file cut short in this tail keeps
+    everything read before the cut (``truncated_section`` names where the file ends; later sections
+    are empty) instead of being rejected; a wrong tag or an impossible count is still an error.
+    Unknown bytes after the last known section are counted in ``r.trailing``.
+    """
+    empty = {"walls": np.zeros(0, WALL_DTYPE), "heights": np.zeros(0, HEIGHT_DTYPE), "pauses": np.zeros(0, PAUSE_DTYPE)}
+    got = dict(empty)
+    offsets: Optional[np.ndarray] = None
+    custom: dict[str, bytes] = {}
+    try:
+        for tag, (name, dtype) in ((3, ("walls", WALL_DTYPE)), (4, ("heights", HEIGHT_DTYPE)), (5, ("pauses", PAUSE_DTYPE))):
+            got[name] = _tail_array(r, tag, dtype, name)
+        seen: set[int] = set()
+        data = r.data
+        while r.pos < len(data):
+            at = r.pos
+            tag = data[at]
+            if tag not in (6, 7) or tag in seen:
+                r.trailing = len(data) - at
+                break
+            seen.add(tag)
+            r.pos += 1
+            if tag == 6:
+                if r.pos + 56 > len(data):
+                    raise _Truncated("saber offsets")
+                offsets = r.array(np.dtype("<f4"), 14, "saber offsets").reshape(2, 7)
+            else:
+                custom = _read_custom(r)
+    except _Truncated as cut:
+        return got["walls"], got["heights"], got["pauses"], offsets, custom, cut.section
+    return got["walls"], got["heights"], got["pauses"], offsets, custom, ""
+
+
+def _read_custom(r: _Reader) -> dict[str, bytes]:
+    """Section 7: ``count`` x (key string, int32 length, bytes); a cut inside it keeps the entries
+    read whole before it."""
+    data = r.data
+    out: dict[str, bytes] = {}
+    if r.pos + 4 > len(data):
+        raise _Truncated("custom data")
+    n = r.i32("custom data count")
+    if n < 0:
+        raise r.fail(f"bad custom data count {n}")
+    for _ in range(n):
+        try:
+            key = r.string("custom data key", next_string_after=-1)
+            length = r.i32("custom data length")
+        except InputError:
+            raise _Truncated("custom data") from None
+        if length < 0:
+            raise r.fail(f"negative custom data length {length}")
+        if r.pos + length > len(data):
+            raise _Truncated("custom data")
+        out[key] = bytes(data[r.pos : r.pos + length])
+        r.pos += length
+    return out
 
 
 def _put_string(out: bytearray, text: str, utf16_lengths: bool) -> None:

@@ -127,4 +127,9 @@ def read_recording(
         from robosaber.formats.xror import read_xror
 
         return read_xror(data, source_name, recording_id=recording_id, user_id=user_id)
+    from robosaber.formats.xror import truncated_bson
+
+    short = truncated_bson(data)
+    if short:
+        raise InputError(source_name, short)
     raise InputError(source_name, "neither a BSOR file (magic 69 3D 2D 44) nor a BSON/XROR document")

@@ -418,8 +418,37 @@ def _timestamp(value: Any) -> Optional[int]:
     return None
 
 
+def truncated_bson(data: bytes) -> str:
+    """The reason a file that starts like a BSON document is cut short, or ``""``.
+
+    A BSON document opens with its total length (int32, little endian) and its first element's type
+    byte; an XROR file is one document. When that header is plausible but the file holds fewer bytes
+    than it announces (or lacks the document's closing zero byte), the file was cut short."""
+    n = len(data)
+    if n < 5:
+        return ""
+    head = bytes(data[:5])
+    size = int.from_bytes(head[:4], "little", signed=True)
+    if size < 5 or head[4] not in _BSON_TYPES:
+        return ""
+    if size > n:
+        return (f"truncated XROR (BSON) document: its header says {size} bytes, the file ends after "
+                f"{n} bytes ({size - n} missing)")
+    if size == n and data[n - 1] != 0:
+        return f"truncated XROR (BSON) document: {size} bytes but no closing zero byte at byte offset {size - 1}"
+    return ""
+
+
+#: BSON element type bytes (the first element of a document starts with one of them).
+_BSON_TYPES = frozenset([*range(0x01, 0x14), 0x7F, 0xFF])
+
+
 def decode_document(data: bytes, source: str) -> dict:
-    """The BSON document of an XROR file; bad BSON raises :class:`InputError`."""
+    """The BSON document of an XROR file; bad BSON raises :class:`InputError` (a file shorter than
+    its own length header says where it ends)."""
+    short = truncated_bson(data)
+    if short:
+        raise InputError(source, short)
     try:
         doc = bson.decode(bytes(data))
     except Exception as exc:  # bson raises InvalidBSON, struct and index errors on garbage

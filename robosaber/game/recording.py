@@ -48,6 +48,9 @@ FLAG_RUNTIME_API_SWAPPED = "xror_runtime_api_swapped"
 FLAG_FPZIP_FALLBACK_ROWS = "xror_fpzip_fallback_rows"
 FLAG_NO_STORED_SCORE = "no_stored_score"
 FLAG_BAD_TIMESTAMP = "bad_timestamp"
+#: ``bsor_truncated:<section>``: the file ends inside a section after the note events; what was
+#: read before is kept (frames and notes are whole), the rest of the file is missing.
+FLAG_TRUNCATED = "bsor_truncated"
 
 def _f32(n: int, fill: float = np.nan, width: int = 0) -> np.ndarray:
     shape = (n, width) if width else (n,)

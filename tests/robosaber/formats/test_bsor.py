@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from robosaber.errors import InputError
-from robosaber.formats.bsor import read_bsor, write_bsor
+from robosaber.formats.bsor import FRAME_DTYPE, read_bsor, write_bsor
 from robosaber.game.recording import EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, FLAG_STRING_LENGTH_QUIRK, NoteEvents
 from robosaber.synthetic.recording import make_synthetic_recording
 
@@ -173,19 +173,29 @@ def test_corrupt_inputs_raise_input_error_with_offset():
     broken = data[:info_end] + b"\x04" + data[info_end + 1 :]
     with pytest.raises(InputError, match=rf"wrong section tag 4, expected 1 at byte offset {info_end}"):
         read_bsor(broken, "tag.bsor")
+    notes_at = info_end + 5 + FRAME_DTYPE.itemsize * rec.frame_count  # the note section's tag
+    assert data[notes_at] == 2
     with pytest.raises(InputError) as err:
-        read_bsor(data[:-7], "cut.bsor")
+        read_bsor(data[: notes_at - 7], "cut.bsor")  # inside the frames
     assert err.value.source == "cut.bsor" and "offset" in err.value.problem
 
 
 def test_mutated_files_raise_only_input_error():
-    """Truncations and random byte changes give InputError or a recording, never another error."""
-    data = write_bsor(make_synthetic_recording(seed=13, n_frames=60, n_notes=10))
+    """Truncations and random byte changes give InputError or a recording, never another error; a
+    file cut after the note events is a recording flagged ``bsor_truncated``, any earlier cut an error."""
+    rec = make_synthetic_recording(seed=13, n_frames=60, n_notes=10)
+    data = write_bsor(rec)
+    notes_end = data.rindex(b"\x03" + struct.pack("<i", len(rec.walls)))
     rng = np.random.default_rng(0)
-    cuts = sorted(set(rng.integers(0, len(data), 150).tolist()) | set(range(0, 400, 3)))
+    cuts = sorted(set(rng.integers(0, len(data), 150).tolist()) | set(range(0, 400, 3)) | {notes_end, len(data) - 1})
     for cut in cuts:
-        with pytest.raises(InputError):
-            read_bsor(data[:cut], "t")
+        if cut < notes_end:
+            with pytest.raises(InputError):
+                read_bsor(data[:cut], "t")
+        else:
+            got = read_bsor(data[:cut], "t")
+            assert any(f.startswith("bsor_truncated:") for f in got.qc_flags), cut
+            assert len(got.notes) == len(rec.notes)
     for _ in range(300):
         buf = bytearray(data)
         for pos in rng.integers(0, len(buf), int(rng.integers(1, 6))):
@@ -194,3 +204,38 @@ def test_mutated_files_raise_only_input_error():
             read_bsor(bytes(buf), "m")
         except InputError:
             pass
+
+
+@pytest.mark.parametrize("cut_in", ["walls", "heights", "pauses", "saber offsets", "custom data"])
+def test_a_file_cut_after_the_notes_keeps_what_was_read_with_a_flag(cut_in):
+    """Frames and notes whole: the recording is kept, flagged ``bsor_truncated:<section>``, with the
+    sections before the cut intact and the later ones empty."""
+    rec = make_synthetic_recording(seed=21)
+    rec.saber_offsets = np.arange(14, dtype=np.float32).reshape(2, 7)
+    rec.custom_data = {"k": b"value"}
+    data = write_bsor(rec)
+    whole = read_bsor(data, "whole.bsor")
+    assert not any(f.startswith("bsor_truncated") for f in whole.qc_flags)
+    # where each tail section starts: its tag byte followed by its count (or, for offsets, its floats)
+    tails = {"walls": data.rindex(b"\x03" + struct.pack("<i", len(rec.walls))),
+             "heights": data.rindex(b"\x04" + struct.pack("<i", len(rec.heights))),
+             "pauses": data.rindex(b"\x05" + struct.pack("<i", len(rec.pauses))),
+             "saber offsets": data.rindex(b"\x06" + rec.saber_offsets.tobytes()[:8]),
+             "custom data": data.rindex(b"\x07" + struct.pack("<i", 1))}
+    cut = read_bsor(data[: tails[cut_in] + 3], "cut.bsor")
+    assert f"bsor_truncated:{cut_in}" in cut.qc_flags
+    np.testing.assert_array_equal(cut.frames, whole.frames)
+    np.testing.assert_array_equal(cut.notes.note_id, whole.notes.note_id)
+    order = ["walls", "heights", "pauses", "saber offsets", "custom data"]
+    before = order[: order.index(cut_in)]
+    assert (len(cut.walls) == len(whole.walls)) == ("walls" in before)
+    assert (cut.saber_offsets is not None) == ("saber offsets" in before)
+    assert cut.custom_data == {}  # custom data is the last section: a cut anywhere loses it
+
+
+def test_a_file_cut_inside_the_notes_is_still_rejected():
+    rec = make_synthetic_recording(seed=22)
+    data = write_bsor(rec)
+    walls_at = data.rindex(b"\x03" + struct.pack("<i", len(rec.walls)))
+    with pytest.raises(InputError, match="truncated file"):
+        read_bsor(data[: walls_at - 20], "notes-cut.bsor")

@@ -231,3 +231,17 @@ def test_decoder_crash_is_contained(monkeypatch):
     out = xror_mod.fpzip_decompress_checked(blob, "ok.xror", "frames", isolate=True)
     np.testing.assert_array_equal(out[0, 0], np.ones((10, 22), np.float32))
     np.testing.assert_array_equal(xror_mod.fpzip_decompress_checked(blob, "ok", "f", isolate=False), out)
+
+
+def test_a_truncated_xror_says_where_it_ends(real_data):
+    """A cut XROR is named as a truncated BSON document with its announced and actual sizes, by the
+    XROR reader and by the content-sniffing entry point (not 'neither a BSOR nor a BSON document')."""
+    from robosaber.formats.recording import read_recording
+
+    data = (real_data / "metaguard-xror" / "sample1.xror").read_bytes()
+    for cut in (len(data) // 3, len(data) - 1):
+        for reader in (read_xror, read_recording):
+            with pytest.raises(InputError, match=rf"truncated XROR \(BSON\) document.*{len(data)} bytes.*ends after {cut} bytes"):
+                reader(data[:cut], "cut.xror")
+    with pytest.raises(InputError, match="neither a BSOR file"):
+        read_recording(b"hello, this is not a recording at all", "junk.bin")
