@@ -13,8 +13,8 @@ its local z along the swing axis (``blade x cut direction``, sign chosen so the 
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Callable, Sequence
 
 import numpy as np
 
@@ -173,6 +173,192 @@ def _elements(notes: Notes, rows: np.ndarray) -> list[list[int]]:
     return out
 
 
+def _hand_rows(notes: Notes, colour: int) -> np.ndarray:
+    """Rows of ``notes`` of one colour, in time order (stable: same-time rows keep file order)."""
+    rows = np.nonzero(notes.colour == colour)[0]
+    return rows[np.argsort(notes.time_s[rows], kind="stable")]
+
+
+def _note_targets(
+    notes: Notes, rows: np.ndarray, colour: int, height: float, chains: Sequence[Chain]
+) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+    """Note centre (m, TorchSaber frame, at the player's ``height``) and unit cut direction (x = 0;
+    zero for dots) of every row, keyed by row."""
+    pos_all = geo.note_positions(notes.lane[rows], notes.layer[rows], height) if len(rows) else np.zeros((0, 3))
+    dir_all = geo.cut_directions(notes.direction[rows], notes.angle[rows]) if len(rows) else np.zeros((0, 3))
+    if chains:
+        pos_all = _chain_link_positions(notes, rows, pos_all, colour, chains, height)
+    row_pos = {int(r): pos_all[i] for i, r in enumerate(rows)}
+    row_dir = {int(r): dir_all[i] for i, r in enumerate(rows)}
+    return row_pos, row_dir
+
+
+def _element_directions(elems: list[list[int]], row_dir: dict[int, np.ndarray]) -> list[np.ndarray]:
+    """Cut direction of each element: that of its first arrow; zero for all-dot stacks."""
+    return [next((row_dir[r] for r in el if np.any(row_dir[r])), np.zeros(3)) for el in elems]
+
+
+def _group_swings(notes: Notes, elems: list[list[int]], e_dir: list[np.ndarray]) -> tuple[list[list[int]], list[np.ndarray]]:
+    """Group elements into swings: chain links join the running swing, and so does an element within
+    :data:`SLIDER_DT_S` (s) whose direction agrees (cosine above 0.5, or either is a dot).
+
+    Returns the element indices of each swing and its cut direction (the first arrow's; zero if all dots).
+    """
+    groups: list[list[int]] = []
+    g_dir: list[np.ndarray] = []
+    for i, el in enumerate(elems):
+        t = notes.time_s[el[0]]
+        is_link = any(int(notes.kind[r]) == NoteKind.CHAIN_LINK for r in el)
+        if groups:
+            last = groups[-1][-1]
+            dt = t - notes.time_s[elems[last][0]]
+            gd = g_dir[-1]
+            compatible = not np.any(gd) or not np.any(e_dir[i]) or float(np.dot(gd, e_dir[i])) > 0.5
+            if is_link or (dt < SLIDER_DT_S and compatible):
+                groups[-1].append(i)
+                if not np.any(gd) and np.any(e_dir[i]):
+                    g_dir[-1] = e_dir[i]
+                continue
+        groups.append([i])
+        g_dir.append(e_dir[i].copy())
+    return groups, g_dir
+
+
+def _group_index(groups: list[list[int]], n_elems: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Swing of each element, and the first and last element of each swing (int64 indices)."""
+    e_group = np.zeros(n_elems, dtype=np.int64)
+    for gi, g in enumerate(groups):
+        e_group[g] = gi
+    g_first = np.array([g[0] for g in groups], dtype=np.int64)
+    g_last = np.array([g[-1] for g in groups], dtype=np.int64)
+    return e_group, g_first, g_last
+
+
+def _flow_directions(
+    g_dir: np.ndarray, g_is_dot: np.ndarray, t_first: np.ndarray, t_last: np.ndarray, z_first: np.ndarray, height: float
+) -> np.ndarray:
+    """Cut directions ``(G, 3)`` with every dot swing given one by the flow.
+
+    A dot swing cuts opposite to the previous cut of this hand if that ended within
+    :data:`FLOW_MEMORY_S`, else opposite to the next arrow swing if that starts within it, else down
+    from the middle and top layers and up from the bottom one (``z_first``: height (m) of the swing's
+    first note). ``t_first`` / ``t_last``: true hit times (s) of each swing's first / last element.
+    """
+    n_g = len(g_dir)
+    for gi in range(n_g):
+        if not g_is_dot[gi]:
+            continue
+        t0 = t_first[gi]
+        if gi > 0 and t0 - t_last[gi - 1] < FLOW_MEMORY_S:
+            g_dir[gi] = -g_dir[gi - 1]
+        elif gi + 1 < n_g and not g_is_dot[gi + 1] and t_first[gi + 1] - t0 < FLOW_MEMORY_S:
+            g_dir[gi] = -g_dir[gi + 1]
+        else:
+            low = z_first[gi] < geo.layer_z(np.array([0.5]), height)[0]
+            g_dir[gi] = np.array([0.0, 0.0, 1.0 if low else -1.0])
+    return g_dir
+
+
+def _noisy_hit_times(
+    e_t_true: np.ndarray,
+    e_group: np.ndarray,
+    g_first: np.ndarray,
+    g_last: np.ndarray,
+    rng: np.random.Generator,
+    timing_noise_s: Callable[[np.ndarray], np.ndarray],
+    timing_bias_s: float,
+    speed_accuracy: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Hit times (s) of the elements with one timing error per swing, and each swing's noise load.
+
+    The load ``1 + speed_accuracy * swing_rate`` (speed-accuracy trade-off: faster runs are less
+    precise) scales the timing noise here and the aim noise later. Swings stay in order, at least
+    :data:`MIN_SWING_GAP_S` apart.
+    """
+    n_g = len(g_first)
+    t0_true = e_t_true[g_first] if n_g else np.zeros(0)
+    load = 1.0 + speed_accuracy * swing_rate(t0_true)
+    sd_t = timing_noise_s(t0_true) * load if n_g else np.zeros(0)
+    dt_noise = timing_bias_s + rng.standard_normal(n_g) * sd_t
+    e_t = e_t_true + dt_noise[e_group]
+    for gi in range(1, n_g):
+        lo = e_t[g_last[gi - 1]] + MIN_SWING_GAP_S
+        if e_t[g_first[gi]] < lo:
+            e_t[e_group == gi] += lo - e_t[g_first[gi]]
+    return e_t, load
+
+
+def _aim_points(
+    e_note: np.ndarray, e_t_true: np.ndarray, e_load: np.ndarray, rng: np.random.Generator, aim_noise_m: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """Aim points ``(E, 3)`` (m): each element's note centre plus one 2-D error in the grid plane (y, z)."""
+    n_e = len(e_note)
+    sd_a = aim_noise_m(e_t_true) * e_load if n_e else np.zeros(0)
+    aim = e_note.copy()
+    aim[:, 1:] += rng.standard_normal((n_e, 2)) * sd_a[:, None]
+    return aim
+
+
+def _limit_travel(anchor: np.ndarray, g_centre: np.ndarray, allowed: np.ndarray) -> np.ndarray:
+    """Pull consecutive anchors together (in place) where the hand would travel further than ``allowed``
+    (m) between them, keeping each swing's note within the blade's reach."""
+    for _ in range(4):
+        step = anchor[1:] - anchor[:-1]
+        dist = np.linalg.norm(step, axis=1)
+        over = np.maximum(dist - allowed, 0.0) / np.maximum(dist, 1e-9)
+        if not np.any(over > 1e-6):
+            break
+        move = 0.5 * over[:, None] * step
+        anchor[:-1] += move
+        anchor[1:] -= move
+        anchor = _pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
+    return anchor
+
+
+def _anchors(
+    g_centre: np.ndarray,
+    g_dir: np.ndarray,
+    sh: np.ndarray,
+    g_t0: np.ndarray,
+    g_t1: np.ndarray,
+    head_h: float,
+    max_hand_speed: float,
+) -> np.ndarray:
+    """Hand position ``(G, 3)`` (m) at each swing's hits.
+
+    From the shoulder ``sh`` ``(G, 3)``, the hand reaches toward the swing's centre ``g_centre`` (m),
+    mostly along the cut direction, and sits :data:`HAND_FORWARD_M` in front; the note stays within
+    the inner part of the blade, the hand's travel between swings (``g_t1`` of one to ``g_t0`` of the
+    next, s) within ``TRAVEL_SPEED_FRACTION * max_hand_speed`` (m/s), and the hand within the arm's reach.
+    """
+    q = g_centre - sh
+    q[:, 0] = 0.0
+    along = np.sum(q * g_dir, axis=1, keepdims=True)
+    across = q - along * g_dir
+    anchor = sh + REACH_ALONG * along * g_dir + REACH_ACROSS * across
+    anchor[:, 0] = HAND_FORWARD_M + sh[:, 0]
+    anchor = _pull_within(anchor, g_centre, MAX_NOTE_ON_BLADE_M)
+    if len(anchor) > 1 and np.isfinite(max_hand_speed):
+        allowed = TRAVEL_SPEED_FRACTION * max_hand_speed * np.maximum(g_t0[1:] - g_t1[:-1], 1e-3)
+        anchor = _limit_travel(anchor, g_centre, allowed)
+    return _pull_within(anchor, sh, ARM_REACH_FRAC * head_h)
+
+
+def _blade_frames(aim: np.ndarray, anchor: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Blade frame at each element's hit: the blade from the hand ``anchor`` to the ``aim`` point (m),
+    local z along the swing axis ``blade x cut direction d`` (sign fixed by the reference palm normal).
+
+    Returns the frames ``(E, 4)``, the signs (+-1), the blade directions and the in-plane swing
+    directions ``(E, 3)``.
+    """
+    b0 = normalize(aim - anchor)
+    axis = normalize(np.cross(b0, d))
+    u = np.cross(axis, b0)
+    sign = np.where(axis @ _Z_REF < -1e-9, -1.0, 1.0)
+    quat = matrix_to_quat(frame_from(b0, axis * sign[:, None])) if len(aim) else np.zeros((0, 4))
+    return quat, sign, b0, u
+
+
 def plan_hand(
     notes: Notes,
     colour: int,
@@ -199,122 +385,34 @@ def plan_hand(
     ``1 + speed_accuracy * swing_rate`` (Fitts-like: faster runs are less precise).
     """
     device = 1 + int(colour)
-    rows = np.nonzero(notes.colour == colour)[0]
-    rows = rows[np.argsort(notes.time_s[rows], kind="stable")]
     head_h = geo.head_height(height)
-    pos_all = geo.note_positions(notes.lane[rows], notes.layer[rows], height) if len(rows) else np.zeros((0, 3))
-    dir_all = geo.cut_directions(notes.direction[rows], notes.angle[rows]) if len(rows) else np.zeros((0, 3))
-    if chains:
-        pos_all = _chain_link_positions(notes, rows, pos_all, colour, chains, height)
-    row_pos = {int(r): pos_all[i] for i, r in enumerate(rows)}
-    row_dir = {int(r): dir_all[i] for i, r in enumerate(rows)}
-
+    rows = _hand_rows(notes, colour)
+    row_pos, row_dir = _note_targets(notes, rows, colour, height, chains)
     elems = _elements(notes, rows)
-    # Element direction: the first arrow of the stack; zero for all-dot stacks.
-    e_dir = []
-    for el in elems:
-        d = next((row_dir[r] for r in el if np.any(row_dir[r])), np.zeros(3))
-        e_dir.append(d)
-    # Group elements into swings.
-    groups: list[list[int]] = []
-    g_dir: list[np.ndarray] = []
-    for i, el in enumerate(elems):
-        t = notes.time_s[el[0]]
-        is_link = any(int(notes.kind[r]) == NoteKind.CHAIN_LINK for r in el)
-        if groups:
-            last = groups[-1][-1]
-            dt = t - notes.time_s[elems[last][0]]
-            gd = g_dir[-1]
-            compatible = not np.any(gd) or not np.any(e_dir[i]) or float(np.dot(gd, e_dir[i])) > 0.5
-            if is_link or (dt < SLIDER_DT_S and compatible):
-                groups[-1].append(i)
-                if not np.any(gd) and np.any(e_dir[i]):
-                    g_dir[-1] = e_dir[i]
-                continue
-        groups.append([i])
-        g_dir.append(e_dir[i].copy())
-
-    n_g = len(groups)
+    groups, g_dir = _group_swings(notes, elems, _element_directions(elems, row_dir))
     e_t_true = np.array([notes.time_s[el[0]] for el in elems], dtype=np.float64)
     e_note = np.array([np.mean([row_pos[r] for r in el], axis=0) for el in elems]).reshape(-1, 3)
-    e_group = np.zeros(len(elems), dtype=np.int64)
-    for gi, g in enumerate(groups):
-        e_group[g] = gi
-    g_first = np.array([g[0] for g in groups], dtype=np.int64)
-    g_last = np.array([g[-1] for g in groups], dtype=np.int64)
-
-    # Dots take the direction of the flow: opposite to the previous cut of this hand if it was recent,
-    # else down from the middle and top layers and up from the bottom layer.
+    e_group, g_first, g_last = _group_index(groups, len(elems))
     g_is_dot = np.array([not np.any(d) for d in g_dir], dtype=bool)
-    g_dir_arr = np.array(g_dir).reshape(-1, 3)
-    for gi in range(n_g):
-        if not g_is_dot[gi]:
-            continue
-        t0 = e_t_true[g_first[gi]]
-        if gi > 0 and t0 - e_t_true[g_last[gi - 1]] < FLOW_MEMORY_S:
-            g_dir_arr[gi] = -g_dir_arr[gi - 1]
-        elif gi + 1 < n_g and not g_is_dot[gi + 1] and e_t_true[g_first[gi + 1]] - t0 < FLOW_MEMORY_S:
-            g_dir_arr[gi] = -g_dir_arr[gi + 1]
-        else:
-            low = e_note[g_first[gi], 2] < geo.layer_z(np.array([0.5]), height)[0]
-            g_dir_arr[gi] = np.array([0.0, 0.0, 1.0 if low else -1.0])
+    g_dir_arr = _flow_directions(
+        np.array(g_dir).reshape(-1, 3), g_is_dot, e_t_true[g_first], e_t_true[g_last], e_note[g_first, 2], height
+    )
 
-    # Timing noise: one offset per swing, then keep swings in order.
-    t0_true = e_t_true[g_first] if n_g else np.zeros(0)
-    # Speed-accuracy trade-off: noise grows with how fast this hand has to swing around each note.
-    load = 1.0 + speed_accuracy * swing_rate(t0_true)
-    sd_t = timing_noise_s(t0_true) * load if n_g else np.zeros(0)
-    dt_noise = timing_bias_s + rng.standard_normal(n_g) * sd_t
-    e_t = e_t_true + dt_noise[e_group]
-    for gi in range(1, n_g):
-        lo = e_t[g_last[gi - 1]] + MIN_SWING_GAP_S
-        if e_t[g_first[gi]] < lo:
-            e_t[e_group == gi] += lo - e_t[g_first[gi]]
+    # The random stream is drawn in this order: timing (one per swing), then aim (two per element).
+    e_t, load = _noisy_hit_times(e_t_true, e_group, g_first, g_last, rng, timing_noise_s, timing_bias_s, speed_accuracy)
+    aim = _aim_points(e_note, e_t_true, load[e_group], rng, aim_noise_m)
 
-    # Aim: one 2-D error (in y, z) per element.
-    sd_a = aim_noise_m(e_t_true) * load[e_group] if len(elems) else np.zeros(0)
-    aim = e_note.copy()
-    aim[:, 1:] += rng.standard_normal((len(elems), 2)) * sd_a[:, None]
-
-    # Anchor: the shoulder reaches toward the swing's centre, mostly along the cut direction.
+    g_t0, g_t1 = e_t[g_first], e_t[g_last]
     g_centre = np.array([e_note[g].mean(axis=0) for g in groups]).reshape(-1, 3)
-    g_t0 = e_t[g_first]
     sh = shoulder(device, head_h)[None, :] + torso_offset(g_t0)
-    q = g_centre - sh
-    q[:, 0] = 0.0
-    along = np.sum(q * g_dir_arr, axis=1, keepdims=True)
-    across = q - along * g_dir_arr
-    anchor = sh + REACH_ALONG * along * g_dir_arr + REACH_ACROSS * across
-    anchor[:, 0] = HAND_FORWARD_M + sh[:, 0]
-    # Keep the note within the inner part of the blade.
-    anchor = _pull_within(anchor, g_centre, MAX_NOTE_ON_BLADE_M)
-    if n_g > 1 and np.isfinite(max_hand_speed):
-        allowed = TRAVEL_SPEED_FRACTION * max_hand_speed * np.maximum(g_t0[1:] - e_t[g_last[:-1]], 1e-3)
-        for _ in range(4):
-            step = anchor[1:] - anchor[:-1]
-            dist = np.linalg.norm(step, axis=1)
-            over = np.maximum(dist - allowed, 0.0) / np.maximum(dist, 1e-9)
-            if not np.any(over > 1e-6):
-                break
-            move = 0.5 * over[:, None] * step
-            anchor[:-1] += move
-            anchor[1:] -= move
-            anchor = _pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
-    anchor = _pull_within(anchor, sh, ARM_REACH_FRAC * head_h)
-
-    # Blade frames at each element's hit.
-    d_e = g_dir_arr[e_group]
-    b0 = normalize(aim - anchor[e_group])
-    axis = normalize(np.cross(b0, d_e))
-    u = np.cross(axis, b0)
-    sign = np.where(axis @ _Z_REF < -1e-9, -1.0, 1.0)
-    quat = matrix_to_quat(frame_from(b0, axis * sign[:, None])) if len(elems) else np.zeros((0, 4))
+    anchor = _anchors(g_centre, g_dir_arr, sh, g_t0, g_t1, head_h, max_hand_speed)
+    quat, sign, b0, u = _blade_frames(aim, anchor[e_group], g_dir_arr[e_group])
 
     return HandPlan(
         device=device,
         colour=int(colour),
         g_t0=g_t0,
-        g_t1=e_t[g_last],
+        g_t1=g_t1,
         g_dir=g_dir_arr,
         g_is_dot=g_is_dot,
         g_anchor=anchor,
