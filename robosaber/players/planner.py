@@ -200,7 +200,8 @@ def _element_directions(elems: list[list[int]], row_dir: dict[int, np.ndarray]) 
 
 def _group_swings(notes: Notes, elems: list[list[int]], e_dir: list[np.ndarray]) -> tuple[list[list[int]], list[np.ndarray]]:
     """Group elements into swings: chain links join the running swing, and so does an element within
-    :data:`SLIDER_DT_S` (s) whose direction agrees (cosine above 0.5, or either is a dot).
+    :data:`SLIDER_DT_S` (s) of the swing's last one whose direction agrees (cosine above 0.5, or
+    either is a dot).
 
     Returns the element indices of each swing and its cut direction (the first arrow's; zero if all dots).
     """
@@ -237,7 +238,7 @@ def _group_index(groups: list[list[int]], n_elems: int) -> tuple[np.ndarray, np.
 def _flow_directions(
     g_dir: np.ndarray, g_is_dot: np.ndarray, t_first: np.ndarray, t_last: np.ndarray, z_first: np.ndarray, height: float
 ) -> np.ndarray:
-    """Cut directions ``(G, 3)`` with every dot swing given one by the flow.
+    """Cut directions ``(G, 3)``, with every dot swing given one by the flow (``g_dir`` is updated in place).
 
     A dot swing cuts opposite to the previous cut of this hand if that ended within
     :data:`FLOW_MEMORY_S`, else opposite to the next arrow swing if that starts within it, else down
