@@ -73,7 +73,6 @@ GO_REST_S = 0.5
 SWING_FORWARD_M = 0.05
 #: Largest profile exponent of the hand's path (the blade uses the skill's snap).
 HAND_SNAP_MAX = 3.0
-LEAVE_REST_S = 0.45
 #: A gap (s) between two swings that fits a full follow-through and wind-up: they stay separate.
 SEPARATE_GAP_S = TAU_PRE_S + TAU_POST_S
 #: A separate gap (s) that also fits holds at both extremes.
