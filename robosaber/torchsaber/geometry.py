@@ -32,17 +32,19 @@ def jump_offset_y(player_height: float) -> float:
 
 
 def layer_base(cfg: TorchSaberConfig) -> float:
-    """Height (m) added to every layer height: ``h/2`` (torchsaber) or ``jumpOffsetY(h)`` (game)."""
-    if cfg.is_game:
+    """Height (m) added to every layer height (``cfg.layer_base``): ``h/2`` (``"half_height"``,
+    torchsaber) or ``jumpOffsetY(h)`` (``"jump_offset"``, game)."""
+    if cfg.layer_base == "jump_offset":
         return jump_offset_y(cfg.player_height)
     return 0.5 * cfg.player_height
 
 
 def effective_njs(njs: float, bpm: float, rank: int, cfg: TorchSaberConfig) -> float:
-    """NJS (m/s) with the rule set's fallback for 0: BPM/10 (torchsaber) or by difficulty (game)."""
+    """NJS (m/s) with the rule set's fallback for 0 (``cfg.njs_fallback``): BPM/10 (``"bpm"``,
+    torchsaber) or by difficulty rank (``"difficulty"``, game)."""
     if njs and njs > 0:
         return float(njs)
-    if cfg.is_game:
+    if cfg.njs_fallback == "difficulty":
         return GAME_FALLBACK_NJS.get(int(rank), 16.0)
     return float(bpm) / 10.0
 
@@ -108,9 +110,9 @@ def wall_box(
     """Lateral and vertical extents of walls: ``(y_min, y_max, z_min, z_max)`` in metres.
 
     Lateral: from the left edge of lane ``lane`` ``width*lane_width`` toward -y (both rule sets).
-    Vertical, ``torchsaber``: bottom ``0.525*layer + h/2 - 0.2625``, height ``0.525*height``;
-    ``game``: bottom ``LineYPos(layer) - 0.15 + jumpOffsetY`` (at least 0.1), height
-    ``min(0.6*height, 3.1 - bottom)``.
+    Vertical (``cfg.wall_heights``), ``"layer_steps"`` (torchsaber): bottom ``0.525*layer + h/2 -
+    0.2625``, height ``0.525*height``; ``"floor_heights"`` (game): bottom ``LineYPos(layer) - 0.15 +
+    jumpOffsetY`` (at least 0.1), height ``min(0.6*height, 3.1 - bottom)``.
     """
     lane = np.asarray(lane, dtype=np.float64)
     layer = np.asarray(layer, dtype=np.float64)
@@ -118,7 +120,7 @@ def wall_box(
     height = np.asarray(height, dtype=np.float64)
     y_max = cfg.lane_width * (2.0 - lane) + cfg.y_offset
     y_min = y_max - width * cfg.lane_width
-    if cfg.is_game:
+    if cfg.wall_heights == "floor_heights":
         floor = np.interp(np.clip(layer, 0, 2), [0.0, 1.0, 2.0], np.asarray(cfg.floor_heights))
         floor = floor + np.where(layer > 2, 0.6 * (layer - 2), 0.0)
         bottom = np.maximum(floor - 0.15 + jump_offset_y(cfg.player_height), 0.1) + cfg.z_offset
@@ -133,14 +135,11 @@ def wall_box(
 def wall_x(dt: np.ndarray, duration: np.ndarray, njs: float, cfg: TorchSaberConfig) -> tuple[np.ndarray, np.ndarray]:
     """Near and far forward faces (m) of a wall with time to arrival ``dt`` and ``duration`` (s).
 
-    The released code adds ``x_offset`` twice to the far face (``(dt + d)*NJS + 2*x_offset``); the
-    game rule set uses a plain ``duration*NJS`` depth.
+    The far face carries ``cfg.wall_far_offsets`` times ``x_offset``: the released code adds it
+    twice (``(dt + d)*NJS + 2*x_offset``); the game rule set once (a plain ``duration*NJS`` depth).
     """
     near = dt * njs + cfg.x_offset
-    if cfg.is_game:
-        far = (dt + duration) * njs + cfg.x_offset
-    else:
-        far = (dt + duration) * njs + 2.0 * cfg.x_offset
+    far = (dt + duration) * njs + cfg.wall_far_offsets * cfg.x_offset
     return near, far
 
 

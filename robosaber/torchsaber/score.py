@@ -38,9 +38,10 @@ def decide_notes(
     """Per-note decisions from the kernel's bit sets.
 
     ``codes`` (B, N, W) int32 for frames ``kstart + j``; ``dead`` (B, N) bool; ``colour`` (N,);
-    ``dt_last`` (B, N) time to arrival at the last frame (s). ``torchsaber``: the first good frame
-    counts if no bad frame is at or before it, otherwise the first bad frame is a bad cut. ``game``:
-    the first frame with any cut decides (a good cut wins a tie in that frame).
+    ``dt_last`` (B, N) time to arrival at the last frame (s). The first frame with a cut decides;
+    in a frame with both a good and a bad cut the good one wins with ``cfg.good_wins_tie`` (game),
+    otherwise the bad one (torchsaber: the first good frame counts only if no bad frame is at or
+    before it).
     Returns ``outcome``, ``hit_frame`` (-1 none), ``saber`` (-1 none), ``direction_ok``,
     ``speed_ok``, ``appeared`` and ``hit`` (good or bad).
     """
@@ -52,7 +53,7 @@ def decide_notes(
     bad_f = (codes & (K.BIT_BAD0 | K.BIT_BAD1)) != 0
     first_good = torch.where(good_f, j, W).amin(-1) if W else torch.full((B, N), W, device=dev)
     first_bad = torch.where(bad_f, j, W).amin(-1) if W else torch.full((B, N), W, device=dev)
-    if cfg.is_game:
+    if cfg.good_wins_tie:
         is_good = (first_good < W) & (first_good <= first_bad)
     else:
         is_good = (first_good < W) & (first_good < first_bad)

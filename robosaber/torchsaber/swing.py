@@ -1,10 +1,10 @@
 """Saber kinematics and swing ratings (torch, any device).
 
 * :func:`blade_frames` hilt positions and unit blade directions of both sabers, ``(B, F, 2, 3)``.
-* :func:`cut_velocity` the velocity (m/s) the direction and speed rules use: ``torchsaber`` takes
-  the released code's ``np.gradient(tip) * fps`` smoothed by a Gaussian (sigma 2 frames, 'nearest'
-  edges); ``game`` the tip's backward difference over the frame's segment (what the blade did as it
-  crossed the note).
+* :func:`cut_velocity` the velocity (m/s) the direction and speed rules use (``velocity_rule``):
+  ``"smoothed_gradient"`` (torchsaber) the released code's ``np.gradient(tip) * fps`` smoothed by a
+  Gaussian (sigma 2 frames, 'nearest' edges); ``"backward_difference"`` (game) the tip's backward
+  difference over the frame's segment (what the blade did as it crossed the note).
 * :func:`torchsaber_swing` the released code's 0.7 pre + 0.3 post swing score from angles
   theta = sign(q) acos(p / sqrt(p^2 + q^2)), p = blade . forward, q = blade . cut direction.
 * :func:`game_ratings` the game's before/after cut ratings from accumulated blade segment angles with
@@ -81,7 +81,7 @@ def cut_velocity(pos: torch.Tensor, quat: torch.Tensor, cfg: TorchSaberConfig, t
     """
     hilt, u = blade_frames(pos, quat)
     tip = hilt + cfg.saber_length * u
-    if cfg.is_game:
+    if cfg.velocity_rule == "backward_difference":
         v = torch.zeros_like(tip)
         if times is None:
             v[:, 1:] = (tip[:, 1:] - tip[:, :-1]) * cfg.fps
