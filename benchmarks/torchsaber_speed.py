@@ -15,7 +15,7 @@ Each workload runs on three backends: ``warp`` (the kernels), ``reference`` (the
 implementation) and ``reference_compiled`` (``torch.compile`` of the reference's object and wall
 tests; its first call, which compiles, is reported apart).
 
-Usage: ``python -m benchmarks.torchsaber_speed [--device cpu|cuda] [--rules torchsaber|game]
+Usage: ``python -m benchmarks.torchsaber_speed [--device cpu|cuda] [--rules torchsaber|torchsaber_paper|game]
 [--repeats 5] [--song-frames 6000] [--json benchmarks/results/torchsaber_speed_cuda.json]``. Prints a
 table with machine, versions and commit. Kernel compile time is excluded (``warm_up``) and reported
 separately.
@@ -34,10 +34,11 @@ import torch
 
 os.environ.setdefault("WARP_CACHE_PATH", str(Path(__file__).resolve().parents[1] / ".warp_cache"))
 
-from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id
-from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate, warm_up
-from robosaber.torchsaber.simulate import window_start
 from benchmarks._common import ResultFile, machine_info
+from robosaber.game.objects import Bombs, Difficulty, Notes, Walls, note_id
+from robosaber.torchsaber import prepare_objects, simulate, warm_up
+from robosaber.torchsaber.config import RULE_SETS, rule_set
+from robosaber.torchsaber.simulate import window_start
 
 
 def random_map(seconds: float, seed: int = 0) -> Difficulty:
@@ -142,7 +143,7 @@ def _measure(label: str, fn, repeats: int, dev: str, compiled: CompiledReference
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--rules", default="torchsaber", choices=["torchsaber", "game"])
+    ap.add_argument("--rules", default="torchsaber", choices=list(RULE_SETS))
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--song-frames", type=int, default=6000)
     ap.add_argument("--song-batch", type=int, default=1)
@@ -157,8 +158,7 @@ def main() -> None:
     args = ap.parse_args()
 
     dev = args.device
-    base = TorchSaberConfig.torchsaber if args.rules == "torchsaber" else TorchSaberConfig.game
-    cfg = base(device=dev)
+    cfg = rule_set(args.rules, device=dev)
     compile_s = warm_up(dev)
     info = machine_info(dev, "robosaber/torchsaber")
     out = ResultFile(args.json, "torchsaber_speed", info, vars(args))
@@ -202,7 +202,7 @@ def main() -> None:
             if compiled is not None:
                 backends.append(("reference_compiled", "reference", compiled))
         for label, be, comp in backends:
-            t, first, err = _measure(f"{name}/{label}", lambda be=be: w["fn"](be), w["reps"] if label == "warp" else max(1, w["reps"] // 2), dev, comp)
+            t, first, err = _measure(f"{name}/{label}", lambda be=be, w=w: w["fn"](be), w["reps"] if label == "warp" else max(1, w["reps"] // 2), dev, comp)
             times[label] = t
             row = {"workload": name, "backend": label, "description": w["desc"], "seconds_per_call": t,
                    "first_call_s": first, "error": err}

@@ -33,7 +33,7 @@ def resolve_map(map_path: Optional[Path], map_hash: str, lake_opt: bool = True):
         return read_map(Path(lake.raw_dir) / src)
     except InputError as exc:
         console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
 
 
 def _read_recording(path: Path):
@@ -44,26 +44,28 @@ def _read_recording(path: Path):
         return read_recording(path)
     except InputError as exc:
         console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
 
 
 @app.command()
 def score(
     replay: Path = typer.Argument(..., help=".bsor or .xror recording"),
     map_path: Optional[Path] = typer.Option(None, "--map", help="map folder or zip (default: from the lake by hash)"),
-    rules: str = typer.Option("game", "--rules", help="torchsaber | game"),
+    rules: str = typer.Option("game", "--rules", help="rule set: torchsaber | torchsaber_paper | game (torchsaber.config.RULE_SETS)"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     notes: bool = typer.Option(False, "--notes", help="also list per-note outcomes"),
 ) -> None:
     """Score a replay's own motion with TorchSaber and compare with what the game recorded."""
     from rich.table import Table
 
-    from robosaber.torchsaber import TorchSaberConfig
+    from robosaber.torchsaber.config import rule_set
     from robosaber.torchsaber.validate import compare_with_recording
 
-    if rules not in ("torchsaber", "game"):
-        console.print(f"[red]error:[/red] --rules must be torchsaber or game, not {rules!r}")
-        raise typer.Exit(2)
+    try:
+        cfg = rule_set(rules)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] --rules: {exc}")
+        raise typer.Exit(2) from None
     rec = _read_recording(replay)
     bm = resolve_map(map_path, rec.map_hash)
     if bm.hash != rec.map_hash:
@@ -72,8 +74,7 @@ def score(
         diff = bm.difficulty(rec.difficulty, rec.mode or "Standard")
     except KeyError as exc:
         console.print(f"[red]error:[/red] {exc.args[0]}")
-        raise typer.Exit(2)
-    cfg = TorchSaberConfig.game() if rules == "game" else TorchSaberConfig.torchsaber()
+        raise typer.Exit(2) from None
     result = compare_with_recording(rec, diff, cfg)
     if as_json:
         if not notes:

@@ -1,4 +1,5 @@
-"""Stage ``score_replays``: run every linked replay's own motion through TorchSaber (both rule sets).
+"""Stage ``score_replays``: run every linked replay's own motion through TorchSaber (each rule set
+of ``rules``, by name of :data:`robosaber.torchsaber.config.RULE_SETS`; default both families).
 
 For each replay whose map is in the lake, the recording and its map are re-read from the inbox
 (a BOXRR-23 tar is streamed up to the member) and compared per note with what the game recorded
@@ -10,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pyarrow as pa
+from pydantic import field_validator
 
 from pipeline.config import StrictModel
 from pipeline.stage import Stage, StageContext
@@ -17,9 +19,21 @@ from schemas.scores import REPLAY_SCORES
 
 
 class ScoreReplaysConfig(StrictModel):
+    #: Rule sets by name (``torchsaber``, ``torchsaber_paper``, ``game``); one row per replay and name.
     rules: list[str] = ["torchsaber", "game"]
     #: Score only replays usable for training (Standard, no modifiers, score present).
     usable_only: bool = False
+
+    @field_validator("rules")
+    @classmethod
+    def _known_rule_sets(cls, names: list[str]) -> list[str]:
+        # imported here: the stage graph is built without importing TorchSaber (and warp)
+        from robosaber.torchsaber.config import RULE_SETS
+
+        unknown = [n for n in names if n not in RULE_SETS]
+        if unknown:
+            raise ValueError(f"unknown rule set(s) {', '.join(map(repr, unknown))}; known: {', '.join(RULE_SETS)}")
+        return names
 
 
 def load_raw_recording(raw_dir: str, source_path: str):
@@ -42,7 +56,7 @@ def _score_one(args: tuple[str, str, str, str, str, list[str]]) -> list[dict] | 
     raw_dir, rec_source, map_source, characteristic, difficulty, rules = args
     from robosaber.errors import InputError
     from robosaber.formats.maps import read_map
-    from robosaber.torchsaber import TorchSaberConfig
+    from robosaber.torchsaber.config import rule_set
     from robosaber.torchsaber.validate import compare_with_recording
 
     try:
@@ -52,8 +66,7 @@ def _score_one(args: tuple[str, str, str, str, str, list[str]]) -> list[dict] | 
         return f"cannot score: {exc}"
     rows = []
     for rule in rules:
-        cfg = TorchSaberConfig.game() if rule == "game" else TorchSaberConfig.torchsaber()
-        out = compare_with_recording(rec, diff, cfg)
+        out = compare_with_recording(rec, diff, rule_set(rule))
         pe = out.get("points_exact")
         rows.append(
             {

@@ -21,7 +21,7 @@ from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.keyframes import DEVICES, matrix_to_quat, sixd_to_matrix
 from robosaber.generator.scorer import CandidateBatch, CandidateScores
 from robosaber.torchsaber import score as ts_score
-from robosaber.torchsaber.config import TorchSaberConfig
+from robosaber.torchsaber.config import TorchSaberConfig, rule_set
 from robosaber.torchsaber.objects import SimObjects, prepare_objects
 from robosaber.torchsaber.simulate import simulate
 
@@ -48,10 +48,10 @@ class TorchSaberScorer:
     def from_generator_config(
         cls, cfg: GeneratorConfig, rules: str = "torchsaber", backend: str = "warp"
     ) -> "TorchSaberScorer":
-        """The rule set's defaults with the generator's player height and eq. 8 lambdas (Table 1)."""
-        base = TorchSaberConfig.game() if rules == "game" else TorchSaberConfig.torchsaber()
-        ts = replace(
-            base,
+        """The rule set ``rules`` (a name of :data:`robosaber.torchsaber.config.RULE_SETS`) with the
+        generator's frame rate, player height and eq. 8 lambdas (Table 1)."""
+        ts = rule_set(
+            rules,
             fps=cfg.fps,
             player_height=cfg.player_height_m,
             lambda_bomb=cfg.lambda_bomb,

@@ -7,6 +7,7 @@ import pytest
 
 from robosaber.torchsaber import TorchSaberConfig
 from robosaber.torchsaber import geometry as geo
+from robosaber.torchsaber.config import rule_set
 
 
 def test_torchsaber_grid():
@@ -33,7 +34,7 @@ def test_game_grid_and_jump_offset():
     ],
 )
 def test_wall_heights(rules, layer, height, bottom, top):
-    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    cfg = rule_set(rules)
     y0, y1, z0, z1 = geo.wall_box(np.array([1]), np.array([layer]), np.array([2]), np.array([height]), cfg)
     assert z0[0] == pytest.approx(bottom, abs=2e-3)
     assert z1[0] == pytest.approx(top, abs=2e-3)

@@ -7,12 +7,13 @@ import torch
 
 from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate
 from robosaber.torchsaber import kernels as K
+from robosaber.torchsaber.config import rule_set
 
 
 @pytest.mark.parametrize("rules", ["torchsaber", "game"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_kernel_matches_reference(helpers, rules, seed):
-    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game(player_height=1.6 + 0.1 * seed)
+    cfg = rule_set(rules) if rules == "torchsaber" else rule_set(rules, player_height=1.6 + 0.1 * seed)
     diff = helpers.random_difficulty(seed, n_notes=40, n_bombs=10, n_walls=6)
     objs = prepare_objects(diff, cfg)
     pos, quat = helpers.random_motion(seed, B=6, F=240)
@@ -85,7 +86,7 @@ def test_swing_dense_and_gathered_windows_agree(n_frames):
 @pytest.mark.parametrize("rules", ["torchsaber", "game"])
 def test_frame_times_path_equals_uniform(helpers, rules):
     """Explicit uniform frame times give the same results as t0 + k / fps."""
-    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    cfg = rule_set(rules)
     objs = prepare_objects(helpers.random_difficulty(7), cfg)
     pos, quat = helpers.random_motion(7, B=3, F=200)
     t0 = 0.25

@@ -9,13 +9,14 @@ import torch
 from robosaber.game.scoring import total_score
 from robosaber.torchsaber import TorchSaberConfig, prepare_objects, simulate
 from robosaber.torchsaber import score as S
+from robosaber.torchsaber.config import rule_set
 from robosaber.torchsaber.geometry import layer_z
 
 T_NOTE = 2.0
 
 
 def _cfg(rules):
-    return TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    return rule_set(rules)
 
 
 def _one_note(helpers, cfg, colour=1, direction=1, lane=1, layer=1):

@@ -9,6 +9,7 @@ import pytest
 from robosaber.formats.maps import read_map
 from robosaber.formats.recording import read_recording
 from robosaber.torchsaber import TorchSaberConfig
+from robosaber.torchsaber.config import rule_set
 from robosaber.torchsaber.validate import compare_with_recording, player_height
 
 
@@ -21,7 +22,7 @@ def _load(real_data, name):
 @pytest.mark.parametrize("rules", ["torchsaber", "game"])
 def test_small_replay_all_notes_agree(real_data, rules):
     rec, diff = _load(real_data, "naughty-little-demon")
-    cfg = TorchSaberConfig.torchsaber() if rules == "torchsaber" else TorchSaberConfig.game()
+    cfg = rule_set(rules)
     r = compare_with_recording(rec, diff, cfg)
     json.dumps(r)  # the CLI prints it as JSON
     for key in ("rules", "ts_score", "simulated_score", "stored_score", "recomputed_score", "note_agreement", "notes"):
