@@ -26,6 +26,7 @@ import math
 import torch
 
 from robosaber.torchsaber import kernels as K
+from robosaber.torchsaber import placement as P
 from robosaber.torchsaber.config import TorchSaberConfig
 
 #: ``NoteJump._randomRotations`` (unit vectors; scaled by 20 degrees).
@@ -188,7 +189,7 @@ def note_rotations(
     up_y = torch.tensor([0.0, 1.0, 0.0], dtype=dt64, device=dev).expand(B, N, 3)
     head64 = head.to(dt64)
     bidx = torch.arange(B, device=dev).view(B, 1)
-    njs, cy, zh, g = (nf[:, c].view(1, N) for c in (K.F_NJS, K.F_Y, K.F_Z, K.F_G))
+    place = P.NotePlacement.of(nf, 1, N)
     rt2 = (2.0 * rt).view(1, N).clamp_min(1e-9)
     for s in range(steps):
         k = (k0 + s).clamp(max=F - 1)
@@ -200,10 +201,9 @@ def note_rotations(
         a = torch.where((frac < 0.25)[..., None], a_early, a_late)
         dt = t_note.view(1, N) - t_k
         h = head64[bidx, k]  # (B, N, 3) TorchSaber frame
-        jf = (0.5 - dt / rt2).clamp_min(0.0)
-        centre = torch.stack([dt * njs + cfg.x_offset + h[..., 0] * (3.0 * jf - 2.0 * jf * jf), cy.expand(B, N), zh - 0.5 * g * dt * dt], -1)
-        eye = torch.stack([h[..., 0], h[..., 1], h[..., 2] + 0.8 * (centre[..., 2] - h[..., 2])], -1)
-        b = _look_rotation(_ts_to_unity(centre - eye), _rotate(q, up_y))
+        # the recurrence always moves the note toward the head (MoveTowardsHead), as the game does
+        centre = P.note_centre(place, dt, cfg.x_offset, h[..., 0])
+        b = _look_rotation(_ts_to_unity(centre - P.look_eye(h, centre)), _rotate(q, up_y))
         q = torch.where(active[..., None], _nlerp(a, b, 2.0 * frac), q)
         rot[:, :, s] = q.to(torch.float32)
     return rot, k0.to(torch.int32), n

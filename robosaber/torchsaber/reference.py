@@ -3,6 +3,10 @@
 It evaluates every (trajectory, object, window frame, saber, keypoint) at once by broadcasting, so
 it is memory-hungry: meant for tests (``kernel == reference`` on random inputs) and for the speed
 comparison in ``benchmarks/torchsaber_speed.py``. Select it with ``simulate(..., backend="reference")``.
+Its steps mirror the kernels' ``wp.func``s: note centres and axes from
+:mod:`robosaber.torchsaber.placement`, then per saber the contacts (:func:`_rect_touch` /
+:func:`_segment_touch`) and what they mean (:func:`_cut_bits`). Positions in the TorchSaber frame
+(+x forward, +y left, +z up), metres, seconds.
 """
 
 from __future__ import annotations
@@ -10,6 +14,10 @@ from __future__ import annotations
 import torch
 
 from robosaber.torchsaber import kernels as K
+from robosaber.torchsaber.params import HitParams, WallParams
+from robosaber.torchsaber.placement import NotePlacement, head_weight, note_axes, note_centre
+
+__all__ = ["head_weight", "object_hits", "smoothed_speed", "wall_tests"]
 
 
 def _blade(q: torch.Tensor) -> torch.Tensor:
@@ -41,12 +49,6 @@ def _sphere(p0: torch.Tensor, p1: torch.Tensor, r: torch.Tensor) -> torch.Tensor
     t = torch.where(dd > 1e-20, (-(p0 * d).sum(-1) / dd.clamp_min(1e-20)).clamp(0.0, 1.0), torch.zeros_like(dd))
     q = p0 + t[..., None] * d
     return (q * q).sum(-1) <= r * r
-
-
-def head_weight(dt: torch.Tensor, rt: torch.Tensor) -> torch.Tensor:
-    """Reference of :func:`robosaber.torchsaber.kernels.head_weight` (elementwise)."""
-    t = (0.5 - dt / (2.0 * rt.clamp_min(1e-9))).clamp_min(0.0)
-    return torch.where((dt <= 0) | (rt <= 0), torch.ones_like(dt), 3.0 * t - 2.0 * t * t)
 
 
 def _sat_axes(e1: torch.Tensor, e2: torch.Tensor) -> list[torch.Tensor]:
@@ -89,6 +91,85 @@ def _rect_sphere(q0: torch.Tensor, e1: torch.Tensor, e2: torch.Tensor, r: torch.
     return (q * q).sum(-1) <= r * r
 
 
+def _columns(obj_f: torch.Tensor, first: int, last: int, N: int) -> torch.Tensor:
+    """Object columns ``first..last`` as ``(1, N, 1, 1, last - first + 1)`` (per keypoint)."""
+    return obj_f[:, first:last + 1].view(1, N, 1, 1, last - first + 1)
+
+
+def _local(p: torch.Tensor, axes: tuple[torch.Tensor, torch.Tensor, torch.Tensor]) -> torch.Tensor:
+    """Coordinates (forward, lateral, vertical) of points ``p`` (B, N, W, ..., 3) in the note frames
+    ``axes`` (each (B, N, W, 3))."""
+    extra = (1,) * (p.dim() - axes[0].dim())
+    xb, lb, ub = (a.reshape(*a.shape[:-1], *extra, 3) for a in axes)
+    return torch.stack([(p * xb).sum(-1), (p * lb).sum(-1), (p * ub).sum(-1)], -1)
+
+
+def _rect_touch(h0, h1, u0, u1, c0, c1, axes, obj_f, is_note, params: HitParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """(big, small) contacts of the game's swept rectangle (:func:`robosaber.torchsaber.kernels.
+    rect_touch`); inputs (B, N, W, 3), results (B, N, W) bool."""
+    N = obj_f.shape[0]
+    L = params.saber_length
+    top = h1 + L * u1
+    mid0 = h0 + 0.5 * L * u0
+    up = torch.linalg.cross(h1 - mid0, top - mid0, dim=-1)
+    valid = up.norm(dim=-1) > 1e-5
+    left = torch.linalg.cross(u1, up / up.norm(dim=-1, keepdim=True).clamp_min(1e-30), dim=-1)
+    a = (left * (mid0 - top)).sum(-1).abs()
+    q0, e1, e2 = _local(h1 - c1, axes), _local(top - h1, axes), _local(-a[..., None] * left, axes)
+    shift = torch.tensor([params.good_shift, 0.0, 0.0], device=h0.device)
+    hg = _columns(obj_f, K.F_GX, K.F_GZ, N)[..., 0, :]
+    hb = _columns(obj_f, K.F_BX, K.F_BZ, N)[..., 0, :]
+    radius = obj_f[:, K.F_RADIUS].view(1, N, 1)
+    big = _rect_box(q0 + shift, e1, e2, hg) & is_note & valid
+    small = torch.where(radius > 0, _rect_sphere(q0, e1, e2, radius), _rect_box(q0, e1, e2, hb)) & valid
+    return big, small
+
+
+def _segment_touch(h0, h1, u0, u1, c0, c1, axes, obj_f, is_note, params: HitParams) -> tuple[torch.Tensor, torch.Tensor]:
+    """(big, small) contacts of the blade keypoints' segments relative to the object
+    (:func:`robosaber.torchsaber.kernels.segment_touch`); inputs (B, N, W, 3), results (B, N, W) bool."""
+    N = obj_f.shape[0]
+    n = params.n_keypoints
+    frac = params.saber_length * torch.arange(n, device=h0.device, dtype=torch.float32) / (n - 1)
+    p0 = _local(h0[..., None, :] + frac[:, None] * u0[..., None, :] - c0[..., None, :], axes)  # (B, N, W, nk, 3)
+    p1 = _local(h1[..., None, :] + frac[:, None] * u1[..., None, :] - c1[..., None, :], axes)
+    shift = torch.tensor([params.good_shift, 0.0, 0.0], device=h0.device)
+    hg = _columns(obj_f, K.F_GX, K.F_GZ, N)
+    hb = _columns(obj_f, K.F_BX, K.F_BZ, N)
+    radius = obj_f[:, K.F_RADIUS].view(1, N, 1)
+    big = _slab(p0 + shift, p1 + shift, hg).any(-1) & is_note
+    small = torch.where(radius > 0, _sphere(p0, p1, radius[..., None]).any(-1), _slab(p0, p1, hb).any(-1))
+    return big, small
+
+
+def _cut_bits(s: int, big, small, v, blade_speed, axes, obj_i, params: HitParams) -> torch.Tensor:
+    """Result bits (B, N, W) of saber ``s`` from its contacts, cut velocity ``v`` (B, N, W, 3) m/s
+    and blade speed (B, N, W) m/s (:func:`robosaber.torchsaber.kernels.cut_bits`; bombs: a small
+    contact is a hit)."""
+    N = obj_i.shape[0]
+    xb, lb, ub = axes
+    is_bomb = obj_i[:, K.I_KIND].view(1, N, 1) == K.KIND_BOMB
+    colour = obj_i[:, K.I_COLOUR].view(1, N, 1)
+    anydir = obj_i[:, K.I_ANYDIR].view(1, N, 1) != 0
+    va = (v * ub).sum(-1)
+    vb = (v * lb).sum(-1)
+    inplane = torch.sqrt(va * va + vb * vb)
+    dir_ok = anydir | (va > params.cos_tol * inplane)
+    if params.stab_ratio > 0:
+        vf = (v * xb).sum(-1).abs()
+        dir_ok = dir_ok & ~((vf > params.stab_ratio * va.abs()) & (vf > params.stab_ratio * vb.abs()))
+    speed_ok = blade_speed > params.min_speed
+    all_ok = dir_ok & speed_ok & (colour == s)
+    good = ((big | small) if params.small_box_good else big) & all_ok
+    bad = small & ~all_ok
+    touched = (big | small) & ~is_bomb
+    bits = torch.where(small & is_bomb, (K.BIT_BAD0 | K.BIT_SMALL0) << s, 0)
+    bits = bits | torch.where(touched & big, K.BIT_BIG0 << s, 0) | torch.where(touched & small, K.BIT_SMALL0 << s, 0)
+    bits = bits | torch.where(touched & good, K.BIT_GOOD0 << s, 0) | torch.where(touched & bad, K.BIT_BAD0 << s, 0)
+    bits = bits | torch.where(touched & dir_ok, K.BIT_DIROK0 << s, 0) | torch.where(touched & speed_ok, K.BIT_SPEEDOK0 << s, 0)
+    return bits
+
+
 def object_hits(
     pos: torch.Tensor,
     quat: torch.Tensor,
@@ -100,10 +181,11 @@ def object_hits(
     dead: torch.Tensor,
     kstart: torch.Tensor,
     width: int,
-    params: dict,
+    params: HitParams,
     turn: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None = None,
 ) -> torch.Tensor:
-    """Reference of :func:`robosaber.torchsaber.kernels.launch_object_hits`."""
+    """Reference of :func:`robosaber.torchsaber.kernels.launch_object_hits`: every (trajectory,
+    object, window frame) at once, shapes (B, N, W)."""
     B, F = pos.shape[:2]
     N = obj_f.shape[0]
     dev = pos.device
@@ -114,118 +196,34 @@ def object_hits(
     in_range = (k >= 1) & (k < F)
     kc = k.clamp(1, F - 1)
     bidx = torch.arange(B, device=dev).view(B, 1, 1)
-    dt = obj_f[:, K.F_TIME].view(1, N, 1) - times[bidx, kc]
-    appear = (dt > params["appear_lo"]) & (dt < params["appear_hi"]) & in_range
-    test = appear & (dead.view(B, N, 1) == 0) & (dt >= params["coll_lo"]) & (dt <= params["coll_hi"])
-
-    def col(c: int) -> torch.Tensor:
-        return obj_f[:, c].view(1, N, 1)
+    t_obj = obj_f[:, K.F_TIME].view(1, N, 1)
+    dt = t_obj - times[bidx, kc]
+    appear = (dt > params.appear_lo) & (dt < params.appear_hi) & in_range
+    test = appear & (dead.view(B, N, 1) == 0) & (dt >= params.collide_lo) & (dt <= params.collide_hi)
 
     P1, P0 = pos[bidx, kc], pos[bidx, kc - 1]  # (B, N, W, 3, 3)
     Q1, Q0 = quat[bidx, kc], quat[bidx, kc - 1]
     V = vel[bidx, kc]  # (B, N, W, 2, 3)
     SP = speed[bidx, kc]  # (B, N, W, 2)
-    njs, g = col(K.F_NJS), col(K.F_G)
-    hx1 = P1[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
-    hx0 = P0[..., 0, 0] if params["follow_head"] else torch.zeros_like(dt)
-    ones = torch.ones_like(dt)
-    rt = col(K.F_RT)
-    c1 = torch.stack([dt * njs + params["x_offset"] + hx1 * head_weight(dt, rt), col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dt * dt], -1)
-    if params["moving"]:
-        dtp = obj_f[:, K.F_TIME].view(1, N, 1) - times[bidx, kc - 1]
-        c0 = torch.stack([dtp * njs + params["x_offset"] + hx0 * head_weight(dtp, rt), col(K.F_Y) * ones, col(K.F_Z) - 0.5 * g * dtp * dtp], -1)
-    else:
-        c0 = c1
-    cs, sn = col(K.F_COS) * ones, col(K.F_SIN) * ones
-    frac = params["saber_length"] * torch.arange(params["n_kp"], device=dev, dtype=torch.float32) / (params["n_kp"] - 1)
-    a1 = torch.stack([torch.zeros_like(cs), -sn, cs], -1)
-    a2 = torch.stack([torch.zeros_like(cs), cs, sn], -1)
-    if params["look"]:
-        head = P1[..., 0, :]
-        hit_pos = torch.stack([params["x_offset"] + hx1, col(K.F_Y) * ones, col(K.F_Z) * ones], -1)
-        cl = torch.where((dt < 0)[..., None], hit_pos, c1)  # turn frozen from the hit time on
-        hz = head[..., 2] + 0.8 * (cl[..., 2] - head[..., 2])
-        xb = cl - torch.stack([head[..., 0], head[..., 1], hz], -1)
-        xb = xb / xb.norm(dim=-1, keepdim=True)
-        ub = a1 - (a1 * xb).sum(-1, keepdim=True) * xb
-        ub = ub / ub.norm(dim=-1, keepdim=True)
-        lb = torch.linalg.cross(ub, xb, dim=-1)
-    else:
-        xb = torch.zeros_like(a1)
-        xb[..., 0] = 1.0
-        lb, ub = a2, a1
+    place = NotePlacement.of(obj_f, 1, N, 1)
+    hx1 = P1[..., 0, 0] if params.follow_head else torch.zeros_like(dt)
+    hx0 = P0[..., 0, 0] if params.follow_head else torch.zeros_like(dt)
+    c1 = note_centre(place, dt, params.x_offset, hx1)
+    c0 = note_centre(place, t_obj - times[bidx, kc - 1], params.x_offset, hx0) if params.moving_boxes else c1
+    axes = note_axes(place, dt, P1[..., 0, :], params.x_offset, hx1, params.look_at_head, turn, k)
 
-    if params["look"] and turn is not None:
-        ax, t_k0, t_n = turn
-        S = ax.shape[2]
-        i = (k - t_k0.long()[..., None]).clamp(min=0)
-        i = torch.minimum(i, (t_n.long()[..., None] - 1).clamp(min=0)).clamp(max=S - 1)  # (B, N, W)
-        g = torch.gather(ax, 2, i[..., None].expand(B, N, width, 9))
-        use = (t_n > 0).view(B, N, 1, 1)
-        xb = torch.where(use, g[..., 0:3], xb)
-        lb = torch.where(use, g[..., 3:6], lb)
-        ub = torch.where(use, g[..., 6:9], ub)
-
-    def loc3(p: torch.Tensor) -> torch.Tensor:
-        return torch.stack([(p * xb).sum(-1), (p * lb).sum(-1), (p * ub).sum(-1)], -1)
-
-    def local(p: torch.Tensor) -> torch.Tensor:  # p (B, N, W, nk, 3)
-        return torch.stack([(p * xb[..., None, :]).sum(-1), (p * lb[..., None, :]).sum(-1), (p * ub[..., None, :]).sum(-1)], -1)
-
-    kind = obj_i[:, K.I_KIND].view(1, N, 1)
-    colour = obj_i[:, K.I_COLOUR].view(1, N, 1)
-    anydir = obj_i[:, K.I_ANYDIR].view(1, N, 1) != 0
-    hg = obj_f[:, K.F_GX:K.F_GZ + 1].view(1, N, 1, 1, 3)
-    hb = obj_f[:, K.F_BX:K.F_BZ + 1].view(1, N, 1, 1, 3)
-    radius = col(K.F_RADIUS)
-    shift = torch.tensor([params["good_shift"], 0.0, 0.0], device=dev)
+    is_note = obj_i[:, K.I_KIND].view(1, N, 1) == K.KIND_NOTE
+    reach = obj_f[:, K.F_REACH].view(1, N, 1)
+    touch = _rect_touch if params.rect_sweep else _segment_touch
     code = torch.where(appear, K.BIT_APPEAR, 0).to(torch.int32)
     for s in range(2):
         d = 1 + s
         h0, h1 = P0[..., d, :], P1[..., d, :]
-        near = (c1 - h1).norm(dim=-1) <= (h1 - h0).norm(dim=-1) + (c1 - c0).norm(dim=-1) + 1.5 * params["saber_length"] + col(K.F_REACH)
-        u0, u1 = _blade(Q0[..., d, :]), _blade(Q1[..., d, :])
-        if params["rect"]:
-            L = params["saber_length"]
-            top = h1 + L * u1
-            mid0 = h0 + 0.5 * L * u0
-            up = torch.linalg.cross(h1 - mid0, top - mid0, dim=-1)
-            valid = up.norm(dim=-1) > 1e-5
-            left = torch.linalg.cross(u1, up / up.norm(dim=-1, keepdim=True).clamp_min(1e-30), dim=-1)
-            a = (left * (mid0 - top)).sum(-1).abs()
-
-            q0, e1, e2 = loc3(h1 - c1), loc3(top - h1), loc3(-a[..., None] * left)
-            big = _rect_box(q0 + shift, e1, e2, hg[..., 0, :]) & (kind == K.KIND_NOTE) & valid
-            small = torch.where(radius > 0, _rect_sphere(q0, e1, e2, radius), _rect_box(q0, e1, e2, hb[..., 0, :])) & valid
-        else:
-            p0 = local(h0[..., None, :] + frac[:, None] * u0[..., None, :] - c0[..., None, :])  # (B, N, W, nk, 3)
-            p1 = local(h1[..., None, :] + frac[:, None] * u1[..., None, :] - c1[..., None, :])
-            big = _slab(p0 + shift, p1 + shift, hg).any(-1) & (kind == K.KIND_NOTE)
-            small = torch.where(radius > 0, _sphere(p0, p1, radius[..., None]).any(-1), _slab(p0, p1, hb).any(-1))
+        # the kernel's bounding-sphere test, as a mask
+        near = (c1 - h1).norm(dim=-1) <= (h1 - h0).norm(dim=-1) + (c1 - c0).norm(dim=-1) + 1.5 * params.saber_length + reach
+        big, small = touch(h0, h1, _blade(Q0[..., d, :]), _blade(Q1[..., d, :]), c0, c1, axes, obj_f, is_note, params)
         ok = test & near
-        big, small = big & ok, small & ok
-        is_bomb = kind == K.KIND_BOMB
-        v = V[..., s, :]
-        va = (v * ub).sum(-1)
-        vb = (v * lb).sum(-1)
-        inplane = torch.sqrt(va * va + vb * vb)
-        dir_ok = anydir | (va > params["cos_tol"] * inplane)
-        if params["stab_ratio"] > 0:
-            vf = (v * xb).sum(-1).abs()
-            dir_ok = dir_ok & ~((vf > params["stab_ratio"] * va.abs()) & (vf > params["stab_ratio"] * vb.abs()))
-        speed_ok = SP[..., s] > params["min_speed"]
-        all_ok = dir_ok & speed_ok & (colour == s)
-        if params["small_good"]:
-            good = (big | small) & all_ok
-        else:
-            good = big & all_ok
-        bad = small & ~all_ok
-        touched = (big | small) & ~is_bomb
-        bomb = small & is_bomb
-        code = code | torch.where(bomb, (K.BIT_BAD0 | K.BIT_SMALL0) << s, 0)
-        code = code | torch.where(touched & big, K.BIT_BIG0 << s, 0) | torch.where(touched & small, K.BIT_SMALL0 << s, 0)
-        code = code | torch.where(touched & good, K.BIT_GOOD0 << s, 0) | torch.where(touched & bad, K.BIT_BAD0 << s, 0)
-        code = code | torch.where(touched & dir_ok, K.BIT_DIROK0 << s, 0) | torch.where(touched & speed_ok, K.BIT_SPEEDOK0 << s, 0)
+        code = code | _cut_bits(s, big & ok, small & ok, V[..., s, :], SP[..., s], axes, obj_i, params)
     return torch.where(in_range, code, 0).to(torch.int32)
 
 
@@ -248,7 +246,7 @@ def smoothed_speed(tip: torch.Tensor, times: torch.Tensor, up: float, down: floa
 
 
 def wall_tests(
-    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, kstart: torch.Tensor, width: int, params: dict
+    pos: torch.Tensor, times: torch.Tensor, wall_f: torch.Tensor, kstart: torch.Tensor, width: int, params: WallParams
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Reference of :func:`robosaber.torchsaber.kernels.launch_wall_tests`."""
     B, F = pos.shape[:2]
@@ -261,13 +259,13 @@ def wall_tests(
     t = times[bidx, kc]
     dt = wall_f[:, K.W_TIME].view(1, M, 1) - t
     dur = wall_f[:, K.W_DUR].view(1, M, 1)
-    rng = (dt < params["appear_hi"]) & (dt + dur > params["appear_lo"]) & ok
+    rng = (dt < params.appear_hi) & (dt + dur > params.appear_lo) & ok
     head = pos[bidx, kc, 0, :]  # (B, M, W, 3)
     hx, hy, hz = head[..., 0], head[..., 1], head[..., 2]
-    shift = hx if params["follow_head"] else torch.zeros_like(hx)
+    shift = hx if params.follow_head else torch.zeros_like(hx)
     njs = wall_f[:, K.W_NJS].view(1, M, 1)
-    x0 = dt * njs + params["x_offset"] + shift
-    x1 = (dt + dur) * njs + params["far_offset"] + shift
+    x0 = dt * njs + params.x_offset + shift
+    x1 = (dt + dur) * njs + params.far_offset + shift
     y0, y1 = wall_f[:, K.W_YMIN].view(1, M, 1), wall_f[:, K.W_YMAX].view(1, M, 1)
     z0, z1 = wall_f[:, K.W_ZMIN].view(1, M, 1), wall_f[:, K.W_ZMAX].view(1, M, 1)
     ins = (hx > x0) & (hx < x1) & (hy > y0) & (hy < y1) & (hz > z0) & (hz < z1) & rng

@@ -33,6 +33,7 @@ from robosaber.torchsaber import score as S
 from robosaber.torchsaber import swing as SW
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.objects import SimObjects, prepare_objects
+from robosaber.torchsaber.params import HitParams, WallParams
 
 
 @dataclass
@@ -229,7 +230,7 @@ def simulate(
         if dead_t.shape != (B, N):
             raise ValueError(f"dead must be (N,) or (B, N) = ({B}, {N}), got {tuple(dead_t.shape)}")
     dead_u8 = dead_t.to(torch.uint8).contiguous()
-    params = _params(cfg)
+    params = HitParams.from_config(cfg)
     vel = SW.cut_velocity(pos, quat, cfg, None if uniform else times_abs)
     if cfg.speed_smoothing:
         hilt_s, u_s = SW.blade_frames(pos, quat)
@@ -261,7 +262,7 @@ def simulate(
     codes = hits(pos, quat, vel, speed, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params, turn)
     bcodes = hits(pos, quat, vel, speed, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
     kstart_w, width_w = wall_windows(objects.wall_f, times, cfg)
-    wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, params)
+    wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, WallParams.from_config(cfg))
 
     note_t = objects.note_f[:, K.F_TIME]
     dt_last = note_t.view(1, N) - times[:, -1:].expand(B, 1)
