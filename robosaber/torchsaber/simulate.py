@@ -2,7 +2,7 @@
 
 Typical use::
 
-    cfg = TorchSaberConfig.torchsaber(device="cuda")          # or TorchSaberConfig.game(...)
+    cfg = rule_set("torchsaber", device="cuda")               # or "game", "torchsaber_paper"
     objs = prepare_objects(difficulty, cfg)                    # once per map
     res = simulate(pos, quat, t0, objs.window(t_a, t_b), cfg, dead=dead[:, w.note_slice])
     res.reward                                                 # (B,) eq. 8 candidate score
@@ -13,11 +13,17 @@ song time ``t0[b] + k / fps``. Frame 0 is history only: cuts happen on the segme
 ``k >= 1`` (pass the last executed frame first when simulating a continuation). All outputs are torch
 tensors on the input device; the ``torchsaber`` path never leaves the device. The ``game`` totals
 (multiplier, energy) run on the host with one copy of the per-note results.
+
+:func:`simulate` is a list of steps: frame times and the dead mask, cut velocities and blade speeds,
+the game's note turn, the note / bomb / wall collision tests (Warp kernels or the torch reference),
+per-note decisions, swing scores by rule family (:data:`RULE_FAMILIES`), bomb and wall results,
+eq. 8, and the family's totals.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 import numpy as np
@@ -28,6 +34,7 @@ from robosaber.game.scoring import max_score
 from robosaber.motion.types import Motion3p
 from robosaber.torchsaber import kernels as K
 from robosaber.torchsaber import note_turn as NT
+from robosaber.torchsaber import placement as P
 from robosaber.torchsaber import reference as R
 from robosaber.torchsaber import score as S
 from robosaber.torchsaber import swing as SW
@@ -100,29 +107,6 @@ class SimResult:
             v = getattr(self, f.name)
             out[f.name] = v.detach().cpu().numpy() if isinstance(v, torch.Tensor) else v
         return out
-
-
-def _params(cfg: TorchSaberConfig) -> dict:
-    return {
-        "frame_dt": 1.0 / cfg.fps,
-        "saber_length": cfg.saber_length,
-        "n_kp": cfg.n_keypoints,
-        "appear_lo": cfg.appear_dt[0],
-        "appear_hi": cfg.appear_dt[1],
-        "coll_lo": max(cfg.collide_dt[0], cfg.appear_dt[0]),
-        "coll_hi": min(cfg.collide_dt[1], cfg.appear_dt[1]),
-        "x_offset": cfg.x_offset,
-        "far_offset": cfg.wall_far_offsets * cfg.x_offset,
-        "follow_head": int(cfg.x_follows_head),
-        "moving": int(cfg.moving_boxes),
-        "good_shift": cfg.good_box_shift,
-        "cos_tol": SW.cos_tolerance(cfg),
-        "stab_ratio": cfg.stab_ratio,
-        "min_speed": cfg.min_speed,
-        "small_good": int(cfg.small_box_good),
-        "rect": int(cfg.rect_sweep),
-        "look": int(cfg.look_at_head),
-    }
 
 
 def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig, n_frames: int) -> tuple[torch.Tensor, int]:
@@ -201,12 +185,71 @@ def simulate(
     implementation, for tests and benchmarks).
     """
     cfg = config or objects.config
+    tests = _backend(backend)
+    fr = _frames(pos, quat, t0, frame_times, objects, cfg)
+    dead_t = _dead_mask(dead, fr.B, objects.n_notes, objects.device)
+    vel, speed = _cut_kinematics(fr, cfg, tests.smoothed_speed)
+    turn = _note_turn(fr, objects, cfg)
+    hits = _collisions(fr, vel, speed, objects, dead_t, turn, cfg, tests)
+    notes = _decide_notes(hits, fr, objects, dead_t, cfg)
+    family = RULE_FAMILIES[cfg.rules]
+    swing = family.swing(fr, objects, notes, turn, cfg)
+    walls = _wall_results(hits, fr.F, cfg)
+    res = _result(notes, swing, _bomb_results(hits), walls, dead_t, hits, cfg)  # eq. 8
+    if family.totals is not None:  # the game's score, energy and fail state
+        family.totals(res, fr, objects, walls["frame_inside"], cfg)
+    return res
+
+
+# ------------------------------------------------------------------------------------ the steps
+@dataclass(frozen=True)
+class _Backend:
+    """The collision tests of one backend (kernels or the torch reference), same signatures."""
+
+    object_hits: Callable[..., torch.Tensor]
+    wall_tests: Callable[..., tuple[torch.Tensor, torch.Tensor]]
+    smoothed_speed: Callable[..., torch.Tensor]
+
+
+def _backend(name: str) -> _Backend:
+    # looked up on every call, not stored: benchmarks swap torch.compile'd reference functions in
+    if name == "warp":
+        return _Backend(K.launch_object_hits, K.launch_wall_tests, K.launch_smoothed_speed)
+    if name == "reference":
+        return _Backend(R.object_hits, R.wall_tests, R.smoothed_speed)
+    raise ValueError(f"backend must be 'warp' or 'reference', got {name!r}")
+
+
+@dataclass(frozen=True)
+class _Frames:
+    """One call's frames on the objects' device: poses (B, F, 3, 3) m / (B, F, 3, 4), song times
+    ``times_abs`` (B, F) float64 s, the same relative to the objects' ``t_ref`` as ``times`` float32
+    (what the kernels read), and whether they are uniform at ``cfg.fps``."""
+
+    pos: torch.Tensor
+    quat: torch.Tensor
+    times_abs: torch.Tensor
+    times: torch.Tensor
+    uniform: bool
+
+    @property
+    def B(self) -> int:
+        return int(self.pos.shape[0])
+
+    @property
+    def F(self) -> int:
+        return int(self.pos.shape[1])
+
+
+def _frames(
+    pos: torch.Tensor, quat: torch.Tensor, t0: float | torch.Tensor | None, frame_times: torch.Tensor | None,
+    objects: SimObjects, cfg: TorchSaberConfig,
+) -> _Frames:
+    """Poses as a batch and every frame's time, from ``t0`` (uniform frames) or ``frame_times``."""
     dev = objects.device
     pos, quat = _as_batch(pos, quat, dev)
     B, F = int(pos.shape[0]), int(pos.shape[1])
-    N, Nb = objects.n_notes, objects.n_bombs
-    uniform = frame_times is None
-    if uniform:
+    if frame_times is None:
         if t0 is None:
             raise ValueError("pass t0 (uniform frames) or frame_times")
         t0_abs = torch.as_tensor(t0, dtype=torch.float64).reshape(-1).to(dev).expand(B)
@@ -216,120 +259,209 @@ def simulate(
         times_abs = times_abs.reshape(-1, F).expand(B, F)
         if F > 1 and not bool((times_abs[:, 1:] > times_abs[:, :-1]).all()):
             raise ValueError("frame_times must be strictly increasing")
-        t0_abs = times_abs[:, 0]
     times = (times_abs - objects.t_ref).to(torch.float32).contiguous()
-    t0_rel = times[:, 0].contiguous()
+    return _Frames(pos, quat, times_abs, times, frame_times is None)
+
+
+def _dead_mask(dead: torch.Tensor | None, B: int, N: int, dev: torch.device) -> torch.Tensor:
+    """The (B, N) bool mask of notes cut before this call, from (N,), (1, N) or (B, N)."""
     if dead is None:
-        dead_t = torch.zeros((B, N), dtype=torch.bool, device=dev)
-    else:
-        dead_t = torch.as_tensor(dead, device=dev).to(torch.bool)
-        if N == 0:  # a window without notes: reshape(-1, 0) is ambiguous, and nothing can be dead
-            dead_t = torch.zeros((B, 0), dtype=torch.bool, device=dev)
-        elif dead_t.dim() == 1 or dead_t.shape[0] == 1:
-            dead_t = dead_t.reshape(-1, N).expand(B, N)
-        if dead_t.shape != (B, N):
-            raise ValueError(f"dead must be (N,) or (B, N) = ({B}, {N}), got {tuple(dead_t.shape)}")
-    dead_u8 = dead_t.to(torch.uint8).contiguous()
+        return torch.zeros((B, N), dtype=torch.bool, device=dev)
+    dead_t = torch.as_tensor(dead, device=dev).to(torch.bool)
+    if N == 0:  # a window without notes: reshape(-1, 0) is ambiguous, and nothing can be dead
+        return torch.zeros((B, 0), dtype=torch.bool, device=dev)
+    if dead_t.dim() == 1 or dead_t.shape[0] == 1:
+        dead_t = dead_t.reshape(-1, N).expand(B, N)
+    if dead_t.shape != (B, N):
+        raise ValueError(f"dead must be (N,) or (B, N) = ({B}, {N}), got {tuple(dead_t.shape)}")
+    return dead_t
+
+
+def _cut_kinematics(fr: _Frames, cfg: TorchSaberConfig, smoothed_speed: Callable[..., torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    """Cut velocity (B, F, 2, 3) m/s of both sabers' tips and the blade speed (B, F, 2) m/s the
+    speed gate reads (the game's smoothed blade speed with ``speed_smoothing``, else the velocity's norm)."""
+    vel = SW.cut_velocity(fr.pos, fr.quat, cfg, None if fr.uniform else fr.times_abs)
+    if not cfg.speed_smoothing:
+        return vel, vel.norm(dim=-1).contiguous()
+    hilt, u = SW.blade_frames(fr.pos, fr.quat)
+    return vel, smoothed_speed(hilt + cfg.saber_length * u, fr.times, cfg.speed_up_rate, cfg.speed_down_rate, cfg.speed_cap)
+
+
+def _windows(obj_time: torch.Tensor, fr: _Frames, cfg: TorchSaberConfig) -> tuple[torch.Tensor, int]:
+    """First frame (B, n) and width of each object's purview window on these frames."""
+    if fr.uniform:
+        return window_start(obj_time, fr.times[:, 0].contiguous(), cfg, fr.F)
+    return window_start_times(obj_time, fr.times, cfg)
+
+
+def _note_turn(fr: _Frames, objects: SimObjects, cfg: TorchSaberConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+    """The notes' own axes over their approach from the game's rotation recurrence (``look_at_head``
+    with ``note_turn``): ``(axes (B, N, S, 9), k0 (B, N), n (B, N))``, see :func:`robosaber.
+    torchsaber.kernels.launch_object_hits`; ``None`` without it."""
+    if not (cfg.look_at_head and cfg.note_turn and objects.n_notes):
+        return None
+    note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=objects.device)
+    rot, k0, n = NT.note_rotations(fr.pos[:, :, 0], fr.times, objects.note_f, note_abs, cfg)
+    return torch.cat(NT.note_axes(rot), dim=-1).contiguous(), k0, n
+
+
+@dataclass(frozen=True)
+class _Hits:
+    """The collision tests' raw results: per-(trajectory, object, window frame) bit sets of notes
+    and bombs with their windows' first frames, and per-(trajectory, wall, window frame) head
+    distances (m, NaN out of range) and inside flags."""
+
+    codes: torch.Tensor
+    kstart: torch.Tensor
+    bomb_codes: torch.Tensor
+    bomb_kstart: torch.Tensor
+    wall_dist: torch.Tensor
+    wall_inside: torch.Tensor
+    wall_kstart: torch.Tensor
+
+
+def _collisions(
+    fr: _Frames, vel: torch.Tensor, speed: torch.Tensor, objects: SimObjects, dead: torch.Tensor,
+    turn: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None, cfg: TorchSaberConfig, tests: _Backend,
+) -> _Hits:
+    """Run the note, bomb and wall tests of ``tests`` on the frames' windows."""
     params = HitParams.from_config(cfg)
-    vel = SW.cut_velocity(pos, quat, cfg, None if uniform else times_abs)
-    if cfg.speed_smoothing:
-        hilt_s, u_s = SW.blade_frames(pos, quat)
-        smooth = K.launch_smoothed_speed if backend == "warp" else R.smoothed_speed
-        speed = smooth(hilt_s + cfg.saber_length * u_s, times, cfg.speed_up_rate, cfg.speed_down_rate, cfg.speed_cap)
-    else:
-        speed = vel.norm(dim=-1).contiguous()
+    no_dead_b = torch.zeros((fr.B, objects.n_bombs), dtype=torch.uint8, device=objects.device)
+    kstart_n, width_n = _windows(objects.note_f[:, K.F_TIME], fr, cfg)
+    kstart_b, width_b = _windows(objects.bomb_f[:, K.F_TIME], fr, cfg)
+    kstart_w, width_w = wall_windows(objects.wall_f, fr.times, cfg)
+    dead_u8 = dead.to(torch.uint8).contiguous()
+    args = (fr.pos, fr.quat, vel, speed, fr.times)
+    codes = tests.object_hits(*args, objects.note_f, objects.note_i, dead_u8, kstart_n, width_n, params, turn)
+    bcodes = tests.object_hits(*args, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
+    wdist, winside = tests.wall_tests(fr.pos, fr.times, objects.wall_f, kstart_w, width_w, WallParams.from_config(cfg))
+    return _Hits(codes, kstart_n, bcodes, kstart_b, wdist, winside, kstart_w)
 
-    if uniform:
-        kstart_n, width = window_start(objects.note_f[:, K.F_TIME], t0_rel, cfg, F)
-        kstart_b, width_b = window_start(objects.bomb_f[:, K.F_TIME], t0_rel, cfg, F)
-    else:
-        kstart_n, width = window_start_times(objects.note_f[:, K.F_TIME], times, cfg)
-        kstart_b, width_b = window_start_times(objects.bomb_f[:, K.F_TIME], times, cfg)
-    no_dead_b = torch.zeros((B, Nb), dtype=torch.uint8, device=dev)
-    if backend == "warp":
-        hits = K.launch_object_hits
-        walls = K.launch_wall_tests
-    elif backend == "reference":
-        hits = R.object_hits
-        walls = R.wall_tests
-    else:
-        raise ValueError(f"backend must be 'warp' or 'reference', got {backend!r}")
-    turn = None
-    if cfg.is_game and cfg.look_at_head and cfg.note_turn and N:
-        note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=dev)
-        rot, t_k0, t_n = NT.note_rotations(pos[:, :, 0], times, objects.note_f, note_abs, cfg)
-        turn = (torch.cat(NT.note_axes(rot), dim=-1).contiguous(), t_k0, t_n)
-    codes = hits(pos, quat, vel, speed, times, objects.note_f, objects.note_i, dead_u8, kstart_n, width, params, turn)
-    bcodes = hits(pos, quat, vel, speed, times, objects.bomb_f, objects.bomb_i, no_dead_b, kstart_b, width_b, params)
-    kstart_w, width_w = wall_windows(objects.wall_f, times, cfg)
-    wdist, winside = walls(pos, times, objects.wall_f, kstart_w, width_w, WallParams.from_config(cfg))
 
-    note_t = objects.note_f[:, K.F_TIME]
-    dt_last = note_t.view(1, N) - times[:, -1:].expand(B, 1)
-    colour = objects.note_i[:, K.I_COLOUR]
-    d = S.decide_notes(codes, kstart_n, dead_t, colour, dt_last, cfg)
-    hit_frame = d["hit_frame"]
-    good = d["outcome"] == S.GOOD
-    hf = hit_frame.clamp(min=0)
-    hit_time = torch.where(hit_frame >= 0, torch.gather(times_abs, 1, hf), torch.nan)
+def _decide_notes(hits: _Hits, fr: _Frames, objects: SimObjects, dead: torch.Tensor, cfg: TorchSaberConfig) -> dict[str, torch.Tensor]:
+    """:func:`robosaber.torchsaber.score.decide_notes` plus ``hit_time`` (B, N) song seconds (NaN: none)."""
+    N = objects.n_notes
+    dt_last = objects.note_f[:, K.F_TIME].view(1, N) - fr.times[:, -1:].expand(fr.B, 1)
+    d = S.decide_notes(hits.codes, hits.kstart, dead, objects.note_i[:, K.I_COLOUR], dt_last, cfg)
+    hf = d["hit_frame"].clamp(min=0)
+    d["hit_time"] = torch.where(d["hit_frame"] >= 0, torch.gather(fr.times_abs, 1, hf), torch.nan)
+    return d
 
-    hilt, u = SW.blade_frames(pos, quat)
+
+# ------------------------------------------------------------------- swing scores by rule family
+@dataclass(frozen=True)
+class _Swing:
+    """Per-note swing results (B, N): the pre and post terms or ratings, the swing score, and the
+    family's extra :class:`SimResult` fields."""
+
+    pre: torch.Tensor
+    post: torch.Tensor
+    swing: torch.Tensor
+    extra: dict[str, torch.Tensor]
+
+
+def _swing_torchsaber(fr: _Frames, objects: SimObjects, notes: dict, turn, cfg: TorchSaberConfig) -> _Swing:
+    """The released code's swing score of good cuts (:func:`robosaber.torchsaber.swing.torchsaber_swing`)."""
+    _, u = SW.blade_frames(fr.pos, fr.quat)
     cut_dir = SW.cut_axes(objects.note_f[:, K.F_COS], objects.note_f[:, K.F_SIN])
-    extra: dict = {}
-    if cfg.is_game:
-        # note centre at the cut frame (game placement: jump arc, x toward the head)
-        dt_cut = note_t.view(1, N) - torch.gather(times, 1, hf)
-        head_x = torch.gather(pos[:, :, 0, 0], 1, hf) if cfg.x_follows_head else torch.zeros_like(dt_cut)
-        head_x = head_x * R.head_weight(dt_cut, objects.note_f[:, K.F_RT].view(1, N))
-        cx = dt_cut * objects.note_f[:, K.F_NJS].view(1, N) + cfg.x_offset + head_x
-        cz = objects.note_f[:, K.F_Z].view(1, N) - 0.5 * objects.note_f[:, K.F_G].view(1, N) * dt_cut * dt_cut
-        cy = objects.note_f[:, K.F_Y].view(1, N).expand(B, N)
-        centre = torch.stack([cx, cy, cz], dim=-1)
-        fwd = None
-        if cfg.look_at_head:
-            # the note's forward axis as the kernel turns it: from the head (height pulled 80 % toward
-            # the note's) to the note
-            head = torch.gather(pos[:, :, 0], 1, hf[..., None].expand(B, N, 3))
-            # frozen from the hit time on, as in the kernel
-            late = (dt_cut < 0)[..., None]
-            hit_pos = torch.stack([cfg.x_offset + torch.gather(pos[:, :, 0, 0], 1, hf), cy, objects.note_f[:, K.F_Z].view(1, N).expand(B, N)], dim=-1)
-            look_at = torch.where(late, hit_pos, centre)
-            eye = torch.stack([head[..., 0], head[..., 1], head[..., 2] + 0.8 * (look_at[..., 2] - head[..., 2])], dim=-1)
-            fwd = look_at - eye
-            fwd = fwd / fwd.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-            if turn is not None:
-                ax, t_k0, t_n = turn
-                i = torch.minimum((hf - t_k0.long()).clamp(min=0), (t_n.long() - 1).clamp(min=0)).clamp(max=ax.shape[2] - 1)
-                fwd_turn = torch.gather(ax, 2, i[..., None, None].expand(B, N, 1, 9))[:, :, 0, 0:3]
-                fwd = torch.where((t_n > 0)[..., None], fwd_turn, fwd)
-        pre, post, dist = SW.game_ratings(hilt, u, hit_frame, d["saber"], centre, times, cfg, note_forward=fwd)
-        pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
-        maxcut = S._table(dev)[objects.scoring_t.clamp(0, 12)].sum(-1).view(1, N)
-        swing = torch.where(good & (maxcut > 0), pts["cut_score"].float() / maxcut.clamp(min=1).float(), 0.0)
-        extra.update(cut_distance=dist, **pts)
-    else:
-        good_frame = torch.where(good, hit_frame, -1)
-        pre, post, swing = SW.torchsaber_swing(u, good_frame, colour.clamp(0, 1), cut_dir, note_t, times, cfg)
+    good_frame = torch.where(notes["outcome"] == S.GOOD, notes["hit_frame"], -1)
+    colour = objects.note_i[:, K.I_COLOUR].clamp(0, 1)
+    pre, post, swing = SW.torchsaber_swing(u, good_frame, colour, cut_dir, objects.note_f[:, K.F_TIME], fr.times, cfg)
+    return _Swing(pre, post, swing, {})
 
-    alive_appeared = d["appeared"] & ~dead_t
-    n_opp = alive_appeared.sum(-1)
-    r_ts = swing.sum(-1) / n_opp.clamp(min=1)
 
-    # bombs: frame-weighted hit ratio, as the released code
-    b_app = (bcodes & K.BIT_APPEAR) != 0
-    b_hitf = (bcodes & (K.BIT_BAD0 | K.BIT_BAD1)) != 0
-    r_bomb = b_hitf.sum((-1, -2)).float() / (b_app.sum((-1, -2)).float() + 1e-7)
-    Wb = bcodes.shape[-1]
-    first_b = torch.where(b_hitf, torch.arange(Wb, device=dev), Wb).amin(-1) if Wb else torch.zeros((B, Nb), device=dev, dtype=torch.long)
-    bomb_hit = b_hitf.any(-1)
-    bomb_hit_frame = torch.where(bomb_hit, kstart_b.long() + first_b, -1)
+def _note_at_cut(
+    fr: _Frames, objects: SimObjects, hit_frame: torch.Tensor, turn, cfg: TorchSaberConfig
+) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """Centre (B, N, 3) m and forward axis (B, N, 3, ``None`` without ``look_at_head``) of each
+    note on its cut frame, by the kernels' placement and look-at rules (:mod:`.placement`)."""
+    B, N = hit_frame.shape
+    hf = hit_frame.clamp(min=0)
+    dt_cut = objects.note_f[:, K.F_TIME].view(1, N) - torch.gather(fr.times, 1, hf)
+    head = torch.gather(fr.pos[:, :, 0], 1, hf[..., None].expand(B, N, 3))
+    head_x = head[..., 0] if cfg.x_follows_head else torch.zeros_like(dt_cut)
+    place = P.NotePlacement.of(objects.note_f, 1, N)
+    centre = P.note_centre(place, dt_cut, cfg.x_offset, head_x)
+    if not cfg.look_at_head:
+        return centre, None
+    return centre, P.note_axes(place, dt_cut, head, cfg.x_offset, head_x, True, turn, hf)[0]
 
-    # walls: mean over frames of the mean over in-range walls; default when no wall is in range.
-    # The kernel covers each wall's own frames (B, M, W); per-frame sums are scattered back to (B, F).
+
+def _swing_game(fr: _Frames, objects: SimObjects, notes: dict, turn, cfg: TorchSaberConfig) -> _Swing:
+    """The game's cut ratings, points and cut score of good cuts; swing = cut score / its maximum."""
+    hilt, u = SW.blade_frames(fr.pos, fr.quat)
+    centre, fwd = _note_at_cut(fr, objects, notes["hit_frame"], turn, cfg)
+    pre, post, dist = SW.game_ratings(hilt, u, notes["hit_frame"], notes["saber"], centre, fr.times, cfg, note_forward=fwd)
+    good = notes["outcome"] == S.GOOD
+    pts = S.cut_points(objects.scoring_t, pre, post, dist, good, cfg)
+    maxcut = S._table(objects.device)[objects.scoring_t.clamp(0, 12)].sum(-1).view(1, objects.n_notes)
+    swing = torch.where(good & (maxcut > 0), pts["cut_score"].float() / maxcut.clamp(min=1).float(), 0.0)
+    return _Swing(pre, post, swing, {"cut_distance": dist, **pts})
+
+
+def _game_totals(res: SimResult, fr: _Frames, objects: SimObjects, frame_inside: torch.Tensor, cfg: TorchSaberConfig) -> None:
+    """The game's score (combo multiplier), energy and fail state per trajectory, on the host
+    (:func:`robosaber.torchsaber.score.game_totals`; ``frame_inside`` (B, F): the head inside any
+    wall), written into ``res``."""
+    dev = objects.device
+    bomb_t = torch.where(res.bomb_hit, torch.gather(fr.times_abs, 1, res.bomb_hit_frame.clamp(min=0)), torch.nan)
+    tot = S.game_totals(
+        res.outcome.cpu().numpy(),
+        res.hit_time.cpu().numpy(),
+        objects.note_time,
+        res.cut_score.cpu().numpy(),
+        objects.note_kind == 1,
+        bomb_t.cpu().numpy(),
+        frame_inside.cpu().numpy(),
+        fr.times_abs.cpu().numpy(),
+        cfg,
+    )
+    for k, v in tot.items():
+        setattr(res, k, torch.as_tensor(v).to(dev))
+    res.max_score = int(max_score(objects.note_time, objects.note_scoring)) if objects.n_notes else 0
+
+
+@dataclass(frozen=True)
+class RuleFamily:
+    """How a scoring family (``TorchSaberConfig.rules``) turns decided notes into scores: ``swing``
+    per note, then optional ``totals`` per trajectory beyond eq. 8 (score, energy, fail)."""
+
+    swing: Callable[[_Frames, SimObjects, dict, object, TorchSaberConfig], _Swing]
+    totals: Callable[[SimResult, _Frames, SimObjects, torch.Tensor, TorchSaberConfig], None] | None
+
+
+RULE_FAMILIES: dict[str, RuleFamily] = {
+    "torchsaber": RuleFamily(_swing_torchsaber, None),
+    "game": RuleFamily(_swing_game, _game_totals),
+}
+
+
+# ------------------------------------------------------------------------- bombs, walls, totals
+def _bomb_results(hits: _Hits) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``r_bomb`` (B,): the frame-weighted hit ratio, as the released code; ``bomb_hit`` (B, Nb) and
+    the first hit frame (-1: none)."""
+    bcodes = hits.bomb_codes
+    B, Nb, Wb = bcodes.shape
+    appeared = (bcodes & K.BIT_APPEAR) != 0
+    hit_f = (bcodes & (K.BIT_BAD0 | K.BIT_BAD1)) != 0
+    r_bomb = hit_f.sum((-1, -2)).float() / (appeared.sum((-1, -2)).float() + 1e-7)
+    dev = bcodes.device
+    first = torch.where(hit_f, torch.arange(Wb, device=dev), Wb).amin(-1) if Wb else torch.zeros((B, Nb), device=dev, dtype=torch.long)
+    bomb_hit = hit_f.any(-1)
+    return r_bomb, bomb_hit, torch.where(bomb_hit, hits.bomb_kstart.long() + first, -1)
+
+
+def _wall_results(hits: _Hits, F: int, cfg: TorchSaberConfig) -> dict[str, torch.Tensor]:
+    """``r_obstacle`` (B,): mean over frames of the mean head distance (m) over the walls in range
+    (``obstacle_default`` when none ever is); per wall ``wall_head_inside`` (any frame) and the
+    mean ``wall_distance`` (NaN never in range); per frame ``inside`` any wall (B, F)."""
+    wdist, winside = hits.wall_dist, hits.wall_inside
+    B, M, Ww = wdist.shape
+    dev = wdist.device
     in_range = ~torch.isnan(wdist)
     wsum = torch.where(in_range, wdist, 0.0)
-    M, Ww = wdist.shape[1], wdist.shape[2]
-    kw = (kstart_w.long()[..., None] + torch.arange(Ww, device=dev)).clamp(0, F - 1).reshape(B, M * Ww)
+    # the kernel covers each wall's own frames (B, M, W); per-frame sums are scattered back to (B, F)
+    kw = (hits.wall_kstart.long()[..., None] + torch.arange(Ww, device=dev)).clamp(0, F - 1).reshape(B, M * Ww)
     frame_sum = torch.zeros((B, F), dtype=wsum.dtype, device=dev).scatter_add_(1, kw, wsum.reshape(B, -1))
     frame_cnt = torch.zeros((B, F), dtype=torch.long, device=dev).scatter_add_(1, kw, in_range.reshape(B, -1).long())
     frame_inside = torch.zeros((B, F), dtype=torch.long, device=dev).scatter_add_(1, kw, winside.reshape(B, -1).long()) > 0
@@ -337,54 +469,48 @@ def simulate(
     per_frame = frame_sum / frame_cnt.clamp(min=1)
     r_obs = torch.where(has_wall, per_frame, 0.0).sum(1) / has_wall.sum(1).clamp(min=1)
     r_obs = torch.where(has_wall.any(1), r_obs, torch.full_like(r_obs, cfg.obstacle_default))
-    wall_inside_any = winside.any(-1) if winside.numel() else torch.zeros(wdist.shape[:2], dtype=torch.bool, device=dev)
+    inside_any = winside.any(-1) if winside.numel() else torch.zeros((B, M), dtype=torch.bool, device=dev)
     n_frames_in = in_range.sum(-1)
-    wall_distance = torch.where(n_frames_in > 0, wsum.sum(-1) / n_frames_in.clamp(min=1), torch.nan)
+    distance = torch.where(n_frames_in > 0, wsum.sum(-1) / n_frames_in.clamp(min=1), torch.nan)
+    return {"r_obstacle": r_obs, "inside_any": inside_any.bool(), "distance": distance, "frame_inside": frame_inside}
 
-    reward = cfg.reward_constant + r_ts - cfg.lambda_bomb * r_bomb + cfg.lambda_obstacle * r_obs
-    res = SimResult(
-        outcome=d["outcome"],
-        hit_frame=hit_frame,
-        hit_time=hit_time,
-        saber=d["saber"],
-        direction_ok=d["direction_ok"],
-        speed_ok=d["speed_ok"],
-        pre_rating=pre,
-        post_rating=post,
-        swing=swing,
+
+def _result(
+    notes: dict, swing: _Swing, bombs: tuple[torch.Tensor, torch.Tensor, torch.Tensor], walls: dict[str, torch.Tensor],
+    dead: torch.Tensor, hits: _Hits, cfg: TorchSaberConfig,
+) -> SimResult:
+    """The :class:`SimResult` with eq. 8: ``reward = c + r_TS - lambda_bomb r_bomb + lambda_obstacle
+    r_obstacle``, ``r_TS`` the swing scores summed over the notes that appeared alive."""
+    n_opp = (notes["appeared"] & ~dead).sum(-1)
+    r_ts = swing.swing.sum(-1) / n_opp.clamp(min=1)
+    r_bomb, bomb_hit, bomb_hit_frame = bombs
+    reward = cfg.reward_constant + r_ts - cfg.lambda_bomb * r_bomb + cfg.lambda_obstacle * walls["r_obstacle"]
+    return SimResult(
+        outcome=notes["outcome"],
+        hit_frame=notes["hit_frame"],
+        hit_time=notes["hit_time"],
+        saber=notes["saber"],
+        direction_ok=notes["direction_ok"],
+        speed_ok=notes["speed_ok"],
+        pre_rating=swing.pre,
+        post_rating=swing.post,
+        swing=swing.swing,
         bomb_hit=bomb_hit,
         bomb_hit_frame=bomb_hit_frame,
-        wall_head_inside=wall_inside_any.bool(),
-        wall_distance=wall_distance,
+        wall_head_inside=walls["inside_any"],
+        wall_distance=walls["distance"],
         r_ts=r_ts,
         r_bomb=r_bomb,
-        r_obstacle=r_obs,
+        r_obstacle=walls["r_obstacle"],
         reward=reward,
         n_opportunities=n_opp,
-        n_good=good.sum(-1),
-        n_bad=(d["outcome"] == S.BAD).sum(-1),
-        n_miss=S.missed(d["outcome"]).sum(-1),
-        codes=codes,
-        kstart=kstart_n,
-        **extra,
+        n_good=(notes["outcome"] == S.GOOD).sum(-1),
+        n_bad=(notes["outcome"] == S.BAD).sum(-1),
+        n_miss=S.missed(notes["outcome"]).sum(-1),
+        codes=hits.codes,
+        kstart=hits.kstart,
+        **swing.extra,
     )
-    if cfg.is_game:
-        bomb_t = torch.where(bomb_hit, torch.gather(times_abs, 1, bomb_hit_frame.clamp(min=0)), torch.nan)
-        tot = S.game_totals(
-            res.outcome.cpu().numpy(),
-            hit_time.cpu().numpy(),
-            objects.note_time,
-            res.cut_score.cpu().numpy(),
-            objects.note_kind == 1,
-            bomb_t.cpu().numpy(),
-            frame_inside.cpu().numpy(),
-            times_abs.cpu().numpy(),
-            cfg,
-        )
-        for k, v in tot.items():
-            setattr(res, k, torch.as_tensor(v).to(dev))
-        res.max_score = int(max_score(objects.note_time, objects.note_scoring)) if N else 0
-    return res
 
 
 def score_motion(
