@@ -21,15 +21,16 @@ defaults in :meth:`TorchSaberConfig.game` are the result.
 from __future__ import annotations
 
 import time
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
+import torch
 
 from robosaber.errors import InputError
-from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, Recording
 from robosaber.game.mirror import mirror_difficulty
 from robosaber.game.objects import Difficulty
+from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, NoteEvents, Recording
 from robosaber.game.replay_score import recompute_score, scoring_type_of
 from robosaber.game.scoring import score_def
 from robosaber.motion.frames import split_frames, unity_to_ts_pos, unity_to_ts_quat
@@ -39,8 +40,6 @@ from robosaber.motion.types import Motion3p
 from robosaber.torchsaber import score as S
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.objects import prepare_objects
-import torch
-
 from robosaber.torchsaber.simulate import score_motion, simulate
 
 RECORDED_NAMES = {EVENT_GOOD: "good", EVENT_BAD: "bad", EVENT_MISS: "miss"}
@@ -144,6 +143,19 @@ def compare_with_recording(
     cfg = config_for(recording, config)
     use_raw = cfg.is_game if raw is None else raw
     diff = mirror_difficulty(difficulty) if recording.left_handed else difficulty
+    res, rows, sim_s = _simulate_recording(recording, diff, cfg, use_raw)
+    tally = _Tally()
+    notes = _compare_notes(recording, diff, res, rows, cfg, tally)
+    out = _summary(recording, cfg, use_raw, res, tally)
+    out.update(sim_seconds=sim_s, total_seconds=time.perf_counter() - t_start, notes=notes)
+    return out
+
+
+def _simulate_recording(
+    recording: Recording, diff: Difficulty, cfg: TorchSaberConfig, use_raw: bool
+) -> tuple[dict[str, Any], slice, float]:
+    """The simulation of the recording's motion (``SimResult.to_numpy()``), the rows of the
+    difficulty's notes it covers (its objects' window) and the seconds it took."""
     objs = prepare_objects(diff, cfg)
     t_sim = time.perf_counter()
     if use_raw:
@@ -156,41 +168,49 @@ def compare_with_recording(
         res = score_motion(motion, diff, cfg, objects=objs).to_numpy()
     sim_s = time.perf_counter() - t_sim
     # the window's rows are a slice of the difficulty's notes
-    res_slice_start = w.note_slice.start or 0
-    n_win = w.n_notes
+    first = w.note_slice.start or 0
+    return res, slice(first, first + w.n_notes), sim_s
 
+
+@dataclass
+class _Tally:
+    """What the per-note comparison collects for the summary."""
+
+    recorded: list[str] = field(default_factory=list)
+    simulated: list[str] = field(default_factory=list)
+    cut_err: list[float] = field(default_factory=list)
+    pre_sim: list[float] = field(default_factory=list)
+    pre_rec: list[float] = field(default_factory=list)
+    post_sim: list[float] = field(default_factory=list)
+    post_rec: list[float] = field(default_factory=list)
+    #: recorded good cuts, and those whose (all, pre, post, accuracy) points the simulation reproduces
+    n_good: int = 0
+    exact: list[int] = field(default_factory=lambda: [0, 0, 0, 0])
+
+
+def _compare_notes(
+    recording: Recording, diff: Difficulty, res: dict[str, Any], rows: slice, cfg: TorchSaberConfig, tally: _Tally
+) -> list[dict[str, Any]]:
+    """One dict per recorded note event (recorded and simulated outcome, cut time, ratings and
+    points), matched to the difficulty's notes by BSOR note id; ``tally`` collects the summary's data."""
     ev = recording.notes
-    is_note = np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD, EVENT_MISS))
-    ev_idx = np.flatnonzero(is_note)
+    ev_idx = np.flatnonzero(np.isin(ev.event_type, (EVENT_GOOD, EVENT_BAD, EVENT_MISS)))
     match = _match(diff.notes.note_id, diff.notes.time_s, ev.note_id[ev_idx], ev.spawn_time[ev_idx].astype(np.float64))
     notes: list[dict[str, Any]] = []
-    rec_out, sim_out = [], []
-    cut_err, pre_sim, pre_rec, post_sim, post_rec = [], [], [], [], []
-    exact_all = exact_pre = exact_post = exact_acc = 0
-    n_rec_good = 0
     for e, m in zip(ev_idx, match):
         rec_o = RECORDED_NAMES[int(ev.event_type[e])]
-        j = m - res_slice_start
-        if m < 0 or j < 0 or j >= n_win:
-            sim_o, row = "unmatched", None
-        else:
-            row = j
-            o = int(res["outcome"][0, j])
-            sim_o = S.PLAYER_OUTCOMES.get(o, "miss")
-        d: dict[str, Any] = {
-            "note_id": int(ev.note_id[e]),
-            "time_s": float(ev.spawn_time[e]),
-            "recorded": rec_o,
-            "simulated": sim_o,
-        }
-        rec_out.append(rec_o)
-        sim_out.append(sim_o)
+        j = m - rows.start
+        row = j if m >= 0 and 0 <= j < rows.stop - rows.start else None
+        sim_o = "unmatched" if row is None else S.PLAYER_OUTCOMES.get(int(res["outcome"][0, row]), "miss")
+        d: dict[str, Any] = {"note_id": int(ev.note_id[e]), "time_s": float(ev.spawn_time[e]), "recorded": rec_o, "simulated": sim_o}
+        tally.recorded.append(rec_o)
+        tally.simulated.append(sim_o)
         if row is not None:
             ht = float(res["hit_time"][0, row])
             d["sim_hit_time_s"] = _f(ht)
             if rec_o != "miss" and sim_o in ("good", "bad"):
                 d["cut_time_error_s"] = ht - float(ev.event_time[e])
-                cut_err.append(abs(d["cut_time_error_s"]))
+                tally.cut_err.append(abs(d["cut_time_error_s"]))
             d["sim_pre_rating"] = _f(res["pre_rating"][0, row])
             d["sim_post_rating"] = _f(res["post_rating"][0, row])
             d["sim_saber"] = int(res["saber"][0, row])
@@ -199,32 +219,44 @@ def compare_with_recording(
             d["rec_post_rating"] = float(ev.after_cut_rating[e])
             d["rec_cut_distance"] = float(ev.cut_distance_to_center[e])
         if rec_o == "good":
-            n_rec_good += 1
-            st = scoring_type_of(int(ev.note_id[e]))
-            rp = _points(st, float(ev.before_cut_rating[e]), float(ev.after_cut_rating[e]), float(ev.cut_distance_to_center[e]))
-            d["rec_points"] = list(rp)
-            if row is not None and sim_o == "good":
-                pre_sim.append(d["sim_pre_rating"])
-                post_sim.append(d["sim_post_rating"])
-                rb, ra = float(ev.before_cut_rating[e]), float(ev.after_cut_rating[e])
-                pre_rec.append(rb if cfg.is_game else min(max(rb, 0.0), 1.0))
-                post_rec.append(ra if cfg.is_game else min(max(ra, 0.0), 1.0))
-                if cfg.is_game:
-                    sp = (int(res["pre_points"][0, row]), int(res["post_points"][0, row]), int(res["acc_points"][0, row]))
-                    d["sim_points"] = list(sp)
-                    d["sim_cut_distance"] = _f(res["cut_distance"][0, row])
-                    exact_pre += sp[0] == rp[0]
-                    exact_post += sp[1] == rp[1]
-                    exact_acc += sp[2] == rp[2]
-                    exact_all += sp == rp
+            _compare_good_cut(d, ev, e, res, row, sim_o, cfg, tally)
         notes.append(d)
+    return notes
 
-    rec_a, sim_a = np.array(rec_out), np.array(sim_out)
+
+def _compare_good_cut(
+    d: dict[str, Any], ev: NoteEvents, e: int, res: dict[str, Any], row: int | None, sim_o: str, cfg: TorchSaberConfig, tally: _Tally
+) -> None:
+    """The recorded good cut ``e``'s points, and (when simulated good too) the rating pairs and,
+    for the ``game`` rules, the simulated points; into ``d`` and ``tally``."""
+    tally.n_good += 1
+    rb, ra = float(ev.before_cut_rating[e]), float(ev.after_cut_rating[e])
+    rp = _points(scoring_type_of(int(ev.note_id[e])), rb, ra, float(ev.cut_distance_to_center[e]))
+    d["rec_points"] = list(rp)
+    if row is None or sim_o != "good":
+        return
+    tally.pre_sim.append(d["sim_pre_rating"])
+    tally.post_sim.append(d["sim_post_rating"])
+    # torchsaber's pre / post terms are clipped to [0, 1]; the game's ratings are not
+    tally.pre_rec.append(rb if cfg.is_game else min(max(rb, 0.0), 1.0))
+    tally.post_rec.append(ra if cfg.is_game else min(max(ra, 0.0), 1.0))
+    if cfg.is_game:
+        sp = (int(res["pre_points"][0, row]), int(res["post_points"][0, row]), int(res["acc_points"][0, row]))
+        d["sim_points"] = list(sp)
+        d["sim_cut_distance"] = _f(res["cut_distance"][0, row])
+        for i, same in enumerate((sp == rp, sp[0] == rp[0], sp[1] == rp[1], sp[2] == rp[2])):
+            tally.exact[i] += same
+
+
+def _summary(recording: Recording, cfg: TorchSaberConfig, use_raw: bool, res: dict[str, Any], tally: _Tally) -> dict[str, Any]:
+    """The comparison's totals (the keys of :func:`compare_with_recording` before ``sim_seconds``)."""
+    rec_a, sim_a = np.array(tally.recorded), np.array(tally.simulated)
     agree = float(np.mean(rec_a == sim_a)) if len(rec_a) else None
     mistakes = rec_a != "good"
     confusion = {r: {s: int(np.sum((rec_a == r) & (sim_a == s))) for s in ("good", "bad", "miss", "unmatched")} for r in ("good", "bad", "miss")}
-    err = np.array(cut_err)
-    out: dict[str, Any] = {
+    err = np.array(tally.cut_err)
+    n_good = max(tally.n_good, 1)
+    return {
         "recording_id": recording.recording_id,
         "map_hash": recording.map_hash,
         "difficulty": recording.difficulty,
@@ -239,7 +271,7 @@ def compare_with_recording(
         "simulated_max_score": res["max_score"] if cfg.is_game else None,
         "stored_score": recording.stored_score,
         "recomputed_score": int(recompute_score(recording)),
-        "n_notes": int(len(rec_a)),
+        "n_notes": len(rec_a),
         "note_agreement": agree,
         "confusion": confusion,
         "mistakes": int(mistakes.sum()),
@@ -247,23 +279,14 @@ def compare_with_recording(
         "good_recorded": int(np.sum(rec_a == "good")),
         "good_flagged": int(np.sum((rec_a == "good") & (sim_a != "good"))),
         "cut_time_error_s": {"median": _f(np.median(err)) if len(err) else None, "p95": _f(np.percentile(err, 95)) if len(err) else None},
-        "rating_corr_pre": _corr(np.array(pre_sim, dtype=float), np.array(pre_rec, dtype=float)),
-        "rating_corr_post": _corr(np.array(post_sim, dtype=float), np.array(post_rec, dtype=float)),
+        "rating_corr_pre": _corr(np.array(tally.pre_sim, dtype=float), np.array(tally.pre_rec, dtype=float)),
+        "rating_corr_post": _corr(np.array(tally.post_sim, dtype=float), np.array(tally.post_rec, dtype=float)),
         "points_exact": (
-            {
-                "all": exact_all / max(n_rec_good, 1),
-                "pre": exact_pre / max(n_rec_good, 1),
-                "post": exact_post / max(n_rec_good, 1),
-                "acc": exact_acc / max(n_rec_good, 1),
-            }
+            {"all": tally.exact[0] / n_good, "pre": tally.exact[1] / n_good, "post": tally.exact[2] / n_good, "acc": tally.exact[3] / n_good}
             if cfg.is_game
             else None
         ),
-        "sim_seconds": sim_s,
-        "total_seconds": time.perf_counter() - t_start,
-        "notes": notes,
     }
-    return out
 
 
 def _f(x: Any) -> float | None:
