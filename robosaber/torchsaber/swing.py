@@ -239,6 +239,105 @@ def _angle_deg(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return torch.rad2deg(torch.acos(cos.clamp(-1.0, 1.0)))
 
 
+class _SwingWalk:
+    """The cutting saber's per-frame blade segments of one :func:`game_ratings` call: segment angles
+    (deg) and plane normals (:func:`segment_angles_normals`), frame times (s), and the weighted
+    angle sums the before / after cut ratings walk over (``SaberMovementData.ComputeSwingRating``)."""
+
+    def __init__(self, hilt: torch.Tensor, u: torch.Tensor, saber: torch.Tensor, times: torch.Tensor, cfg: TorchSaberConfig) -> None:
+        self.B, self.F = u.shape[:2]
+        self.cfg = cfg
+        self.times = times
+        self.ang, self.nrm = segment_angles_normals(hilt, u, cfg.saber_length)  # (B, F, 2), (B, F, 2, 3)
+        # most frames any swing window can span (one host sync; robust to jittery raw frame times)
+        tc = times.contiguous()
+        reach = torch.searchsorted(tc, tc + cfg.swing_window_s) - torch.arange(self.F, device=u.device)
+        self.win = min(int(reach.max()) + 2, self.F)
+        self.steps = torch.arange(0, self.win, device=u.device)
+        self.s_idx = saber.clamp(0, 1).long()
+
+    def pick(self, x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
+        """``x`` (B, F, 2, ...) of the cutting saber at frames (B, N, W)."""
+        return _gather_saber(x, frames, self.s_idx)
+
+    def tpick(self, frames: torch.Tensor) -> torch.Tensor:
+        """Times (s) of frames (B, N, ...)."""
+        return torch.gather(self.times, 1, frames.clamp(0, self.F - 1).reshape(self.B, -1)).view(frames.shape)
+
+    def accumulate(self, frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
+        """Weighted angle sum over ``frames`` (B, N, W) while ``inside`` and the segment normal stays
+        within ``normal_stop_deg`` of ``ref_normal`` (B, N, 3); ``first`` (B, N) replaces step 0's
+        angle (the split crossing segment, weight 1)."""
+        cfg = self.cfg
+        a = self.pick(self.ang, frames)
+        n = self.pick(self.nrm, frames)
+        cosd = (n * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
+        diff = torch.rad2deg(torch.acos(cosd))
+        ok = inside & (diff <= cfg.normal_stop_deg) & ~torch.isnan(diff)
+        w = _normal_weight(diff.nan_to_num(180.0), cfg)
+        if first is not None:
+            a = torch.cat([first[..., None], a[..., 1:]], dim=-1)
+            w = torch.cat([torch.ones_like(w[..., :1]), w[..., 1:]], dim=-1)
+            ok = torch.cat([inside[..., :1], ok[..., 1:]], dim=-1)
+        ok = torch.cumprod(ok.to(torch.int8), dim=-1).bool()
+        return torch.where(ok, a * w, 0.0).sum(-1)
+
+    def walk_back(self, r: torch.Tensor, first: torch.Tensor | None) -> torch.Tensor:
+        """Before-cut rating walking back from rating frame ``r`` (B, N)."""
+        back = r[..., None] - self.steps  # rating frame and earlier
+        t_r = self.tpick(r[..., None])
+        # frame j (walking back) is added while the previously added frame j + 1 is within the window
+        prev_t = self.tpick((back + 1).clamp(max=self.F - 1))
+        inside_b = (back >= 1) & ((self.steps == 0) | (t_r - prev_t < self.cfg.swing_window_s))
+        return self.accumulate(back.clamp(min=0), inside_b, self.pick(self.nrm, r[..., None])[:, :, 0], first) / self.cfg.pre_full_deg
+
+    def walk_forward(self, start: torch.Tensor, ref: torch.Tensor, ref_normal: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
+        """After-cut rating over frames ``start`` (B, N, W) up to ``swing_window_s`` after frame ``ref`` (B, N)."""
+        inside = (start <= self.F - 1) & (self.tpick(start) - self.tpick(ref[..., None]) <= self.cfg.swing_window_s)
+        return self.accumulate(start.clamp(max=self.F - 1), inside, ref_normal, first) / self.cfg.post_full_deg
+
+
+def _crossing_ratings(
+    walk: _SwingWalk, hilt: torch.Tensor, u: torch.Tensor, c: torch.Tensor, n_cut: torch.Tensor,
+    note_centre: torch.Tensor, note_forward: torch.Tensor | None,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Before / after ratings around the frame whose tip segment crosses the note plane
+    (``cfg.plane_crossing``, see :func:`game_ratings`); ``c`` (B, N) cut frames, ``n_cut`` their normals."""
+    B, N = c.shape
+    F, win, steps = walk.F, walk.win, walk.steps
+    dev = u.device
+    fwd_axis = note_forward if note_forward is not None else torch.tensor([1.0, 0.0, 0.0], device=dev).expand(B, N, 3)
+    p_n = torch.linalg.cross(n_cut, fwd_axis, dim=-1)  # note plane normal
+    frames = (c[..., None] - 1 + torch.arange(0, win + 1, device=dev)).clamp(max=F - 1)  # c-1 .. c+win-1
+    top = walk.pick(hilt + walk.cfg.saber_length * u, frames)  # (B, N, W+1, 3)
+    bot = walk.pick(hilt, frames)
+    dist_t = ((top - note_centre[:, :, None]) * p_n[:, :, None]).sum(-1)
+    d0, d1 = dist_t[..., :-1], dist_t[..., 1:]
+    same = ((d0 > 0) & (d1 > 0)) | ((d0 <= 0) & (d1 <= 0))
+    seg_end = frames[..., 1:]
+    valid = (c[..., None] + steps <= F - 1) & (walk.tpick(seg_end) - walk.tpick(c[..., None]) <= walk.cfg.swing_window_s)
+    cross = ~same & valid
+    has_x = cross.any(-1)
+    i = torch.where(cross, steps, win).amin(-1).clamp(max=win - 1)  # (B, N) step of the crossing
+    f = (c + i).clamp(max=F - 1)
+    gi = i[..., None, None].expand(B, N, 1, 3)
+    tp0, tp1 = top[:, :, :-1].gather(2, gi)[:, :, 0], top[:, :, 1:].gather(2, gi)[:, :, 0]
+    bt0, bt1 = bot[:, :, :-1].gather(2, gi)[:, :, 0], bot[:, :, 1:].gather(2, gi)[:, :, 0]
+    e0, e1 = d0.gather(2, i[..., None])[..., 0], d1.gather(2, i[..., None])[..., 0]
+    frac = (e0 / (e0 - e1).where((e0 - e1).abs() > 1e-12, torch.ones_like(e0))).clamp(0.0, 1.0)
+    # the crossing blade: tip where the segment meets the plane, hilt at the segment's middle
+    cut_blade = tp0 + frac[..., None] * (tp1 - tp0) - 0.5 * (bt0 + bt1)
+    before = torch.where(has_x, walk.walk_back(f, _angle_deg(cut_blade, tp0 - bt0)), walk.walk_back(c, None))
+    after = walk.walk_forward(f[..., None] + steps, f, n_cut, _angle_deg(cut_blade, tp1 - bt1))
+    return before, torch.where(has_x, after, 0.0)
+
+
+def _segment_ratings(walk: _SwingWalk, c: torch.Tensor, n_cut: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The older whole-segment approximation (without ``plane_crossing``, see :func:`game_ratings`)."""
+    r = (c + 1).clamp(max=walk.F - 1) if walk.cfg.pre_through_next else c
+    return walk.walk_back(r, None), walk.walk_forward(c[..., None] + 1 + walk.steps, c, n_cut)
+
+
 def game_ratings(
     hilt: torch.Tensor,
     u: torch.Tensor,
@@ -275,90 +374,17 @@ def game_ratings(
     Distance (m): from ``note_centre`` to the cut plane through the hilt with the cut normal (BSOR
     ``cutDistanceToCenter``). NaN where there is no cut.
     """
-    B, F = u.shape[:2]
-    N = cut_frame.shape[1]
-    dev = u.device
-    L = cfg.saber_length
-    ang, nrm = segment_angles_normals(hilt, u, L)  # (B, F, 2), (B, F, 2, 3)
-    # most frames any swing window can span (one host sync; robust to jittery raw frame times)
-    tc = times.contiguous()
-    reach = torch.searchsorted(tc, tc + cfg.swing_window_s) - torch.arange(F, device=dev)
-    win = min(int(reach.max()) + 2, F)
-    c = cut_frame.clamp(1, F - 1)
-    s_idx = saber.clamp(0, 1).long()
-    steps = torch.arange(0, win, device=dev)
-
-    def pick(x: torch.Tensor, frames: torch.Tensor) -> torch.Tensor:
-        return _gather_saber(x, frames, s_idx)
-
-    def tpick(frames: torch.Tensor) -> torch.Tensor:
-        return torch.gather(times, 1, frames.clamp(0, F - 1).reshape(B, -1)).view(frames.shape)
-
-    def accumulate(frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
-        """Weighted angle sum over ``frames`` (B, N, W); ``first`` (B, N) replaces step 0's angle
-        (the split crossing segment, weight 1)."""
-        a = pick(ang, frames)
-        n = pick(nrm, frames)
-        cosd = (n * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
-        diff = torch.rad2deg(torch.acos(cosd))
-        ok = inside & (diff <= cfg.normal_stop_deg) & ~torch.isnan(diff)
-        w = _normal_weight(diff.nan_to_num(180.0), cfg)
-        if first is not None:
-            a = torch.cat([first[..., None], a[..., 1:]], dim=-1)
-            w = torch.cat([torch.ones_like(w[..., :1]), w[..., 1:]], dim=-1)
-            ok = torch.cat([inside[..., :1], ok[..., 1:]], dim=-1)
-        ok = torch.cumprod(ok.to(torch.int8), dim=-1).bool()
-        return torch.where(ok, a * w, 0.0).sum(-1)
-
-    def walk_back(r: torch.Tensor, first: torch.Tensor | None) -> torch.Tensor:
-        back = r[..., None] - steps  # rating frame and earlier
-        t_r = tpick(r[..., None])
-        # frame j (walking back) is added while the previously added frame j + 1 is within the window
-        prev_t = tpick((back + 1).clamp(max=F - 1))
-        inside_b = (back >= 1) & ((steps == 0) | (t_r - prev_t < cfg.swing_window_s))
-        return accumulate(back.clamp(min=0), inside_b, pick(nrm, r[..., None])[:, :, 0], first) / cfg.pre_full_deg
-
-    n_cut = pick(nrm, c[..., None])[:, :, 0]  # (B, N, 3)
+    walk = _SwingWalk(hilt, u, saber, times, cfg)
+    c = cut_frame.clamp(1, walk.F - 1)
+    n_cut = walk.pick(walk.nrm, c[..., None])[:, :, 0]  # (B, N, 3)
     if cfg.plane_crossing:
-        fwd_axis = note_forward if note_forward is not None else torch.tensor([1.0, 0.0, 0.0], device=dev).expand(B, N, 3)
-        p_n = torch.linalg.cross(n_cut, fwd_axis, dim=-1)  # note plane normal
-        frames = (c[..., None] - 1 + torch.arange(0, win + 1, device=dev)).clamp(max=F - 1)  # c-1 .. c+win-1
-        top = pick(hilt + L * u, frames)  # (B, N, W+1, 3)
-        bot = pick(hilt, frames)
-        dist_t = ((top - note_centre[:, :, None]) * p_n[:, :, None]).sum(-1)
-        d0, d1 = dist_t[..., :-1], dist_t[..., 1:]
-        same = ((d0 > 0) & (d1 > 0)) | ((d0 <= 0) & (d1 <= 0))
-        seg_end = frames[..., 1:]
-        valid = (c[..., None] + steps <= F - 1) & (tpick(seg_end) - tpick(c[..., None]) <= cfg.swing_window_s)
-        cross = ~same & valid
-        has_x = cross.any(-1)
-        i = torch.where(cross, steps, win).amin(-1).clamp(max=win - 1)  # (B, N) step of the crossing
-        f = (c + i).clamp(max=F - 1)
-        gi = i[..., None, None].expand(B, N, 1, 3)
-        tp0, tp1 = top[:, :, :-1].gather(2, gi)[:, :, 0], top[:, :, 1:].gather(2, gi)[:, :, 0]
-        bt0, bt1 = bot[:, :, :-1].gather(2, gi)[:, :, 0], bot[:, :, 1:].gather(2, gi)[:, :, 0]
-        e0, e1 = d0.gather(2, i[..., None])[..., 0], d1.gather(2, i[..., None])[..., 0]
-        frac = (e0 / (e0 - e1).where((e0 - e1).abs() > 1e-12, torch.ones_like(e0))).clamp(0.0, 1.0)
-        cut_blade = tp0 + frac[..., None] * (tp1 - tp0) - 0.5 * (bt0 + bt1)
-        over = _angle_deg(cut_blade, tp0 - bt0)
-        before_x = walk_back(f, over)
-        before_c = walk_back(c, None)
-        before = torch.where(has_x, before_x, before_c)
-        fw = f[..., None] + steps
-        inside_f = (fw <= F - 1) & (tpick(fw) - tpick(f[..., None]) <= cfg.swing_window_s)
-        first_after = _angle_deg(cut_blade, tp1 - bt1)
-        after = accumulate(fw.clamp(max=F - 1), inside_f, n_cut, first_after) / cfg.post_full_deg
-        after = torch.where(has_x, after, 0.0)
+        before, after = _crossing_ratings(walk, hilt, u, c, n_cut, note_centre, note_forward)
     else:
-        r = (c + 1).clamp(max=F - 1) if cfg.pre_through_next else c
-        before = walk_back(r, None)
-        fwd = c[..., None] + 1 + steps
-        inside_f = (fwd <= F - 1) & (tpick(fwd) - tpick(c[..., None]) <= cfg.swing_window_s)
-        after = accumulate(fwd.clamp(max=F - 1), inside_f, n_cut) / cfg.post_full_deg
-    h_cut = pick(hilt, c[..., None])[:, :, 0]
+        before, after = _segment_ratings(walk, c, n_cut)
+    h_cut = walk.pick(hilt, c[..., None])[:, :, 0]
     dist = ((note_centre - h_cut) * n_cut).sum(-1).abs()
     has = cut_frame >= 0
-    nan = torch.tensor(float("nan"), device=dev)
+    nan = torch.tensor(float("nan"), device=u.device)
     return torch.where(has, before, nan), torch.where(has, after, nan), torch.where(has, dist, nan)
 
 
