@@ -47,7 +47,7 @@ class TorchSaberScorer:
     @classmethod
     def from_generator_config(
         cls, cfg: GeneratorConfig, rules: str = "torchsaber", backend: str = "warp"
-    ) -> "TorchSaberScorer":
+    ) -> TorchSaberScorer:
         """The rule set ``rules`` (a name of :data:`robosaber.torchsaber.config.RULE_SETS`) with the
         generator's frame rate, player height and eq. 8 lambdas (Table 1)."""
         ts = rule_set(

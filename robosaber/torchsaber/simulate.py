@@ -114,7 +114,7 @@ def window_start(obj_time: torch.Tensor, t0: torch.Tensor, cfg: TorchSaberConfig
     ``n_frames`` simulated frames (a 16-frame chunk needs 17 columns, not the 2.1 s window's 129).
     Uniform frames at ``cfg.fps`` from ``t0`` (B,)."""
     lo, hi = cfg.appear_dt
-    width = int(math.ceil((hi - lo) * cfg.fps)) + 3
+    width = math.ceil((hi - lo) * cfg.fps) + 3
     k0 = torch.floor((obj_time.view(1, -1) - hi - t0.view(-1, 1)) * cfg.fps).to(torch.int32) - 1
     if width > n_frames:
         # frames kstart .. kstart + n_frames - 1 still cover every frame in [1, n_frames - 1]
