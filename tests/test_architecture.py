@@ -111,3 +111,17 @@ def _strings(value) -> list[str]:
     if isinstance(value, list):
         return [s for v in value for s in _strings(v)]
     return []
+
+
+def test_cited_documents_are_the_projects_own():
+    """Docstrings cite ``docs/<file>.md`` (which exists), never a document outside the repository."""
+    files = subprocess.run(["git", "-C", str(ROOT), "ls-files", "-co", "--exclude-standard", "*.py", "*.sh"],
+                           capture_output=True, text=True, check=True).stdout.split()
+    bare = re.compile(r"(?<![\w/])(beatsaber|map-formats|replay-formats|reference-systems|stack-notes)\.md")
+    cited = re.compile(r"docs/([\w.-]+\.md)")
+    bad = []
+    for name in files:
+        text = (ROOT / name).read_text()
+        bad += [f"{name}: bare citation {m.group(0)}" for m in bare.finditer(text)]
+        bad += [f"{name}: docs/{m.group(1)} does not exist" for m in cited.finditer(text) if not (ROOT / "docs" / m.group(1)).is_file()]
+    assert not bad, bad

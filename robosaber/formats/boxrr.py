@@ -1,4 +1,4 @@
-"""BOXRR-23 shards: streaming readers and synthetic-shard writers (replay-formats.md section 2).
+"""BOXRR-23 shards: streaming readers and synthetic-shard writers (docs/replay-formats.md section 2).
 
 Layout of a shard root::
 

@@ -1,4 +1,4 @@
-"""BeatLeader Open Replay (BSOR v1) reader and writer (replay-formats.md section 3).
+"""BeatLeader Open Replay (BSOR v1) reader and writer (docs/replay-formats.md section 3).
 
 Layout: little-endian, no padding; int32 magic ``0x442D3D69``, u8 version 1, then tagged sections
 0 Info, 1 Frames, 2 Note events, 3 Walls, 4 Heights, 5 Pauses (all required, in that order), then

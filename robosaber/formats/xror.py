@@ -1,6 +1,6 @@
 """XROR (Extended Reality Open Recording, schema v1.0.0) reader and writer for Beat Saber.
 
-Container (replay-formats.md section 1): one BSON document ``{$schema, [$id], info, frames,
+Container (docs/replay-formats.md section 1): one BSON document ``{$schema, [$id], info, frames,
 events}``; ``frames`` and every ``events[k].floatData`` are fpzip-compressed float32 matrices.
 Frames are ``(N, 22)`` ``[t, head xyz ijk1, left ..., right ...]`` in the Unity frame (left-handed,
 +x right, +y up, +z forward, metres; quaternion ``(x, y, z, w)``), ``t`` in seconds of song time.

@@ -1,4 +1,4 @@
-"""Note jump timing: half-jump beats, reaction time, jump distance, NJS fallbacks (beatsaber.md s4).
+"""Note jump timing: half-jump beats, reaction time, jump distance, NJS fallbacks (docs/beatsaber.md section 4).
 
 Units: beats, seconds, metres, NJS in metres per second. All formulas use the **Info** BPM, also
 for maps with BPM changes (the game does).

@@ -1,4 +1,4 @@
-"""Left-handed mirroring of a difficulty (map-formats.md s11).
+"""Left-handed mirroring of a difficulty (docs/map-formats.md section 11).
 
 The game mirrors the map for a left-handed player, and such a replay lives in the mirrored world, so
 a replay with ``leftHanded`` is compared against ``mirror_difficulty(d)``. Rules: lane ``3 - x``,

@@ -4,7 +4,7 @@ Readers of every map format (v2, v3, v4) produce these types; TorchSaber, the pl
 and the lake tables read only these. Units: time in seconds of song time (after BPM changes, see
 ``robosaber.game.timing``), beats as written in the file, lanes 0-3 left to right as seen by the
 player, layers 0-2 bottom to top. Walls use the unified ``(lane, layer, width, height)`` form of
-map-formats.md section 9 (widths in lanes, heights in layers).
+docs/map-formats.md section 9 (widths in lanes, heights in layers).
 
 Objects are stored column-wise (one numpy array per field) because every consumer is vectorised.
 All arrays of one object kind have the same length and are sorted by ``time_s`` (stable).

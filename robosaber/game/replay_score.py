@@ -1,4 +1,4 @@
-"""Recompute a replay's stored (unmodified) score from its note events (replay-formats.md s4.2),
+"""Recompute a replay's stored (unmodified) score from its note events (docs/replay-formats.md section 4.2),
 and join a replay's note events to its map's notes (s4.1).
 
 The game's rule, as :mod:`robosaber.game.scoring` implements it: every note event (at its event
@@ -71,7 +71,7 @@ def recompute_score(rec: "Recording") -> int:
 def decode_note_id(
     note_id: int, event_type: int = 0, long_form: Optional[bool] = None
 ) -> tuple[int, int, int, int, int]:
-    """``(scoring_type, lane, layer, colour, direction)`` of a BSOR note id (replay-formats.md s3.4).
+    """``(scoring_type, lane, layer, colour, direction)`` of a BSOR note id (docs/replay-formats.md section 3.4).
 
     ``long_form`` None picks by value (>= 100000 is the extended form); force it to retry the other
     reading when a decoded id matches no map note. Bombs (``event_type`` 3) carry odd ids: with a
@@ -94,7 +94,7 @@ def decode_note_id(
 def match_map_notes(rec: "Recording", difficulty: "Difficulty", max_dt_s: float = 0.05) -> np.ndarray:
     """Index of the map note each note event belongs to, ``-1`` for bombs and unmatched events.
 
-    The join of replay-formats.md s4.1: the difficulty is mirrored first for a left-handed replay;
+    The join of docs/replay-formats.md section 4.1: the difficulty is mirrored first for a left-handed replay;
     an event matches the not yet taken map note with the same id whose time is nearest its
     ``spawn_time`` (within ``max_dt_s``). Ids that match nothing are retried by position, colour
     and direction only (old mods record scoring type 0; codes >= 10 overflow the short form), in

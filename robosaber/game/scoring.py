@@ -1,4 +1,4 @@
-"""The game's per-note score table, combo multiplier and max score (beatsaber.md sections 7 and 8).
+"""The game's per-note score table, combo multiplier and max score (docs/beatsaber.md sections 7 and 8).
 
 Shared by the map reader (max score), the replay readers (recomputing the stored score from note
 events) and TorchSaber's ``game`` rule set (scoring simulated cuts).

@@ -1,4 +1,4 @@
-"""Beat -> song-time conversion (map-formats.md section 7).
+"""Beat -> song-time conversion (docs/map-formats.md section 7).
 
 A :class:`BeatTimer` is a piecewise-linear, monotone map from beats (as written in a difficulty file)
 to seconds of song time. It is built from one of three sources:

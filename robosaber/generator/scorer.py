@@ -12,7 +12,7 @@ of the note's centre in one of the frames ``hit - window_frames ... hit + 1`` ar
 (real players cut a few frames early, at the front of the note); the cut is good when the closest
 blade is the note's colour and its tip moves along the cut direction there (dots: any direction). Reward = good cuts / alive notes due in the
 chunk, minus ``lambda_bomb`` x the fraction of bombs in the chunk the blades touch. It ignores walls
-and swing angles. Geometry follows the ``torchsaber`` rule set at the hit moment (beatsaber.md
+and swing angles. Geometry follows the ``torchsaber`` rule set at the hit moment (docs/beatsaber.md
 section 2): note centre ``x = 0.9``, ``y = 0.6 (1.5 - lane)``, ``z = 0.525 layer + h/2``.
 """
 

@@ -1,4 +1,4 @@
-"""Unity <-> TorchSaber coordinate conversion (beatsaber.md section 1).
+"""Unity <-> TorchSaber coordinate conversion (docs/beatsaber.md section 1).
 
 * **Unity** (game, BSOR, XROR, BOXRR-23): left-handed, +x right, +y up, +z forward (the player faces
   +z, toward where notes come from), metres; quaternions ``(x, y, z, w)``; a saber's blade is the

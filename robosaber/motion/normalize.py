@@ -1,6 +1,6 @@
 """Per-player normalisation of 3p motion in the TorchSaber frame (+x forward, +y left, +z up, m).
 
-The paper's pipeline (beatsaber.md section 1, ``beaty_common/bsmg_xror_utils.py``) shifts every
+The paper's pipeline (docs/beatsaber.md section 1, ``beaty_common/bsmg_xror_utils.py``) shifts every
 player so the median head height is that of the PHC SMPL character (1.5044 m) and removes the
 player's median horizontal head offset. Both are pure translations applied to all three devices;
 rotations are unchanged.

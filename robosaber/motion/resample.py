@@ -1,7 +1,7 @@
 """Raw tracking frames -> uniformly sampled poses (any frame; no axis convention assumed).
 
 Raw XROR/BSOR frames arrive at about 90 Hz with jitter, 3-5 leading t = 0 placeholders and runs of
-repeated timestamps (replay-formats.md sections 1.4 and 3.5). :func:`clean_times` keeps the usable
+repeated timestamps (docs/replay-formats.md sections 1.4 and 3.5). :func:`clean_times` keeps the usable
 frames; :func:`resample_poses` puts them on a uniform grid (default 60 fps) with linear
 interpolation of positions and spherical linear interpolation (slerp) of quaternions
 ``(x, y, z, w)``. Times are seconds of song time.

@@ -1,6 +1,6 @@
 """The 3-point (3p) motion container shared by readers, TorchSaber, players, generator and tracker.
 
-Frame conventions (beatsaber.md section 1):
+Frame conventions (docs/beatsaber.md section 1):
 
 * TorchSaber frame: right-handed, +x forward (toward where the notes come from), +y left, +z up,
   metres. Quaternions ``(x, y, z, w)``, scalar last. A saber's blade points along the controller's

@@ -36,7 +36,7 @@ def note_hit_report(motion: Motion3p, difficulty: Difficulty, height: float, sab
       the frames within +-2 frames of the hit time (a blade sweeping past counts);
     * ``align``: cosine between the tip velocity (y-z part, at the hit) and the cut direction (NaN for dots);
     * ``pre_deg`` / ``post_deg``: most negative TorchSaber angle in the 0.45 s before the hit and most
-      positive in the 0.4 s after (cut direction up for dots), beatsaber.md section 9.
+      positive in the 0.4 s after (cut direction up for dots), docs/beatsaber.md section 9.
     """
     n = difficulty.notes
     hilt, u = blades(motion, saber_length)

@@ -1,6 +1,6 @@
 """Where the scripted player expects objects to be (TorchSaber frame, metres, seconds).
 
-The player plans for the ``game`` geometry of beatsaber.md section 2 with its own height, which is
+The player plans for the ``game`` geometry of docs/beatsaber.md section 2 with its own height, which is
 within a few centimetres of the ``torchsaber`` grid for a 1.5 m head height and inside the cut boxes
 for any adult height:
 
@@ -25,7 +25,7 @@ LANE_WIDTH_M = 0.6
 LAYER_HEIGHTS_M = (0.85, 1.40, 1.90)
 FLOOR_HEIGHTS_M = (0.25, 0.85, 1.45)
 HEAD_TO_HEIGHT_M = 0.1
-#: Game fallback NJS (m/s) per difficulty rank when a map says 0 (beatsaber.md section 4).
+#: Game fallback NJS (m/s) per difficulty rank when a map says 0 (docs/beatsaber.md section 4).
 FALLBACK_NJS = {1: 10.0, 3: 10.0, 5: 10.0, 7: 12.0, 9: 16.0}
 
 #: Cut direction code -> unit vector (y, z) in the TorchSaber frame; 8 (dot) -> (0, 0).

@@ -102,7 +102,7 @@ def phi_for_theta(b0: np.ndarray, u: np.ndarray, d: np.ndarray, theta_deg: np.nd
     """Rotation (rad) about the swing axis that brings the TorchSaber angle to ``theta_deg``.
 
     The blade at rotation ``phi`` is ``cos(phi) b0 + sin(phi) u``; the angle is
-    ``atan2(blade . d, blade . x)`` (beatsaber.md section 9). Solved in closed form; of the two roots the
+    ``atan2(blade . d, blade . x)`` (docs/beatsaber.md section 9). Solved in closed form; of the two roots the
     one with the blade on the ``theta`` side is taken. ``theta`` must lie in (-180, 180).
     """
     th = np.deg2rad(np.asarray(theta_deg, dtype=np.float64))

@@ -25,7 +25,7 @@ class Skill:
     * ``timing_bias_s`` [s]: mean hit-time error (positive = late).
     * ``aim_noise_m`` [m]: standard deviation of the aim error (note centre to blade) per swing.
     * ``pre_swing_deg`` / ``post_swing_deg`` [deg]: wind-up and follow-through amplitude the player aims
-      for, measured as the TorchSaber angle (beatsaber.md section 9) in the cut plane; the game gives full
+      for, measured as the TorchSaber angle (docs/beatsaber.md section 9) in the cut plane; the game gives full
       credit at 100 and 60.
     * ``swing_reach_m`` [m]: hand travel along the cut direction before and after the hit (each side).
     * ``swing_snap`` [-]: exponent ``p`` of the swing's time profile (angle ``A (1 - f^p)`` into the hit,

@@ -3,7 +3,7 @@
 Why our own implementation: the paper used the reference ``rixwew/pytorch-fm`` (``torchfm``), which has
 been unmaintained since 2020 and breaks on NumPy >= 1.24 (it uses the removed ``np.long``). The model
 is small, so it is re-implemented here in plain PyTorch following the same structure
-(reference-systems.md section 5):
+(docs/reference-systems.md section 5):
 
 * every field (player, map, optionally more categorical fields) is one categorical index; all fields
   share one ``Embedding(sum(field_dims), k)``, field ``i`` offset by the sizes of fields ``< i``;

@@ -1,4 +1,4 @@
-"""Rule-set configuration of TorchSaber (beatsaber.md sections 2-10).
+"""Rule-set configuration of TorchSaber (docs/beatsaber.md sections 2-10).
 
 Rule sets are named presets of :class:`TorchSaberConfig`, looked up with :func:`rule_set` in
 :data:`RULE_SETS`:
@@ -64,7 +64,7 @@ class TorchSaberConfig:
       x of that frame is added (the game moves notes toward the head).
     * ``jump`` (game): notes rise from ``floor_heights`` to the hit height on a gravity arc over the
       half-jump duration RT; ``jump_distance`` (m, BSOR ``info.jumpDistance``, the player's setting)
-      gives RT = JD / (2 NJS); ``None`` computes RT from the map (beatsaber.md section 4). RT also
+      gives RT = JD / (2 NJS); ``None`` computes RT from the map (docs/beatsaber.md section 4). RT also
       sets how much of the head's forward offset a note carries before its hit time (game
       ``MoveTowardsHead``: weight ``3t - 2t^2`` of the jump fraction t, 1 from the hit on).
     * ``good_box_arrow`` / ``good_box_dot`` full edge lengths (forward, lateral, vertical) of the
@@ -185,7 +185,7 @@ class TorchSaberConfig:
 
     @staticmethod
     def torchsaber(**overrides: object) -> TorchSaberConfig:
-        """The released Robo-Saber simulator (beatsaber.md section 9 'released code' column)."""
+        """The released Robo-Saber simulator (docs/beatsaber.md section 9 'released code' column)."""
         return replace(TorchSaberConfig(), **overrides)
 
     @staticmethod
@@ -204,7 +204,7 @@ class TorchSaberConfig:
 
     @staticmethod
     def game(**overrides: object) -> TorchSaberConfig:
-        """The real game's rules (beatsaber.md sections 2-8, 'game' columns)."""
+        """The real game's rules (docs/beatsaber.md sections 2-8, 'game' columns)."""
         cfg = TorchSaberConfig(
             rules="game",
             n_keypoints=11,

@@ -1,4 +1,4 @@
-"""Object placement on the 4x3 grid, jump arcs and wall boxes (beatsaber.md sections 2-5).
+"""Object placement on the 4x3 grid, jump arcs and wall boxes (docs/beatsaber.md sections 2-5).
 
 TorchSaber frame: +x forward (toward the incoming notes), +y left, +z up, metres; times in seconds.
 An object with time to arrival ``dt = t_object - t_frame`` sits at
@@ -51,7 +51,7 @@ def effective_njs(njs: float, bpm: float, rank: int, cfg: TorchSaberConfig) -> f
 
 def half_jump_duration(bpm: float, njs: float, njs_offset: float) -> float:
     """Reaction time RT (s): half-jump beats ``hjd`` halved while ``NJS*oneBeat*hjd > 17.999``, plus the
-    start-beat offset, at least 0.25 beats (beatsaber.md section 4)."""
+    start-beat offset, at least 0.25 beats (docs/beatsaber.md section 4)."""
     one_beat = 60.0 / float(bpm)
     hjd = 4.0
     while njs * one_beat * hjd > 17.999:

@@ -8,7 +8,7 @@
 * :func:`torchsaber_swing` the released code's 0.7 pre + 0.3 post swing score from angles
   theta = sign(q) acos(p / sqrt(p^2 + q^2)), p = blade . forward, q = blade . cut direction.
 * :func:`game_ratings` the game's before/after cut ratings from accumulated blade segment angles with
-  the normal tolerance (beatsaber.md section 6), plus the cut-plane distance for accuracy.
+  the normal tolerance (docs/beatsaber.md section 6), plus the cut-plane distance for accuracy.
 
 TorchSaber frame: +x forward, +y left, +z up; angles in degrees.
 """

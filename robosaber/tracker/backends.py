@@ -13,7 +13,7 @@ tests never see which one runs:
 A control step holds ``ctrl`` for ``substeps`` physics steps, then recomputes the kinematics so
 ``xpos``/``site_pos`` match ``qpos`` (``mj_step`` leaves them one integration behind).
 
-C MuJoCo is 5-10x faster than mujoco_warp on CPU (stack-notes.md): use ``MuJoCoBackend`` on CPU and
+C MuJoCo is 5-10x faster than mujoco_warp on CPU (docs/installation.md section 4): use ``MuJoCoBackend`` on CPU and
 ``WarpBackend`` on CUDA. With ``device='cuda'`` the substep loop is captured once as a CUDA graph.
 MuJoCo Warp is not bit-for-bit deterministic, so the two agree to a tolerance, not exactly.
 """

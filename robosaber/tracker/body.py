@@ -14,7 +14,7 @@ Tree (SMPL joint order, PHC names)::
 Every non-root body hangs on three hinges about its local x, y, z axes (23 x 3 = 69 actuated DoF),
 each driven by a MuJoCo ``position`` actuator (PD: ``kp`` stiffness, ``kv`` damping, torque clamped
 by ``forcerange``). Collision shapes are capsules (limbs, trunk), a sphere (head) and boxes (feet,
-hands); a plane is the floor. Segment masses follow PHC's neutral SMPL asset (reference-systems.md
+hands); a plane is the floor. Segment masses follow PHC's neutral SMPL asset (docs/reference-systems.md
 s3), 74.2 kg in all by default.
 
 Tracked points (sites): ``head_track`` at the Head body origin, and ``left_saber``/``right_saber``

@@ -1,6 +1,6 @@
 """Safe, case-insensitive access to the files of a map: a BeatSaver zip or an unpacked folder.
 
-BeatSaver matches names case-insensitively (map-formats.md s12), so both sources build a lower-case
+BeatSaver matches names case-insensitively (docs/map-formats.md section 12), so both sources build a lower-case
 index first. ``Info.dat`` may sit at the root or inside one single top-level folder. Zip safety: any
 member with an absolute path, a drive letter, a backslash or a ``..`` component rejects the whole
 archive (zip-slip); every read is capped per file and in total (zip bombs), whatever the archive's

@@ -1,4 +1,4 @@
-"""Audio-data files (map-formats.md s6): v2 ``BPMInfo.dat`` and v4 ``AudioData.dat`` BPM regions."""
+"""Audio-data files (docs/map-formats.md section 6): v2 ``BPMInfo.dat`` and v4 ``AudioData.dat`` BPM regions."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Strict JSON loading and typed field access for map files.
 
 Every failure is an :class:`InputError` naming the file and the field. Missing numeric fields read
-as 0, as the game's deserialiser does (map-formats.md s15 item 7), and are counted into one warning
+as 0, as the game's deserialiser does (docs/map-formats.md section 15 item 7), and are counted into one warning
 per field so a file with thousands of defaulted values yields one line, not thousands.
 """
 

@@ -1,4 +1,4 @@
-"""BeatSaver version hash of a map (map-formats.md s13).
+"""BeatSaver version hash of a map (docs/map-formats.md section 13).
 
 Info v2: upper-case hex SHA-1 of the raw bytes of Info.dat followed by every difficulty file in Info
 order (sets in order, beatmaps in order). Info v4 (provisional, SongCore's rule, not yet checked

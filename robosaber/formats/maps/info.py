@@ -1,4 +1,4 @@
-"""Info.dat, v2 (2.0, 2.1) and v4 (4.0, 4.0.1): metadata and the list of difficulties (map-formats.md s2)."""
+"""Info.dat, v2 (2.0, 2.1) and v4 (4.0, 4.0.1): metadata and the list of difficulties (docs/map-formats.md section 2)."""
 
 from __future__ import annotations
 

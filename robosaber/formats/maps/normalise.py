@@ -3,7 +3,7 @@
 * Grid checks: lanes 0-3, layers 0-2, colours 0/1, cut directions 0-8; Mapping Extensions values
   (>= 1000) are named as such. Walls: left lane 0-3, bottom layer 0-2, width 0-4, height 0-5.
 * Arcs and chains set the scoring type of the colour note at each end, matched on beat (within
-  ``MATCH_BEATS``), lane, layer and colour (beatsaber.md s7, map-formats.md s10).
+  ``MATCH_BEATS``), lane, layer and colour (docs/beatsaber.md section 7, docs/map-formats.md section 10).
 * Chains add ``slices - 1`` link rows (kind CHAIN_LINK) at times ``lerp(t_head, t_tail, i/(slices-1))``
   (interpolated in seconds, as the game does). Like the game's conversion into
   ``NoteData.CreateBurstSliderNoteData`` (decompiled ``BeatmapDataLoader``), the last link carries

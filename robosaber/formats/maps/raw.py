@@ -5,7 +5,7 @@ into a :class:`robosaber.game.objects.Difficulty` (seconds, scoring types, chain
 ``robosaber.formats.mapgen`` writes the same structure back to files, so a generated spec and a
 parsed file compare field by field.
 
-Positions: lanes 0-3, layers 0-2; walls in the unified ``(x, y, w, h)`` form (map-formats.md s9).
+Positions: lanes 0-3, layers 0-2; walls in the unified ``(x, y, w, h)`` form (docs/map-formats.md section 9).
 """
 
 from __future__ import annotations

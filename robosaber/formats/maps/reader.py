@@ -45,7 +45,7 @@ def parse_difficulty(data: bytes, source: str) -> RawDifficulty:
 
 
 def choose_timer(raw: RawDifficulty, info_bpm: float, audio: AudioData | None, source: str) -> tuple[BeatTimer, list[str]]:
-    """The beat->seconds map of one difficulty (map-formats.md s7.1) and any timing warnings."""
+    """The beat->seconds map of one difficulty (docs/map-formats.md section 7.1) and any timing warnings."""
     warnings: list[str] = []
     regions = audio.regions if audio is not None else []
     v4_file = raw.bpm_events is None and raw.version.split(".")[0] == "4"

@@ -1,4 +1,4 @@
-"""Difficulty files v2.0.0-2.6.0 (map-formats.md s3): ``_notes``, ``_obstacles``, ``_sliders``, ``_events``.
+"""Difficulty files v2.0.0-2.6.0 (docs/map-formats.md section 3): ``_notes``, ``_obstacles``, ``_sliders``, ``_events``.
 
 Tempo: type-100 events (BPM in ``_floatValue``) count from 2.5.0 on; ``_customData._BPMChanges``
 are editor-only grid aids and are ignored.

@@ -1,4 +1,4 @@
-"""Difficulty files v3.0.0-3.3.0 (map-formats.md s4): ``colorNotes``, ``bombNotes``, ``obstacles``,
+"""Difficulty files v3.0.0-3.3.0 (docs/map-formats.md section 4): ``colorNotes``, ``bombNotes``, ``obstacles``,
 ``sliders`` (arcs), ``burstSliders`` (chains) and ``bpmEvents``. The minors differ in lighting only."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Difficulty files v4.0.0-4.1.0 (map-formats.md s5): objects that point into de-duplicated ``*Data`` arrays.
+"""Difficulty files v4.0.0-4.1.0 (docs/map-formats.md section 5): objects that point into de-duplicated ``*Data`` arrays.
 
 Every object's geometry is looked up by its own index field (``i``, ``hi``/``ti``/``ai``, ``ci``),
 never by the object's position in its array: many objects share one data row. v4 files carry no

@@ -104,7 +104,7 @@ def test_duration_is_last_object_end(maps):
 
 
 def test_note_times_and_ids_equal_bsor(maps):
-    """BSOR spawnTime of each note equals the map's t(b); the note-id multisets agree (map-formats.md s7.4)."""
+    """BSOR spawnTime of each note equals the map's t(b); the note-id multisets agree (docs/map-formats.md section 7.4)."""
     bsor = pytest.importorskip("robosaber.formats.bsor")
     for name in MAPS:
         folder, m = maps[name]

@@ -1,4 +1,4 @@
-"""Half-jump beats, reaction time and jump distance (beatsaber.md s4)."""
+"""Half-jump beats, reaction time and jump distance (docs/beatsaber.md section 4)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Left-handed mirroring (map-formats.md s11)."""
+"""Left-handed mirroring (docs/map-formats.md section 11)."""
 
 from __future__ import annotations
 

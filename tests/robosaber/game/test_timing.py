@@ -1,4 +1,4 @@
-"""Beat -> seconds conversion (map-formats.md s7)."""
+"""Beat -> seconds conversion (docs/map-formats.md section 7)."""
 
 from __future__ import annotations
 

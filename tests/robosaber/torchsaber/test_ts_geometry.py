@@ -1,4 +1,4 @@
-"""Placement numbers against the tables of beatsaber.md sections 2-4."""
+"""Placement numbers against the tables of docs/beatsaber.md sections 2-4."""
 
 from __future__ import annotations
 
