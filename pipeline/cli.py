@@ -3,6 +3,8 @@
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
 Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
 later modules register (``score``, ``play``, ``track``, ``playtest``).
+
+Every value from inputs or the lake is escaped before rich renders it (:func:`pipeline.richtext.esc`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from rich.console import Console
 from rich.table import Table
 
 from pipeline.config import ConfigError, PipelineConfig, load_config
+from pipeline.richtext import esc
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Robo-Saber: playtest Beat Saber maps with simulated players.")
 # Piped output (CI logs, files) gets a wide fixed width instead of rich's 80-column default.
@@ -43,7 +46,7 @@ def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig
     try:
         return load_config(config_file, overrides, lake=state.lake)
     except ConfigError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
 
 
@@ -66,15 +69,23 @@ def _print_outcomes(outcomes) -> None:
         if o.error:
             note = o.error.splitlines()[0]
         t.add_row(
-            o.stage,
-            f"[{colour.get(o.status, 'white')}]{o.status}[/]",
+            esc(o.stage),
+            f"[{colour.get(o.status, 'white')}]{esc(o.status)}[/]",
             str(o.rows_in),
             str(o.rows_out),
             str(o.rows_quarantined),
             f"{o.wall_time_s:.2f}",
-            note,
+            esc(note),
         )
     out.print(t)
+
+
+def _report_failures(outcomes) -> None:
+    if any(o.status == "failed" for o in outcomes):
+        for o in outcomes:
+            if o.error:
+                console.print(f"[red]{esc(o.stage)} failed:[/red]\n{esc(o.error)}")
+        raise typer.Exit(1)
 
 
 def run_pipeline(cfg: PipelineConfig, only=None, until=None, force=False, address=None):
@@ -106,14 +117,10 @@ def run(
     try:
         outcomes = run_pipeline(cfg, only=only or None, until=until, force=force, address=address)
     except (KeyError, ValueError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     _print_outcomes(outcomes)
-    if any(o.status == "failed" for o in outcomes):
-        for o in outcomes:
-            if o.error:
-                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
-        raise typer.Exit(1)
+    _report_failures(outcomes)
 
 
 @app.command()
@@ -130,15 +137,11 @@ def demo(
     demo_cfg = DemoConfig.model_validate(cfg.stages.get("demo", {}))
     cfg.stages.pop("demo", None)
     written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
-    console.print(f"demo corpus: {written}")
+    console.print(f"demo corpus: {esc(written)}")
     outcomes = run_pipeline(cfg, force=force)
     _print_outcomes(outcomes)
-    if any(o.status == "failed" for o in outcomes):
-        for o in outcomes:
-            if o.error:
-                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
-        raise typer.Exit(1)
-    console.print(f"lake: {lake.uri}   try: robosaber --lake {lake.uri} sql \"SELECT * FROM runs\"")
+    _report_failures(outcomes)
+    console.print(f"lake: {esc(lake.uri)}   try: robosaber --lake {esc(lake.uri)} sql \"SELECT * FROM runs\"")
 
 
 @app.command()
@@ -156,7 +159,7 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
     for r in results:
         if r.kind is None and r.top_level:
             bad += 1
-        t.add_row(r.source, r.kind or "[red]rejected[/red]", r.dest or "", r.note)
+        t.add_row(esc(r.source), esc(r.kind) if r.kind else "[red]rejected[/red]", esc(r.dest or ""), esc(r.note))
     out.print(t)
     skipped = sum(1 for r in results if r.kind is None and not r.top_level)
     if skipped:
@@ -186,7 +189,7 @@ def sql(
     try:
         result = run_query(lake, query)
     except duckdb.Error as exc:
-        console.print(f"[red]SQL error:[/red] {exc}")
+        console.print(f"[red]SQL error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     _emit(result, format, output)
 
@@ -219,11 +222,11 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
             print(text)
         return
     if format != "table":
-        console.print(f"[red]error:[/red] unknown format {format!r} (table, csv, json, parquet)")
+        console.print(f"[red]error:[/red] unknown format {esc(repr(format))} (table, csv, json, parquet)")
         raise typer.Exit(2)
     t = Table(show_lines=False)
     for name in result.column_names:
-        t.add_column(name)
+        t.add_column(esc(name))
     for row in result.to_pylist():
         t.add_row(*[_cell(row[n]) for n in result.column_names])
     if output:
@@ -240,7 +243,7 @@ def _cell(v) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     s = str(v)
-    return s if len(s) <= 80 else s[:77] + "..."
+    return esc(s if len(s) <= 80 else s[:77] + "...")
 
 
 def _shell(lake) -> None:
@@ -249,7 +252,7 @@ def _shell(lake) -> None:
     from pipeline.catalog import connect_read_only
 
     con = connect_read_only(lake)
-    console.print("robosaber SQL shell (read-only). Tables: " + ", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall()))
+    console.print("robosaber SQL shell (read-only). Tables: " + esc(", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall())))
     console.print("End a statement with ';'. Ctrl-D quits.")
     buf = ""
     while True:
@@ -265,7 +268,7 @@ def _shell(lake) -> None:
             if rel is not None:
                 _emit(rel.to_arrow_table(), "table", None)
         except duckdb.Error as exc:
-            console.print(f"[red]SQL error:[/red] {exc}")
+            console.print(f"[red]SQL error:[/red] {esc(exc)}")
         buf = ""
     con.close()
 
@@ -277,17 +280,17 @@ def tables() -> None:
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    t = Table(title=f"tables in {lake.uri}")
+    t = Table(title=f"tables in {esc(lake.uri)}")
     for col in ("table", "schema version", "rows", "files", "last commit", "description"):
         t.add_column(col)
     for name, spec in schemas.all_tables().items():
         t.add_row(
-            name,
+            esc(name),
             f"v{spec.version}",
             str(lake.table_rows(name)),
             str(len(lake.table_files(name))),
-            lake.table_version(name) or "-",
-            spec.description,
+            esc(lake.table_version(name) or "-"),
+            esc(spec.description),
         )
     out.print(t)
 
@@ -302,7 +305,7 @@ def stages() -> None:
     for col in ("stage", "reads", "writes", "inbox kinds", "what"):
         t.add_column(col)
     for s in g.stages:
-        t.add_row(s.name, ", ".join(s.inputs), ", ".join(s.outputs), ", ".join(s.raw_kinds), s.summary)
+        t.add_row(*(esc(x) for x in (s.name, ", ".join(s.inputs), ", ".join(s.outputs), ", ".join(s.raw_kinds), s.summary)))
     out.print(t)
 
 

@@ -13,6 +13,7 @@ from typing import Optional
 import typer
 
 from pipeline.cli import _config, _lake, app, console, out
+from pipeline.richtext import esc
 
 
 def resolve_map(map_path: Optional[Path], map_hash: str, lake_opt: bool = True):
@@ -28,11 +29,11 @@ def resolve_map(map_path: Optional[Path], map_hash: str, lake_opt: bool = True):
         maps = lake.read("maps", columns=["map_hash", "source"]).to_pylist()
         src = next((m["source"] for m in maps if m["map_hash"] == map_hash), None)
         if src is None:
-            console.print(f"[red]error:[/red] map {map_hash} is not in the lake {lake.uri}; pass --map MAP")
+            console.print(f"[red]error:[/red] map {esc(map_hash)} is not in the lake {esc(lake.uri)}; pass --map MAP")
             raise typer.Exit(2)
         return read_map(Path(lake.raw_dir) / src)
     except InputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
 
 
@@ -43,7 +44,7 @@ def _read_recording(path: Path):
     try:
         return read_recording(path)
     except InputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
 
 
@@ -62,16 +63,16 @@ def score(
     from robosaber.torchsaber.validate import compare_with_recording
 
     if rules not in ("torchsaber", "game"):
-        console.print(f"[red]error:[/red] --rules must be torchsaber or game, not {rules!r}")
+        console.print(f"[red]error:[/red] --rules must be torchsaber or game, not {esc(repr(rules))}")
         raise typer.Exit(2)
     rec = _read_recording(replay)
     bm = resolve_map(map_path, rec.map_hash)
     if bm.hash != rec.map_hash:
-        console.print(f"[yellow]warning:[/yellow] map hash {bm.hash} differs from the replay's {rec.map_hash}")
+        console.print(f"[yellow]warning:[/yellow] map hash {esc(bm.hash)} differs from the replay's {esc(rec.map_hash)}")
     try:
         diff = bm.difficulty(rec.difficulty, rec.mode or "Standard")
     except KeyError as exc:
-        console.print(f"[red]error:[/red] {exc.args[0]}")
+        console.print(f"[red]error:[/red] {esc(exc.args[0])}")
         raise typer.Exit(2)
     cfg = TorchSaberConfig.game() if rules == "game" else TorchSaberConfig.torchsaber()
     result = compare_with_recording(rec, diff, cfg)
@@ -80,19 +81,19 @@ def score(
             result = {**result, "notes": result["notes"]}
         print(json.dumps(result, default=str))
         return
-    t = Table(title=f"{replay.name}: {bm.song_name} ({rec.difficulty}), rules={rules}")
+    t = Table(title=esc(f"{replay.name}: {bm.song_name} ({rec.difficulty}), rules={rules}"))
     t.add_column("quantity")
     t.add_column("value")
     for key in ("ts_score", "simulated_score", "stored_score", "recomputed_score", "n_notes", "note_agreement",
                 "mistakes", "mistakes_caught", "good_flagged", "points_exact", "sim_seconds"):
         v = result.get(key)
-        t.add_row(key, f"{v:.4f}" if isinstance(v, float) else json.dumps(v) if isinstance(v, dict) else str(v))
+        t.add_row(key, f"{v:.4f}" if isinstance(v, float) else esc(json.dumps(v) if isinstance(v, dict) else v))
     out.print(t)
     if notes:
         nt = Table(title="notes")
         cols = list(result["notes"][0].keys()) if result["notes"] else []
         for c in cols:
-            nt.add_column(c)
+            nt.add_column(esc(c))
         for n in result["notes"]:
-            nt.add_row(*[f"{n[c]:.3f}" if isinstance(n[c], float) else str(n[c]) for c in cols])
+            nt.add_row(*[f"{n[c]:.3f}" if isinstance(n[c], float) else esc(n[c]) for c in cols])
         out.print(nt)

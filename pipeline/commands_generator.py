@@ -23,6 +23,7 @@ from typing import Optional
 import typer
 
 from pipeline.cli import app, console, out
+from pipeline.richtext import esc
 
 #: The model shipped with the repository.
 SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "generator"
@@ -144,7 +145,7 @@ def _resolve_map(spec: str):
         return resolve_map(p, "")
     if len(spec) == 40 and all(c in "0123456789abcdefABCDEF" for c in spec):
         return resolve_map(None, spec.upper())
-    console.print(f"[red]error:[/red] {spec}: no such map folder or zip (nor a 40-hex map hash)")
+    console.print(f"[red]error:[/red] {esc(spec)}: no such map folder or zip (nor a 40-hex map hash)")
     raise typer.Exit(2)
 
 
@@ -169,10 +170,10 @@ def play(
     from robosaber.errors import InputError
 
     if device not in ("cpu", "cuda"):
-        console.print(f"[red]error:[/red] --device must be cpu or cuda, not {device!r}")
+        console.print(f"[red]error:[/red] --device must be cpu or cuda, not {esc(repr(device))}")
         raise typer.Exit(2)
     if scorer not in ("torchsaber", "proximity"):
-        console.print(f"[red]error:[/red] --scorer must be torchsaber or proximity, not {scorer!r}")
+        console.print(f"[red]error:[/red] --scorer must be torchsaber or proximity, not {esc(repr(scorer))}")
         raise typer.Exit(2)
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
@@ -187,12 +188,12 @@ def play(
     try:
         diff = pick_difficulty(bm, difficulty, characteristic)
     except KeyError as exc:
-        console.print(f"[red]error:[/red] {exc.args[0]}")
+        console.print(f"[red]error:[/red] {esc(exc.args[0])}")
         raise typer.Exit(2)
     try:
         model, version = load_model(model_path or SHIPPED_MODEL, device=device)
     except InputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     summary, res, game = play_map(
         model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer
@@ -222,9 +223,9 @@ def play(
     if as_json:
         print(json.dumps(summary, default=str))
         return
-    t = Table(title=f"{bm.song_name} ({diff.difficulty}) played by the generator {version}")
+    t = Table(title=esc(f"{bm.song_name} ({diff.difficulty}) played by the generator {version}"))
     t.add_column("quantity")
     t.add_column("value")
     for k, v in summary.items():
-        t.add_row(k, f"{v:.4f}" if isinstance(v, float) else str(v))
+        t.add_row(k, f"{v:.4f}" if isinstance(v, float) else esc(v))
     out.print(t)

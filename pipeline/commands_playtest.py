@@ -18,6 +18,7 @@ import pyarrow as pa
 import typer
 
 from pipeline.cli import _config, _lake, app, console, out
+from pipeline.richtext import esc
 
 
 def pick_difficulty(bm, name: Optional[str], characteristic: str):
@@ -111,7 +112,7 @@ def locate_map(arg: str, cfg) -> Path:
     maps = lake.read("maps", columns=["map_hash", "source"]).to_pylist()
     src = next((m["source"] for m in maps if m["map_hash"].lower() == arg.lower()), None)
     if src is None:
-        console.print(f"[red]error:[/red] {arg}: no such map folder or zip, and no map with that hash in {lake.uri}")
+        console.print(f"[red]error:[/red] {esc(arg)}: no such map folder or zip, and no map with that hash in {esc(lake.uri)}")
         raise typer.Exit(2)
     return Path(lake.raw_dir) / src
 
@@ -192,20 +193,20 @@ def playtest(
         pt_cfg = PlaytestConfig.model_validate(cfg.stages.get("playtest", {}))
         psp_cfg = PspEvalConfig.model_validate(cfg.stages.get("psp_eval", {}))
     except ValueError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     try:
         bm = read_map(map_path)
         diff = pick_difficulty(bm, difficulty, characteristic)
     except InputError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     except KeyError as exc:
-        console.print(f"[red]error:[/red] {exc.args[0]}")
+        console.print(f"[red]error:[/red] {esc(exc.args[0])}")
         raise typer.Exit(2)
     results, agents, skipped = run_population(map_path, bm, diff, pt_cfg)
     for msg in skipped:
-        console.print(f"[yellow]{msg}[/yellow]")
+        console.print(f"[yellow]{esc(msg)}[/yellow]")
     if not results:
         console.print("[red]error:[/red] the population is empty (every variant was skipped)")
         raise typer.Exit(1)
@@ -226,7 +227,7 @@ def playtest(
         None, f"no predictions: the lake {lake.uri} has no agent scores (run the pipeline first)", False)
     predicted = pred is not None
     if pred is None:
-        console.print(f"[yellow]{pred_note}[/yellow]")
+        console.print(f"[yellow]{esc(pred_note)}[/yellow]")
         # The report needs at least one profile row: without player data, show what was measured (each
         # agent variant's mean score over its seeds), labelled as measured, never as a prediction.
         pred = measured_profiles(scores)
@@ -256,14 +257,14 @@ def playtest(
             diff, agents, hard[0]["start_s"] if hard else None, clip_seconds, Path(work), pt_cfg.device)
         meta["clip"] = clip_note
         if clip is None:
-            console.print(f"[yellow]no clip: {clip_note}[/yellow]")
+            console.print(f"[yellow]no clip: {esc(clip_note)}[/yellow]")
         try:  # the report copies the clip next to its page
             index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes,
                                            predictions=pred, clip_path=clip,
                                            synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
                                            score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
         except InputError as exc:
-            console.print(f"[red]error:[/red] {exc}")
+            console.print(f"[red]error:[/red] {esc(exc)}")
             raise typer.Exit(1)
     summary = {
         "report": str(index),
@@ -278,7 +279,7 @@ def playtest(
     if as_json:
         print(json.dumps(summary, default=str))
         return
-    t = Table(title=f"playtest: {meta['title']}")
+    t = Table(title=esc(f"playtest: {meta['title']}"))
     t.add_column("quantity")
     t.add_column("value")
     t.add_row("runs", str(summary["runs"]))
@@ -286,8 +287,8 @@ def playtest(
     for h in summary["hardest_sections"]:
         t.add_row("hard section", f"{h['start_s']:.0f}-{h['end_s']:.0f} s: miss rate {h['miss_rate']:.3f}")
     for p in summary["predictions"]:
-        t.add_row(f"predicted ({p['profile']})", f"{p['predicted_score']:.4f}")
+        t.add_row(esc(f"predicted ({p['profile']})"), f"{p['predicted_score']:.4f}")
     if not predicted:
-        t.add_row("predictions", pred_note)
-    t.add_row("report", str(index))
+        t.add_row("predictions", esc(pred_note))
+    t.add_row("report", esc(index))
     out.print(t)

@@ -21,6 +21,7 @@ import numpy as np
 import typer
 
 from pipeline.cli import _config, _lake, app, console, out
+from pipeline.richtext import esc
 
 DEFAULT_POLICY = Path(__file__).resolve().parents[1] / "models" / "tracker" / "policy.pt"
 
@@ -32,7 +33,7 @@ def _motion_from_lake(recording_id: str):
     motions, skipped = read_motions(lake, [recording_id])
     if recording_id not in motions:
         why = skipped.get(recording_id, "not found")
-        console.print(f"[red]error:[/red] recording {recording_id!r} in the lake {lake.uri}: {why} (and no such file)")
+        console.print(f"[red]error:[/red] recording {esc(repr(recording_id))} in the lake {esc(lake.uri)}: {esc(why)} (and no such file)")
         raise typer.Exit(2)
     return motions[recording_id]
 
@@ -64,7 +65,7 @@ def track(
         try:
             rec = read_recording(path)
         except InputError as exc:
-            console.print(f"[red]error:[/red] {exc}")
+            console.print(f"[red]error:[/red] {esc(exc)}")
             raise typer.Exit(2)
         motion = recording_to_motion(rec, fps=60.0)
     else:
@@ -109,7 +110,7 @@ def track(
             render_clip(res.qpos[0], res.fps, video, body=BodyParams(hand_mass_scale=hand_mass_scale),
                         t0=res.motion[0].t0, seconds=video_seconds)
         except (InputError, RuntimeError) as exc:
-            console.print(f"[red]error:[/red] --video {video}: {exc}")
+            console.print(f"[red]error:[/red] --video {esc(video)}: {esc(exc)}")
             raise typer.Exit(2)
         result["video"] = str(video)
     if as_json:
@@ -117,9 +118,9 @@ def track(
         return
     from rich.table import Table
 
-    t = Table(title=f"tracking {recording}")
+    t = Table(title=esc(f"tracking {recording}"))
     t.add_column("quantity")
     t.add_column("value")
     for k, v in result.items():
-        t.add_row(k, f"{v:.4f}" if isinstance(v, float) else str(v))
+        t.add_row(k, f"{v:.4f}" if isinstance(v, float) else esc(v))
     out.print(t)
