@@ -74,6 +74,7 @@ def train_cmd(a) -> None:
     from robosaber.generator.infer import play
     from robosaber.generator.ts_scorer import TorchSaberScorer
     from robosaber.torchsaber.simulate import play_scores
+    from robosaber.weights import load_weights
 
     t_start = time.time()
     with gzip.open(a.corpus, "rb") as f:
@@ -102,7 +103,7 @@ def train_cmd(a) -> None:
     ckpts = sorted(out.glob("step_*.pt"))
     if not ckpts:
         raise SystemExit("no checkpoint: nothing trained")
-    state = torch.load(ckpts[-1], map_location="cpu", weights_only=False)
+    state = load_weights(ckpts[-1], map_location="cpu")
     torch.save({k: state[k] for k in ("model", "config", "step", "metrics")}, out / "generator.pt")
     for old in ckpts[:-1]:  # keep the fetch-back small: the newest checkpoint resumes
         old.unlink()

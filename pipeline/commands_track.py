@@ -76,7 +76,11 @@ def track(
     motion, centre, scale = to_body_frame(motion)
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = backend_for(device)
-    res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
+    try:  # a --model file that is not weights only is refused here, before any tracking
+        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
+    except InputError as exc:
+        console.print(f"[red]error:[/red] {esc(exc)}")
+        raise typer.Exit(2)
     pe = res.pos_err[0]
     hands = pe[:, 1:3].reshape(-1)
     minutes = len(pe) / res.fps / 60.0

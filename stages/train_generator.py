@@ -313,7 +313,9 @@ def export_weights(checkpoint: Path, dest: Path, meta: dict) -> Path:
     ``meta`` plus the file's content hash (``version``) to ``generator.json`` beside it."""
     import torch
 
-    state = torch.load(checkpoint, map_location="cpu", weights_only=False)
+    from robosaber.weights import load_weights
+
+    state = load_weights(checkpoint, map_location="cpu")
     slim = {k: state[k] for k in ("model", "config", "step", "metrics")}
     tmp = dest.with_suffix(".tmp")
     torch.save(slim, tmp)

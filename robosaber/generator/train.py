@@ -25,6 +25,7 @@ from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.dataset import Window, collate
 from robosaber.generator.keyframes import orthonormalise
 from robosaber.generator.model import GameBatch, Generator
+from robosaber.weights import load_weights
 
 ValFn = Callable[[Generator, int], dict[str, float]]
 #: Fields that may change between a run and its resumption (they do not affect the numbers).
@@ -183,7 +184,7 @@ def train(
         existing = _checkpoints(ckdir)
         if resume and existing:
             _check_config(GeneratorConfig.load(cfg_path), config, cfg_path)
-            state = torch.load(existing[-1], map_location=device, weights_only=False)
+            state = load_weights(existing[-1], map_location=device)
             model.load_state_dict(state["model"])
             opt.load_state_dict(state["optimizer"])
             gen.set_state(state["generator"].cpu())
@@ -264,10 +265,10 @@ def load_generator(path: str | Path, device: str | torch.device = "cpu") -> Gene
         p = cks[-1]
     if not p.is_file():
         raise InputError(str(p), "checkpoint file does not exist")
+    state = load_weights(p, map_location=device)  # weights only: a crafted file runs no code
     try:
-        state = torch.load(p, map_location=device, weights_only=False)
         cfg = GeneratorConfig.from_dict(state["config"], source=str(p))
-    except (KeyError, RuntimeError, EOFError) as e:
+    except (KeyError, TypeError) as e:
         raise InputError(str(p), f"not a generator checkpoint: {e}") from e
     model = Generator(cfg).to(device)
     model.load_state_dict(state["model"])

@@ -93,8 +93,11 @@ class ActorCritic(nn.Module):
 
     @classmethod
     def load(cls, path, device: str | torch.device = "cpu") -> "ActorCritic":
-        """Load from a file written by :meth:`save` or a training checkpoint."""
-        blob = torch.load(path, map_location=device, weights_only=False)
+        """Load from a file written by :meth:`save` or a training checkpoint (weights only: a
+        crafted file raises :class:`~robosaber.weights.ModelFileError` and runs no code)."""
+        from robosaber.weights import load_weights
+
+        blob = load_weights(path, map_location=device)
         cfg = dict(blob["policy_cfg"])
         cfg["hidden"] = tuple(cfg["hidden"])
         pol = cls(PolicyConfig(**cfg))

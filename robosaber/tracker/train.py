@@ -36,6 +36,7 @@ from robosaber.motion.types import Motion3p
 from robosaber.tracker.body import BodyParams, SimConfig
 from robosaber.tracker.env import EnvConfig, TrackingEnv
 from robosaber.tracker.policy import ActorCritic, PolicyConfig
+from robosaber.weights import load_weights
 
 
 @dataclass
@@ -122,7 +123,7 @@ def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | 
     start = 0
     ckpt = out / "ckpt_latest.pt"
     if resume and ckpt.exists():
-        blob = torch.load(ckpt, map_location=dev, weights_only=False)
+        blob = load_weights(ckpt, map_location=dev)  # weights only: a crafted checkpoint runs no code
         pol.load_state_dict(blob["policy"])
         opt.load_state_dict(blob["optim"])
         start, lr = int(blob["iteration"]), float(blob["lr"])
