@@ -14,6 +14,11 @@ never from the name alone:
 A folder that is not a map is walked and each entry added by its own kind; a BOXRR-23 root
 (``users/`` + ``metadata/``) keeps its layout. Anything unrecognised is reported, never dropped
 silently.
+
+Copies are safe against hostile inputs (:mod:`pipeline.safecopy`): links inside folders are never
+followed, only regular files are read, sizes are bounded (:data:`MAX_INPUT_BYTES`,
+:data:`MAP_FILE_BYTES`, :data:`MAP_TOTAL_BYTES`) and every entry appears in the inbox atomically.
+The caller holds the lake's writer lock (``robosaber add`` does).
 """
 
 from __future__ import annotations
@@ -21,12 +26,20 @@ from __future__ import annotations
 import gzip
 import hashlib
 import os
-import shutil
+import stat
 import struct
 import tarfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+
+from pipeline.safecopy import (
+    PARTIAL_PREFIX,
+    CopyRefused,
+    copy_file,
+    copy_tree,
+    regular_or_dir,
+)
 
 BSOR_MAGIC = b"\x69\x3d\x2d\x44"
 KIND_DIRS = {
@@ -37,6 +50,27 @@ KIND_DIRS = {
     "boxrr_metadata": "boxrr",
     "synthetic_truth": "truth",
 }
+MIB = 2**20
+#: Largest single file ``add`` copies, by kind (a map here is a zip; BOXRR-23 user tars reach GBs).
+MAX_INPUT_BYTES = {
+    "map": 256 * MIB,
+    "bsor": 256 * MIB,
+    "xror": 1024 * MIB,
+    "boxrr_tar": 64 * 1024 * MIB,
+    "boxrr_metadata": 16 * 1024 * MIB,
+    "synthetic_truth": 256 * MIB,
+}
+#: Bounds of a map folder (the defaults of ``ingest_maps``' ``max_file_mb`` and ``max_total_mb``).
+MAP_FILE_BYTES = 64 * MIB
+MAP_TOTAL_BYTES = 256 * MIB
+
+
+def _is_regular(p: Path) -> bool:
+    """A regular file that is not a symbolic link."""
+    try:
+        return stat.S_ISREG(os.lstat(p).st_mode)
+    except OSError:
+        return False
 
 
 def _is_map_zip(path: Path) -> bool:
@@ -53,7 +87,7 @@ def _is_map_zip(path: Path) -> bool:
 
 def _is_map_folder(path: Path) -> bool:
     try:
-        return any(p.is_file() and p.name.lower() == "info.dat" for p in path.iterdir())
+        return any(p.name.lower() == "info.dat" and _is_regular(p) for p in path.iterdir())
     except OSError:
         return False
 
@@ -62,6 +96,8 @@ def detect_kind(path: Path) -> str | None:
     """The inbox kind of ``path`` (see module docstring), or None if it is none of them."""
     if path.is_dir():
         return "map" if _is_map_folder(path) else None
+    if not regular_or_dir(path):  # a device or FIFO might never end (or block on open)
+        return None
     try:
         with open(path, "rb") as f:
             head = f.read(512)
@@ -111,19 +147,29 @@ GENERIC_NAMES = {"map", "replay", "recording", "song", "level"}
 
 
 def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike], _top: bool = True) -> list[Added]:
-    """Copy inputs into the inbox by kind; returns one entry per input found (kind None = rejected)."""
+    """Copy inputs into the inbox by kind; returns one entry per input found (kind None = rejected).
+
+    A path named here may be a symbolic link (to a regular file or a folder); links met while
+    walking a folder are left out and reported.
+    """
     raw = Path(raw_dir)
     out: list[Added] = []
     for p in map(Path, paths):
+        if not _top and p.is_symlink():
+            out.append(Added(str(p), None, None, f"symbolic link to {os.readlink(p)}: not followed", False))
+            continue
         if not p.exists():
-            out.append(Added(str(p), None, None, "does not exist"))
+            out.append(Added(str(p), None, None, "does not exist", _top))
+            continue
+        if not regular_or_dir(p):
+            out.append(Added(str(p), None, None, "not a regular file or folder (device, FIFO or socket)", _top))
             continue
         if p.is_dir() and (p / "users").is_dir() and (p / "metadata").is_dir():
             out.extend(_add_boxrr_root(raw, p))
             continue
         kind = detect_kind(p)
         if kind is not None:
-            out.append(_copy(raw, p, kind))
+            out.append(_copy(raw, p, kind, follow=_top))
         elif p.is_dir():
             entries = sorted(p.iterdir())
             if not entries:
@@ -136,21 +182,30 @@ def add_inputs(raw_dir: str | os.PathLike, paths: list[str | os.PathLike], _top:
 
 def _add_boxrr_root(raw: Path, root: Path) -> list[Added]:
     out = []
-    for p in sorted(root.rglob("*")):
-        if p.is_file():
-            kind = detect_kind(p)
-            if kind in ("boxrr_tar", "boxrr_metadata"):
-                rel = p.relative_to(root)
-                dest = raw / "boxrr" / root.name / rel
-                dest.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(p, dest)
-                out.append(Added(str(p), kind, str(dest.relative_to(raw))))
-            else:
+    for folder, dirs, files in os.walk(root, followlinks=False):
+        for name in sorted(dirs + files):
+            p = Path(folder) / name
+            if p.is_symlink():
+                out.append(Added(str(p), None, None, f"symbolic link to {os.readlink(p)}: not followed"))
+                continue
+            if name in dirs:
+                continue
+            kind = detect_kind(p) if _is_regular(p) else None
+            if kind not in ("boxrr_tar", "boxrr_metadata"):
                 out.append(Added(str(p), None, None, "not a BOXRR-23 tar or metadata stream"))
+                continue
+            rel = p.relative_to(root)
+            dest = raw / "boxrr" / root.name / rel
+            try:
+                copy_file(p, dest, MAX_INPUT_BYTES[kind])
+            except CopyRefused as exc:
+                out.append(Added(str(p), None, None, str(exc)))
+                continue
+            out.append(Added(str(p), kind, str(dest.relative_to(raw))))
     return out
 
 
-def _copy(raw: Path, src: Path, kind: str) -> Added:
+def _copy(raw: Path, src: Path, kind: str, follow: bool) -> Added:
     dest_dir = raw / KIND_DIRS[kind]
     dest_dir.mkdir(parents=True, exist_ok=True)
     name = src.name
@@ -164,11 +219,15 @@ def _copy(raw: Path, src: Path, kind: str) -> Added:
             return Added(str(src), kind, str(dest.relative_to(raw)), "already in the inbox")
         stem, suffix = dest.stem, dest.suffix
         dest = dest_dir / f"{stem}-{_digest(src)[:8]}{suffix}"
-    if src.is_dir():
-        shutil.copytree(src, dest)
-    else:
-        shutil.copy2(src, dest)
-    return Added(str(src), kind, str(dest.relative_to(raw)))
+    try:
+        if src.is_dir():
+            skipped = copy_tree(src, dest, MAP_FILE_BYTES, MAP_TOTAL_BYTES)
+        else:
+            copy_file(src, dest, MAX_INPUT_BYTES[kind], follow=follow)
+            skipped = []
+    except CopyRefused as exc:
+        return Added(str(src), None, None, str(exc))
+    return Added(str(src), kind, str(dest.relative_to(raw)), "; ".join(skipped))
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -179,7 +238,8 @@ def _digest(p: Path) -> str:
     """sha256 of a file, or of a folder's files (relative names + contents, sorted)."""
     h = hashlib.sha256()
     if p.is_dir():
-        for f in sorted(x for x in p.rglob("*") if x.is_file()):
+        # regular files only, never through links: the same files a copy into the inbox keeps
+        for f in sorted(x for x in p.rglob("*") if _is_regular(x)):
             h.update(str(f.relative_to(p)).encode() + b"\0")
             h.update(_digest(f).encode())
         return h.hexdigest()
@@ -195,30 +255,46 @@ def content_hash(p: str | os.PathLike) -> str:
 
 def entry_size(p: Path) -> int:
     if p.is_dir():
-        return sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+        return sum(f.lstat().st_size for f in p.rglob("*") if _is_regular(f))
     return p.stat().st_size
 
 
+def _listed(p: Path) -> bool:
+    """Inbox entries exclude copies in progress (:data:`PARTIAL_PREFIX`)."""
+    return not p.name.startswith(PARTIAL_PREFIX)
+
+
+def _file_kind(p: Path) -> str:
+    """Kind of an inbox file; ``link`` for a symbolic link (never followed), else by content."""
+    if p.is_symlink():
+        return "link"
+    return detect_kind(p) or "unknown"
+
+
 def list_inbox(raw_dir: str | os.PathLike) -> list[tuple[str, str, Path]]:
-    """Every inbox entry as (relative path, kind, absolute path); maps are folders or zips."""
+    """Every inbox entry as (relative path, kind, absolute path); maps are folders or zips.
+
+    A symbolic link put into the inbox by hand has kind ``link`` (``scan_inbox`` quarantines it)."""
     raw = Path(raw_dir)
     entries: list[tuple[str, str, Path]] = []
     maps = raw / "maps"
     if maps.is_dir():
         for p in sorted(maps.iterdir()):
-            entries.append((str(p.relative_to(raw)), "map", p))
+            if _listed(p):
+                entries.append((str(p.relative_to(raw)), "link" if p.is_symlink() else "map", p))
     rep = raw / "replays"
     if rep.is_dir():
         for p in sorted(rep.iterdir()):
-            if p.is_file():
-                entries.append((str(p.relative_to(raw)), detect_kind(p) or "unknown", p))
+            if _listed(p) and (p.is_file() or p.is_symlink()):
+                entries.append((str(p.relative_to(raw)), _file_kind(p), p))
     truth = raw / "truth"
     if truth.is_dir():
         for p in sorted(truth.glob("*.jsonl")):
-            entries.append((str(p.relative_to(raw)), detect_kind(p) or "unknown", p))
+            if _listed(p):
+                entries.append((str(p.relative_to(raw)), _file_kind(p), p))
     box = raw / "boxrr"
     if box.is_dir():
         for p in sorted(box.rglob("*")):
-            if p.is_file():
-                entries.append((str(p.relative_to(raw)), detect_kind(p) or "unknown", p))
+            if _listed(p) and (p.is_symlink() or p.is_file()) and not any(q.name.startswith(PARTIAL_PREFIX) for q in p.parents):
+                entries.append((str(p.relative_to(raw)), _file_kind(p), p))
     return entries

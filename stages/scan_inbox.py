@@ -1,7 +1,8 @@
 """Stage ``scan_inbox``: register what is in ``<lake>/raw`` (kind, size, content hash).
 
 Cheap on every run: an entry whose path and size equal its last registered row is taken as unchanged
-without re-hashing (``rehash: true`` hashes everything). Entries of no known kind are quarantined.
+without re-hashing (``rehash: true`` hashes everything). Entries of no known kind, and symbolic links
+(never followed), are quarantined.
 """
 
 from __future__ import annotations
@@ -14,6 +15,12 @@ from pipeline.config import StrictModel
 from pipeline.inbox import content_hash, entry_size, list_inbox
 from pipeline.stage import Stage, StageContext
 from schemas.core import INBOX_FILES
+
+#: Inbox entries that are never registered, with the quarantine reason.
+BAD_KINDS = {
+    "unknown": "not a map, BSOR, XROR, BOXRR-23 tar or metadata stream (content check)",
+    "link": "a symbolic link: links in the inbox are never followed (put the file itself there, or use robosaber add)",
+}
 
 
 class ScanInboxConfig(StrictModel):
@@ -42,11 +49,11 @@ class ScanInbox(Stage):
         entries = list_inbox(ctx.lake.raw_dir)
         ctx.rows_in = len(entries)
         for rel, kind, path in entries:
-            size = entry_size(path)
-            if kind == "unknown":
+            if kind in BAD_KINDS:
                 if rel not in seen_bad:
-                    ctx.quarantine(rel, "not a map, BSOR, XROR, BOXRR-23 tar or metadata stream (content check)")
+                    ctx.quarantine(rel, BAD_KINDS[kind])
                 continue
+            size = entry_size(path)
             old = known.get(rel)
             if old is not None and old["size"] == size and old["kind"] == kind and not ctx.config.rehash:
                 continue
