@@ -61,7 +61,7 @@ def _lake(cfg: PipelineConfig):
 
 def _print_outcomes(outcomes) -> None:
     t = Table(title="stages")
-    for col in ("stage", "status", "rows in", "rows out", "quarantined", "time (s)", "note"):
+    for col in ("stage", "status", "rows in", "rows out", "quarantined", "duplicates", "time (s)", "note"):
         t.add_column(col)
     colour = {"succeeded": "green", "skipped": "yellow", "failed": "red"}
     for o in outcomes:
@@ -74,6 +74,7 @@ def _print_outcomes(outcomes) -> None:
             str(o.rows_in),
             str(o.rows_out),
             str(o.rows_quarantined),
+            str(o.rows_duplicate),
             f"{o.wall_time_s:.2f}",
             esc(note),
         )

@@ -11,6 +11,12 @@ computes a fingerprint of (stage config, versions of its input tables). Then:
 Each run, whatever its end, leaves one row in ``runs``; a successful run's outputs, quarantine rows and
 run row are committed together in one atomic lake commit. The DuckDB catalog is refreshed after
 each stage.
+
+Inputs are identified by content: an inbox entry whose sha256 equals that of an entry the stage has
+already consumed (or of an earlier entry of the same batch) is a *duplicate*. It is not given to the
+stage; it gets a ``quarantine`` row ("duplicate: same content as ...") and an ``ingested_inputs`` row
+with status ``duplicate``, and is counted in the outcome's ``rows_duplicate`` (and, being
+quarantined, in ``rows_quarantined`` and ``rows_in``), so rows in = rows kept + rows quarantined.
 """
 
 from __future__ import annotations
@@ -47,6 +53,8 @@ class StageOutcome:
     wall_time_s: float
     message: str
     error: str | None = None
+    #: Inputs not given to the stage because their content was already consumed (see module docstring).
+    rows_duplicate: int = 0
 
 
 def git_commit() -> str | None:
@@ -82,26 +90,38 @@ class Runner:
         rows = [r for r in runs.to_pylist() if r["stage"] == stage and r["status"] == "succeeded"]
         return max(rows, key=lambda r: r["started_at"]) if rows else None
 
-    def _new_inputs(self, stage: type[Stage], everything: bool) -> list[InboxEntry]:
+    def _new_inputs(self, stage: type[Stage], everything: bool) -> tuple[list[InboxEntry], list[tuple[InboxEntry, str]]]:
+        """The inbox entries ``stage`` has to consume, and the duplicates among the new ones.
+
+        Returns ``(entries, duplicates)``: ``duplicates`` pairs each entry whose content was consumed
+        already (by an earlier run of this stage, or by an earlier entry of this batch in inbox order)
+        with the path of that first copy. ``everything`` (a full rebuild) ignores earlier runs.
+        """
         if not stage.raw_kinds:
-            return []
-        inbox = self.lake.read("inbox_files").to_pylist()
+            return [], []
         latest: dict[str, dict] = {}
-        for r in inbox:
+        for r in self.lake.read("inbox_files").to_pylist():
             latest[r["path"]] = r  # later rows win: a changed file is a new input
-        done = {
-            (r["path"], r["sha256"])
-            for r in self.lake.read("ingested_inputs").to_pylist()
-            if r["stage"] == stage.name
+        ledger = [r for r in self.lake.read("ingested_inputs").to_pylist() if r["stage"] == stage.name]
+        done = {(r["path"], r["sha256"]) for r in ledger}
+        # content already consumed, by the path of its first copy (duplicates point at it)
+        first_copy: dict[str, str] = {} if everything else {
+            r["sha256"]: r["path"] for r in ledger if r["status"] != "duplicate"
         }
-        out = []
-        for r in latest.values():
+        rows = sorted(latest.values(), key=lambda r: (r["found_at"], r["path"]))
+        entries, duplicates = [], []
+        for r in rows:
             if r["kind"] not in stage.raw_kinds:
                 continue
             if not everything and (r["path"], r["sha256"]) in done:
                 continue
-            out.append(InboxEntry(r["path"], r["kind"], r["size"], r["sha256"], Path(self.lake.raw_dir) / r["path"]))
-        return sorted(out, key=lambda e: e.path)
+            entry = InboxEntry(r["path"], r["kind"], r["size"], r["sha256"], Path(self.lake.raw_dir) / r["path"])
+            original = first_copy.setdefault(r["sha256"], r["path"])
+            if original != r["path"]:
+                duplicates.append((entry, original))
+            else:
+                entries.append(entry)
+        return sorted(entries, key=lambda e: e.path), duplicates
 
     def _input_versions(self, stage: type[Stage]) -> dict[str, str | None]:
         own = set(stage.outputs)
@@ -119,10 +139,10 @@ class Runner:
         last = self._last_success(stage_cls.name)
         unchanged = last is not None and last["fingerprint"] == fingerprint
         full = force or not unchanged
-        new_inputs = self._new_inputs(stage_cls, everything=full)
+        new_inputs, duplicates = self._new_inputs(stage_cls, everything=full)
         outputs_exist = all(self.lake.has_table(t) for t in stage_cls.outputs if t not in BOOKKEEPING)
         always = getattr(stage_cls, "always_run", False)
-        if not always and not force and unchanged and not new_inputs and (outputs_exist or stage_cls.raw_kinds):
+        if not always and not force and unchanged and not new_inputs and not duplicates and (outputs_exist or stage_cls.raw_kinds):
             outcome = StageOutcome(stage_cls.name, "skipped", 0, 0, 0, time.perf_counter() - t0, "nothing new")
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome
@@ -139,6 +159,8 @@ class Runner:
         )
         try:
             stage_cls().run(ctx)
+            for entry, original in duplicates:
+                ctx.duplicate(entry, original)
             ctx.flush_bookkeeping()
         except Exception as exc:  # a failed stage is recorded, never half-committed
             outcome = StageOutcome(
@@ -153,6 +175,9 @@ class Runner:
             )
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome
+        message = ctx.message or ("full rebuild" if full and last is not None else "")
+        if ctx.rows_duplicate:
+            message += f"{'; ' if message else ''}{ctx.rows_duplicate} duplicate input(s) not ingested again"
         outcome = StageOutcome(
             stage_cls.name,
             "succeeded",
@@ -160,7 +185,8 @@ class Runner:
             ctx.rows_out,
             ctx.rows_quarantined,
             time.perf_counter() - t0,
-            ctx.message or ("full rebuild" if full and last is not None else ""),
+            message,
+            rows_duplicate=ctx.rows_duplicate,
         )
         self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, txn.files, txn=txn)
         return outcome

@@ -55,6 +55,8 @@ class StageContext:
     rows_in: int = 0
     rows_out: int = 0
     rows_quarantined: int = 0
+    #: Inputs recorded as duplicates of content already consumed (also counted as quarantined).
+    rows_duplicate: int = 0
     message: str = ""
     _quarantine: list[dict] = field(default_factory=list)
     _ingested: list[dict] = field(default_factory=list)
@@ -99,20 +101,32 @@ class StageContext:
         )
         self.rows_quarantined += 1
 
-    def mark_ingested(self, entry: InboxEntry, items_ok: int, items_quarantined: int) -> None:
-        """Record that this stage consumed ``entry`` (so later runs skip it)."""
+    def mark_ingested(self, entry: InboxEntry, items_ok: int, items_quarantined: int, status: str | None = None) -> None:
+        """Record that this stage consumed ``entry`` (so later runs skip it); ``status`` defaults to
+        ``ingested`` or, when every item was quarantined, ``quarantined``."""
+        if status is None:
+            status = "ingested" if items_ok or not items_quarantined else "quarantined"
         self._ingested.append(
             {
                 "stage": self.stage,
                 "path": entry.path,
                 "size": entry.size,
                 "sha256": entry.sha256,
-                "status": "ingested" if items_ok or not items_quarantined else "quarantined",
+                "status": status,
                 "items_ok": items_ok,
                 "items_quarantined": items_quarantined,
                 "run_id": self.run_id,
             }
         )
+
+    def duplicate(self, entry: InboxEntry, original: str) -> None:
+        """Record ``entry`` as a copy of the already consumed input ``original`` (same sha256): a
+        quarantine row and a ledger row with status ``duplicate``; its content is not ingested again."""
+        self.quarantine(entry.path, f"duplicate: same content (sha256 {entry.sha256[:16]}) as {original}; not ingested again",
+                        entry.sha256)
+        self.mark_ingested(entry, 0, 1, status="duplicate")
+        self.rows_duplicate += 1
+        self.rows_in += 1
 
     def flush_bookkeeping(self) -> None:
         self.flush_buffers()
