@@ -4,7 +4,9 @@ Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command pi
 Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
 later modules register (``score``, ``play``, ``track``, ``playtest``).
 
-Every value from inputs or the lake is escaped before rich renders it (:func:`pipeline.richtext.esc`).
+Writing commands (``run``, ``demo``, ``add``) hold the lake's writer lock
+(:mod:`pipeline.lock`); reading commands (``sql``, ``tables``) never wait for it. Every value from
+inputs or the lake is escaped before rich renders it (:func:`pipeline.richtext.esc`).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -59,6 +62,23 @@ def _lake(cfg: PipelineConfig):
     return Lake(cfg.lake, inbox=cfg.inbox)
 
 
+def _notify(message: str) -> None:
+    console.print(f"[yellow]{esc(message)}[/yellow]")
+
+
+@contextmanager
+def _writing(cfg: PipelineConfig, lake, purpose: str):
+    """Hold the lake's writer lock for a writing command; a lock that cannot be had exits with 3."""
+    from pipeline.lock import LakeLockTimeout, writer_lock
+
+    try:
+        with writer_lock(lake, purpose, timeout_s=cfg.lock.timeout_s, stale_s=cfg.lock.stale_s, on_wait=_notify):
+            yield
+    except LakeLockTimeout as exc:
+        console.print(f"[red]error:[/red] {esc(exc)}")
+        raise typer.Exit(3)
+
+
 def _print_outcomes(outcomes) -> None:
     t = Table(title="stages")
     for col in ("stage", "status", "rows in", "rows out", "quarantined", "duplicates", "time (s)", "note"):
@@ -98,8 +118,9 @@ def run_pipeline(cfg: PipelineConfig, only=None, until=None, force=False, addres
         cfg.runtime.mode = "cluster"
         cfg.runtime.address = address
     lake = _lake(cfg)
-    with Runtime(cfg.runtime) as rt:
-        runner = Runner(cfg, default_graph(), lake, rt)
+    # the lock before Ray: a second writer waits without starting a Ray of its own
+    with _writing(cfg, lake, "run"), Runtime(cfg.runtime) as rt:
+        runner = Runner(cfg, default_graph(), lake, rt, notify=_notify)
         outcomes = runner.run(only=only, until=until, force=force)
     return outcomes
 
@@ -137,9 +158,10 @@ def demo(
     lake = _lake(cfg)
     demo_cfg = DemoConfig.model_validate(cfg.stages.get("demo", {}))
     cfg.stages.pop("demo", None)
-    written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
-    console.print(f"demo corpus: {esc(written)}")
-    outcomes = run_pipeline(cfg, force=force)
+    with _writing(cfg, lake, "demo"):  # the corpus and the run that ingests it, under one lock
+        written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
+        console.print(f"demo corpus: {esc(written)}")
+        outcomes = run_pipeline(cfg, force=force)
     _print_outcomes(outcomes)
     _report_failures(outcomes)
     console.print(f"lake: {esc(lake.uri)}   try: robosaber --lake {esc(lake.uri)} sql \"SELECT * FROM runs\"")
@@ -152,7 +174,8 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    results = add_inputs(lake.raw_dir, [str(p) for p in paths])
+    with _writing(cfg, lake, "add"):
+        results = add_inputs(lake.raw_dir, [str(p) for p in paths])
     t = Table(title="added")
     for col in ("input", "kind", "inbox path", "note"):
         t.add_column(col)

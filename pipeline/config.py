@@ -40,6 +40,16 @@ class RuntimeConfig(StrictModel):
     use_ray: bool = True
 
 
+class LockConfig(StrictModel):
+    """The lake's writer lock (``pipeline.lock``): one writing command per lake at a time."""
+
+    #: How long a second writer waits for the lock before failing (seconds; 0 = fail at once);
+    #: the environment variable ``ROBOSABER_LOCK_TIMEOUT_S`` sets it for commands without ``--set``.
+    timeout_s: float = Field(default_factory=lambda: float(os.environ.get("ROBOSABER_LOCK_TIMEOUT_S") or 600.0))
+    #: Object-store lakes only: a lock whose holder stopped its heartbeat this long ago is stale.
+    stale_s: float = 120.0
+
+
 class PipelineConfig(StrictModel):
     """The whole resolved configuration of one ``robosaber`` invocation."""
 
@@ -48,8 +58,13 @@ class PipelineConfig(StrictModel):
     #: default ``<lake>/raw``; required for an object-store lake (``s3://...``).
     inbox: str | None = None
     runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
+    lock: LockConfig = Field(default_factory=LockConfig)
     #: Per-stage options, validated by each stage's own config model when the graph is built.
     stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
+
+
+#: Top-level keys of the configuration that are not stage names.
+GLOBAL_SECTIONS = ("lake", "inbox", "runtime", "lock", "stages")
 
 
 class ConfigError(ValueError):
@@ -89,7 +104,7 @@ def load_config(
 ) -> PipelineConfig:
     """Resolve the configuration from an optional YAML file, dotted overrides and a lake option.
 
-    An override whose first key is not ``lake``, ``inbox`` or ``runtime`` addresses a stage
+    An override whose first key is not ``lake``, ``inbox``, ``runtime`` or ``lock`` addresses a stage
     (``ingest_maps.max_file_mb=5`` is ``stages.ingest_maps.max_file_mb``).
     """
     data: dict[str, Any] = {}
@@ -106,7 +121,7 @@ def load_config(
         data = loaded
     for text in overrides or []:
         keys, value = parse_override(text)
-        if keys[0] not in ("lake", "inbox", "runtime", "stages"):
+        if keys[0] not in GLOBAL_SECTIONS:
             keys = ["stages", *keys]
         _set_path(data, keys, value)
     env_lake = os.environ.get("ROBOSABER_LAKE")

@@ -12,6 +12,8 @@ Each run, whatever its end, leaves one row in ``runs``; a successful run's outpu
 run row are committed together in one atomic lake commit. The DuckDB catalog is refreshed after
 each stage.
 
+A run holds the lake's writer lock (:mod:`pipeline.lock`) from start to end.
+
 Inputs are identified by content: an inbox entry whose sha256 equals that of an entry the stage has
 already consumed (or of an earlier entry of the same batch) is a *duplicate*. It is not given to the
 stage; it gets a ``quarantine`` row ("duplicate: same content as ...") and an ``ingested_inputs`` row
@@ -25,6 +27,7 @@ import json
 import subprocess
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -36,6 +39,7 @@ from pipeline.catalog import refresh_catalog
 from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
+from pipeline.lock import writer_lock
 from pipeline.runtime import Runtime
 from pipeline.stage import InboxEntry, Stage, StageContext
 from schemas.core import RUNS
@@ -71,12 +75,21 @@ def git_commit() -> str | None:
 class Runner:
     """Runs stages of a :class:`Graph` against one lake."""
 
-    def __init__(self, config: PipelineConfig, graph: Graph, lake: Lake, runtime: Runtime) -> None:
+    def __init__(
+        self,
+        config: PipelineConfig,
+        graph: Graph,
+        lake: Lake,
+        runtime: Runtime,
+        notify: Callable[[str], None] | None = None,
+    ) -> None:
         self.config = config
         self.graph = graph
         self.lake = lake
         self.runtime = runtime
         self.run_id = new_run_id()
+        #: Told what the run is waiting for (the CLI prints it).
+        self.notify = notify or (lambda _msg: None)
         unknown = set(config.stages) - set(graph.names())
         if unknown:
             raise ValueError(f"configuration names unknown stage(s) {sorted(unknown)}; known: {graph.names()}")
@@ -225,7 +238,15 @@ class Runner:
         until: str | None = None,
         force: bool = False,
     ) -> list[StageOutcome]:
-        """Run the selected stages in graph order; a failed stage stops the stages that depend on it."""
+        """Run the selected stages in graph order; a failed stage stops the stages that depend on it.
+
+        Holds the lake's writer lock throughout (re-entrant: the CLI may hold it already).
+        """
+        lock = self.config.lock
+        with writer_lock(self.lake, "run", timeout_s=lock.timeout_s, stale_s=lock.stale_s, on_wait=self.notify):
+            return self._run_stages(only, until, force)
+
+    def _run_stages(self, only: list[str] | None, until: str | None, force: bool) -> list[StageOutcome]:
         outcomes: list[StageOutcome] = []
         failed_tables: set[str] = set()
         for stage_cls in self.graph.select(only=only, until=until):
