@@ -1,11 +1,15 @@
-"""The DuckDB catalog: one view per lake table over its committed Parquet files, and read-only SQL.
+"""DuckDB over the lake: the ``catalog.duckdb`` file writers leave, and read-only SQL for readers.
 
-The catalog holds no data, only views; :func:`refresh_catalog` rebuilds them after every stage, so a
-query always sees exactly the committed state. Queries run on a read-only connection.
+The catalog holds no data, only one view per table over its committed Parquet files.
 
-A rebuild writes a new file under a temporary name and renames it over the old one, so a process that
-has the old file open (a ``robosaber sql`` shell, a ``duckdb`` client) never blocks the rebuild and
-keeps its consistent view.
+* **Writers** (the runner, after each stage) rebuild ``catalog.duckdb`` for tools that open it
+  directly: it is written under a temporary name and renamed over the old one, so a process that
+  has the old file open (a ``duckdb`` shell) never blocks the rebuild and keeps a consistent view.
+* **Readers** (``robosaber sql``, the shell) never open that file: :func:`connect_read_only` builds the
+  same views in an in-memory DuckDB from the commit log, so a reader holds no file lock a writer
+  could trip over, and always sees exactly the committed state when it connects. The connection is
+  then locked down (no file access outside the lake's table files, no extensions, no settings
+  changes), and :mod:`pipeline.sqlguard` lets only queries through.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import pyarrow.parquet as pq
 
 import schemas
 from pipeline.lake import Lake
+from pipeline.sqlguard import read_only_statements
 
 log = logging.getLogger(__name__)
 
@@ -81,23 +86,58 @@ def refresh_catalog(lake: Lake) -> str | None:
     return path
 
 
+def _lock_down(con: duckdb.DuckDBPyConnection, lake: Lake) -> None:
+    """No file access outside the lake's table files, no extension loading, no settings changes."""
+    tables_dir = lake.abspath("tables").rstrip("/") + "/"
+    con.sql(f"SET allowed_directories = [{_sql_str(tables_dir)}]")
+    con.sql("SET autoinstall_known_extensions = false")
+    con.sql("SET autoload_known_extensions = false")
+    con.sql("SET allow_community_extensions = false")
+    con.sql("SET enable_external_access = false")
+    con.sql("SET lock_configuration = true")
+
+
 def connect_read_only(lake: Lake) -> duckdb.DuckDBPyConnection:
-    path = lake.catalog_path()
-    if not os.path.exists(path):
-        refresh_catalog(lake)
-    con = duckdb.connect(path, read_only=True)
+    """An in-memory DuckDB with one view per table over its committed files, locked down.
+
+    Empty tables are typed in-memory Arrow tables, so a reader writes nothing into the lake.
+    """
+    con = duckdb.connect(":memory:")
     if not lake.local:
-        con.sql("LOAD httpfs;")
+        _load_httpfs(con)
+    for name, spec in schemas.all_tables().items():
+        files = [lake.abspath(f) for f in lake.table_files(name)]
+        if files:
+            con.sql(f'CREATE VIEW "{name}" AS SELECT * FROM read_parquet({_file_list(files)})')
+        else:
+            con.register(name, spec.empty())
+    _lock_down(con, lake)
     return con
 
 
-def query(lake: Lake, sql: str) -> pa.Table:
-    """Run ``sql`` read-only against the catalog and return the result as an Arrow table."""
+def run_statements(con: duckdb.DuckDBPyConnection, sql: str) -> list[tuple[str, pa.Table]]:
+    """Check every statement of ``sql`` (:func:`pipeline.sqlguard.read_only_statements`), then run
+    them in order; returns ``(statement, result)`` per statement. Raises
+    :class:`~pipeline.sqlguard.ReadOnlySQLError` (nothing run) or ``duckdb.Error``."""
+    out = []
+    for stmt in read_only_statements(sql):
+        rel = con.sql(stmt)
+        out.append((stmt, rel.to_arrow_table() if rel is not None else pa.table({})))
+    return out
+
+
+def query_all(lake: Lake, sql: str) -> list[tuple[str, pa.Table]]:
+    """Run read-only ``sql`` (one or several statements) against the lake; one result per statement."""
     con = connect_read_only(lake)
     try:
-        rel = con.sql(sql)
-        if rel is None:
-            return pa.table({})
-        return rel.to_arrow_table()
+        return run_statements(con, sql)
     finally:
         con.close()
+
+
+def query(lake: Lake, sql: str) -> pa.Table:
+    """Run one read-only query against the lake and return its result as an Arrow table."""
+    results = query_all(lake, sql)
+    if len(results) != 1:
+        raise ValueError(f"query() runs one statement; got {len(results)} (use query_all)")
+    return results[0][1]

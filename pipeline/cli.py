@@ -199,23 +199,74 @@ def sql(
     format: str = typer.Option("table", "--format", help="table | csv | json | parquet"),
     output: Optional[Path] = typer.Option(None, "--output", help="write the result to this file"),
 ) -> None:
-    """Query the lake read-only with DuckDB (one view per table)."""
-    from pipeline.catalog import connect_read_only, query as run_query, refresh_catalog
+    """Query the lake read-only with DuckDB (one view per table); several statements: all results or none."""
+    import duckdb
+
+    from pipeline.catalog import connect_read_only, run_statements
+    from pipeline.sqlguard import ReadOnlySQLError, read_only_statements
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    refresh_catalog(lake)
     if query is None:
         _shell(lake)
         return
-    import duckdb
-
     try:
-        result = run_query(lake, query)
-    except duckdb.Error as exc:
-        console.print(f"[red]SQL error:[/red] {esc(exc)}")
+        n = len(read_only_statements(query))
+        if n > 1 and format not in ("table", "json"):
+            raise ReadOnlySQLError(f"{n} statements give {n} results: use --format table or json, or one statement")
+        con = connect_read_only(lake)
+        try:
+            results = run_statements(con, query)
+        finally:
+            con.close()
+    except ReadOnlySQLError as exc:
+        console.print(f"[red]SQL refused:[/red] {esc(exc)}")
         raise typer.Exit(2)
-    _emit(result, format, output)
+    except duckdb.Error as exc:
+        console.print(f"[red]SQL error:[/red] {esc(_sql_error(exc))}")
+        raise typer.Exit(2)
+    if len(results) == 1:
+        _emit(results[0][1], format, output)
+    elif format == "json":
+        text = json.dumps([{"statement": q, "rows": r.to_pylist()} for q, r in results], default=str, indent=1)
+        if output:
+            output.write_text(text + "\n")
+        else:
+            print(text)
+    else:
+        _emit_tables(results, output)
+
+
+def _sql_error(exc: Exception) -> str:
+    text = str(exc)
+    if "disabled by configuration" in text:
+        text += " (robosaber sql reads the lake's own tables only)"
+    return text
+
+
+def _emit_tables(results, output: Optional[Path]) -> None:
+    """Several statements' results as tables, each under its statement."""
+    if output:
+        with open(output, "w") as fh:
+            _print_tables(results, Console(file=fh, width=200))
+    else:
+        _print_tables(results, out)
+
+
+def _print_tables(results, target: Console) -> None:
+    for stmt, table in results:
+        target.print(esc(" ".join(stmt.split())), style="bold")
+        target.print(_result_table(table))
+        target.print(f"({table.num_rows} row{'s' if table.num_rows != 1 else ''})")
+
+
+def _result_table(result) -> Table:
+    t = Table(show_lines=False)
+    for name in result.column_names:
+        t.add_column(esc(name))
+    for row in result.to_pylist():
+        t.add_row(*[_cell(row[n]) for n in result.column_names])
+    return t
 
 
 def _emit(result, format: str, output: Optional[Path]) -> None:
@@ -248,11 +299,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
     if format != "table":
         console.print(f"[red]error:[/red] unknown format {esc(repr(format))} (table, csv, json, parquet)")
         raise typer.Exit(2)
-    t = Table(show_lines=False)
-    for name in result.column_names:
-        t.add_column(esc(name))
-    for row in result.to_pylist():
-        t.add_row(*[_cell(row[n]) for n in result.column_names])
+    t = _result_table(result)
     if output:
         with open(output, "w") as fh:
             Console(file=fh, width=200).print(t)
@@ -271,12 +318,15 @@ def _cell(v) -> str:
 
 
 def _shell(lake) -> None:
+    """Interactive read-only SQL: each input runs all its statements or none (see ``sql``)."""
     import duckdb
 
-    from pipeline.catalog import connect_read_only
+    from pipeline.catalog import connect_read_only, run_statements
+    from pipeline.sqlguard import ReadOnlySQLError
 
     con = connect_read_only(lake)
-    console.print("robosaber SQL shell (read-only). Tables: " + esc(", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall())))
+    names = ", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall())
+    console.print("robosaber SQL shell (read-only: queries only). Tables: " + esc(names))
     console.print("End a statement with ';'. Ctrl-D quits.")
     buf = ""
     while True:
@@ -288,11 +338,15 @@ def _shell(lake) -> None:
         if not buf.strip().endswith(";"):
             continue
         try:
-            rel = con.sql(buf)
-            if rel is not None:
-                _emit(rel.to_arrow_table(), "table", None)
+            results = run_statements(con, buf)
+            for stmt, table in results:
+                if len(results) > 1:
+                    console.print(esc(" ".join(stmt.split())))
+                _emit(table, "table", None)
+        except ReadOnlySQLError as exc:
+            console.print(f"[red]SQL refused:[/red] {esc(exc)}")
         except duckdb.Error as exc:
-            console.print(f"[red]SQL error:[/red] {esc(exc)}")
+            console.print(f"[red]SQL error:[/red] {esc(_sql_error(exc))}")
         buf = ""
     con.close()
 
