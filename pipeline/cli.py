@@ -1,10 +1,10 @@
 """The ``robosaber`` command line.
 
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
-Commands: ``run``, ``demo``, ``add``, ``sql``, ``tables``, ``stages``, and the domain commands that
-later modules register (``score``, ``play``, ``track``, ``playtest``).
+Commands: ``run``, ``demo``, ``add``, ``vacuum``, ``sql``, ``tables``, ``stages``, and the domain
+commands that later modules register (``score``, ``play``, ``track``, ``playtest``).
 
-Writing commands (``run``, ``demo``, ``add``) hold the lake's writer lock
+Writing commands (``run``, ``demo``, ``add``, ``vacuum``) hold the lake's writer lock
 (:mod:`pipeline.lock`); reading commands (``sql``, ``tables``) never wait for it. Every value from
 inputs or the lake is escaped before rich renders it (:func:`pipeline.richtext.esc`).
 """
@@ -191,6 +191,20 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
     if bad or not any(r.kind for r in results):
         console.print(f"[red]{bad} input(s) could not be added[/red]")
         raise typer.Exit(1)
+
+
+@app.command()
+def vacuum(
+    older_than: float = typer.Option(0.0, "--older-than", help="only remove leftovers at least this many seconds old"),
+) -> None:
+    """Remove what interrupted writers left: unreferenced Parquet files, unfinished commits and copies."""
+    from pipeline.maintenance import vacuum_lake
+
+    cfg = _config(None, [])
+    lake = _lake(cfg)
+    with _writing(cfg, lake, "vacuum"):
+        report = vacuum_lake(lake, older_than_s=older_than)
+    console.print(f"vacuum {esc(lake.uri)}: {esc(report.summary())}")
 
 
 @app.command()

@@ -50,6 +50,15 @@ class LockConfig(StrictModel):
     stale_s: float = 120.0
 
 
+class VacuumConfig(StrictModel):
+    """Removal of files no commit references (left by killed runs)."""
+
+    #: Vacuum at the start of every ``run`` (under the writer lock, so no other writer's files exist).
+    on_run: bool = True
+    #: Only remove unreferenced files at least this old (seconds).
+    older_than_s: float = 0.0
+
+
 class PipelineConfig(StrictModel):
     """The whole resolved configuration of one ``robosaber`` invocation."""
 
@@ -59,12 +68,13 @@ class PipelineConfig(StrictModel):
     inbox: str | None = None
     runtime: RuntimeConfig = Field(default_factory=RuntimeConfig)
     lock: LockConfig = Field(default_factory=LockConfig)
+    vacuum: VacuumConfig = Field(default_factory=VacuumConfig)
     #: Per-stage options, validated by each stage's own config model when the graph is built.
     stages: dict[str, dict[str, Any]] = Field(default_factory=dict)
 
 
 #: Top-level keys of the configuration that are not stage names.
-GLOBAL_SECTIONS = ("lake", "inbox", "runtime", "lock", "stages")
+GLOBAL_SECTIONS = ("lake", "inbox", "runtime", "lock", "vacuum", "stages")
 
 
 class ConfigError(ValueError):
@@ -104,7 +114,7 @@ def load_config(
 ) -> PipelineConfig:
     """Resolve the configuration from an optional YAML file, dotted overrides and a lake option.
 
-    An override whose first key is not ``lake``, ``inbox``, ``runtime`` or ``lock`` addresses a stage
+    An override whose first key is not ``lake``, ``inbox``, ``runtime``, ``lock`` or ``vacuum`` addresses a stage
     (``ingest_maps.max_file_mb=5`` is ``stages.ingest_maps.max_file_mb``).
     """
     data: dict[str, Any] = {}

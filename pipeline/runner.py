@@ -12,7 +12,8 @@ Each run, whatever its end, leaves one row in ``runs``; a successful run's outpu
 run row are committed together in one atomic lake commit. The DuckDB catalog is refreshed after
 each stage.
 
-A run holds the lake's writer lock (:mod:`pipeline.lock`) from start to end.
+A run holds the lake's writer lock (:mod:`pipeline.lock`) from start to end and, under it, first
+removes what killed runs left behind (:func:`pipeline.maintenance.vacuum_lake`).
 
 Inputs are identified by content: an inbox entry whose sha256 equals that of an entry the stage has
 already consumed (or of an earlier entry of the same batch) is a *duplicate*. It is not given to the
@@ -40,6 +41,7 @@ from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
 from pipeline.lock import writer_lock
+from pipeline.maintenance import vacuum_lake
 from pipeline.runtime import Runtime
 from pipeline.stage import InboxEntry, Stage, StageContext
 from schemas.core import RUNS
@@ -88,7 +90,7 @@ class Runner:
         self.lake = lake
         self.runtime = runtime
         self.run_id = new_run_id()
-        #: Told what the run is waiting for (the CLI prints it).
+        #: Told what the run is waiting for or cleaned up (the CLI prints it).
         self.notify = notify or (lambda _msg: None)
         unknown = set(config.stages) - set(graph.names())
         if unknown:
@@ -240,10 +242,15 @@ class Runner:
     ) -> list[StageOutcome]:
         """Run the selected stages in graph order; a failed stage stops the stages that depend on it.
 
-        Holds the lake's writer lock throughout (re-entrant: the CLI may hold it already).
+        Holds the lake's writer lock throughout (re-entrant: the CLI may hold it already) and, when
+        ``vacuum.on_run`` is set, first removes files killed runs left behind.
         """
         lock = self.config.lock
         with writer_lock(self.lake, "run", timeout_s=lock.timeout_s, stale_s=lock.stale_s, on_wait=self.notify):
+            if self.config.vacuum.on_run:
+                report = vacuum_lake(self.lake, older_than_s=self.config.vacuum.older_than_s)
+                if report.total:
+                    self.notify(f"cleaned up after an earlier run: {report.summary()}")
             return self._run_stages(only, until, force)
 
     def _run_stages(self, only: list[str] | None, until: str | None, force: bool) -> list[StageOutcome]:

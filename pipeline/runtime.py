@@ -3,12 +3,19 @@
 Stages never call Ray directly; they hand work to :meth:`Runtime.map`, which fans items out as Ray
 tasks (or runs them in-process when Ray is off), shows progress, and records which nodes did the work
 (the ``runs`` table keeps that list, and the cluster test checks it).
+
+A local Ray is the run's own: it is stopped when the run ends however it ends (normal end, an
+exception, Ctrl-C, SIGTERM or SIGHUP, which unwind the run like an exception), its processes are
+recorded so that the next local run stops them if the driver was killed outright
+(:mod:`pipeline.raycleanup`). A cluster is never stopped: it is not ours.
 """
 
 from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 from typing import Any, Callable, Iterable, Iterator, Sequence
 
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -58,6 +65,8 @@ class Runtime:
         self._started = False
         self.nodes_used: set[str] = set()
         self._remote = None
+        self._record = None
+        self._old_handlers: dict[int, object] = {}
 
     # ------------------------------------------------------------------ lifecycle
     def __enter__(self) -> "Runtime":
@@ -72,23 +81,61 @@ class Runtime:
         if self.config.mode == "cluster" or address:
             ray.init(address=address or "auto", log_to_driver=False, logging_level=logging.WARNING)
         else:
-            ray.init(
-                num_cpus=self.config.num_cpus or os.cpu_count() or 1,
-                num_gpus=self.config.num_gpus,
-                object_store_memory=self.config.object_store_mb * 1024 * 1024,
-                include_dashboard=False,
-                log_to_driver=False,
-                logging_level=logging.WARNING,
-            )
+            from pipeline import raycleanup
+
+            raycleanup.reap_stale()
+            self._record = raycleanup.SessionRecord()
             self._started = True
+            self._catch_signals()
+            self._record.begin()
+            try:
+                ray.init(
+                    num_cpus=self.config.num_cpus or os.cpu_count() or 1,
+                    num_gpus=self.config.num_gpus,
+                    object_store_memory=self.config.object_store_mb * 1024 * 1024,
+                    include_dashboard=False,
+                    log_to_driver=False,
+                    logging_level=logging.WARNING,
+                )
+            except BaseException:  # interrupted while starting: __exit__ will not run, so stop it here
+                try:
+                    self.__exit__()
+                except Exception as exc:  # noqa: BLE001 - the original error is the one to report
+                    log.warning("cleaning up after a failed ray.init: %s", exc)
+                raise
+            self._catch_signals()  # ray.init installs its own SIGTERM handler; ours also covers SIGHUP
+            self._record.attach_session(raycleanup.current_session_dir())
         return self
 
     def __exit__(self, *exc: object) -> None:
         if self._started:
             import ray
 
-            ray.shutdown()
-            self._started = False
+            try:
+                ray.shutdown()
+            finally:
+                self._started = False
+                left = self._record.end() if self._record is not None else []
+                if left:
+                    log.warning("stopped %d Ray process(es) that outlived ray.shutdown(): %s", len(left), left)
+                self._restore_signals()
+
+    def _catch_signals(self) -> None:
+        """SIGTERM and SIGHUP end the run like an exception, so the lock and Ray are released."""
+        if threading.current_thread() is not threading.main_thread():
+            return
+
+        def _exit(signum, _frame):
+            raise SystemExit(128 + signum)
+
+        for sig in (signal.SIGTERM, signal.SIGHUP):
+            old = signal.signal(sig, _exit)
+            self._old_handlers.setdefault(sig, old)
+
+    def _restore_signals(self) -> None:
+        for sig, old in self._old_handlers.items():
+            signal.signal(sig, old)
+        self._old_handlers.clear()
 
     @property
     def uses_ray(self) -> bool:

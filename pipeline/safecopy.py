@@ -8,7 +8,8 @@
 * reads regular files only (devices, FIFOs and sockets are refused: they may never end);
 * stops at a size bound (per file, and per folder in total), checked before and during the copy;
 * writes under a temporary name (:data:`PARTIAL_PREFIX`) in the destination folder and renames it into
-  place, so an interrupted copy leaves only a partial entry that the inbox listing ignores.
+  place, so an interrupted copy leaves only a partial entry that the inbox listing ignores and
+  ``robosaber vacuum`` (or the next writer) removes.
 """
 
 from __future__ import annotations

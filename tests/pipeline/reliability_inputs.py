@@ -66,3 +66,40 @@ def row_counts(lake_dir: Path, tables: list[str]) -> dict[str, int]:
     lake = Lake(lake_dir)
     return {t: sum(pq.ParquetFile(lake.abspath(f)).metadata.num_rows for f in lake.table_files(t)) for t in tables}
 
+
+def process_tree(pid: int) -> dict[int, tuple[str, str]]:
+    """Live processes below ``pid``: pid -> (start time in ticks, command line), from ``/proc``."""
+    info: dict[int, tuple[int, str, str]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode(errors="replace")
+        except OSError:
+            continue
+        rest = stat[stat.rindex(")") + 2 :].split()
+        if rest[0] not in ("Z", "X"):
+            info[int(entry.name)] = (int(rest[1]), rest[19], cmd)
+    out, todo = {}, [pid]
+    while todo:
+        parent = todo.pop()
+        for child, (ppid, start, cmd) in info.items():
+            if ppid == parent and child not in out:
+                out[child] = (start, cmd)
+                todo.append(child)
+    return out
+
+
+def still_alive(procs: dict[int, tuple[str, str]]) -> dict[int, str]:
+    """Those of ``procs`` (from :func:`process_tree`) still running, same start time (no pid reuse)."""
+    alive = {}
+    for pid, (start, cmd) in procs.items():
+        try:
+            rest = (Path("/proc") / str(pid) / "stat").read_text()
+        except OSError:
+            continue
+        rest = rest[rest.rindex(")") + 2 :].split()
+        if rest[0] not in ("Z", "X") and rest[19] == start:
+            alive[pid] = cmd
+    return alive

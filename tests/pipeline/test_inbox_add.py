@@ -120,8 +120,11 @@ def test_an_interrupted_add_leaves_no_half_map(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         add_inputs(tmp_path / "raw", [m])
     assert list((tmp_path / "raw" / "maps").iterdir()) == []
-    # a copy killed outright leaves a partial entry: never listed
+    # a copy killed outright leaves a partial entry: never listed, and removed by vacuum
     partial = tmp_path / "lk" / "raw" / "maps" / f"{safecopy.PARTIAL_PREFIX}1234abcd-map"
     partial.mkdir(parents=True)
     (partial / "Info.dat").write_text("{}")
     assert list_inbox(tmp_path / "lk" / "raw") == []
+    res = _invoke("--lake", str(tmp_path / "lk"), "vacuum")
+    assert res.exit_code == 0 and "1 unfinished inbox cop" in res.output
+    assert not partial.exists()
