@@ -1,9 +1,13 @@
 """The ``robosaber`` command line.
 
 Global option ``--lake PATH_OR_URI`` (or ``ROBOSABER_LAKE``) on every command picks the lake.
-Commands: ``run``, ``demo``, ``add``, ``fetch`` (:mod:`pipeline.commands_fetch`), ``sql``, ``tables``,
-``stages``, and the commands that later modules register (``doctor``, ``score``, ``play``, ``track``,
-``playtest``).
+Commands: ``run``, ``demo``, ``add``, ``fetch`` (:mod:`pipeline.commands_fetch`), ``vacuum``, ``sql``,
+``tables``, ``stages``, and the commands that later modules register (``doctor``, ``score``, ``play``,
+``track``, ``playtest``).
+
+Writing commands (``run``, ``demo``, ``add``, ``fetch``, ``vacuum``) hold the lake's writer lock
+(:mod:`pipeline.lock`); reading commands (``sql``, ``tables``) never wait for it. Every value from
+inputs or the lake is escaped before rich renders it (:func:`pipeline.richtext.esc`).
 """
 
 from __future__ import annotations
@@ -11,6 +15,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Optional
 
@@ -20,6 +25,7 @@ from rich.table import Table
 
 from pipeline.commands_fetch import fetch_app
 from pipeline.config import ConfigError, PipelineConfig, load_config
+from pipeline.richtext import esc
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="Robo-Saber: playtest Beat Saber maps with simulated players.")
 # `robosaber fetch ...` fills the inbox as `add` does; attached here rather than with the domain
@@ -48,7 +54,7 @@ def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig
     try:
         return load_config(config_file, overrides, lake=state.lake)
     except ConfigError as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
 
 
@@ -61,9 +67,26 @@ def _lake(cfg: PipelineConfig):
     return Lake(cfg.lake, inbox=cfg.inbox)
 
 
+def _notify(message: str) -> None:
+    console.print(f"[yellow]{esc(message)}[/yellow]")
+
+
+@contextmanager
+def _writing(cfg: PipelineConfig, lake, purpose: str):
+    """Hold the lake's writer lock for a writing command; a lock that cannot be had exits with 3."""
+    from pipeline.lock import LakeLockTimeout, writer_lock
+
+    try:
+        with writer_lock(lake, purpose, timeout_s=cfg.lock.timeout_s, stale_s=cfg.lock.stale_s, on_wait=_notify):
+            yield
+    except LakeLockTimeout as exc:
+        console.print(f"[red]error:[/red] {esc(exc)}")
+        raise typer.Exit(3)
+
+
 def _print_outcomes(outcomes) -> None:
     t = Table(title="stages")
-    for col in ("stage", "status", "rows in", "rows out", "quarantined", "time (s)", "note"):
+    for col in ("stage", "status", "rows in", "rows out", "quarantined", "duplicates", "time (s)", "note"):
         t.add_column(col)
     colour = {"succeeded": "green", "skipped": "yellow", "failed": "red"}
     for o in outcomes:
@@ -71,15 +94,24 @@ def _print_outcomes(outcomes) -> None:
         if o.error:
             note = o.error.splitlines()[0]
         t.add_row(
-            o.stage,
-            f"[{colour.get(o.status, 'white')}]{o.status}[/]",
+            esc(o.stage),
+            f"[{colour.get(o.status, 'white')}]{esc(o.status)}[/]",
             str(o.rows_in),
             str(o.rows_out),
             str(o.rows_quarantined),
+            str(o.rows_duplicate),
             f"{o.wall_time_s:.2f}",
-            note,
+            esc(note),
         )
     out.print(t)
+
+
+def _report_failures(outcomes) -> None:
+    if any(o.status == "failed" for o in outcomes):
+        for o in outcomes:
+            if o.error:
+                console.print(f"[red]{esc(o.stage)} failed:[/red]\n{esc(o.error)}")
+        raise typer.Exit(1)
 
 
 def run_pipeline(cfg: PipelineConfig, only=None, until=None, force=False, address=None):
@@ -91,8 +123,9 @@ def run_pipeline(cfg: PipelineConfig, only=None, until=None, force=False, addres
         cfg.runtime.mode = "cluster"
         cfg.runtime.address = address
     lake = _lake(cfg)
-    with Runtime(cfg.runtime) as rt:
-        runner = Runner(cfg, default_graph(), lake, rt)
+    # the lock before Ray: a second writer waits without starting a Ray of its own
+    with _writing(cfg, lake, "run"), Runtime(cfg.runtime) as rt:
+        runner = Runner(cfg, default_graph(), lake, rt, notify=_notify)
         outcomes = runner.run(only=only, until=until, force=force)
     return outcomes
 
@@ -111,14 +144,10 @@ def run(
     try:
         outcomes = run_pipeline(cfg, only=only or None, until=until, force=force, address=address)
     except (KeyError, ValueError) as exc:
-        console.print(f"[red]error:[/red] {exc}")
+        console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
     _print_outcomes(outcomes)
-    if any(o.status == "failed" for o in outcomes):
-        for o in outcomes:
-            if o.error:
-                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
-        raise typer.Exit(1)
+    _report_failures(outcomes)
 
 
 @app.command()
@@ -134,16 +163,13 @@ def demo(
     lake = _lake(cfg)
     demo_cfg = DemoConfig.model_validate(cfg.stages.get("demo", {}))
     cfg.stages.pop("demo", None)
-    written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
-    console.print(f"demo corpus: {written}")
-    outcomes = run_pipeline(cfg, force=force)
+    with _writing(cfg, lake, "demo"):  # the corpus and the run that ingests it, under one lock
+        written = write_demo_corpus(lake.raw_dir, demo_cfg, console=console)
+        console.print(f"demo corpus: {esc(written)}")
+        outcomes = run_pipeline(cfg, force=force)
     _print_outcomes(outcomes)
-    if any(o.status == "failed" for o in outcomes):
-        for o in outcomes:
-            if o.error:
-                console.print(f"[red]{o.stage} failed:[/red]\n{o.error}")
-        raise typer.Exit(1)
-    console.print(f"lake: {lake.uri}   try: robosaber --lake {lake.uri} sql \"SELECT * FROM runs\"")
+    _report_failures(outcomes)
+    console.print(f"lake: {esc(lake.uri)}   try: robosaber --lake {esc(lake.uri)} sql \"SELECT * FROM runs\"")
 
 
 @app.command()
@@ -153,7 +179,8 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    results = add_inputs(lake.raw_dir, [str(p) for p in paths])
+    with _writing(cfg, lake, "add"):
+        results = add_inputs(lake.raw_dir, [str(p) for p in paths])
     t = Table(title="added")
     for col in ("input", "kind", "inbox path", "note"):
         t.add_column(col)
@@ -161,7 +188,7 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
     for r in results:
         if r.kind is None and r.top_level:
             bad += 1
-        t.add_row(r.source, r.kind or "[red]rejected[/red]", r.dest or "", r.note)
+        t.add_row(esc(r.source), esc(r.kind) if r.kind else "[red]rejected[/red]", esc(r.dest or ""), esc(r.note))
     out.print(t)
     skipped = sum(1 for r in results if r.kind is None and not r.top_level)
     if skipped:
@@ -172,28 +199,93 @@ def add(paths: list[Path] = typer.Argument(..., help="maps (folders, zips), .bso
 
 
 @app.command()
+def vacuum(
+    older_than: float = typer.Option(0.0, "--older-than", help="only remove leftovers at least this many seconds old"),
+) -> None:
+    """Remove what interrupted writers left: unreferenced Parquet files, unfinished commits and copies."""
+    from pipeline.maintenance import vacuum_lake
+
+    cfg = _config(None, [])
+    lake = _lake(cfg)
+    with _writing(cfg, lake, "vacuum"):
+        report = vacuum_lake(lake, older_than_s=older_than)
+    console.print(f"vacuum {esc(lake.uri)}: {esc(report.summary())}")
+
+
+@app.command()
 def sql(
     query: Optional[str] = typer.Argument(None, help="SQL; omit for an interactive shell"),
     format: str = typer.Option("table", "--format", help="table | csv | json | parquet"),
     output: Optional[Path] = typer.Option(None, "--output", help="write the result to this file"),
 ) -> None:
-    """Query the lake read-only with DuckDB (one view per table)."""
-    from pipeline.catalog import connect_read_only, query as run_query, refresh_catalog
+    """Query the lake read-only with DuckDB (one view per table); several statements: all results or none."""
+    import duckdb
+
+    from pipeline.catalog import connect_read_only, run_statements
+    from pipeline.sqlguard import ReadOnlySQLError, read_only_statements
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    refresh_catalog(lake)
     if query is None:
         _shell(lake)
         return
-    import duckdb
-
     try:
-        result = run_query(lake, query)
-    except duckdb.Error as exc:
-        console.print(f"[red]SQL error:[/red] {exc}")
+        n = len(read_only_statements(query))
+        if n > 1 and format not in ("table", "json"):
+            raise ReadOnlySQLError(f"{n} statements give {n} results: use --format table or json, or one statement")
+        con = connect_read_only(lake)
+        try:
+            results = run_statements(con, query)
+        finally:
+            con.close()
+    except ReadOnlySQLError as exc:
+        console.print(f"[red]SQL refused:[/red] {esc(exc)}")
         raise typer.Exit(2)
-    _emit(result, format, output)
+    except duckdb.Error as exc:
+        console.print(f"[red]SQL error:[/red] {esc(_sql_error(exc))}")
+        raise typer.Exit(2)
+    if len(results) == 1:
+        _emit(results[0][1], format, output)
+    elif format == "json":
+        text = json.dumps([{"statement": q, "rows": r.to_pylist()} for q, r in results], default=str, indent=1)
+        if output:
+            output.write_text(text + "\n")
+        else:
+            print(text)
+    else:
+        _emit_tables(results, output)
+
+
+def _sql_error(exc: Exception) -> str:
+    text = str(exc)
+    if "disabled by configuration" in text:
+        text += " (robosaber sql reads the lake's own tables only)"
+    return text
+
+
+def _emit_tables(results, output: Optional[Path]) -> None:
+    """Several statements' results as tables, each under its statement."""
+    if output:
+        with open(output, "w") as fh:
+            _print_tables(results, Console(file=fh, width=200))
+    else:
+        _print_tables(results, out)
+
+
+def _print_tables(results, target: Console) -> None:
+    for stmt, table in results:
+        target.print(esc(" ".join(stmt.split())), style="bold")
+        target.print(_result_table(table))
+        target.print(f"({table.num_rows} row{'s' if table.num_rows != 1 else ''})")
+
+
+def _result_table(result) -> Table:
+    t = Table(show_lines=False)
+    for name in result.column_names:
+        t.add_column(esc(name))
+    for row in result.to_pylist():
+        t.add_row(*[_cell(row[n]) for n in result.column_names])
+    return t
 
 
 def _emit(result, format: str, output: Optional[Path]) -> None:
@@ -224,13 +316,9 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
             print(text)
         return
     if format != "table":
-        console.print(f"[red]error:[/red] unknown format {format!r} (table, csv, json, parquet)")
+        console.print(f"[red]error:[/red] unknown format {esc(repr(format))} (table, csv, json, parquet)")
         raise typer.Exit(2)
-    t = Table(show_lines=False)
-    for name in result.column_names:
-        t.add_column(name)
-    for row in result.to_pylist():
-        t.add_row(*[_cell(row[n]) for n in result.column_names])
+    t = _result_table(result)
     if output:
         with open(output, "w") as fh:
             Console(file=fh, width=200).print(t)
@@ -245,16 +333,19 @@ def _cell(v) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     s = str(v)
-    return s if len(s) <= 80 else s[:77] + "..."
+    return esc(s if len(s) <= 80 else s[:77] + "...")
 
 
 def _shell(lake) -> None:
+    """Interactive read-only SQL: each input runs all its statements or none (see ``sql``)."""
     import duckdb
 
-    from pipeline.catalog import connect_read_only
+    from pipeline.catalog import connect_read_only, run_statements
+    from pipeline.sqlguard import ReadOnlySQLError
 
     con = connect_read_only(lake)
-    console.print("robosaber SQL shell (read-only). Tables: " + ", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall()))
+    names = ", ".join(n for (n,) in con.sql("SHOW TABLES").fetchall())
+    console.print("robosaber SQL shell (read-only: queries only). Tables: " + esc(names))
     console.print("End a statement with ';'. Ctrl-D quits.")
     buf = ""
     while True:
@@ -266,11 +357,15 @@ def _shell(lake) -> None:
         if not buf.strip().endswith(";"):
             continue
         try:
-            rel = con.sql(buf)
-            if rel is not None:
-                _emit(rel.to_arrow_table(), "table", None)
+            results = run_statements(con, buf)
+            for stmt, table in results:
+                if len(results) > 1:
+                    console.print(esc(" ".join(stmt.split())))
+                _emit(table, "table", None)
+        except ReadOnlySQLError as exc:
+            console.print(f"[red]SQL refused:[/red] {esc(exc)}")
         except duckdb.Error as exc:
-            console.print(f"[red]SQL error:[/red] {exc}")
+            console.print(f"[red]SQL error:[/red] {esc(_sql_error(exc))}")
         buf = ""
     con.close()
 
@@ -282,17 +377,17 @@ def tables() -> None:
 
     cfg = _config(None, [])
     lake = _lake(cfg)
-    t = Table(title=f"tables in {lake.uri}")
+    t = Table(title=f"tables in {esc(lake.uri)}")
     for col in ("table", "schema version", "rows", "files", "last commit", "description"):
         t.add_column(col)
     for name, spec in schemas.all_tables().items():
         t.add_row(
-            name,
+            esc(name),
             f"v{spec.version}",
             str(lake.table_rows(name)),
             str(len(lake.table_files(name))),
-            lake.table_version(name) or "-",
-            spec.description,
+            esc(lake.table_version(name) or "-"),
+            esc(spec.description),
         )
     out.print(t)
 
@@ -307,7 +402,7 @@ def stages() -> None:
     for col in ("stage", "reads", "writes", "inbox kinds", "what"):
         t.add_column(col)
     for s in g.stages:
-        t.add_row(s.name, ", ".join(s.inputs), ", ".join(s.outputs), ", ".join(s.raw_kinds), s.summary)
+        t.add_row(*(esc(x) for x in (s.name, ", ".join(s.inputs), ", ".join(s.outputs), ", ".join(s.raw_kinds), s.summary)))
     out.print(t)
 
 

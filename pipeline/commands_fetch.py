@@ -63,15 +63,17 @@ def _session(common: Common) -> Iterator[FetchSession]:
         lake = cli._lake(cfg)
         _ = lake.raw_dir  # an object-store lake without an inbox folder fails here, before any download
     except LakeError as exc:
-        cli.console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
+        cli.console.print(f"[red]error:[/red] {cli.esc(exc)}")
+        raise typer.Exit(2) from None
     settings = HttpSettings(connect_timeout_s=common.timeout, read_timeout_s=common.timeout, retries=common.retries,
                             backoff_s=common.backoff, progress=common.progress)
     if common.rate is not None:
         settings.rates, settings.default_rate = {}, common.rate
     client = HttpClient(settings, console=cli.console)
     try:
-        yield FetchSession(lake, client, FetchCache(common.cache_dir or default_cache_dir()), refresh=common.refresh)
+        # fetch writes the inbox and the inputs table: one writing command per lake at a time
+        with cli._writing(cfg, lake, "fetch"):
+            yield FetchSession(lake, client, FetchCache(common.cache_dir or default_cache_dir()), refresh=common.refresh)
     finally:
         client.close()
 

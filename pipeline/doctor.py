@@ -20,8 +20,8 @@ Cost: a few seconds once Warp's kernel cache is warm. Checks that may compile ke
 :func:`robosaber.tracker.render.render_clip` would use, default EGL, then OSMesa), so a crashing GL
 driver cannot take the doctor down. ``quick`` skips the stepping and rendering.
 
-The lake's write lock is the file ``<lake>/_lock`` (:data:`LOCK_FILE`); :func:`lake_lock` is the one
-place that looks for it.
+The lake's writer lock is :mod:`pipeline.lock`'s (``<lake>/_writer.lock``); :func:`lake_lock` asks
+it who holds the lock without taking it.
 """
 
 from __future__ import annotations
@@ -34,6 +34,8 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass, replace
 from typing import Literal
 
+from pipeline.lock import LOCK_NAME
+
 Status = Literal["ok", "warn", "fail"]
 STATUSES: tuple[Status, ...] = ("ok", "warn", "fail")
 
@@ -45,8 +47,8 @@ DEFAULT_MIN_FREE_GB = 5.0
 MIN_AVAILABLE_MEMORY_GB = 2.0
 #: Seconds one offscreen-rendering attempt (one GL backend, in a child process) may take.
 RENDER_TIMEOUT_S = 30.0
-#: The lake's write lock, relative to the lake root (see :func:`lake_lock`).
-LOCK_FILE = "_lock"
+#: The lake's writer lock file, relative to the lake root (see :func:`lake_lock`).
+LOCK_FILE = LOCK_NAME
 
 REINSTALL = "reinstall the project's packages: pip install -e . (on a CUDA machine see README, GPU machines)"
 NEW_LAKE = "create one: robosaber demo (the demo corpus), or robosaber add PATH... then robosaber run"
@@ -632,29 +634,22 @@ def check_schemas(opts: DoctorOptions) -> Check:
 
 
 def lake_lock(uri: str) -> str | None:
-    """Who holds the lake's write lock (``<lake>/_lock``): a one-line description, or None when no
-    lock is held. The only place that knows where the lock lives and what it holds."""
-    import pyarrow.fs as pafs
+    """Who holds the lake's writer lock (:func:`pipeline.lock.current_holder`), or None."""
+    from pipeline.lake import Lake
+    from pipeline.lock import current_holder
 
-    fs, base, _ = lake_fs(uri)
-    path = base.rstrip("/") + "/" + LOCK_FILE
-    info = fs.get_file_info(path)
-    if info.type == pafs.FileType.NotFound:
-        return None
-    with fs.open_input_stream(path) as f:
-        text = one_line(f.read(400).decode(errors="replace"), 160)
-    age = f", for {(time.time() - info.mtime.timestamp()) / 60:.0f} min" if info.mtime else ""
-    return f"{LOCK_FILE} held{age}" + (f": {text}" if text else "")
+    return current_holder(Lake(uri))
 
 
 def check_lock(opts: DoctorOptions) -> Check:
-    """Whether a run holds the lake's write lock."""
+    """Whether a writing command holds the lake's writer lock (a warning, not a failure)."""
     if lake_state(opts.lake) != "lake":
         return ok("lock", "no lake, no lock")
     holder = lake_lock(opts.lake)
     if holder is None:
-        return ok("lock", "no lock")
-    return warn("lock", holder, f"another run is writing: wait for it; if none is running, remove <lake>/{LOCK_FILE}")
+        return ok("lock", "no writer holds the lake's lock")
+    return warn("lock", f"held by {holder}", "another command is writing the lake: wait for it to finish "
+                "(a dead writer releases the lock itself on local disks)")
 
 
 # ----------------------------------------------------------------------------- running

@@ -11,6 +11,15 @@ computes a fingerprint of (stage config, versions of its input tables). Then:
 Each run, whatever its end, leaves one row in ``runs``; a successful run's outputs, quarantine rows and
 run row are committed together in one atomic lake commit. The DuckDB catalog is refreshed after
 each stage.
+
+A run holds the lake's writer lock (:mod:`pipeline.lock`) from start to end and, under it, first
+removes what killed runs left behind (:func:`pipeline.maintenance.vacuum_lake`).
+
+Inputs are identified by content: an inbox entry whose sha256 equals that of an entry the stage has
+already consumed (or of an earlier entry of the same batch) is a *duplicate*. It is not given to the
+stage; it gets a ``quarantine`` row ("duplicate: same content as ...") and an ``ingested_inputs`` row
+with status ``duplicate``, and is counted in the outcome's ``rows_duplicate`` (and, being
+quarantined, in ``rows_quarantined`` and ``rows_in``), so rows in = rows kept + rows quarantined.
 """
 
 from __future__ import annotations
@@ -19,6 +28,7 @@ import json
 import subprocess
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -31,6 +41,8 @@ from robosaber.run_support import git_commit
 from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
+from pipeline.lock import writer_lock
+from pipeline.maintenance import vacuum_lake
 from pipeline.runtime import Runtime
 from pipeline.stage import InboxEntry, Stage, StageContext
 from schemas.core import RUNS
@@ -48,17 +60,28 @@ class StageOutcome:
     wall_time_s: float
     message: str
     error: str | None = None
+    #: Inputs not given to the stage because their content was already consumed (see module docstring).
+    rows_duplicate: int = 0
 
 
 class Runner:
     """Runs stages of a :class:`Graph` against one lake."""
 
-    def __init__(self, config: PipelineConfig, graph: Graph, lake: Lake, runtime: Runtime) -> None:
+    def __init__(
+        self,
+        config: PipelineConfig,
+        graph: Graph,
+        lake: Lake,
+        runtime: Runtime,
+        notify: Callable[[str], None] | None = None,
+    ) -> None:
         self.config = config
         self.graph = graph
         self.lake = lake
         self.runtime = runtime
         self.run_id = new_run_id()
+        #: Told what the run is waiting for or cleaned up (the CLI prints it).
+        self.notify = notify or (lambda _msg: None)
         unknown = set(config.stages) - set(graph.names())
         if unknown:
             raise ValueError(f"configuration names unknown stage(s) {sorted(unknown)}; known: {graph.names()}")
@@ -72,26 +95,38 @@ class Runner:
         rows = [r for r in runs.to_pylist() if r["stage"] == stage and r["status"] == "succeeded"]
         return max(rows, key=lambda r: r["started_at"]) if rows else None
 
-    def _new_inputs(self, stage: type[Stage], everything: bool) -> list[InboxEntry]:
+    def _new_inputs(self, stage: type[Stage], everything: bool) -> tuple[list[InboxEntry], list[tuple[InboxEntry, str]]]:
+        """The inbox entries ``stage`` has to consume, and the duplicates among the new ones.
+
+        Returns ``(entries, duplicates)``: ``duplicates`` pairs each entry whose content was consumed
+        already (by an earlier run of this stage, or by an earlier entry of this batch in inbox order)
+        with the path of that first copy. ``everything`` (a full rebuild) ignores earlier runs.
+        """
         if not stage.raw_kinds:
-            return []
-        inbox = self.lake.read("inbox_files").to_pylist()
+            return [], []
         latest: dict[str, dict] = {}
-        for r in inbox:
+        for r in self.lake.read("inbox_files").to_pylist():
             latest[r["path"]] = r  # later rows win: a changed file is a new input
-        done = {
-            (r["path"], r["sha256"])
-            for r in self.lake.read("ingested_inputs").to_pylist()
-            if r["stage"] == stage.name
+        ledger = [r for r in self.lake.read("ingested_inputs").to_pylist() if r["stage"] == stage.name]
+        done = {(r["path"], r["sha256"]) for r in ledger}
+        # content already consumed, by the path of its first copy (duplicates point at it)
+        first_copy: dict[str, str] = {} if everything else {
+            r["sha256"]: r["path"] for r in ledger if r["status"] != "duplicate"
         }
-        out = []
-        for r in latest.values():
+        rows = sorted(latest.values(), key=lambda r: (r["found_at"], r["path"]))
+        entries, duplicates = [], []
+        for r in rows:
             if r["kind"] not in stage.raw_kinds:
                 continue
             if not everything and (r["path"], r["sha256"]) in done:
                 continue
-            out.append(InboxEntry(r["path"], r["kind"], r["size"], r["sha256"], Path(self.lake.raw_dir) / r["path"]))
-        return sorted(out, key=lambda e: e.path)
+            entry = InboxEntry(r["path"], r["kind"], r["size"], r["sha256"], Path(self.lake.raw_dir) / r["path"])
+            original = first_copy.setdefault(r["sha256"], r["path"])
+            if original != r["path"]:
+                duplicates.append((entry, original))
+            else:
+                entries.append(entry)
+        return sorted(entries, key=lambda e: e.path), duplicates
 
     def _input_versions(self, stage: type[Stage]) -> dict[str, str | None]:
         own = set(stage.outputs)
@@ -109,10 +144,10 @@ class Runner:
         last = self._last_success(stage_cls.name)
         unchanged = last is not None and last["fingerprint"] == fingerprint
         full = force or not unchanged
-        new_inputs = self._new_inputs(stage_cls, everything=full)
+        new_inputs, duplicates = self._new_inputs(stage_cls, everything=full)
         outputs_exist = all(self.lake.has_table(t) for t in stage_cls.outputs if t not in BOOKKEEPING)
         always = getattr(stage_cls, "always_run", False)
-        if not always and not force and unchanged and not new_inputs and (outputs_exist or stage_cls.raw_kinds):
+        if not always and not force and unchanged and not new_inputs and not duplicates and (outputs_exist or stage_cls.raw_kinds):
             outcome = StageOutcome(stage_cls.name, "skipped", 0, 0, 0, time.perf_counter() - t0, "nothing new")
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome
@@ -129,6 +164,8 @@ class Runner:
         )
         try:
             stage_cls().run(ctx)
+            for entry, original in duplicates:
+                ctx.duplicate(entry, original)
             ctx.flush_bookkeeping()
         except Exception as exc:  # a failed stage is recorded, never half-committed
             outcome = StageOutcome(
@@ -143,6 +180,9 @@ class Runner:
             )
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome
+        message = ctx.message or ("full rebuild" if full and last is not None else "")
+        if ctx.rows_duplicate:
+            message += f"{'; ' if message else ''}{ctx.rows_duplicate} duplicate input(s) not ingested again"
         outcome = StageOutcome(
             stage_cls.name,
             "succeeded",
@@ -150,7 +190,8 @@ class Runner:
             ctx.rows_out,
             ctx.rows_quarantined,
             time.perf_counter() - t0,
-            ctx.message or ("full rebuild" if full and last is not None else ""),
+            message,
+            rows_duplicate=ctx.rows_duplicate,
         )
         self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, txn.files, txn=txn)
         return outcome
@@ -189,7 +230,20 @@ class Runner:
         until: str | None = None,
         force: bool = False,
     ) -> list[StageOutcome]:
-        """Run the selected stages in graph order; a failed stage stops the stages that depend on it."""
+        """Run the selected stages in graph order; a failed stage stops the stages that depend on it.
+
+        Holds the lake's writer lock throughout (re-entrant: the CLI may hold it already) and, when
+        ``vacuum.on_run`` is set, first removes files killed runs left behind.
+        """
+        lock = self.config.lock
+        with writer_lock(self.lake, "run", timeout_s=lock.timeout_s, stale_s=lock.stale_s, on_wait=self.notify):
+            if self.config.vacuum.on_run:
+                report = vacuum_lake(self.lake, older_than_s=self.config.vacuum.older_than_s)
+                if report.total:
+                    self.notify(f"cleaned up after an earlier run: {report.summary()}")
+            return self._run_stages(only, until, force)
+
+    def _run_stages(self, only: list[str] | None, until: str | None, force: bool) -> list[StageOutcome]:
         outcomes: list[StageOutcome] = []
         failed_tables: set[str] = set()
         for stage_cls in self.graph.select(only=only, until=until):

@@ -135,7 +135,7 @@ def test_wrong_schema_version_in_the_lake_fails_with_the_rebuild(monkeypatch, tm
     sch = checks["schemas"]
     assert sch["status"] == "fail" and f"maps: lake v{stale}, code v{stale - 1}" in sch["detail"]
     assert sch["fix"] == "rebuild them: robosaber run --force --only ingest_maps"
-    assert checks["lock"] == {**checks["lock"], "status": "ok", "detail": "no lock"}
+    assert checks["lock"] == {**checks["lock"], "status": "ok", "detail": "no writer holds the lake's lock"}
 
 
 def test_lake_that_is_a_file_or_has_a_damaged_commit_fails(monkeypatch, tmp_path):
@@ -151,13 +151,36 @@ def test_lake_that_is_a_file_or_has_a_damaged_commit_fails(monkeypatch, tmp_path
 
 
 def test_a_held_lock_warns_and_exits_0(monkeypatch, tmp_path):
+    """A writer holding the lake's lock (another process) is a warning naming it; a lock file left
+    by a finished writer is no lock."""
+    import subprocess
+    import sys
+    import time
+
     _only(monkeypatch, "lake", "lock")
     Lake(tmp_path / "lake")
-    (tmp_path / "lake" / doctor.LOCK_FILE).write_text("pid 4242 on host-a: robosaber run\n")
-    res = _doctor(tmp_path / "lake", "--json")
-    assert res.exit_code == 0
-    lock = _checks(res)["lock"]
-    assert lock["status"] == "warn" and "pid 4242 on host-a" in lock["detail"] and doctor.LOCK_FILE in lock["fix"]
+    ready = tmp_path / "ready"
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time, pathlib\n"
+        "from pipeline.lake import Lake\n"
+        "from pipeline.lock import writer_lock\n"
+        "with writer_lock(Lake(sys.argv[1]), 'run'):\n"
+        "    pathlib.Path(sys.argv[2]).write_text('x')\n"
+        "    time.sleep(60)\n"), str(tmp_path / "lake"), str(ready)])
+    try:
+        for _ in range(600):
+            if ready.exists():
+                break
+            time.sleep(0.05)
+        res = _doctor(tmp_path / "lake", "--json")
+        assert res.exit_code == 0
+        lock = _checks(res)["lock"]
+        assert lock["status"] == "warn" and f"pid {holder.pid}" in lock["detail"] and "(run:" in lock["detail"]
+    finally:
+        holder.kill()
+        holder.wait()
+    assert (tmp_path / "lake" / doctor.LOCK_FILE).exists()  # the file stays; nobody holds it now
+    assert _checks(_doctor(tmp_path / "lake", "--json"))["lock"]["status"] == "ok"
 
 
 def test_little_free_disk_warns(tmp_path):
