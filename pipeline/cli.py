@@ -58,13 +58,29 @@ def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig
         raise typer.Exit(2)
 
 
-def _lake(cfg: PipelineConfig):
-    from pipeline.lake import Lake
+def _lake(cfg: PipelineConfig, must_exist: bool = False):
+    """The configured lake. A local ``--lake`` that is a file is an error; with ``must_exist``
+    (reading commands: ``sql``, ``tables``) so is a folder that holds no lake, instead of creating
+    an empty one under a mistyped path."""
+    from pipeline.lake import Lake, LakeError
 
+    if "://" not in str(cfg.lake):
+        root = Path(cfg.lake)
+        if root.exists() and not root.is_dir():
+            console.print(f"[red]error:[/red] --lake {esc(str(root))} is a file, not a lake folder")
+            raise typer.Exit(2)
+        if must_exist and not (root / "_log").is_dir():
+            console.print(f"[red]error:[/red] no lake at {esc(str(root.resolve()))} (no _log folder); check the path, or "
+                          "create one: robosaber --lake PATH demo, or robosaber --lake PATH add INPUTS... then run")
+            raise typer.Exit(2)
     if cfg.inbox:
         # Ray workers (started from this process) open the lake by its URI alone
         os.environ["ROBOSABER_INBOX"] = os.path.abspath(cfg.inbox)
-    return Lake(cfg.lake, inbox=cfg.inbox)
+    try:
+        return Lake(cfg.lake, inbox=cfg.inbox)
+    except (OSError, LakeError) as exc:
+        console.print(f"[red]error:[/red] cannot open the lake {esc(str(cfg.lake))}: {esc(exc)}")
+        raise typer.Exit(2) from None
 
 
 def _notify(message: str) -> None:
@@ -225,7 +241,7 @@ def sql(
     from pipeline.sqlguard import ReadOnlySQLError, read_only_statements
 
     cfg = _config(None, [])
-    lake = _lake(cfg)
+    lake = _lake(cfg, must_exist=True)
     if query is None:
         _shell(lake)
         return
@@ -288,6 +304,19 @@ def _result_table(result) -> Table:
     return t
 
 
+def _flat_for_csv(result):
+    """CSV holds scalars only: list, struct and map columns become JSON text (one cell per value)."""
+    import pyarrow as pa
+
+    cols = []
+    for name, col in zip(result.column_names, result.columns):
+        t = col.type
+        if pa.types.is_nested(t):
+            col = pa.array([None if v is None else json.dumps(v, default=str) for v in col.to_pylist()], pa.string())
+        cols.append(col)
+    return pa.table(cols, names=result.column_names)
+
+
 def _emit(result, format: str, output: Optional[Path]) -> None:
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
@@ -299,6 +328,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
         pq.write_table(result, output)
         return
     if format == "csv":
+        result = _flat_for_csv(result)
         if output:
             pacsv.write_csv(result, output)
         else:
@@ -376,7 +406,7 @@ def tables() -> None:
     import schemas
 
     cfg = _config(None, [])
-    lake = _lake(cfg)
+    lake = _lake(cfg, must_exist=True)
     t = Table(title=f"tables in {esc(lake.uri)}")
     for col in ("table", "schema version", "rows", "files", "last commit", "description"):
         t.add_column(col)

@@ -72,11 +72,19 @@ class Graph:
         return out
 
     def select(self, only: list[str] | None = None, until: str | None = None) -> list[type[Stage]]:
-        """Stages to run: ``only`` those named, or everything up to and including ``until``."""
+        """Stages to run: ``only`` those named, or everything up to and including ``until``.
+
+        A stage named in ``only`` that consumes inbox entries (``raw_kinds``) brings the stage that
+        registers the inbox (the writer of ``inbox_files``) with it: right after ``robosaber add``,
+        ``--only ingest_maps`` must see what was added, and registering the inbox is cheap."""
         if only:
             for n in only:
                 self.get(n)
-            return [s for s in self.stages if s.name in only]
+            keep = set(only)
+            scanner = self.writers.get("inbox_files")
+            if scanner and any(self.get(n).raw_kinds for n in only):
+                keep.add(scanner)
+            return [s for s in self.stages if s.name in keep]
         if until:
             self.get(until)
             keep = self.upstream(until) | {until}

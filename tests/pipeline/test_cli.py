@@ -110,3 +110,37 @@ def test_real_inputs_ingest_end_to_end(real_data, tmp_path):
     assert len(reps) + len([s for s in quarantine if s.startswith("replays/")]) == 9
     links = {r["recording_id"]: r for r in q("SELECT * FROM replay_links")}
     assert links["king-for-a-day-replay"]["usable"] and not links["sample1"]["map_in_lake"]
+
+
+def test_reading_commands_refuse_a_missing_lake_or_a_file(tmp_path):
+    """A mistyped lake path is an error for sql and tables (no new empty lake appears); a file given
+    as the lake is an error for every command, without a traceback."""
+    missing = tmp_path / "no-such-lake"
+    for args in (("sql", "SELECT 1"), ("tables",)):
+        res = _invoke("--lake", str(missing), *args)
+        assert res.exit_code == 2 and "no lake at" in res.output, res.output
+    assert not missing.exists()
+    f = tmp_path / "notes.txt"
+    f.write_text("not a lake")
+    for args in (("sql", "SELECT 1"), ("tables",), ("run", "--only", "scan_inbox")):
+        res = _invoke("--lake", str(f), *args)
+        assert res.exit_code == 2 and "is a file, not a lake folder" in res.output, res.output
+
+
+def test_sql_csv_writes_list_columns_as_json(demo_lake):
+    res = _invoke("--lake", str(demo_lake), "sql", "SELECT recording_id, modifiers, qc_flags FROM replays LIMIT 3",
+                  "--format", "csv")
+    assert res.exit_code == 0, res.output
+    lines = res.output.strip().splitlines()
+    assert lines[0] == '"recording_id","modifiers","qc_flags"' and len(lines) == 4
+    assert all("[" in line for line in lines[1:])  # the lists, as JSON text
+
+
+def test_only_an_ingest_stage_after_add_registers_the_inbox_first(real_data, tmp_path):
+    lake = tmp_path / "lake"
+    m = real_data / "metaguard-simsaber" / "naughty-little-demon" / "map"
+    assert _invoke("--lake", str(lake), "add", str(m)).exit_code == 0
+    res = _invoke("--lake", str(lake), "run", "--only", "ingest_maps", "--set", "runtime.use_ray=false")
+    assert res.exit_code == 0, res.output
+    got = json.loads(_invoke("--lake", str(lake), "sql", "SELECT count(*) AS n FROM maps", "--format", "json").output)
+    assert got == [{"n": 1}]
