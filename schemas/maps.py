@@ -17,18 +17,24 @@ MAPS = register(
 DIFFICULTIES = register(
     TableSchema(
         name="difficulties",
-        version=1,
+        version=2,
         schema=DIFFICULTIES_SCHEMA,
         key=("map_hash", "characteristic", "difficulty"),
-        description="One row per playable difficulty: NJS, jump timing, object counts, notes/s, max score.",
+        description=(
+            "One row per playable difficulty: NJS, jump timing, object counts, notes/s, max score, "
+            "objects off the 4x3 grid and v4.1 NJS events (v2)."
+        ),
     )
 )
 MAP_OBJECTS = register(
     TableSchema(
         name="map_objects",
-        version=1,
+        version=2,
         schema=MAP_OBJECTS_SCHEMA,
         key=("map_hash", "characteristic", "difficulty", "kind", "time_s"),
-        description="Every note, chain link, bomb and wall of every difficulty, times in seconds and beats.",
+        description=(
+            "Every note, chain link, bomb and wall of every difficulty, times in seconds and beats; exact "
+            "positions off the grid, per-object NJS and reaction time (v2)."
+        ),
     )
 )

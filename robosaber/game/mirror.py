@@ -5,7 +5,8 @@ a replay with ``leftHanded`` is compared against ``mirror_difficulty(d)``. Rules
 colour ``1 - c``, cut direction left<->right (2<->3, 4<->5, 6<->7), angle offset ``-a``, wall lane
 ``4 - x - w`` (keeps a wide wall inside the grid), arcs and chains mirrored end by end with the
 colour swapped and arc mid-anchor 1<->2. Times, beats, scoring types and the characteristic stay;
-note ids are recomputed from the mirrored fields.
+note ids are recomputed from the mirrored fields. Exact positions of objects off the grid
+(``lane_pos``, ``width_lanes``, arc and chain ``head_pos`` / ``tail_pos``) mirror by the same rules.
 """
 
 from __future__ import annotations
@@ -31,6 +32,10 @@ def mirror_direction(d: np.ndarray | int) -> np.ndarray | int:
     return MIRROR_DIRECTION[d]
 
 
+def _mirror_pos(pos: tuple[float, float] | None) -> tuple[float, float] | None:
+    return None if pos is None else (LANES - 1 - pos[0], pos[1])
+
+
 def mirror_notes(n: Notes) -> Notes:
     lane = (LANES - 1 - n.lane).astype(np.int32)
     colour = (1 - n.colour).astype(np.int32)
@@ -39,15 +44,20 @@ def mirror_notes(n: Notes) -> Notes:
         [note_id(int(s), int(x), int(y), int(c), int(d)) for s, x, y, c, d in zip(n.scoring_type, lane, n.layer, colour, direction)],
         dtype=np.int64,
     )
-    return replace(n, lane=lane, colour=colour, direction=direction, angle=-n.angle, note_id=ids)
+    lane_pos = (LANES - 1 - n.lane_pos) if len(n.lane_pos) else n.lane_pos
+    return replace(n, lane=lane, colour=colour, direction=direction, angle=-n.angle, note_id=ids, lane_pos=lane_pos)
 
 
 def mirror_bombs(b: Bombs) -> Bombs:
-    return replace(b, lane=(LANES - 1 - b.lane).astype(np.int32))
+    lane_pos = (LANES - 1 - b.lane_pos) if len(b.lane_pos) else b.lane_pos
+    return replace(b, lane=(LANES - 1 - b.lane).astype(np.int32), lane_pos=lane_pos)
 
 
 def mirror_walls(w: Walls) -> Walls:
-    return replace(w, lane=(LANES - w.lane - w.width).astype(np.int32))
+    lane_pos = w.lane_pos
+    if len(w.lane_pos):
+        lane_pos = LANES - w.lane_pos - (w.width_lanes if len(w.width_lanes) == len(w) else w.width)
+    return replace(w, lane=(LANES - w.lane - w.width).astype(np.int32), lane_pos=lane_pos)
 
 
 def mirror_arc(a: Arc) -> Arc:
@@ -59,6 +69,8 @@ def mirror_arc(a: Arc) -> Arc:
         tail_lane=LANES - 1 - a.tail_lane,
         tail_direction=int(MIRROR_DIRECTION[a.tail_direction]),
         mid_anchor=MIRROR_MID_ANCHOR[a.mid_anchor] if 0 <= a.mid_anchor <= 2 else a.mid_anchor,
+        head_pos=_mirror_pos(a.head_pos),
+        tail_pos=_mirror_pos(a.tail_pos),
     )
 
 
@@ -69,6 +81,8 @@ def mirror_chain(c: Chain) -> Chain:
         head_lane=LANES - 1 - c.head_lane,
         head_direction=int(MIRROR_DIRECTION[c.head_direction]),
         tail_lane=LANES - 1 - c.tail_lane,
+        head_pos=_mirror_pos(c.head_pos),
+        tail_pos=_mirror_pos(c.tail_pos),
     )
 
 

@@ -6,6 +6,15 @@ and the lake tables read only these. Units: time in seconds of song time (after 
 player, layers 0-2 bottom to top. Walls use the unified ``(lane, layer, width, height)`` form of
 map-formats.md section 9 (widths in lanes, heights in layers).
 
+Objects may sit off the 4x3 grid (lanes below 0 or above 3, layers outside 0-2, Mapping Extensions'
+precise positions between cells). ``lane`` / ``layer`` / ``width`` / ``height`` are then the nearest
+whole cell or size, and the float columns ``lane_pos`` / ``layer_pos`` / ``width_lanes`` /
+``height_layers`` hold the exact values (same units). ``njs`` is each object's note jump speed
+(m/s) at its own time (map v4.1 NJS events; the difficulty's NJS otherwise). These float columns
+may be left empty by code that builds objects by hand: empty means "the whole-cell values" and
+"the difficulty's NJS"; read them through :func:`lane_positions`, :func:`layer_positions`,
+:func:`wall_sizes` and :func:`object_njs`.
+
 Objects are stored column-wise (one numpy array per field) because every consumer is vectorised.
 All arrays of one object kind have the same length and are sorted by ``time_s`` (stable).
 """
@@ -90,6 +99,9 @@ class Notes:
     scoring_type: np.ndarray = field(default_factory=_i32)
     kind: np.ndarray = field(default_factory=_i32)
     note_id: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+    lane_pos: np.ndarray = field(default_factory=_f64)
+    layer_pos: np.ndarray = field(default_factory=_f64)
+    njs: np.ndarray = field(default_factory=_f64)
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
@@ -103,6 +115,9 @@ class Bombs:
     beat: np.ndarray = field(default_factory=_f64)
     lane: np.ndarray = field(default_factory=_i32)
     layer: np.ndarray = field(default_factory=_i32)
+    lane_pos: np.ndarray = field(default_factory=_f64)
+    layer_pos: np.ndarray = field(default_factory=_f64)
+    njs: np.ndarray = field(default_factory=_f64)
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
@@ -124,9 +139,43 @@ class Walls:
     layer: np.ndarray = field(default_factory=_i32)
     width: np.ndarray = field(default_factory=_i32)
     height: np.ndarray = field(default_factory=_i32)
+    lane_pos: np.ndarray = field(default_factory=_f64)
+    layer_pos: np.ndarray = field(default_factory=_f64)
+    width_lanes: np.ndarray = field(default_factory=_f64)
+    height_layers: np.ndarray = field(default_factory=_f64)
+    njs: np.ndarray = field(default_factory=_f64)
 
     def __len__(self) -> int:
         return int(self.time_s.shape[0])
+
+
+def _exact(exact: np.ndarray, whole: np.ndarray) -> np.ndarray:
+    """The exact float column when it is filled, else the whole-cell one as float64."""
+    if len(exact) == len(whole):
+        return np.asarray(exact, dtype=np.float64)
+    return np.asarray(whole, dtype=np.float64)
+
+
+def lane_positions(objs: Notes | Bombs | Walls) -> np.ndarray:
+    """Exact lane positions (lane units; a wall's left edge lane) of notes, bombs or walls."""
+    return _exact(objs.lane_pos, objs.lane)
+
+
+def layer_positions(objs: Notes | Bombs | Walls) -> np.ndarray:
+    """Exact layer positions (layer units; a wall's bottom layer) of notes, bombs or walls."""
+    return _exact(objs.layer_pos, objs.layer)
+
+
+def wall_sizes(walls: Walls) -> tuple[np.ndarray, np.ndarray]:
+    """Exact wall widths (lanes) and heights (layers)."""
+    return _exact(walls.width_lanes, walls.width), _exact(walls.height_layers, walls.height)
+
+
+def object_njs(objs: Notes | Bombs | Walls, njs: float) -> np.ndarray:
+    """Each object's NJS (m/s): its own column when filled, else the difficulty's ``njs``."""
+    if len(objs.njs) == len(objs):
+        return np.asarray(objs.njs, dtype=np.float64)
+    return np.full(len(objs), float(njs))
 
 
 @dataclass
@@ -145,6 +194,9 @@ class Arc:
     tail_layer: int
     tail_direction: int
     mid_anchor: int = 0
+    #: Exact head and tail positions (lane, layer units) when they are off whole cells; None: the cells.
+    head_pos: tuple[float, float] | None = None
+    tail_pos: tuple[float, float] | None = None
 
 
 @dataclass
@@ -163,6 +215,9 @@ class Chain:
     tail_layer: int
     slice_count: int
     squish: float
+    #: Exact head and tail positions (lane, layer units) when they are off whole cells; None: the cells.
+    head_pos: tuple[float, float] | None = None
+    tail_pos: tuple[float, float] | None = None
 
 
 @dataclass
@@ -184,6 +239,10 @@ class Difficulty:
     chains: list[Chain] = field(default_factory=list)
     requirements: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    #: Objects as written (colour notes, bombs, walls, arcs, chains) off the 4x3 grid.
+    n_out_of_grid: int = 0
+    #: Map v4.1 NJS events (``robosaber.game.njs_events.NjsEvent``), sorted by beat.
+    njs_events: list = field(default_factory=list)
 
     @property
     def is_standard(self) -> bool:

@@ -6,11 +6,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from robosaber.errors import InputError
+from robosaber.formats.maps import limits
 from robosaber.formats.maps.fields import Fields, version_of
 from robosaber.game.objects import DIFFICULTY_RANKS
 
-#: Mods whose maps are out of scope (objects off the grid, custom coordinates): the map is rejected.
-REJECTED_MODS = ("Mapping Extensions", "Noodle Extensions")
+#: Mods whose maps are out of scope (custom coordinates, animated or fake objects): the map is rejected.
+#: Mapping Extensions is read (off-grid and precise placement, ``robosaber.formats.maps.grid``).
+REJECTED_MODS = ("Noodle Extensions",)
 #: Info customData flag that marks a map written by ``robosaber.formats.mapgen``.
 SYNTHETIC_FLAG = "_robosaberSynthetic"
 
@@ -57,6 +59,9 @@ def parse_info(doc: dict[str, Any], source: str) -> InfoData:
     if minor not in SUPPORTED_INFO.get(major, ()):
         raise InputError(source, f"unsupported Info version {version!r} (supported: 2.0, 2.1, 4.0, 4.0.1)")
     info = _parse_v2(doc, source, version) if major == 2 else _parse_v4(doc, source, version)
+    info.warnings.extend(limits.check_info_bpm(info.bpm, source, "Info"))
+    if info.song_duration_s is not None:
+        limits.check_song_time(info.song_duration_s, source, "Info audio.songDuration")
     if not info.entries:
         raise InputError(source, "Info lists no difficulties")
     for e in info.entries:

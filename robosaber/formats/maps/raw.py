@@ -5,7 +5,9 @@ into a :class:`robosaber.game.objects.Difficulty` (seconds, scoring types, chain
 ``robosaber.formats.mapgen`` writes the same structure back to files, so a generated spec and a
 parsed file compare field by field.
 
-Positions: lanes 0-3, layers 0-2; walls in the unified ``(x, y, w, h)`` form (map-formats.md s9).
+Positions are the raw integers of the file (lanes 0-3 and layers 0-2 on the grid, anything else off
+it, Mapping Extensions' precise values of magnitude >= 1000 included; ``robosaber.formats.maps.grid``
+decodes them); walls in the unified ``(x, y, w, h)`` form (map-formats.md s9).
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ class RawDifficulty:
     """Objects of one difficulty in beats, plus the file's own BPM events ``(beat, bpm)``.
 
     ``bpm_events`` is None for files that cannot carry tempo changes (v2 < 2.5, v4), and a list
-    (possibly empty) otherwise.
+    (possibly empty) otherwise. ``njs_events`` is filled by v4.1 files only.
     """
 
     version: str
@@ -88,6 +90,8 @@ class RawDifficulty:
     arcs: list[RawArc] = field(default_factory=list)
     chains: list[RawChain] = field(default_factory=list)
     bpm_events: list[tuple[float, float]] | None = None
+    #: v4.1 NJS events ``(beat, relative NJS m/s, extend, easing code)`` in file order.
+    njs_events: list[tuple[float, float, bool, int]] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
 
 

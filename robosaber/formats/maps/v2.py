@@ -1,7 +1,8 @@
 """Difficulty files v2.0.0-2.6.0 (map-formats.md s3): ``_notes``, ``_obstacles``, ``_sliders``, ``_events``.
 
 Tempo: type-100 events (BPM in ``_floatValue``) count from 2.5.0 on; ``_customData._BPMChanges``
-are editor-only grid aids and are ignored.
+are editor-only grid aids and are ignored. Obstacle ``_type`` 1000-4005000 are Mapping Extensions'
+precise walls (``robosaber.formats.maps.grid.v2_precise_wall``).
 """
 
 from __future__ import annotations
@@ -9,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from robosaber.formats.maps.fields import Fields
+from robosaber.formats.maps.grid import v2_precise_wall
 from robosaber.formats.maps.raw import (
     RawArc,
     RawBomb,
@@ -51,14 +53,18 @@ def parse_v2(doc: dict[str, Any], source: str, version: str, minor: int) -> RawD
         check_custom_data(o, source, where, "_customData")
         b = f.num(o, "_time", where)
         t = f.int(o, "_type", where)
-        if t >= MAPPING_EXTENSIONS_MIN:
-            raise f.fail(f"{where} at beat {b:g} has _type {t}: a Mapping Extensions precision wall (out of scope)")
-        if t in WALL_TYPES:
+        precise = v2_precise_wall(t) if t >= MAPPING_EXTENSIONS_MIN else None
+        if precise is not None:
+            y, h = precise  # Mapping Extensions' precise height (and start) in its own encoding
+        elif t in WALL_TYPES:
             y, h = WALL_TYPES[t]
         elif t == 2:
             y, h = f.int(o, "_lineLayer", where), f.int(o, "_height", where)
         else:
-            raise f.fail(f"{where} at beat {b:g} has _type {t} (expected 0 full, 1 crouch or 2 free)")
+            raise f.fail(
+                f"{where} at beat {b:g} has _type {t} (expected 0 full, 1 crouch, 2 free, "
+                f"or 1000-4005000 Mapping Extensions precise walls)"
+            )
         raw.walls.append(RawWall(b, f.num(o, "_duration", where), f.int(o, "_lineIndex", where), y, f.int(o, "_width", where), h))
     for k, o in enumerate(f.array(doc, "_sliders")):
         where = f"_sliders[{k}]"

@@ -2,7 +2,8 @@
 
 Every object's geometry is looked up by its own index field (``i``, ``hi``/``ti``/``ai``, ``ci``),
 never by the object's position in its array: many objects share one data row. v4 files carry no
-tempo; timing comes from the AudioData file (``robosaber.formats.maps.audio``).
+tempo; timing comes from the AudioData file (``robosaber.formats.maps.audio``). v4.1 ``njsEvents``
+are read into ``RawDifficulty.njs_events`` (applied in ``normalise``).
 """
 
 from __future__ import annotations
@@ -101,7 +102,19 @@ def parse_v4(doc: dict[str, Any], source: str, version: str) -> RawDifficulty:
             lambda r, wr: (f.int(r, "tx", wr), f.int(r, "ty", wr), f.int(r, "c", wr), f.num(r, "s", wr)),
         )
         raw.chains.append(RawChain(hc, f.num(o, "hb", w), hx, hy, hd, f.num(o, "tb", w), tx, ty, sc, sq))
-    if f.array(doc, "njsEvents"):
-        raw.warnings.append(f"{source}: njsEvents present; NJS changes over time are not applied (Info NJS used)")
+    raw.njs_events = _njs_events(f, table, row)
     raw.warnings.extend(f.warnings("objects"))
     return raw
+
+
+def _njs_events(f: Fields, table, row) -> list[tuple[float, float, bool, int]]:
+    """v4.1 ``njsEvents`` (``b``, ``i``) joined to ``njsEventData`` (``p`` extend, ``e`` easing, ``d``
+    NJS change relative to Info, m/s), in file order."""
+    data = table("njsEventData")
+    out = []
+    for k, o in enumerate(table("njsEvents")):
+        w = f"njsEvents[{k}]"
+        _, r = row(data, "njsEventData", o, "i", w)
+        wr = f"njsEventData (used by {w})"
+        out.append((f.num(o, "b", w), f.num(r, "d", wr), f.int(r, "p", wr) > 0, f.int(r, "e", wr)))
+    return out
