@@ -1,4 +1,8 @@
-"""Object placement on the 4x3 grid, jump arcs and wall boxes (beatsaber.md sections 2-5).
+"""Object placement on the 4x3 grid and off it, jump arcs and wall boxes (beatsaber.md sections 2-5).
+
+Lanes and layers are positions in lane / layer units (floats): whole cells of the grid, lanes
+below 0 or above 3 and layers outside 0-2, and Mapping Extensions' precise positions between cells
+all have their real geometry (``robosaber.game.objects.lane_positions``).
 
 TorchSaber frame: +x forward (toward the incoming notes), +y left, +z up, metres; times in seconds.
 An object with time to arrival ``dt = t_object - t_frame`` sits at
@@ -65,29 +69,39 @@ def lane_y(lane: np.ndarray, cfg: TorchSaberConfig) -> np.ndarray:
     return cfg.lane_width * (1.5 - np.asarray(lane, dtype=np.float64)) + cfg.y_offset
 
 
-def layer_z(layer: np.ndarray, cfg: TorchSaberConfig) -> np.ndarray:
-    """Hit height (m) of layers 0-2 (layers outside 0-2 extrapolate linearly from the nearest pair)."""
+def _row_heights(layer: np.ndarray, heights: tuple[float, float, float]) -> np.ndarray:
+    """Height (m) of layer positions from the three row heights: the row's own height on rows 0-2, and
+    off them (layers below 0 or above 2, or between rows) ``heights[1] + (layer - 1) *
+    (heights[2] - heights[1])``, the game's rule for extra and precise layers (Mapping Extensions'
+    ``HighestJumpPosYForLineLayer`` / ``LineYPosForLineLayer`` patches)."""
     layer = np.asarray(layer, dtype=np.float64)
-    h = np.asarray(cfg.layer_heights, dtype=np.float64)
-    z = np.interp(layer, [0.0, 1.0, 2.0], h)
-    lo = layer < 0
-    hi = layer > 2
-    z[lo] = h[0] + (h[1] - h[0]) * layer[lo]
-    z[hi] = h[2] + (h[2] - h[1]) * (layer[hi] - 2)
-    return z + layer_base(cfg) + cfg.z_offset
+    h = np.asarray(heights, dtype=np.float64)
+    off = h[1] + (layer - 1.0) * (h[2] - h[1])
+    on_row = (layer == np.rint(layer)) & (layer >= 0) & (layer <= 2)
+    return np.where(on_row, h[np.clip(np.rint(layer), 0, 2).astype(np.int64)], off)
+
+
+def layer_z(layer: np.ndarray, cfg: TorchSaberConfig) -> np.ndarray:
+    """Hit height (m) of layer positions (rows 0-2 from ``cfg.layer_heights``; others by
+    :func:`_row_heights`), plus the layer base and ``z_offset``."""
+    return _row_heights(layer, cfg.layer_heights) + layer_base(cfg) + cfg.z_offset
 
 
 def floor_z(layer: np.ndarray, cfg: TorchSaberConfig) -> np.ndarray:
-    """Spawn ("floor") height (m) a game note jumps from (0.25/0.85/1.45 + jumpOffsetY... no offset)."""
-    layer = np.clip(np.asarray(layer, dtype=np.float64), 0, 2)
-    return np.interp(layer, [0.0, 1.0, 2.0], np.asarray(cfg.floor_heights, dtype=np.float64)) + cfg.z_offset
+    """Spawn ("floor") height (m) a game note jumps from: ``cfg.floor_heights`` by row (no jump offset),
+    off the rows by :func:`_row_heights` (linear: 0.25 + 0.6 * layer for the game's values)."""
+    return _row_heights(layer, cfg.floor_heights) + cfg.z_offset
 
 
-def jump_gravity(layer: np.ndarray, rt: float, cfg: TorchSaberConfig) -> np.ndarray:
-    """Downward acceleration (m/s^2) of the jump arc so the note tops out at its hit height at dt = 0."""
-    if not cfg.jump or rt <= 0:
+def jump_gravity(layer: np.ndarray, rt: np.ndarray | float, cfg: TorchSaberConfig) -> np.ndarray:
+    """Downward acceleration (m/s^2) of the jump arc so the note tops out at its hit height at dt = 0;
+    ``rt`` is the half-jump duration (s), one for all or one per object."""
+    rt = np.broadcast_to(np.asarray(rt, dtype=np.float64), np.shape(layer))
+    if not cfg.jump:
         return np.zeros(np.shape(layer), dtype=np.float64)
-    return np.maximum(2.0 * (layer_z(layer, cfg) - floor_z(layer, cfg)) / (rt * rt), 0.0)
+    safe = np.where(rt > 0, rt, 1.0)
+    g = np.maximum(2.0 * (layer_z(layer, cfg) - floor_z(layer, cfg)) / (safe * safe), 0.0)
+    return np.where(rt > 0, g, 0.0)
 
 
 def note_rotation_deg(direction: np.ndarray, angle_offset: np.ndarray, cfg: TorchSaberConfig) -> np.ndarray:
@@ -112,7 +126,9 @@ def wall_box(
     Lateral: from the left edge of lane ``lane`` ``width*lane_width`` toward -y (both rule sets).
     Vertical (``cfg.wall_heights``), ``"layer_steps"`` (torchsaber): bottom ``0.525*layer + h/2 -
     0.2625``, height ``0.525*height``; ``"floor_heights"`` (game): bottom ``LineYPos(layer) - 0.15 +
-    jumpOffsetY`` (at least 0.1), height ``min(0.6*height, 3.1 - bottom)``.
+    jumpOffsetY`` (at least 0.1; ``LineYPos`` off rows 0-2 by :func:`_row_heights`), height
+    ``min(0.6*height, 3.1 - bottom)``. Negative widths or heights (Mapping Extensions) give boxes
+    with ``min > max``; :mod:`robosaber.torchsaber.objects` orders them.
     """
     lane = np.asarray(lane, dtype=np.float64)
     layer = np.asarray(layer, dtype=np.float64)
@@ -121,8 +137,7 @@ def wall_box(
     y_max = cfg.lane_width * (2.0 - lane) + cfg.y_offset
     y_min = y_max - width * cfg.lane_width
     if cfg.wall_heights == "floor_heights":
-        floor = np.interp(np.clip(layer, 0, 2), [0.0, 1.0, 2.0], np.asarray(cfg.floor_heights))
-        floor = floor + np.where(layer > 2, 0.6 * (layer - 2), 0.0)
+        floor = _row_heights(layer, cfg.floor_heights)
         bottom = np.maximum(floor - 0.15 + jump_offset_y(cfg.player_height), 0.1) + cfg.z_offset
         top = bottom + np.minimum(height * 0.6, 3.1 - bottom)
     else:

@@ -14,7 +14,19 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import torch
 
-from robosaber.game.objects import Difficulty, NoteKind, ScoringType
+from robosaber.game.njs_events import MIN_NJS, half_jump_s
+from robosaber.game.objects import (
+    Bombs,
+    Difficulty,
+    NoteKind,
+    Notes,
+    ScoringType,
+    Walls,
+    lane_positions,
+    layer_positions,
+    object_njs,
+    wall_sizes,
+)
 from robosaber.torchsaber import geometry as geo
 from robosaber.torchsaber import kernels as K
 from robosaber.torchsaber.config import TorchSaberConfig
@@ -33,6 +45,8 @@ class SimObjects:
 
     config: TorchSaberConfig
     t_ref: float
+    #: The difficulty's NJS (m/s) and half-jump duration (s) for this config; objects carry their own
+    #: (``F_NJS``, ``F_RT``, ``W_NJS``), which differ through the song with map NJS events.
     njs: float
     reaction_time: float
     note_f: torch.Tensor
@@ -112,29 +126,33 @@ class SimObjects:
         )
 
 
-def _note_rows(
-    time: np.ndarray,
-    lane: np.ndarray,
-    layer: np.ndarray,
-    direction: np.ndarray,
-    angle: np.ndarray,
-    colour: np.ndarray,
-    is_bomb: bool,
-    any_dir: np.ndarray,
-    njs: float,
-    rt: float,
-    t_ref: float,
-    cfg: TorchSaberConfig,
-) -> tuple[np.ndarray, np.ndarray]:
-    n = len(time)
+@dataclass(frozen=True)
+class _Placed:
+    """Per-object inputs of :func:`_note_rows`: times (s, absolute), lane and layer positions (lane /
+    layer units), cut directions, angle offsets (degrees), colours, any-direction flags, NJS (m/s) and
+    half-jump durations (s)."""
+
+    time: np.ndarray
+    lane: np.ndarray
+    layer: np.ndarray
+    direction: np.ndarray
+    angle: np.ndarray
+    colour: np.ndarray
+    any_dir: np.ndarray
+    njs: np.ndarray
+    rt: np.ndarray
+
+
+def _note_rows(o: _Placed, is_bomb: bool, t_ref: float, cfg: TorchSaberConfig) -> tuple[np.ndarray, np.ndarray]:
+    n = len(o.time)
     f = np.zeros((n, K.N_OBJ_F), dtype=np.float64)
     i = np.zeros((n, K.N_OBJ_I), dtype=np.int32)
-    f[:, K.F_TIME] = time - t_ref
-    f[:, K.F_Y] = geo.lane_y(lane, cfg)
-    f[:, K.F_Z] = geo.layer_z(layer, cfg)
-    f[:, K.F_G] = geo.jump_gravity(layer, rt, cfg)
-    f[:, K.F_NJS] = njs
-    f[:, K.F_RT] = rt if cfg.jump else 0.0
+    f[:, K.F_TIME] = o.time - t_ref
+    f[:, K.F_Y] = geo.lane_y(o.lane, cfg)
+    f[:, K.F_Z] = geo.layer_z(o.layer, cfg)
+    f[:, K.F_G] = geo.jump_gravity(o.layer, o.rt, cfg)
+    f[:, K.F_NJS] = o.njs
+    f[:, K.F_RT] = o.rt if cfg.jump else 0.0
     if is_bomb:
         rot = np.zeros(n)
         i[:, K.I_KIND] = K.KIND_BOMB
@@ -147,11 +165,11 @@ def _note_rows(
             f[:, K.F_BX:K.F_BZ + 1] = 0.5 * np.asarray(cfg.bomb_box)
             f[:, K.F_REACH] = geo.box_circumradius(cfg.bomb_box)
     else:
-        rot = geo.note_rotation_deg(direction, angle, cfg)
+        rot = geo.note_rotation_deg(o.direction, o.angle, cfg)
         i[:, K.I_KIND] = K.KIND_NOTE
-        i[:, K.I_COLOUR] = colour
-        i[:, K.I_ANYDIR] = any_dir.astype(np.int32)
-        box = np.where(any_dir[:, None] & (direction[:, None] == geo.DOT), cfg.good_box_dot, cfg.good_box_arrow)
+        i[:, K.I_COLOUR] = o.colour
+        i[:, K.I_ANYDIR] = o.any_dir.astype(np.int32)
+        box = np.where(o.any_dir[:, None] & (o.direction[:, None] == geo.DOT), cfg.good_box_dot, cfg.good_box_arrow)
         f[:, K.F_GX:K.F_GZ + 1] = 0.5 * box
         f[:, K.F_BX:K.F_BZ + 1] = 0.5 * np.asarray(cfg.bad_box)
         f[:, K.F_REACH] = max(
@@ -162,6 +180,21 @@ def _note_rows(
     f[:, K.F_COS] = np.cos(np.radians(rot))
     f[:, K.F_SIN] = np.sin(np.radians(rot))
     return f, i
+
+
+def object_jumps(objs: Notes | Bombs | Walls, difficulty: Difficulty, njs: float, rt: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per-object NJS (m/s) and half-jump duration (s) for this config.
+
+    ``njs`` / ``rt`` are the config's NJS and half-jump duration of the difficulty (fallback, the
+    player's jump distance); an object whose own NJS differs from the difficulty's (map NJS events)
+    gets the same change on top of ``njs``, and its half-jump duration follows by the game's rule
+    (:func:`robosaber.game.njs_events.half_jump_s`).
+    """
+    own = object_njs(objs, difficulty.njs)
+    v = np.maximum(njs + (own - float(difficulty.njs)), MIN_NJS)
+    if rt <= 0:
+        return v, np.zeros(len(objs))
+    return v, half_jump_s(rt, njs, v)
 
 
 def prepare_objects(
@@ -175,7 +208,8 @@ def prepare_objects(
     ``t_start`` / ``t_end`` (song seconds of the first and last frame to simulate) restrict the
     objects to those that can appear in that span (see :meth:`SimObjects.window`); ``None`` keeps
     everything. Notes of scoring type Ignore / NoScore stay in (they can still be cut) and score 0.
-    Chain links accept any cut direction in both rule sets.
+    Chain links accept any cut direction in both rule sets. Objects are placed at their exact
+    positions (off the 4x3 grid too) with their own NJS and half-jump duration (:func:`object_jumps`).
     """
     cfg = config
     njs = geo.effective_njs(difficulty.njs, difficulty.bpm, difficulty.rank, cfg)
@@ -191,22 +225,32 @@ def prepare_objects(
     kind = np.asarray(notes.kind, dtype=np.int64)
     any_dir = (direction == geo.DOT) | (direction < 0) | (direction > 8) | (kind == NoteKind.CHAIN_LINK)
     nf, ni = _note_rows(
-        np.asarray(notes.time_s, dtype=np.float64), notes.lane, notes.layer, direction,
-        np.asarray(notes.angle, dtype=np.float64), np.asarray(notes.colour, dtype=np.int32),
-        False, any_dir, njs, rt, t_ref, cfg,
+        _Placed(
+            np.asarray(notes.time_s, dtype=np.float64), lane_positions(notes), layer_positions(notes), direction,
+            np.asarray(notes.angle, dtype=np.float64), np.asarray(notes.colour, dtype=np.int32), any_dir,
+            *object_jumps(notes, difficulty, njs, rt),
+        ),
+        False, t_ref, cfg,
     )
+    nb = len(bombs)
     bf, bi = _note_rows(
-        np.asarray(bombs.time_s, dtype=np.float64), bombs.lane, bombs.layer,
-        np.zeros(len(bombs), dtype=np.int64), np.zeros(len(bombs)), np.full(len(bombs), -1, dtype=np.int32),
-        True, np.ones(len(bombs), dtype=bool), njs, rt, t_ref, cfg,
+        _Placed(
+            np.asarray(bombs.time_s, dtype=np.float64), lane_positions(bombs), layer_positions(bombs),
+            np.zeros(nb, dtype=np.int64), np.zeros(nb), np.full(nb, -1, dtype=np.int32), np.ones(nb, dtype=bool),
+            *object_jumps(bombs, difficulty, njs, rt),
+        ),
+        True, t_ref, cfg,
     )
     wf = np.zeros((len(walls), K.N_WALL_F), dtype=np.float64)
     if len(walls):
-        y0, y1, z0, z1 = geo.wall_box(walls.lane, walls.layer, walls.width, walls.height, cfg)
+        width, height = wall_sizes(walls)
+        y0, y1, z0, z1 = geo.wall_box(lane_positions(walls), layer_positions(walls), width, height, cfg)
         wf[:, K.W_TIME] = np.asarray(walls.time_s) - t_ref
         wf[:, K.W_DUR] = np.asarray(walls.duration_s)
-        wf[:, K.W_YMIN], wf[:, K.W_YMAX], wf[:, K.W_ZMIN], wf[:, K.W_ZMAX] = y0, y1, z0, z1
-        wf[:, K.W_NJS] = njs
+        # negative sizes (Mapping Extensions) flip a box; the head test needs min <= max
+        wf[:, K.W_YMIN], wf[:, K.W_YMAX] = np.minimum(y0, y1), np.maximum(y0, y1)
+        wf[:, K.W_ZMIN], wf[:, K.W_ZMAX] = np.minimum(z0, z1), np.maximum(z0, z1)
+        wf[:, K.W_NJS] = object_jumps(walls, difficulty, njs, rt)[0]
     dev = torch.device(cfg.device)
     scoring = np.asarray(notes.scoring_type, dtype=np.int64)
     scoring = np.where(scoring == ScoringType.NOT_RECORDED, int(ScoringType.NORMAL), scoring)
