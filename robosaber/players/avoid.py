@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.game.objects import Difficulty
+from robosaber.game.objects import Difficulty, lane_positions, layer_positions
 from robosaber.players import geometry as geo
 
 WALL_PAD_S = 0.08
@@ -41,8 +41,8 @@ def head_obstacles(difficulty: Difficulty, height: float, njs: float) -> np.ndar
         rows.append(np.column_stack([t_in, t_out, box]))
     b = difficulty.bombs
     if len(b):
-        y = geo.lane_y(b.lane)
-        z = geo.layer_z(b.layer, height)
+        y = geo.lane_y(lane_positions(b))
+        z = geo.layer_z(layer_positions(b), height)
         t = np.asarray(b.time_s)
         rows.append(
             np.column_stack([t - 0.05, t + 1.2 / njs, y - BOMB_HALF_M, y + BOMB_HALF_M, z - BOMB_HALF_M, z + BOMB_HALF_M])

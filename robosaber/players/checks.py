@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.game.objects import Difficulty
+from robosaber.game.objects import Difficulty, lane_positions, layer_positions
 from robosaber.motion.types import Motion3p
 from robosaber.players import geometry as geo
 from robosaber.players.avoid import BOMB_HALF_M
@@ -42,7 +42,7 @@ def note_hit_report(motion: Motion3p, difficulty: Difficulty, height: float, sab
     hilt, u = blades(motion, saber_length)
     tip = hilt + saber_length * u
     vel = np.gradient(tip, axis=0) * motion.fps
-    centre = geo.note_positions(n.lane, n.layer, height)
+    centre = geo.note_positions(lane_positions(n), layer_positions(n), height)
     d = geo.cut_directions(n.direction, n.angle)
     dist = np.full(len(n), np.inf)
     align = np.full(len(n), np.nan)
@@ -114,8 +114,8 @@ def bomb_clearance(motion: Motion3p, difficulty: Difficulty, height: float, njs:
     s = np.linspace(0.0, saber_length, 11)
     pts = hilt[:, :, None, :] + u[:, :, None, :] * s[None, None, :, None]  # (N, 2, P, 3)
     t = motion.times
-    by = geo.lane_y(b.lane)
-    bz = geo.layer_z(b.layer, height)
+    by = geo.lane_y(lane_positions(b))
+    bz = geo.layer_z(layer_positions(b), height)
     for i in range(len(b)):
         m = np.abs(t - b.time_s[i]) < 0.5
         if not np.any(m):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.game.objects import Difficulty
+from robosaber.game.objects import Difficulty, lane_positions, layer_positions, wall_sizes
 
 NOTE_FORWARD_M = 0.9
 LANE_WIDTH_M = 0.6
@@ -61,12 +61,13 @@ def lane_y(lane: np.ndarray) -> np.ndarray:
 
 
 def layer_z(layer: np.ndarray, height: float) -> np.ndarray:
-    """Hit height (m) of layers for a player height; layers outside 0-2 extrapolate linearly."""
+    """Hit height (m) of layer positions for a player height; off rows 0-2 they continue linearly
+    from the upper two rows, as the game places extra and precise layers."""
     layer = np.asarray(layer, dtype=np.float64)
     h = np.asarray(LAYER_HEIGHTS_M)
-    z = np.interp(layer, [0.0, 1.0, 2.0], h)
-    z = np.where(layer < 0, h[0] + (h[1] - h[0]) * layer, z)
-    z = np.where(layer > 2, h[2] + (h[2] - h[1]) * (layer - 2), z)
+    # the game's rule off rows 0-2 (extra layers and Mapping Extensions' precise ones): 1.40 + 0.5 (layer - 1)
+    on_row = (layer == np.rint(layer)) & (layer >= 0) & (layer <= 2)
+    z = np.where(on_row, h[np.clip(np.rint(layer), 0, 2).astype(np.int64)], h[1] + (layer - 1.0) * (h[2] - h[1]))
     return z + jump_offset_y(height)
 
 
@@ -118,14 +119,15 @@ def wall_boxes(difficulty: Difficulty, height: float) -> np.ndarray:
     Negative widths or heights (mapping extensions) are mirrored so the box is never inverted.
     """
     w = difficulty.walls
-    lane = np.asarray(w.lane, dtype=np.float64)
-    layer = np.asarray(w.layer, dtype=np.float64)
-    width = np.asarray(w.width, dtype=np.float64)
-    hgt = np.asarray(w.height, dtype=np.float64)
+    lane = lane_positions(w)
+    layer = layer_positions(w)
+    width, hgt = wall_sizes(w)
     y_a = LANE_WIDTH_M * (2.0 - lane)
     y_b = y_a - width * LANE_WIDTH_M
-    floor = np.interp(np.clip(layer, 0, 2), [0.0, 1.0, 2.0], np.asarray(FLOOR_HEIGHTS_M))
-    floor = floor + np.where(layer > 2, 0.6 * (layer - 2), 0.0)
+    # off rows 0-2 (extra and precise layers) the floor heights continue linearly
+    f = np.asarray(FLOOR_HEIGHTS_M)
+    on_row = (layer == np.rint(layer)) & (layer >= 0) & (layer <= 2)
+    floor = np.where(on_row, f[np.clip(np.rint(layer), 0, 2).astype(np.int64)], f[1] + (layer - 1.0) * (f[2] - f[1]))
     bottom = np.maximum(floor - 0.15 + jump_offset_y(height), 0.1)
     top = bottom + np.minimum(hgt * 0.6, 3.1 - bottom)
     return np.stack(

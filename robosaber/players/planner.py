@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from robosaber.game.objects import Chain, NoteKind, Notes
+from robosaber.game.objects import Chain, NoteKind, Notes, lane_positions, layer_positions
 from robosaber.players import geometry as geo
 from robosaber.players.rot import frame_from, matrix_to_quat, normalize
 
@@ -184,7 +184,7 @@ def _note_targets(
 ) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
     """Note centre (m, TorchSaber frame, at the player's ``height``) and unit cut direction (x = 0;
     zero for dots) of every row, keyed by row."""
-    pos_all = geo.note_positions(notes.lane[rows], notes.layer[rows], height) if len(rows) else np.zeros((0, 3))
+    pos_all = geo.note_positions(lane_positions(notes)[rows], layer_positions(notes)[rows], height) if len(rows) else np.zeros((0, 3))
     dir_all = geo.cut_directions(notes.direction[rows], notes.angle[rows]) if len(rows) else np.zeros((0, 3))
     if chains:
         pos_all = _chain_link_positions(notes, rows, pos_all, colour, chains, height)

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.game.objects import Difficulty
+from robosaber.game.objects import Difficulty, lane_positions, layer_positions
 from robosaber.motion.types import Motion3p
 from robosaber.players import geometry as geo
 from robosaber.players.avoid import bomb_pushes, head_obstacles
@@ -114,7 +114,7 @@ def plan_play(
 
     bombs = difficulty.bombs
     bomb_t = np.asarray(bombs.time_s, dtype=np.float64)
-    bomb_yz = np.column_stack([geo.lane_y(bombs.lane), geo.layer_z(bombs.layer, height)]) if len(bombs) else np.zeros((0, 2))
+    bomb_yz = np.column_stack([geo.lane_y(lane_positions(bombs)), geo.layer_z(layer_positions(bombs), height)]) if len(bombs) else np.zeros((0, 2))
 
     pos = np.empty((n, 3, 3))
     quat = np.empty((n, 3, 4))
@@ -168,7 +168,7 @@ def plan_play(
             other = other[gap > OWN_HIT_GUARD_S]
         obs_t = np.concatenate([bomb_t, difficulty.notes.time_s[other]])
         obs_yz = np.concatenate(
-            [bomb_yz, np.column_stack([geo.lane_y(difficulty.notes.lane[other]), geo.layer_z(difficulty.notes.layer[other], height)])]
+            [bomb_yz, np.column_stack([geo.lane_y(lane_positions(difficulty.notes)[other]), geo.layer_z(layer_positions(difficulty.notes)[other], height)])]
         )
         for _ in range(BOMB_PASSES):
             push = bomb_pushes(p, blade, times, obs_t, obs_yz, njs)
