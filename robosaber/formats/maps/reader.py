@@ -8,17 +8,18 @@ naming the file and the problem.
 
 from __future__ import annotations
 
+import hashlib
 import os
+from collections import Counter
 from typing import Any
 
 import numpy as np
 
 from robosaber.errors import InputError
-from robosaber.formats.maps import v2, v3, v4
+from robosaber.formats.maps import limits, v2, v3, v4
 from robosaber.formats.maps.archive import DEFAULT_MAX_FILE_BYTES, DEFAULT_MAX_TOTAL_BYTES, MapFiles
 from robosaber.formats.maps.audio import AudioData, parse_audio
 from robosaber.formats.maps.fields import load_json, version_of
-from robosaber.formats.maps.hashing import beatsaver_hash
 from robosaber.formats.maps.info import InfoData, parse_info
 from robosaber.formats.maps.normalise import build_difficulty
 from robosaber.formats.maps.raw import RawDifficulty
@@ -33,6 +34,7 @@ REGION_TOLERANCE_S = 1e-3
 
 def parse_difficulty(data: bytes, source: str) -> RawDifficulty:
     """Decode one difficulty file of any supported version into beats-level objects."""
+    limits.check_json_budget(data, source)
     doc = load_json(data, source)
     version, (major, minor) = version_of(doc, source)
     if major == 2 and minor in v2.SUPPORTED_MINORS:
@@ -49,6 +51,7 @@ def choose_timer(raw: RawDifficulty, info_bpm: float, audio: AudioData | None, s
     warnings: list[str] = []
     regions = audio.regions if audio is not None else []
     v4_file = raw.bpm_events is None and raw.version.split(".")[0] == "4"
+    limits.check_bpm_events(raw.bpm_events or [], source)
     try:
         if raw.bpm_events:
             timer = BeatTimer.from_bpm_events(info_bpm, raw.bpm_events)
@@ -96,17 +99,25 @@ def _read(files: MapFiles) -> BeatMap:
     info = parse_info(load_json(info_bytes, info_src), info_src)
 
     audio, audio_bytes = _audio(files, info)
+    # Bytes of a file referenced several times (a shared lightshow, one file for two difficulties) are
+    # kept until their last reference only: no file's bytes outlive their use (memory budget).
+    refs = Counter(_key(files, n) for e in info.entries for n in (e.filename, e.lightshow_filename if info.major == 4 else None) if n)
     cache: dict[str, bytes] = {}
 
     def raw_bytes(name: str, what: str) -> bytes:
-        key = (files.resolve(name) or name).lower()
-        if key not in cache:
-            cache[key] = files.read(name, what)
-        return cache[key]
+        key = _key(files, name)
+        data = cache.pop(key, None)
+        if data is None:
+            data = files.read(name, what)
+        refs[key] -= 1
+        if refs[key] > 0:
+            cache[key] = data
+        return data
 
-    hash_parts: list[bytes] = [info_bytes]
+    # the hash is fed file by file (no list of every file's bytes)
+    hasher = hashlib.sha1(info_bytes)
     if info.major == 4 and audio_bytes is not None:
-        hash_parts.append(audio_bytes)
+        hasher.update(audio_bytes)
     map_warnings: list[str] = list(info.warnings)
     if info.song_time_offset:
         map_warnings.append(f"{info_src}: _songTimeOffset {info.song_time_offset:g} s recorded, not applied")
@@ -115,10 +126,10 @@ def _read(files: MapFiles) -> BeatMap:
     difficulties: list[Difficulty] = []
     for e in info.entries:
         data = raw_bytes(e.filename, f"difficulty file of {e.characteristic}/{e.difficulty}")
-        hash_parts.append(data)
+        hasher.update(data)
         if info.major == 4 and e.lightshow_filename:
             if files.has(e.lightshow_filename):
-                hash_parts.append(raw_bytes(e.lightshow_filename, "lightshow file"))
+                hasher.update(raw_bytes(e.lightshow_filename, "lightshow file"))
             else:
                 map_warnings.append(f"{files.source}: lightshow {e.lightshow_filename!r} missing (hash may differ from BeatSaver's)")
         src = files.member_source(files.resolve(e.filename) or e.filename)
@@ -144,8 +155,9 @@ def _read(files: MapFiles) -> BeatMap:
         )
 
     duration = info.song_duration_s if info.song_duration_s is not None else max(_last_end(d) for d in difficulties)
+    limits.check_song_time(duration, files.source, "map end")
     return BeatMap(
-        hash=beatsaver_hash(hash_parts),
+        hash=hasher.hexdigest().upper(),
         song_name=info.song_name,
         song_sub_name=info.song_sub_name,
         song_author=info.song_author,
@@ -158,6 +170,11 @@ def _read(files: MapFiles) -> BeatMap:
         duration_s=float(duration),
         synthetic=info.synthetic,
     )
+
+
+def _key(files: MapFiles, name: str) -> str:
+    """Case-insensitive identity of a map member named by Info."""
+    return (files.resolve(name) or name).lower()
 
 
 def _audio(files: MapFiles, info: InfoData) -> tuple[AudioData | None, bytes | None]:
