@@ -52,6 +52,20 @@ def test_counts_equal_raw_json(maps, name):
         assert len(d.walls) == len(raw["_obstacles"])
         assert np.all(np.diff(d.notes.time_s) >= 0) and np.all(np.diff(d.walls.time_s) >= 0)
         assert d.is_standard
+        assert d.n_out_of_grid == _independent_off_grid_v2(raw)
+        # no NJS events in v2: every object keeps the difficulty's NJS
+        assert np.all(d.notes.njs == d.njs) and np.all(d.walls.njs == d.njs)
+
+
+def _independent_off_grid_v2(raw: dict) -> int:
+    """Objects off the 4x3 grid counted in a v2 file's JSON (these maps use no Mapping Extensions values)."""
+    n = sum(1 for o in raw["_notes"] if not (0 <= o["_lineIndex"] <= 3 and 0 <= o["_lineLayer"] <= 2))
+    for o in raw["_obstacles"]:
+        assert o["_type"] in (0, 1, 2) and abs(o["_lineIndex"]) < 1000 and abs(o["_width"]) < 1000
+        layer, height = {0: (0, 5), 1: (2, 3)}.get(o["_type"], (o.get("_lineLayer", 0), o.get("_height", 0)))
+        left, right = sorted((o["_lineIndex"], o["_lineIndex"] + o["_width"]))
+        n += not (left >= 0 and right <= 4 and 0 <= layer <= 2 and 0 <= height <= 5)
+    return n
 
 
 @pytest.mark.parametrize("name", MAPS)
