@@ -20,6 +20,19 @@ printed; the defaults in ``TorchSaberConfig.game`` come from this search (x_offs
 re-run after the MoveTowardsHead note placement, the recorded jump distance, the frozen note turn
 and the note-plane swing ratings: the winner is unchanged and far ahead, 3914 vs 3416 for the next).
 
+Bad-cut box (``--tune-bad-box``): the ``game`` rule set's bad-cut cube edge is chosen the same way,
+over {0.30, 0.325, 0.35, 0.375, 0.40} m, maximising agreeing notes (ties: mistakes caught, then
+the edge closest to 0.40). 0.35 m reproduces every recorded outcome; 0.40 m (SimSaber's README)
+turns three touches the game never registered into bad cuts, 0.30 m loses recorded bad cuts.
+
+Per-replay table (``game`` rules, printed after the summary): what each BSOR records that the
+simulation depends on (platform, mod and game version, median frame rate, height setting or
+automatic height, jump distance, saber offsets, left-handed), then the fraction of recorded good
+cuts with exact pre / post / accuracy points and all three, note agreement, mistakes caught and the
+simulated vs stored score (difference in %), against the issue's bars (every component exact on at
+least 95 % of good cuts, score within 0.05 %, agreement at least 99.7 %, mistakes caught at least
+95 %).
+
 Threads: ``--threads 1`` (default) times each replay on one torch thread. The validation's tensors
 are small, and on a shared 2-core machine torch's intra-op thread pool costs far more than it
 gives (king-for-a-day: 0.07 s on one thread, 1.8-2.1 s on two while other jobs run).
@@ -74,6 +87,56 @@ def summary_row(name: str, r: dict) -> str:
     )
 
 
+def recorded_setup(rec) -> str:
+    """What the replay records that the simulation depends on, as table cells."""
+    import numpy as np
+
+    fps = f"{np.median(rec.frame_fps):.0f}" if rec.frame_fps is not None and len(rec.frame_fps) else "-"
+    height = f"{rec.height:.2f}" if rec.height and rec.height > 0 else f"auto ({len(rec.heights)} events)"
+    offsets = "yes" if rec.saber_offsets is not None else "no"
+    jd = f"{rec.jump_distance:.2f}" if rec.jump_distance else "-"
+    return f"{rec.platform} | {rec.mod_version} / {rec.game_version} | {fps} | {height} | {jd} | {offsets} | {'yes' if rec.left_handed else 'no'}"
+
+
+def replay_row(name: str, rec, r: dict) -> str:
+    """One per-replay row (``game`` rules): recorded setup, exact points, agreement, mistakes, score."""
+    pe = r["points_exact"]
+    ss, st = r["simulated_score"], r["stored_score"]
+    dev = 100.0 * (ss - st) / st if st else float("nan")
+    return (
+        f"| {name} | {recorded_setup(rec)} | {r['good_recorded']} | {pe['pre']:.3f} | {pe['post']:.3f} | {pe['acc']:.3f} | "
+        f"{pe['all']:.3f} | {r['note_agreement']:.4f} | {r['mistakes_caught']}/{r['mistakes']} | {ss} | {st} | {dev:+.3f} |"
+    )
+
+
+REPLAY_HEADER = (
+    "| replay | platform | mod / game | fps | height | JD (m) | saber offsets | left-handed | good cuts | pre exact | post exact | "
+    "acc exact | all exact | agreement | mistakes caught | sim score | stored | diff % |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def tune_bad_box(items: list) -> float:
+    """The bad-cut cube edge (m) that reproduces the most recorded outcomes (module docstring)."""
+    best = None
+    print("\n## bad-cut box (game rule set): agreeing notes and mistakes caught, summed over replays")
+    print("| edge (m) | agreeing notes | mistakes caught |")
+    print("|---|---|---|")
+    for edge in (0.30, 0.325, 0.35, 0.375, 0.40):
+        cfg = TorchSaberConfig.game(bad_box=(edge, edge, edge))
+        agree = caught = 0
+        for _, rec, diff in items:
+            r = compare_with_recording(rec, diff, cfg)
+            agree += round(r["note_agreement"] * r["n_notes"])
+            caught += r["mistakes_caught"]
+        print(f"| {edge:.3f} | {agree} | {caught} |")
+        key = (agree, caught, -abs(edge - 0.40))
+        if best is None or key > best[0]:
+            best = (key, edge)
+    print(f"\nbest: bad-cut box {best[1]:.3f} m")
+    return best[1]
+
+
 def tune(items: list) -> tuple[float, float]:
     best = None
     print("\n## tuning (game rule set): agreeing notes + exact accuracy points, summed over replays")
@@ -100,6 +163,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--real", type=Path, default=Path(os.environ.get("ROBOSABER_REAL_DATA", ROOT.parent / "shared" / "data" / "real")))
     ap.add_argument("--tune", action="store_true")
+    ap.add_argument("--tune-bad-box", action="store_true", help="re-run the bad-cut box measurement")
     ap.add_argument("--json", type=Path, default=None, help="write the full per-note reports here")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (see the module docstring)")
     args = ap.parse_args()
@@ -118,6 +182,7 @@ def main() -> None:
     print("| replay | rules | frames | notes | agreement | mistakes caught | good flagged | cut time err med/p95 (s) | r pre | r post | points exact all (pre/post/acc) | r_TS | sim score | stored | sim s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     reports = []
+    game_rows = []
     totals: dict[str, dict[str, float]] = {}
     for name, rec, diff in items:
         for cfg in (TorchSaberConfig.torchsaber(), TorchSaberConfig.game()):
@@ -126,6 +191,8 @@ def main() -> None:
             r["wall_s"] = time.perf_counter() - t
             print(summary_row(name, r))
             reports.append({"replay": name, **r})
+            if cfg.is_game:
+                game_rows.append(replay_row(name, rec, r))
             tt = totals.setdefault(cfg.rules, {"notes": 0, "agree": 0, "mistakes": 0, "caught": 0, "good": 0, "flagged": 0, "exact": 0, "max_s": 0.0})
             tt["notes"] += r["n_notes"]
             tt["agree"] += round(r["note_agreement"] * r["n_notes"])
@@ -145,10 +212,16 @@ def main() -> None:
             f"{tt['exact'] / max(tt['good'], 1):.3f} | {tt['max_s']:.3f} |"
         )
     print("\ntargets (game): agreement >= 0.99, mistakes caught >= 85%, good cuts flagged <= 0.5%, points exact >= 0.90, < 1 s per replay")
+    print("\n## per replay (game rules)\n")
+    print(REPLAY_HEADER)
+    print("\n".join(game_rows))
+    print("\nbars (issue 15): pre, post and acc each exact on >= 0.95 of good cuts; |diff| <= 0.05 %; agreement >= 0.997; mistakes caught >= 95 %")
     if args.json:
         args.json.write_text(json.dumps(reports, indent=1))
     if args.tune:
         tune(items)
+    if args.tune_bad_box:
+        tune_bad_box(items)
 
 
 if __name__ == "__main__":

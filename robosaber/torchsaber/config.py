@@ -216,6 +216,9 @@ class TorchSaberConfig:
             jump=True,
             good_box_arrow=(1.0, 0.8, 0.5),
             good_box_dot=(1.0, 0.8, 0.8),
+            # measured on the real replays (benchmarks/torchsaber_validation.py, "bad-cut box"): a
+            # 0.40 m cube registers small-box touches the game never did, 0.30 m loses real bad cuts
+            bad_box=(0.35, 0.35, 0.35),
             bomb_radius=0.18,
             wall_heights="floor_heights",
             wall_far_offsets=1.0,
