@@ -7,10 +7,18 @@ Motion: the recording's raw Unity frames are cleaned (t = 0 placeholders and rep
 dropped), converted to the TorchSaber frame and resampled to ``config.fps`` (linear positions,
 slerp rotations) with :mod:`robosaber.motion`. The ``torchsaber`` rule set then normalises the player
 as the paper's pipeline does (median head height 1.5044 m, median head x/y removed); the ``game``
-rule set keeps the motion as recorded and takes the player height from BSOR ``info.height`` (or the
-median of the height events when it is 0 = automatic; 1.8 m, i.e. no jump offset, when neither
-exists) and the half-jump time from BSOR ``info.jumpDistance`` (the player's own setting). A
+rule set keeps the motion as recorded and takes the player height from BSOR ``info.height`` (or,
+when it is 0 = automatic, the height events: the median for the config, and per object the height
+in force when it spawned, :mod:`robosaber.torchsaber.heights`; 1.8 m, i.e. no jump offset, when
+neither exists) and the half-jump time from BSOR ``info.jumpDistance`` (the player's own setting). A
 left-handed replay is compared against the mirrored difficulty.
+
+What else a BSOR records was checked against the game's recorder (BeatLeader/beatleader-mod,
+``ReplayRecorder``): frames hold the *saber* transforms (``_saberManager.leftSaber.transform``
+relative to the play-space origin), so the saber offsets section (tag 6: the saber handle relative
+to the raw controller pose) describes offsets that are already in the frames and is not applied
+again; the recorded ratings are the game's when below 1 and BeatLeader's unclamped ones otherwise
+(``SwingRatingEnhancer.ChooseSwingRating``), which give the same points.
 
 Free geometry (``x_offset``, ``z_offset``) of the ``game`` rule set is tuned only by the procedure
 in ``benchmarks/torchsaber_validation.py --tune`` (a grid search maximising the three-way note
@@ -39,6 +47,7 @@ from robosaber.motion.resample import clean_times, resample_poses
 from robosaber.motion.types import Motion3p
 from robosaber.torchsaber import score as S
 from robosaber.torchsaber.config import TorchSaberConfig
+from robosaber.torchsaber.heights import with_height_events
 from robosaber.torchsaber.objects import prepare_objects
 from robosaber.torchsaber.simulate import score_motion, simulate
 
@@ -157,6 +166,9 @@ def _simulate_recording(
     """The simulation of the recording's motion (``SimResult.to_numpy()``), the rows of the
     difficulty's notes it covers (its objects' window) and the seconds it took."""
     objs = prepare_objects(diff, cfg)
+    if cfg.is_game and not (recording.height and recording.height > 0):
+        # automatic height: each object at the jump offset of the height in force when it spawned
+        objs = with_height_events(objs, recording.heights, cfg)
     t_sim = time.perf_counter()
     if use_raw:
         t, pos, quat = raw_frames(recording)
