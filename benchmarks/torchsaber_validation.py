@@ -27,7 +27,7 @@ turns three touches the game never registered into bad cuts, 0.30 m loses record
 
 Per-replay table (``game`` rules, printed after the summary): what each BSOR records that the
 simulation depends on (platform, mod and game version, median frame rate, height setting or
-automatic height, jump distance, saber offsets, left-handed), then the fraction of recorded good
+automatic height, jump distance, saber offsets, left-handed, modifiers), then the fraction of recorded good
 cuts with exact pre / post / accuracy points and all three, note agreement, mistakes caught and the
 simulated vs stored score (difference in %), against the issue's bars (every component exact on at
 least 95 % of good cuts, score within 0.05 %, agreement at least 99.7 %, mistakes caught at least
@@ -95,7 +95,11 @@ def recorded_setup(rec) -> str:
     height = f"{rec.height:.2f}" if rec.height and rec.height > 0 else f"auto ({len(rec.heights)} events)"
     offsets = "yes" if rec.saber_offsets is not None else "no"
     jd = f"{rec.jump_distance:.2f}" if rec.jump_distance else "-"
-    return f"{rec.platform} | {rec.mod_version} / {rec.game_version} | {fps} | {height} | {jd} | {offsets} | {'yes' if rec.left_handed else 'no'}"
+    mods = ",".join(rec.modifiers) or "-"
+    return (
+        f"{rec.platform} | {rec.mod_version} / {rec.game_version} | {fps} | {height} | {jd} | {offsets} | "
+        f"{'yes' if rec.left_handed else 'no'} | {mods}"
+    )
 
 
 def replay_row(name: str, rec, r: dict) -> str:
@@ -110,9 +114,9 @@ def replay_row(name: str, rec, r: dict) -> str:
 
 
 REPLAY_HEADER = (
-    "| replay | platform | mod / game | fps | height | JD (m) | saber offsets | left-handed | good cuts | pre exact | post exact | "
-    "acc exact | all exact | agreement | mistakes caught | sim score | stored | diff % |\n"
-    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    "| replay | platform | mod / game | fps | height | JD (m) | saber offsets | left-handed | modifiers | good cuts | pre exact | "
+    "post exact | acc exact | all exact | agreement | mistakes caught | sim score | stored | diff % |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 

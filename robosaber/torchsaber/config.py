@@ -63,7 +63,9 @@ class TorchSaberConfig:
       ``x = dt*NJS + x_offset`` where ``dt`` is its time to arrival. With ``x_follows_head`` the head's
       x of that frame is added (the game moves notes toward the head).
     * ``jump`` (game): notes rise from ``floor_heights`` to the hit height on a gravity arc over the
-      half-jump duration RT; ``jump_distance`` (m, BSOR ``info.jumpDistance``, the player's setting)
+      half-jump duration RT; ``njs_multiplier`` scales every NJS (map and events; modifiers that
+      move notes at another speed per song second, ``robosaber.game.modifiers``);
+      ``jump_distance`` (m, BSOR ``info.jumpDistance``, the player's setting)
       gives RT = JD / (2 NJS); ``None`` computes RT from the map (beatsaber.md section 4). RT also
       sets how much of the head's forward offset a note carries before its hit time (game
       ``MoveTowardsHead``: weight ``3t - 2t^2`` of the jump fraction t, 1 from the hit on).
@@ -127,6 +129,7 @@ class TorchSaberConfig:
     # jump (game): the note rises from the floor heights to the hit height with gravity
     jump: bool = False
     jump_distance: float | None = None
+    njs_multiplier: float = 1.0
     floor_heights: tuple[float, float, float] = (0.25, 0.85, 1.45)
     # colliders, full edge lengths (forward, lateral, vertical)
     good_box_arrow: tuple[float, float, float] = (1.0, 0.8, 0.5)

@@ -182,16 +182,21 @@ def _note_rows(o: _Placed, is_bomb: bool, t_ref: float, cfg: TorchSaberConfig) -
     return f, i
 
 
-def object_jumps(objs: Notes | Bombs | Walls, difficulty: Difficulty, njs: float, rt: float) -> tuple[np.ndarray, np.ndarray]:
+def object_jumps(
+    objs: Notes | Bombs | Walls, difficulty: Difficulty, njs: float, rt: float, base_njs: float | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-object NJS (m/s) and half-jump duration (s) for this config.
 
     ``njs`` / ``rt`` are the config's NJS and half-jump duration of the difficulty (fallback, the
     player's jump distance); an object whose own NJS differs from the difficulty's (map NJS events)
-    gets the same change on top of ``njs``, and its half-jump duration follows by the game's rule
-    (:func:`robosaber.game.njs_events.half_jump_s`).
+    gets the same change on top of ``njs`` (scaled by ``njs / base_njs``: ``base_njs`` is the NJS
+    before ``cfg.njs_multiplier``, default ``njs``), and its half-jump duration follows by the
+    game's rule (:func:`robosaber.game.njs_events.half_jump_s`).
     """
+    base_njs = njs if base_njs is None else base_njs
     own = object_njs(objs, difficulty.njs)
-    v = np.maximum(njs + (own - float(difficulty.njs)), MIN_NJS)
+    # njs already carries cfg.njs_multiplier; the events' changes are scaled the same way
+    v = np.maximum(njs + (own - float(difficulty.njs)) * (njs / max(base_njs, MIN_NJS)), MIN_NJS)
     if rt <= 0:
         return v, np.zeros(len(objs))
     return v, half_jump_s(rt, njs, v)
@@ -212,7 +217,8 @@ def prepare_objects(
     positions (off the 4x3 grid too) with their own NJS and half-jump duration (:func:`object_jumps`).
     """
     cfg = config
-    njs = geo.effective_njs(difficulty.njs, difficulty.bpm, difficulty.rank, cfg)
+    base_njs = geo.effective_njs(difficulty.njs, difficulty.bpm, difficulty.rank, cfg)
+    njs = base_njs * cfg.njs_multiplier
     if cfg.jump_distance is not None and cfg.jump_distance > 0:
         rt = cfg.jump_distance / (2.0 * njs)  # the player's own jump distance (game setting / mods)
     else:
@@ -228,7 +234,7 @@ def prepare_objects(
         _Placed(
             np.asarray(notes.time_s, dtype=np.float64), lane_positions(notes), layer_positions(notes), direction,
             np.asarray(notes.angle, dtype=np.float64), np.asarray(notes.colour, dtype=np.int32), any_dir,
-            *object_jumps(notes, difficulty, njs, rt),
+            *object_jumps(notes, difficulty, njs, rt, base_njs),
         ),
         False, t_ref, cfg,
     )
@@ -237,7 +243,7 @@ def prepare_objects(
         _Placed(
             np.asarray(bombs.time_s, dtype=np.float64), lane_positions(bombs), layer_positions(bombs),
             np.zeros(nb, dtype=np.int64), np.zeros(nb), np.full(nb, -1, dtype=np.int32), np.ones(nb, dtype=bool),
-            *object_jumps(bombs, difficulty, njs, rt),
+            *object_jumps(bombs, difficulty, njs, rt, base_njs),
         ),
         True, t_ref, cfg,
     )
@@ -250,7 +256,7 @@ def prepare_objects(
         # negative sizes (Mapping Extensions) flip a box; the head test needs min <= max
         wf[:, K.W_YMIN], wf[:, K.W_YMAX] = np.minimum(y0, y1), np.maximum(y0, y1)
         wf[:, K.W_ZMIN], wf[:, K.W_ZMAX] = np.minimum(z0, z1), np.maximum(z0, z1)
-        wf[:, K.W_NJS] = object_jumps(walls, difficulty, njs, rt)[0]
+        wf[:, K.W_NJS] = object_jumps(walls, difficulty, njs, rt, base_njs)[0]
     dev = torch.device(cfg.device)
     scoring = np.asarray(notes.scoring_type, dtype=np.int64)
     scoring = np.where(scoring == ScoringType.NOT_RECORDED, int(ScoringType.NORMAL), scoring)

@@ -37,6 +37,7 @@ import torch
 
 from robosaber.errors import InputError
 from robosaber.game.mirror import mirror_difficulty
+from robosaber.game.modifiers import njs_multiplier
 from robosaber.game.objects import Difficulty
 from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, NoteEvents, Recording
 from robosaber.game.replay_score import recompute_score, scoring_type_of
@@ -86,10 +87,12 @@ def player_height(rec: Recording) -> float:
 
 
 def config_for(rec: Recording, config: TorchSaberConfig) -> TorchSaberConfig:
-    """The config with the recording's player height and jump distance for the ``game`` rule set."""
+    """The config with the recording's player height, jump distance and note-speed modifiers
+    (``robosaber.game.modifiers``: BeatLeader's BFS / BSF) for the ``game`` rule set."""
     if config.is_game:
         jd = rec.jump_distance if rec.jump_distance and rec.jump_distance > 0 else config.jump_distance
-        return replace(config, player_height=player_height(rec), jump_distance=jd)
+        mult = njs_multiplier(rec.modifiers, rec.speed) * config.njs_multiplier
+        return replace(config, player_height=player_height(rec), jump_distance=jd, njs_multiplier=mult)
     return config
 
 

@@ -156,3 +156,25 @@ def test_automatic_height_events_move_objects_by_their_jump_offset():
     assert float(moved.note_f[1, K.F_G]) > float(base.note_f[1, K.F_G])
     # a fixed height setting leaves the objects as placed
     assert with_height_events(base, Heights.empty(), cfg) is base
+
+
+def test_beatleader_half_speedup_modifiers_slow_notes_per_song_second(real_data):
+    """BSF (song x1.5, notes x1.25 in real time): 1.25 / 1.5 of the NJS per song second, events included."""
+    from dataclasses import replace as dc_replace
+
+    import numpy as np
+
+    from robosaber.game.modifiers import njs_multiplier
+    from robosaber.torchsaber import kernels as K
+    from robosaber.torchsaber.objects import prepare_objects
+    from robosaber.torchsaber.validate import config_for
+
+    assert njs_multiplier(["BSF"]) == pytest.approx(1.25 / 1.5) and njs_multiplier(["BFS", "NF"]) == pytest.approx(1.1 / 1.2)
+    assert njs_multiplier(["FS"]) == 1.0 and njs_multiplier(["BSF"], practice_speed=1.5) == 1.0
+    rec, diff = _load(real_data, "naughty-little-demon")
+    plain = config_for(rec, TorchSaberConfig.game())
+    fast = config_for(dc_replace(rec, modifiers=["BSF"]), TorchSaberConfig.game())
+    assert plain.njs_multiplier == 1.0 and fast.njs_multiplier == pytest.approx(1.25 / 1.5)
+    a = prepare_objects(diff, plain).note_f[:, K.F_NJS].numpy()
+    b = prepare_objects(diff, fast).note_f[:, K.F_NJS].numpy()
+    np.testing.assert_allclose(b, a * 1.25 / 1.5, rtol=1e-6)
