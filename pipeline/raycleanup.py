@@ -161,6 +161,8 @@ class SessionRecord:
         self.session_dir: str | None = None
         self._refresh_s = refresh_s
         self._stop = threading.Event()
+        # update() runs on the refresh thread and on the caller's (attach_session): one at a time
+        self._lock = threading.Lock()
         self._thread: threading.Thread | None = None
 
     def begin(self) -> None:
@@ -181,6 +183,10 @@ class SessionRecord:
 
     def update(self) -> None:
         """Add the processes below this one to the record and rewrite its file."""
+        with self._lock:
+            self._update()
+
+    def _update(self) -> None:
         for pid in descendants(self.pid):
             if pid not in self.procs and _is_ray_process(pid):
                 st = start_time(pid)
