@@ -1,6 +1,6 @@
 """The lake's writer lock: one writing ``robosaber`` process per lake at a time.
 
-Every command that writes the lake (``run``, ``demo``, ``add``, ``vacuum``) holds this lock for its
+Every command that writes the lake (``run``, ``demo``, ``add``, ``fetch``, ``vacuum``) holds this lock for its
 whole duration; readers (``sql``, ``tables``) never take it. A second writer waits up to a timeout
 (``lock.timeout_s``), printing who holds the lock, then fails with :class:`LakeLockTimeout`, whose
 message names the holder (pid, host, command, since when).
