@@ -30,16 +30,15 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
 from robosaber.motion.resample import resample_motion
-from robosaber.run_support import portable_args
 from robosaber.motion.types import Motion3p
+from robosaber.run_support import portable_args
+from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.body import BodyParams
-from robosaber.tracker.data import player_episodes, recording_chunks
+from robosaber.tracker.data import map_play_chunks, player_episodes, recording_chunks, sped_up
 from robosaber.tracker.evaluate import evaluate
 from robosaber.tracker.motions import swing_motions
 from robosaber.tracker.policy import ActorCritic, PolicyConfig
-from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.track import track
 from robosaber.tracker.train import PPOConfig, train
 
@@ -58,6 +57,11 @@ def main() -> None:
     ap.add_argument("--players", type=int, default=0, help="scripted-player motions in the training set")
     ap.add_argument("--real-train", default="", help="comma-separated BSOR/XROR files cut into training chunks")
     ap.add_argument("--chunk", type=float, default=10.0, help="seconds per real training chunk")
+    ap.add_argument("--real-speeds", default="1.0",
+                    help="comma-separated playback speeds of the real training chunks (1.2: 20%% faster hands)")
+    ap.add_argument("--map-train", default="",
+                    help="comma-separated map folders whose --map-difficulty the scripted expert and intermediate play")
+    ap.add_argument("--map-difficulty", default="ExpertPlus")
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--eval-motions", type=int, default=8)
     ap.add_argument("--eval-players", type=int, default=12)
@@ -85,12 +89,18 @@ def main() -> None:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
         if a.players:
             motions += [e[0] for e in player_episodes(a.players, duration_s=a.duration, seed=0)]
-        n_real = 0
+        n_real = n_maps = 0
         if a.real_train:
             real = recording_chunks(_paths(a.real_train), chunk_s=a.chunk)
+            real = [m if f == 1.0 else sped_up(m, f) for f in (float(x) for x in a.real_speeds.split(",")) for m in real]
             n_real = len(real)
             motions += real
-        report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real}
+        if a.map_train:
+            plays = map_play_chunks(_paths(a.map_train), a.map_difficulty, chunk_s=a.chunk)
+            n_maps = len(plays)
+            motions += plays
+        report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real,
+                                   "real_speeds": a.real_speeds, "map_play_chunks": n_maps}
         print(f"training motions: {report['train_motions']} ({time.time() - t0:.0f} s to build)", flush=True)
         res = train(motions, cfg, out, max_seconds=a.seconds, log=lambda s: print(s, flush=True), init_from=a.init)
         policy = res.policy.eval()

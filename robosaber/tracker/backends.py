@@ -10,6 +10,11 @@ tests never see which one runs:
 * ``actuator_force`` ``(W, 69)`` N m of the last physics step; ``qfrc_power`` is its product with
   the joint speed.
 
+``unstable`` ``(W,)`` counts each world's numerical failures since the backend was made: C MuJoCo's
+bad-qacc / qvel / qpos warnings (it then resets the world to the model's T-pose at the origin and
+prints "Nan, Inf or huge value in QACC ... simulation is unstable" once), or on MuJoCo Warp a
+non-finite state. The tracker counts them per run so an instability is never silent.
+
 A control step holds ``ctrl`` for ``substeps`` physics steps, then recomputes the kinematics so
 ``xpos``/``site_pos`` match ``qpos`` (``mj_step`` leaves them one integration behind).
 
@@ -33,6 +38,9 @@ from robosaber.errors import InputError
 from robosaber.tracker.body import ids
 
 STATE_KEYS = ("qpos", "qvel", "xpos", "xmat", "site_pos", "site_mat", "actuator_force")
+#: C MuJoCo warnings that mean the physics broke down (the world was reset by MuJoCo itself).
+UNSTABLE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+                     mujoco.mjtWarning.mjWARN_BADQPOS)
 
 
 class Backend(Protocol):
@@ -49,6 +57,10 @@ class Backend(Protocol):
 
     def state(self) -> dict[str, torch.Tensor]:
         """Current state tensors (see the module docstring); do not modify them."""
+
+    @property
+    def unstable(self) -> np.ndarray:
+        """``(W,)`` numerical failures per world so far (see the module docstring)."""
 
 
 class MuJoCoBackend:
@@ -72,6 +84,7 @@ class MuJoCoBackend:
             "actuator_force": np.zeros((self.nworld, m0.nu)),
         }
         self._t = {k: torch.from_numpy(v) for k, v in self._buf.items()}
+        self._unstable = np.zeros(self.nworld, dtype=np.int64)
         n = threads or min(self.nworld, os.cpu_count() or 1)
         self._chunks = np.array_split(np.arange(self.nworld), max(1, n))
         self._pool = ThreadPoolExecutor(max_workers=len(self._chunks)) if len(self._chunks) > 1 else None
@@ -96,7 +109,19 @@ class MuJoCoBackend:
             d.ctrl[:] = ctrl[w]
             mujoco.mj_step(m, d, nstep=self.substeps)
             mujoco.mj_kinematics(m, d)
+            self._count_warnings(w, d)
         self._read(worlds)
+
+    def _count_warnings(self, w: int, d: mujoco.MjData) -> None:
+        for kind in UNSTABLE_WARNINGS:
+            n = int(d.warning[kind].number)
+            if n:
+                self._unstable[w] += n
+                d.warning[kind].number = 0
+
+    @property
+    def unstable(self) -> np.ndarray:
+        return self._unstable.copy()
 
     def step(self, ctrl: torch.Tensor) -> None:
         c = ctrl.detach().to("cpu", torch.float64).numpy()
@@ -167,9 +192,8 @@ class WarpBackend:
 
     def __init__(self, models: list[mujoco.MjModel], substeps: int, device: str = "cuda",
                  nconmax: int = 32, njmax: int = 160):
-        import warp as wp
-
         import mujoco_warp as mjw
+        import warp as wp
 
         if not models:
             raise InputError("WarpBackend", "needs at least one world")
@@ -197,6 +221,7 @@ class WarpBackend:
         self.m.opt.warn_overflow = self.m.opt.warn_overflow & ~int(mjw.OverflowType.ITERATIONS) & ~int(
             mjw.OverflowType.LS_ITERATIONS)
         self._graph = None
+        self._unstable = torch.zeros(self.nworld, dtype=torch.long, device=self.device)
         T = wp.to_torch
         self._qpos, self._qvel, self._ctrl = T(self.d.qpos), T(self.d.qvel), T(self.d.ctrl)
         self._xpos, self._xmat = T(self.d.xpos), T(self.d.xmat)
@@ -243,6 +268,13 @@ class WarpBackend:
             else:
                 wp.capture_launch(self._graph)
         self._warp_done()
+        # MuJoCo Warp has no per-world warnings: a blown-up world shows as a non-finite state
+        bad = ~(torch.isfinite(self._qpos).all(-1) & torch.isfinite(self._qvel).all(-1))
+        self._unstable += bad.long()
+
+    @property
+    def unstable(self) -> np.ndarray:
+        return self._unstable.cpu().numpy().copy()
 
     def set_state(self, worlds: torch.Tensor, qpos: torch.Tensor, qvel: torch.Tensor) -> None:
         w = worlds.to(self.device)

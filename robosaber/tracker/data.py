@@ -93,3 +93,39 @@ def recording_chunks(recordings: list, chunk_s: float = 20.0, skip_s: float = 5.
     if not out:
         raise InputError("recording_chunks", f"no recording was longer than {skip_s} + {chunk_s} s")
     return out
+
+
+def sped_up(motion: Motion3p, factor: float, fps: float = 60.0) -> Motion3p:
+    """``motion`` played ``factor`` times faster (same path, hands ``factor`` times quicker),
+    resampled to ``fps``; song time starts at ``t0 / factor``. Fast play for training from slower
+    recordings: a Normal-difficulty replay at 1.5x has Expert+ hand speeds (5-9 m/s)."""
+    from robosaber.motion.resample import resample_motion
+
+    if factor <= 0:
+        raise InputError("sped_up", f"factor must be positive, got {factor}")
+    fast = Motion3p(pos=motion.pos, quat=motion.quat, t0=motion.t0 / factor, fps=motion.fps * factor)
+    return resample_motion(fast, fps)
+
+
+def map_play_chunks(map_dirs: list, difficulty: str = "ExpertPlus", skills: tuple[str, ...] = ("expert", "intermediate"),
+                    chunk_s: float = 10.0, seed: int = 0, head_height_m: float = REFERENCE_HEIGHT_M,
+                    characteristic: str = "Standard") -> list[Motion3p]:
+    """Scripted plays of real maps (``map_dirs``: folders or zips), ``difficulty`` of each, by each
+    skill preset sized to the body (as :func:`player_episodes`), cut into ``chunk_s`` chunks
+    (:func:`motion_chunks`, after the players' 2 s lead-in). Maps without that difficulty are skipped."""
+    from robosaber.formats.maps import read_map
+    from robosaber.players.player import play
+    from robosaber.players.skill import PRESETS
+
+    out: list[Motion3p] = []
+    for k, path in enumerate(map_dirs):
+        bm = read_map(Path(path))
+        try:
+            diff = bm.difficulty(difficulty, characteristic)
+        except KeyError:
+            continue
+        for j, name in enumerate(skills):
+            skill = PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
+            motion = play(diff, skill, seed=seed + 100 * k + j)
+            out += motion_chunks(motion, chunk_s, skip_s=2.0, head_height_m=head_height_m)
+    return out

@@ -44,6 +44,14 @@ from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
 ACT_DIM = 69
+#: Speed limits of a reset state (rad/s for hinges; m/s and rad/s for the root). The IK reference's
+#: finite-difference speeds reach 100 rad/s where its solution jumps (a re-solve from the standing
+#: pose, a wrist flipping through a limit); a world started at such a speed blew up within a few
+#: physics steps ("Nan, Inf or huge value in QACC", 16 of 7000 frames of an Expert+ play), while
+#: none did at 20 rad/s, which fast real play stays under (99th percentile 14-23 rad/s).
+RESET_MAX_HINGE_SPEED = 20.0
+RESET_MAX_ROOT_SPEED = 2.0
+RESET_MAX_ROOT_SPIN = 5.0
 
 
 @dataclass(frozen=True)
@@ -64,6 +72,13 @@ class EnvConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:
+    """``qvel`` ``(W, nv)`` clamped to the reset speed limits (root linear 0:3, angular 3:6, hinges)."""
+    return torch.cat([qvel[:, :3].clamp(-RESET_MAX_ROOT_SPEED, RESET_MAX_ROOT_SPEED),
+                      qvel[:, 3:6].clamp(-RESET_MAX_ROOT_SPIN, RESET_MAX_ROOT_SPIN),
+                      qvel[:, 6:].clamp(-RESET_MAX_HINGE_SPEED, RESET_MAX_HINGE_SPEED)], dim=-1)
 
 
 def _heading_inv(root_mat: torch.Tensor) -> torch.Tensor:
@@ -236,7 +251,6 @@ def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, worker
         return [_refs(j) for j in jobs]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
-
     from concurrent.futures.process import BrokenProcessPool
 
     # spawn, not fork: the caller may hold torch/Warp threads, and forking a threaded process can deadlock
@@ -324,7 +338,7 @@ class TrackingEnv:
         self.frame[worlds] = frame
         f = self._flat(self.motion_id[worlds], frame)
         g = self._geo_t[worlds]
-        self.backend.set_state(worlds, self.bank.ref_qpos[g, f], self.bank.ref_qvel[g, f])
+        self.backend.set_state(worlds, self.bank.ref_qpos[g, f], reset_velocity(self.bank.ref_qvel[g, f]))
         self.ep_steps[worlds] = 0
         self.prev_action[worlds] = 0.0
         st = self.backend.state()

@@ -30,7 +30,9 @@ class TrackResult:
     ``motion[i].blade(L)`` gives the simulated blades); ``target[i]``: the input resampled to
     ``fps``; ``pos_err[i]`` ``(n_i, 3)`` metres and ``rot_err[i]`` ``(n_i, 3)`` radians per tracked
     point (head, left, right); ``falls[i]``, ``resets[i]`` counts (every fall is also a reset);
-    ``reset_frames[i]``: frames at which a reset happened."""
+    ``reset_frames[i]``: frames at which a reset happened, ``fall_frames[i]`` those of the falls
+    among them; ``unstable[i]``: numerical failures of the physics (MuJoCo's bad-acceleration
+    warnings, see :mod:`robosaber.tracker.backends`; 0 in a healthy run)."""
 
     qpos: list[np.ndarray]
     motion: list[Motion3p]
@@ -41,6 +43,8 @@ class TrackResult:
     resets: np.ndarray
     reset_frames: list[np.ndarray]
     fps: float
+    fall_frames: list[np.ndarray] | None = None
+    unstable: np.ndarray | None = None
 
 
 def _params_per_world(body_params, n: int) -> list[BodyParams]:
@@ -103,8 +107,8 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> 
         groups.setdefault(key, []).append(i)
     n = len(ms)
     out_q, out_m, out_t = [None] * n, [None] * n, [None] * n
-    out_pe, out_re, out_rf = [None] * n, [None] * n, [None] * n
-    falls, resets = np.zeros(n, dtype=int), np.zeros(n, dtype=int)
+    out_pe, out_re, out_rf, out_ff = [None] * n, [None] * n, [None] * n, [None] * n
+    falls, resets, unstable = np.zeros(n, dtype=int), np.zeros(n, dtype=int), np.zeros(n, dtype=int)
     for idx in groups.values():
         env = TrackingEnv([ms[i] for i in idx], len(idx), [params[i] for i in idx], backend=backend,
                           device=device, sim=sim, cfg=EnvConfig(term_dist_m=reset_dist_m, max_episode_steps=10 ** 9),
@@ -116,19 +120,22 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> 
         q = np.zeros((L, W, st["qpos"].shape[1]))
         sp, sm = np.zeros((L, W, 3, 3)), np.zeros((L, W, 3, 3, 3))
         pe, re = np.zeros((L, W, 3)), np.zeros((L, W, 3))
-        resets_at = [[] for _ in range(W)]
+        resets_at: list[list[int]] = [[] for _ in range(W)]
+        falls_at: list[list[int]] = [[] for _ in range(W)]
         q[0], sp[0], sm[0] = st["qpos"].cpu().numpy(), st["site_pos"].cpu().numpy(), st["site_mat"].cpu().numpy()
         e_pos, e_rot = env.tracking_errors()
         pe[0], re[0] = e_pos.cpu().numpy(), e_rot.cpu().numpy()
         obs = env.observe()
         for k in range(1, L):
-            before = env.resets.clone()
+            before, fell_before = env.resets.clone(), env.falls.clone()
             obs, _, _, _, info = env.step(pol.act(obs))
             q[k] = info["qpos"].cpu().numpy()
             sp[k], sm[k] = info["site_pos"].cpu().numpy(), info["site_mat"].cpu().numpy()
             pe[k], re[k] = info["pos_err"].cpu().numpy(), info["rot_err"].cpu().numpy()
             for w in torch.nonzero(env.resets != before).flatten().tolist():
                 resets_at[w].append(k)
+            for w in torch.nonzero(env.falls != fell_before).flatten().tolist():
+                falls_at[w].append(k)
             if bool(env.finished.all()):
                 break
         for j, i in enumerate(idx):
@@ -138,7 +145,10 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> 
             out_t[i] = env.bank.motions[j]
             out_pe[i], out_re[i] = pe[:nf, j], re[:nf, j]
             out_rf[i] = np.array(resets_at[j], dtype=int)
+            out_ff[i] = np.array(falls_at[j], dtype=int)
             falls[i], resets[i] = int(env.falls[j]), int(env.resets[j])
+        unstable[idx] = env.backend.unstable
         env.backend.close()
     return TrackResult(qpos=out_q, motion=out_m, target=out_t, pos_err=out_pe, rot_err=out_re,
-                       falls=falls, resets=resets, reset_frames=out_rf, fps=sim.control_hz)
+                       falls=falls, resets=resets, reset_frames=out_rf, fps=sim.control_hz,
+                       fall_frames=out_ff, unstable=unstable)

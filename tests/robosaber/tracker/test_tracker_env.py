@@ -92,3 +92,39 @@ def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatc
     env_mod._retarget_all(light, motions, 2, 1)
     assert cache.hits == 0 and not cache.items and cache.nbytes == 0
     cache.clear()
+
+
+def _spinning(nv: int, speed: float) -> torch.Tensor:
+    """Every hinge at ``speed`` rad/s with fixed random signs: a state C MuJoCo cannot integrate."""
+    v = torch.zeros(1, nv, dtype=torch.float64)
+    v[:, 6:] = speed * torch.tensor(np.random.default_rng(0).choice([-1.0, 1.0], nv - 6))
+    return v
+
+
+def test_unphysical_reference_speed_is_counted_not_silent(mujoco_warnings):
+    """The backend counts the numerical failure (MuJoCo resets the world to its T-pose) that a
+    100 rad/s state causes: the instability of issue 17, which printed only a warning."""
+    env = TrackingEnv(swing_motions(1, 2.0), 1, mode="track")
+    st = env.backend.state()
+    env.backend.set_state(torch.tensor([0]), st["qpos"].clone(), _spinning(st["qvel"].shape[1], 100.0))
+    for _ in range(3):
+        env.backend.step(st["qpos"][:, 7:].float())
+    assert env.backend.unstable.tolist() == [1]
+    assert any("unstable" in w for w in mujoco_warnings)
+
+
+def test_resets_from_jumping_ik_references_are_stable():
+    """A reset takes the reference pose with its speeds clamped (the IK's finite differences reach
+    100 rad/s where its solution jumps): no world blows up, with hands x1 or x20."""
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.env import RESET_MAX_HINGE_SPEED
+
+    for scale in (1.0, 20.0):
+        env = TrackingEnv(swing_motions(1, 2.0), 2, [BodyParams(hand_mass_scale=scale)] * 2, mode="track")
+        env.bank.ref_qvel[:] = _spinning(env.bank.ref_qvel.shape[-1], 100.0).to(env.bank.ref_qvel.dtype)
+        for frame in (0, 20, 40):
+            env._reset_to(torch.arange(2), torch.full((2,), frame))
+            assert float(env.backend.state()["qvel"][:, 6:].abs().max()) <= RESET_MAX_HINGE_SPEED + 1e-9
+            for _ in range(3):
+                env.step(torch.zeros(2, ACT_DIM))
+        assert env.backend.unstable.tolist() == [0, 0]
