@@ -180,6 +180,7 @@ def playtest(
     from robosaber.errors import InputError
     from robosaber.formats.maps import read_map
     from robosaber.reports import render_playtest_report
+    from robosaber.reports.agents import agent_entries
     from pipeline.graph import stage_config
 
     cfg = _config(config, set_)
@@ -244,6 +245,7 @@ def playtest(
     for i, msg in enumerate(skipped):
         meta[f"skipped {i + 1}"] = msg
     dest = out_dir or Path(f"playtest-{bm.hash[:8]}-{diff.difficulty}")
+    entries = agent_entries(results)
     from robosaber.reports import hardest_sections
 
     hard = hardest_sections(notes, window_s, 3).to_pylist()
@@ -255,7 +257,7 @@ def playtest(
             console.print(f"[yellow]no clip: {clip_note}[/yellow]")
         try:  # the report copies the clip next to its page
             index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes,
-                                           predictions=pred, clip_path=clip,
+                                           predictions=pred, clip_path=clip, agents=entries,
                                            synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
                                            score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
         except InputError as exc:
@@ -266,6 +268,7 @@ def playtest(
         "map_id": map_id,
         "runs": len(results),
         "mean_score": float(sum(scores.column("score").to_pylist()) / len(results)),
+        "agents": entries,
         "hardest_sections": [{"start_s": h["start_s"], "end_s": h["end_s"], "miss_rate": h["miss_rate"]} for h in hard],
         "predictions": pred.select(["profile", "predicted_score"]).to_pylist() if predicted else [],
         "predictions_note": pred_note,
@@ -279,6 +282,11 @@ def playtest(
     t.add_column("value")
     t.add_row("runs", str(summary["runs"]))
     t.add_row("mean score", f"{summary['mean_score']:.4f}")
+    for e in entries:
+        state = "passed" if not e["failed"] else f"FAILED at {e['failed_at_s']:.1f} s ({e['fail_reason']})"
+        extra = "" if e["kind"] == "kinematic" else (f", hands {e['mean_hand_error_m']:.3f} m off, {e['resets']} reset(s), "
+                                                      f"{e['falls']} fall(s)")
+        t.add_row(f"{e['agent_id']} seed {e['seed']}", f"{e['score']:.4f} {state}{extra}")
     for h in summary["hardest_sections"]:
         t.add_row("hard section", f"{h['start_s']:.0f}-{h['end_s']:.0f} s: miss rate {h['miss_rate']:.3f}")
     for p in summary["predictions"]:

@@ -181,8 +181,11 @@ class Lake:
             out.append(c)
         return out
 
-    def table_files(self, name: str) -> list[str]:
-        """Lake-relative paths of the visible files of table ``name``."""
+    def table_files(self, name: str, all_versions: bool = False) -> list[str]:
+        """Lake-relative paths of the visible files of table ``name`` at its registered schema
+        version (``tables/<name>/v<version>/``); ``all_versions``: also those an older version of
+        the schema wrote, which readers never see (their columns differ): the stage that writes the
+        table rebuilds it (see :meth:`stale_files`)."""
         files: list[str] = []
         for c in self.commits():
             tc = c.tables.get(name)
@@ -191,7 +194,16 @@ class Lake:
             if tc.mode == "overwrite":
                 files = []
             files.extend(tc.files)
-        return files
+        if all_versions:
+            return files
+        prefix = f"tables/{name}/v{schemas.get(name).version}/"
+        return [f for f in files if f.startswith(prefix)]
+
+    def stale_files(self, name: str) -> list[str]:
+        """Visible files of ``name`` written under another schema version than the registered one
+        (a schema bump since): invisible to readers, replaced when the owning stage rebuilds."""
+        prefix = f"tables/{name}/v{schemas.get(name).version}/"
+        return [f for f in self.table_files(name, all_versions=True) if not f.startswith(prefix)]
 
     def table_version(self, name: str) -> str | None:
         """Id of the latest commit that touched table ``name`` (None if never written)."""

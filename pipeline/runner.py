@@ -108,11 +108,13 @@ class Runner:
         fingerprint = config_hash({"config": cfg_json, "inputs": rebuild_inputs, "stage": stage_cls.name})
         last = self._last_success(stage_cls.name)
         unchanged = last is not None and last["fingerprint"] == fingerprint
-        full = force or not unchanged
+        # a schema bump of an output leaves its old rows unreadable: rebuild the stage in full
+        stale = [t for t in stage_cls.outputs if t not in BOOKKEEPING and self.lake.stale_files(t)]
+        full = force or not unchanged or bool(stale)
         new_inputs = self._new_inputs(stage_cls, everything=full)
         outputs_exist = all(self.lake.has_table(t) for t in stage_cls.outputs if t not in BOOKKEEPING)
         always = getattr(stage_cls, "always_run", False)
-        if not always and not force and unchanged and not new_inputs and (outputs_exist or stage_cls.raw_kinds):
+        if not always and not full and not new_inputs and (outputs_exist or stage_cls.raw_kinds):
             outcome = StageOutcome(stage_cls.name, "skipped", 0, 0, 0, time.perf_counter() - t0, "nothing new")
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome

@@ -41,29 +41,51 @@ AGENTS = register(
 AGENT_SCORES = register(
     TableSchema(
         name="agent_scores",
-        version=1,
+        # v2: who played (kind, hand mass, lookahead), the game-rule outcome (score fraction, fail and
+        # when, walls hit) and what the physics did (hand / head error, numerical failures); v1 rows
+        # are not read, and the playtest stage replays them on its next run
+        version=2,
         key=("map_hash", "characteristic", "difficulty", "agent_id", "seed"),
-        description="One Robo-Saber playtest run per (map difficulty, agent, seed): TorchSaber and game-rule scores.",
+        description="One Robo-Saber playtest run per (map difficulty, agent, seed): who played, TorchSaber and "
+                    "game-rule scores, fail, and for physics agents tracking error, resets and falls.",
         schema=pa.schema(
             [
                 pa.field("map_hash", pa.string(), nullable=False),
                 pa.field("characteristic", pa.string(), nullable=False),
                 pa.field("difficulty", pa.string(), nullable=False),
                 pa.field("agent_id", pa.string(), nullable=False),
+                # "kinematic" (the motion scored as it is) or "physics" (tracked by the humanoid)
+                pa.field("kind", pa.string(), nullable=False),
+                pa.field("hand_mass_scale", pa.float64(), nullable=False),
+                pa.field("lookahead_s", pa.float64(), nullable=False),
                 pa.field("seed", pa.int64(), nullable=False),
                 # r_TS of the torchsaber rule set (0..1)
                 pa.field("ts_score", pa.float64(), nullable=False),
                 # score with the game's rules and combo multiplier, and the perfect score of the same notes
                 pa.field("game_score", pa.int64(), nullable=False),
                 pa.field("max_score", pa.int64(), nullable=False),
+                # game_score / max_score
+                pa.field("score", pa.float64(), nullable=False),
+                # the game's fail (energy down to 0) or, for physics, a fall; song time of it (s), null if none
+                pa.field("failed", pa.bool_(), nullable=False),
+                pa.field("failed_at_s", pa.float64()),
+                # "energy" (the game's fail: misses, bad cuts, walls, bombs) or "fall" (physics); null if not failed
+                pa.field("fail_reason", pa.string()),
                 pa.field("n_good", pa.int64(), nullable=False),
                 pa.field("n_bad", pa.int64(), nullable=False),
                 pa.field("n_miss", pa.int64(), nullable=False),
+                # walls the head entered, bombs cut
+                pa.field("walls_hit", pa.int64(), nullable=False),
                 pa.field("bombs_hit", pa.int64(), nullable=False),
                 pa.field("wall_time_s", pa.float64(), nullable=False),
-                # physics agents only (null for kinematic agents)
+                # physics agents only (null for kinematic agents): falls, resets (teleports back onto the
+                # reference), numerical failures of the simulation, mean hand and head error (m) against
+                # the kinematic target
                 pa.field("falls", pa.int64()),
                 pa.field("resets", pa.int64()),
+                pa.field("sim_unstable", pa.int64()),
+                pa.field("mean_hand_error_m", pa.float64()),
+                pa.field("mean_head_error_m", pa.float64()),
                 # "<map_hash>|<characteristic>/<difficulty>|<agent_id>|<seed>": the unit's identity, for resume checks
                 pa.field("unit_id", pa.string(), nullable=False),
             ]

@@ -204,7 +204,9 @@ class Playtest(Stage):
         cfg: PlaytestConfig = ctx.config
         agents, skipped = build_agents(cfg)
         agent_ids = {a.agent_id for a in agents}
-        forced = _user_forced(ctx)
+        # rows of an older agent_scores schema are unreadable (robosaber.pipeline.lake.stale_files):
+        # replay everything and overwrite, so they never linger
+        forced = _user_forced(ctx) or any(ctx.lake.stale_files(t) for t in self.outputs)
         maps = {r["map_hash"]: r["source"] for r in ctx.lake.read("maps", columns=["map_hash", "source"]).to_pylist()}
         diffs = ctx.lake.read("difficulties", columns=["map_hash", "characteristic", "difficulty", "n_notes", "rank"]).to_pylist()
         rows, physics_diffs = grid_difficulties(cfg, diffs, set(maps))

@@ -7,6 +7,13 @@ outcomes).
 motion once (:func:`motion_key`; the hand-mass variants of one motion share it), then every physics
 unit of the batch tracked together (one MuJoCo Warp batch per body geometry on CUDA), then scoring.
 Errors of one unit (an unreadable map or difficulty) come back as strings and never stop the others.
+
+A unit's result (:data:`RESULT_FIELDS`, the ``agent_scores`` row, plus ``notes``) says who played
+(``kind`` kinematic or physics, hand-mass scale, lookahead, seed), how it went by the game's rules
+(``score`` as a fraction of the max, ``failed`` / ``failed_at_s``, good / bad / miss, walls and bombs
+hit) and, for physics, what the simulation did (mean hand and head error against the kinematic
+target, resets, falls, numerical failures). A fall ends a physics run as failing ends a game: it is
+scored up to the fall (:func:`score_play`).
 """
 
 from __future__ import annotations
@@ -27,6 +34,13 @@ if TYPE_CHECKING:
     from robosaber.game.objects import Difficulty
     from robosaber.motion.types import Motion3p
     from robosaber.tracker.body import BodyParams
+
+
+#: What a unit's result holds besides ``notes`` (the ``agent_scores`` row; see the module docstring).
+RESULT_FIELDS = ("map_hash", "characteristic", "difficulty", "agent_id", "kind", "hand_mass_scale", "lookahead_s",
+                 "seed", "ts_score", "game_score", "max_score", "score", "failed", "failed_at_s", "fail_reason", "n_good", "n_bad",
+                 "n_miss", "walls_hit", "bombs_hit", "wall_time_s", "falls", "resets", "sim_unstable",
+                 "mean_hand_error_m", "mean_head_error_m", "unit_id")
 
 
 @dataclass(frozen=True, eq=False)
@@ -111,16 +125,36 @@ def body_for(definition: dict[str, Any], motion: "Motion3p", height_bin_m: float
     return BodyParams(height_m=head_h, hand_mass_scale=float(definition["hand_mass_scale"]))
 
 
+@dataclass(frozen=True)
+class Tracked:
+    """A physics unit's tracked motion and what the simulation did.
+
+    ``motion``: simulated head and saber poses back at the input's frame rate (TorchSaber frame);
+    ``falls``, ``resets`` (teleports back onto the reference after a fall or a point more than
+    0.5 m off: not physics, so counted), ``unstable`` (numerical failures of the physics, 0 in a
+    healthy run); ``fall_at_s``: song time (s) of the first fall, or None; ``mean_hand_error_m``
+    and ``mean_head_error_m``: mean distance (m) of the simulated saber grips (both hands) and head
+    from the kinematic targets over every control frame."""
+
+    motion: "Motion3p"
+    falls: int
+    resets: int
+    unstable: int
+    fall_at_s: float | None
+    mean_hand_error_m: float
+    mean_head_error_m: float
+
+
 def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], device: str,
-                  height_bin_m: float | None = None) -> list[tuple["Motion3p", int, int]]:
-    """The motions as the physics policy tracks them, back at each input's frame rate:
-    ``[(motion, falls, resets)]``. Units sharing a policy are tracked in one ``track`` call (one
-    batch of worlds per body geometry on MuJoCo Warp)."""
+                  height_bin_m: float | None = None) -> list[Tracked]:
+    """The motions as the physics policy tracks them (:class:`Tracked`, in input order). Units
+    sharing a policy are tracked in one ``track`` call (one batch of worlds per body geometry on
+    MuJoCo Warp)."""
     from robosaber.motion.resample import resample_motion
     from robosaber.tracker.backends import backend_for
     from robosaber.tracker.track import track
 
-    out: list[tuple | None] = [None] * len(motions)
+    out: list[Tracked | None] = [None] * len(motions)
     by_policy: dict[str, list[int]] = {}
     for i, d in enumerate(definitions):
         by_policy.setdefault(d["tracker"]["path"], []).append(i)
@@ -128,13 +162,51 @@ def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], 
         res = track([motions[i] for i in idx], [body_for(definitions[i], motions[i], height_bin_m) for i in idx],
                     policy=policy, backend=backend_for(device), device=device)
         for k, i in enumerate(idx):
-            out[i] = (resample_motion(res.motion[k], motions[i].fps), int(res.falls[k]), int(res.resets[k]))
+            falls_at = res.fall_frames[k] if res.fall_frames is not None else []
+            err = res.pos_err[k]
+            out[i] = Tracked(
+                motion=resample_motion(res.motion[k], motions[i].fps), falls=int(res.falls[k]),
+                resets=int(res.resets[k]), unstable=int(res.unstable[k]) if res.unstable is not None else 0,
+                fall_at_s=float(res.motion[k].t0 + falls_at[0] / res.fps) if len(falls_at) else None,
+                mean_hand_error_m=float(err[:, 1:].mean()), mean_head_error_m=float(err[:, 0].mean()))
     return out  # type: ignore[return-value]
 
 
-def score_play(motion: "Motion3p", diff: "Difficulty", height_m: float, device: str = "cpu") -> dict[str, Any]:
+def score_play(motion: "Motion3p", diff: "Difficulty", height_m: float, device: str = "cpu",
+               fall_at_s: float | None = None) -> dict[str, Any]:
     """TorchSaber on one motion: torchsaber-rule r_TS, game-rule totals and per-note outcomes
-    (``notes``: ``[(note index, note time s, 'good' | 'bad' | 'miss')]``)."""
+    (``notes``: ``[(note index, note time s, 'good' | 'bad' | 'miss')]``).
+
+    Game rules: ``score`` (fraction of the max score of the motion's notes), ``failed`` and
+    ``failed_at_s`` (song time, s; None when not failed) as the game decides them (energy down to
+    0: ``fail_reason`` 'energy'), ``walls_hit`` (walls the head entered), ``bombs_hit``.
+
+    ``fall_at_s``: the physics body fell then. A fall ends the run as failing does in the game: the
+    play is scored up to the fall, every later note is a miss (counted, without energy events),
+    ``failed`` is True and ``failed_at_s`` the earlier of the fall and the game's own fail
+    (``fail_reason`` 'fall' or 'energy'); r_TS counts the later notes as zero."""
+    full = _score_motion(motion, diff, height_m, device)
+    if fall_at_s is None or fall_at_s >= motion.t0 + (len(motion) - 1) / motion.fps:
+        return full
+    n = max(2, int(np.floor((fall_at_s - motion.t0) * motion.fps)) + 1)
+    cut = _score_motion(type(motion)(pos=motion.pos[:n], quat=motion.quat[:n], t0=motion.t0, fps=motion.fps),
+                        diff, height_m, device)
+    played = {i: o for i, t, o in cut["notes"] if t <= fall_at_s}
+    notes = [(i, t, played.get(i, "miss")) for i, t, _ in full["notes"]]
+    n_opp_cut, n_opp = max(cut.pop("_n_opportunities"), 1), max(full["_n_opportunities"], 1)
+    game_fail = cut["failed_at_s"] if cut["failed"] else None
+    out = {**full, "notes": notes, "game_score": cut["game_score"],
+           "ts_score": cut["ts_score"] * min(n_opp_cut, n_opp) / n_opp,
+           "n_good": sum(o == "good" for _, _, o in notes), "n_bad": sum(o == "bad" for _, _, o in notes),
+           "bombs_hit": cut["bombs_hit"], "walls_hit": cut["walls_hit"], "failed": True,
+           "failed_at_s": float(min(fall_at_s, game_fail) if game_fail is not None else fall_at_s),
+           "fail_reason": "energy" if game_fail is not None and game_fail < fall_at_s else "fall"}
+    out["n_miss"] = len(notes) - out["n_good"] - out["n_bad"]
+    out["score"] = out["game_score"] / max(out["max_score"], 1)
+    return out
+
+
+def _score_motion(motion: "Motion3p", diff: "Difficulty", height_m: float, device: str) -> dict[str, Any]:
     from robosaber.torchsaber import TorchSaberConfig, prepare_objects, score_motion
     from robosaber.torchsaber.score import PLAYER_OUTCOMES
 
@@ -153,15 +225,23 @@ def score_play(motion: "Motion3p", diff: "Difficulty", height_m: float, device: 
         for j, o in enumerate(outcome.tolist())
         if int(o) in PLAYER_OUTCOMES
     ]
+    failed = bool(np.asarray(g["failed"])[0])
+    game_score, max_score = int(np.asarray(g["score"])[0]), int(g["max_score"] or 0)
     return {
         "ts_score": float(np.asarray(t["r_ts"])[0]),
-        "game_score": int(np.asarray(g["score"])[0]),
-        "max_score": int(g["max_score"] or 0),
+        "game_score": game_score,
+        "max_score": max_score,
+        "score": game_score / max(max_score, 1),
         "n_good": int(np.asarray(g["n_good"])[0]),
         "n_bad": int(np.asarray(g["n_bad"])[0]),
         "n_miss": int(np.asarray(g["n_miss"])[0]),
         "bombs_hit": int(np.asarray(g["bomb_hit"])[0].sum()),
+        "walls_hit": int(np.asarray(g["wall_head_inside"])[0].sum()),
+        "failed": failed,
+        "failed_at_s": float(np.asarray(g["fail_time"])[0]) if failed else None,
+        "fail_reason": "energy" if failed else None,
         "notes": notes,
+        "_n_opportunities": int(np.asarray(t["n_opportunities"])[0]),
     }
 
 
@@ -219,20 +299,28 @@ def _play_units(batch: list[Unit], height_bin_m: float | None, score_device: str
         motion, height, spent = played[key]
         spent /= sharers[key]
         t0 = time.perf_counter()
-        falls = resets = None
-        if i in tracked:
-            motion, falls, resets = tracked[i]
-        scored = score_play(motion, diff, height, score_device)
+        tr: Tracked | None = tracked.get(i)
+        scored = score_play(tr.motion if tr else motion, diff, height, score_device,
+                            fall_at_s=tr.fall_at_s if tr else None)
+        scored.pop("_n_opportunities", None)
+        d = unit.definition
         out[i] = {
             "map_hash": unit.map_hash,
             "characteristic": unit.characteristic,
             "difficulty": unit.difficulty,
             "agent_id": unit.agent_id,
+            "kind": "physics" if unit.physics else "kinematic",
+            "hand_mass_scale": float(d.get("hand_mass_scale", 1.0)),
+            "lookahead_s": float(d["lookahead_s"]),
             "seed": int(unit.seed),
             **scored,
             "wall_time_s": spent + (time.perf_counter() - t0) + (share if i in tracked else 0.0),
-            "falls": falls,
-            "resets": resets,
+            # physics agents only (None for kinematic ones)
+            "falls": tr.falls if tr else None,
+            "resets": tr.resets if tr else None,
+            "sim_unstable": tr.unstable if tr else None,
+            "mean_hand_error_m": tr.mean_hand_error_m if tr else None,
+            "mean_head_error_m": tr.mean_head_error_m if tr else None,
             "unit_id": unit.id,
         }
     return out  # type: ignore[return-value]

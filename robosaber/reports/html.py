@@ -10,7 +10,7 @@ from __future__ import annotations
 import base64
 import html
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +28,7 @@ th { background: #f3f3f3; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 figure { margin: 1em 0; } figcaption { font-size: 0.9em; color: #555; }
 img.figure { max-width: 100%; }
+tr.failed td { background: #fde2e2; } td.flag { color: #b00020; font-weight: bold; }
 .synthetic-banner { background: #fff3cd; border: 2px solid #e0a800; padding: 0.7em 1em;
   font-weight: bold; margin-bottom: 1em; }
 """
@@ -58,8 +59,10 @@ def png_figure(path: str | Path, caption: str, alt: str) -> str:
     )
 
 
-def table(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str]], css_class: str = "") -> str:
-    """An HTML table of ``rows``; ``columns`` are ``(key, header)`` pairs."""
+def table(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str]], css_class: str = "",
+          row_class: Callable[[Mapping[str, Any]], str] | None = None) -> str:
+    """An HTML table of ``rows``; ``columns`` are ``(key, header)`` pairs; ``row_class`` gives a
+    row's CSS class (e.g. ``failed``, shaded red), or an empty string for none."""
     head = "".join(f"<th>{esc(h)}</th>" for _, h in columns)
     body = []
     for row in rows:
@@ -68,7 +71,8 @@ def table(rows: Sequence[Mapping[str, Any]], columns: Sequence[tuple[str, str]],
             v = row.get(key)
             num = isinstance(v, (int, float)) and not isinstance(v, bool)
             cells.append(f'<td class="num">{esc(fmt(v))}</td>' if num else f"<td>{esc(fmt(v))}</td>")
-        body.append("<tr>" + "".join(cells) + "</tr>")
+        rc = row_class(row) if row_class else ""
+        body.append((f'<tr class="{esc(rc)}">' if rc else "<tr>") + "".join(cells) + "</tr>")
     cls = f' class="{esc(css_class)}"' if css_class else ""
     return f"<table{cls}><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 

@@ -9,7 +9,7 @@ the hardest sections (where agents miss most) in a table, the predicted score of
 from __future__ import annotations
 
 import shutil
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +18,7 @@ import numpy as np
 from robosaber.errors import InputError
 from robosaber.psp.tables import TableLike, as_str, columns
 from robosaber.reports import figures, html, sections
+from robosaber.reports.agents import agents_table
 
 CLIP_TYPES = {".gif": "image", ".mp4": "video/mp4", ".webm": "video/webm"}
 
@@ -59,6 +60,7 @@ def render_playtest_report(
     top_sections: int = 10,
     highlight_top: int = 3,
     score_label: str = "score",
+    agents: Sequence[Mapping[str, Any]] | None = None,
 ) -> Path:
     """Write the playtest report and return the path of its ``index.html``.
 
@@ -70,6 +72,8 @@ def render_playtest_report(
     * ``hardest_sections``: precomputed sections table; by default computed here with ``window_s``.
     * ``clip_path``: a ``.gif``, ``.mp4`` or ``.webm`` clip, copied next to the page and shown.
     * ``synthetic``: show the synthetic-data banner.
+    * ``agents``: per-run entries (:func:`robosaber.reports.agents.agent_entries`), shown as a table
+      with the failed runs marked.
     * ``top_sections`` rows of the hardest-sections table; the first ``highlight_top`` are red in
       the miss-rate plot.
     """
@@ -112,6 +116,10 @@ def render_playtest_report(
         "<h2>Robo-Saber scores</h2>",
         html.table([summary], [(k, k) for k in summary], "score-summary"),
         html.png_figure(f_scores, "Distribution of the agents' scores on this map.", "agent score histogram"),
+        *(["<h3>Every run</h3>", agents_table(agents),
+           f"<p>{sum(bool(e.get('failed')) for e in agents)} of {len(agents)} run(s) failed (shaded). A physics "
+           "run fails when the body falls, as a player who falls fails the level; resets are teleports back "
+           "onto the reference, which real play does not have.</p>"] if agents else []),
         "<h2>Hardest sections</h2>",
         html.png_figure(f_sections, f"Miss rate per {window_s:g} s section of the song; the {highlight_top} hardest in red.", "miss rate along the song"),
         html.table(hard_table, [(k, h) for k, h in (("start_s", "from (s)"), ("end_s", "to (s)"), ("n_attempts", "note attempts"),

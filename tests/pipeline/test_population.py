@@ -93,6 +93,13 @@ def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
     stats = _json(played, "SELECT count(*) AS n, count(DISTINCT unit_id) AS u, min(game_score <= max_score) AS ok, "
                           "min(ts_score BETWEEN 0 AND 1) AS ts_ok, max(falls) AS falls FROM agent_scores")[0]
     assert stats == {"n": expected, "u": expected, "ok": True, "ts_ok": True, "falls": None}
+    # who played and how it went, on every row (schema v2)
+    facts = _json(played, "SELECT min(kind = 'kinematic') AS kin, min(hand_mass_scale) AS hm, max(lookahead_s) AS la, "
+                          "max(abs(score - CAST(game_score AS DOUBLE) / max_score)) AS dscore, "
+                          "min((failed_at_s IS NULL) = (NOT failed)) AS fail_ok, min(walls_hit) >= 0 AS walls, "
+                          "max(mean_hand_error_m) AS err, max(resets) AS resets FROM agent_scores")[0]
+    assert facts == {"kin": True, "hm": 1.0, "la": 2.0, "dscore": pytest.approx(0.0, abs=1e-12), "fail_ok": True,
+                     "walls": True, "err": None, "resets": None}
     agents = _json(played, "SELECT agent_id, kind, physics, model_version FROM agents")
     assert len(agents) == 1 and agents[0]["physics"] is False
     assert agents[0]["kind"] == "scripted-kinematic" and agents[0]["model_version"] == "scripted:expert"
@@ -104,6 +111,45 @@ def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
     run = _last(played, "playtest")
     assert run["status"] == "succeeded" and run["message"].startswith(f"nothing new; 0 new unit(s), {expected} already done")
     assert _json(played, "SELECT count(*) AS n FROM agent_scores")[0]["n"] == expected
+
+
+def test_a_lake_of_the_old_agent_scores_schema_rebuilds_cleanly(played, tmp_path):
+    """A lake whose agent_scores rows were written by schema v1 (before the per-agent facts): its
+    readers never see the old files, and the next playtest run replays every unit and overwrites
+    them, after which nothing is stale and a further run has nothing new."""
+    import pyarrow.parquet as pq
+
+    from pipeline.lake import Lake
+
+    lake_dir = tmp_path / "lake"
+    shutil.copytree(played, lake_dir)
+    expected = _expected_units(lake_dir)
+    v1 = ["map_hash", "characteristic", "difficulty", "agent_id", "seed", "ts_score", "game_score", "max_score",
+          "n_good", "n_bad", "n_miss", "bombs_hit", "wall_time_s", "falls", "resets", "unit_id"]
+    # rewrite the committed agent_scores files as v1 files (v1 columns, v1 folder), as an old lake has them
+    for log in (lake_dir / "_log").glob("*.json"):
+        text = log.read_text()
+        if "tables/agent_scores/v2/" not in text:
+            continue
+        for rel in json.loads(text)["tables"].get("agent_scores", {}).get("files", []):
+            old = lake_dir / rel.replace("/v2/", "/v1/")
+            old.parent.mkdir(parents=True, exist_ok=True)
+            pq.write_table(pq.read_table(lake_dir / rel).select(v1), old)
+            (lake_dir / rel).unlink()
+        log.write_text(text.replace("tables/agent_scores/v2/", "tables/agent_scores/v1/"))
+    lake = Lake(lake_dir)
+    assert lake.stale_files("agent_scores") and lake.read("agent_scores").num_rows == 0
+    res = _run(lake_dir, "playtest")
+    assert res.exit_code == 0, res.output
+    assert _last(lake_dir, "playtest")["message"].startswith(f"{expected} new unit(s), 0 already done")
+    lake = Lake(lake_dir)
+    assert not lake.stale_files("agent_scores") and lake.read("agent_scores").num_rows == expected
+    assert _json(lake_dir, "SELECT count(DISTINCT unit_id) AS u, min(kind) AS k FROM agent_scores")[0] == {
+        "u": expected, "k": "kinematic"}
+    assert _json(lake_dir, "SELECT count(*) AS n FROM agent_note_outcomes")[0]["n"] == _json(
+        lake_dir, "SELECT CAST(sum(n_good + n_bad + n_miss) AS BIGINT) AS n FROM agent_scores")[0]["n"]
+    _run(lake_dir, "playtest")
+    assert _last(lake_dir, "playtest")["message"].startswith("nothing new")
 
 
 def test_killed_playtest_resumes_without_duplicates_and_force_redoes(ingested, tmp_path, monkeypatch):
@@ -258,10 +304,17 @@ def test_playtest_command_writes_the_report_with_profile_predictions(played, tmp
     assert res.exit_code == 0, res.output
     summary = json.loads(res.output.strip().splitlines()[-1])
     assert summary["runs"] == 2 and len(summary["hardest_sections"]) >= 1
+    from robosaber.reports.agents import ENTRY_KEYS
+
+    assert [(e["kind"], e["seed"]) for e in summary["agents"]] == [("kinematic", 0), ("kinematic", 1)]
+    for e in summary["agents"]:
+        assert set(e) == set(ENTRY_KEYS) and 0.0 <= e["score"] <= 1.0 and isinstance(e["failed"], bool)
+        assert e["good"] + e["bad"] + e["miss"] > 0 and e["mean_hand_error_m"] is None and e["resets"] is None
     assert [p["profile"] for p in summary["predictions"]] == [f"group {i}/4" for i in range(1, 5)]
     assert all(0.0 <= p["predicted_score"] <= 1.0 for p in summary["predictions"])
     page = (out / "index.html").read_text()
     assert "Hardest sections" in page and (out / "figures/profile_predictions.png").exists()
+    assert 'class="agent-runs"' in page and page.count(summary["agents"][0]["agent_id"]) >= 2
 
 
 def test_playtest_command_renders_a_clip_of_the_physics_agent(played, tmp_path):
@@ -276,6 +329,10 @@ def test_playtest_command_renders_a_clip_of_the_physics_agent(played, tmp_path):
     if summary["clip"] is None and "offscreen rendering failed" in res.output:
         pytest.skip("no offscreen OpenGL here")
     assert summary["clip"] == str(out / "clip.gif") and (out / "clip.gif").stat().st_size > 1000
+    (run,) = summary["agents"]
+    assert run["kind"] == "physics" and run["hand_mass_scale"] == 1.0 and run["lookahead_s"] == 1.0
+    assert 0.0 < run["mean_hand_error_m"] < 0.3 and run["sim_unstable"] == 0 and run["resets"] >= run["falls"] >= 0
+    assert run["failed"] == (run["fail_reason"] is not None)
     page = (out / "index.html").read_text()
     assert "clip.gif" in page and "scripted-phys-la1" in page  # the clip's caption names the agent
     res = _invoke("--lake", str(tmp_path / "empty"), "playtest", str(played / "raw" / maps[0]["source"]), "--out",

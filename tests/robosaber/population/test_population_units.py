@@ -32,9 +32,11 @@ def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
     assert "+tracker:" in agents[0].model_version
     diff = alternating_map(2.0, 3.0, seed=0)
     motion, height = kinematic_motion(agents[0].definition, diff, 0, "cpu")
-    tracked, falls, resets = track_motions([agents[0].definition], [motion], "cpu")[0]
+    got = track_motions([agents[0].definition], [motion], "cpu")[0]
+    tracked = got.motion
     assert tracked.fps == motion.fps and abs(tracked.t0 - motion.t0) < 1.0 / motion.fps
-    assert falls >= 0 and resets >= falls
+    assert got.falls >= 0 and got.resets >= got.falls and got.unstable == 0
+    assert 0.0 < got.mean_hand_error_m < 0.3 and 0.0 < got.mean_head_error_m < 0.3
     kin, phys = score_play(motion, diff, height), score_play(tracked, diff, height)
     n = len(diff.notes)
     assert kin["n_good"] + kin["n_bad"] + kin["n_miss"] == n == phys["n_good"] + phys["n_bad"] + phys["n_miss"]
@@ -61,6 +63,14 @@ def test_batched_units_match_single_units_and_isolate_errors(tmp_path):
         alone = play_unit(batch[i])
         assert got[i]["unit_id"] == alone["unit_id"] and got[i]["ts_score"] == pytest.approx(alone["ts_score"], abs=1e-9)
         assert (got[i]["falls"] is None) == (not batch[i].physics)
+        assert set(got[i]) == set(U.RESULT_FIELDS) | {"notes"}
+        assert got[i]["kind"] == ("physics" if batch[i].physics else "kinematic")
+        assert got[i]["lookahead_s"] == 1.0 and got[i]["hand_mass_scale"] == 1.0
+        assert got[i]["score"] == pytest.approx(got[i]["game_score"] / got[i]["max_score"])
+        assert (got[i]["failed_at_s"] is None) == (not got[i]["failed"])
+        assert (got[i]["mean_hand_error_m"] is None) == (not batch[i].physics)
+        if batch[i].physics:
+            assert got[i]["sim_unstable"] == 0
     assert got[0]["unit_id"] != got[2]["unit_id"]
 
 
@@ -108,3 +118,26 @@ def test_generator_unit_with_the_shipped_model():
     scored = score_play(motion, diff, height)
     assert scored["n_good"] + scored["n_bad"] + scored["n_miss"] == len(diff.notes)
     assert 0.0 <= scored["ts_score"] <= 1.0
+
+
+def test_a_fall_ends_the_run_as_failing_does():
+    """Scored with a fall at 2 s, the kinematic play of a map keeps the notes cut before it, misses
+    every later one, and fails at 2 s; r_TS and the score drop with the notes it never played."""
+    from robosaber.players.maps import alternating_map
+
+    agents, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[1.0], generator_model=None))
+    diff = alternating_map(3.0, 6.0, seed=0)
+    motion, height = kinematic_motion(agents[0].definition, diff, 0, "cpu")
+    whole, fell = score_play(motion, diff, height), score_play(motion, diff, height, fall_at_s=2.0)
+    assert not whole["failed"] and whole["failed_at_s"] is None and whole["n_good"] > 10
+    assert fell["failed"] and fell["failed_at_s"] == pytest.approx(2.0)
+    after = [o for _, t, o in fell["notes"] if t > 2.0]
+    assert after and all(o == "miss" for o in after)
+    before = {i: o for i, t, o in whole["notes"] if t <= 1.5}
+    assert all(dict((i, o) for i, _, o in fell["notes"])[i] == o for i, o in before.items())
+    assert fell["n_good"] + fell["n_bad"] + fell["n_miss"] == len(diff.notes) == len(fell["notes"])
+    assert fell["max_score"] == whole["max_score"] and fell["score"] < 0.6 * whole["score"]
+    assert fell["ts_score"] < 0.6 * whole["ts_score"]
+    # a fall after the last frame changes nothing
+    late = score_play(motion, diff, height, fall_at_s=motion.t0 + len(motion) / motion.fps + 1.0)
+    assert late["failed"] is False and late["game_score"] == whole["game_score"]
