@@ -61,13 +61,12 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     """
     import pyarrow.compute as pc
 
-    from robosaber.run_support import torch_threads
-
+    from pipeline.queries import psp_inputs
     from robosaber.errors import InputError
     from robosaber.psp.data import MapSplit, training_rows
     from robosaber.psp.fit import FitConfig, fit
     from robosaber.psp.profiles import predict_profiles, skill_profiles
-    from pipeline.queries import psp_inputs
+    from robosaber.run_support import torch_threads
 
     data = psp_inputs(lake, psp_cfg.usable_only, psp_cfg.agent_score)
     human, agent = data["human_scores"], data["agent_scores"]
@@ -123,10 +122,10 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     import numpy as np
 
     from robosaber.motion.types import Motion3p
+    from robosaber.population import body_for, kinematic_motion
+    from robosaber.tracker.backends import backend_for
     from robosaber.tracker.render import ClipNotes, render_clip
     from robosaber.tracker.track import track
-    from robosaber.tracker.backends import backend_for
-    from robosaber.population import body_for, kinematic_motion
 
     phys = sorted((a for a in agents if a.physics), key=lambda a: (a.hand_mass_scale != 1.0, a.agent_id))
     if not phys:
@@ -177,11 +176,11 @@ def playtest(
     """Playtest a map with the Robo-Saber population; predict scores per player skill group; write the HTML report."""
     from rich.table import Table
 
+    from pipeline.graph import stage_config
     from robosaber.errors import InputError
     from robosaber.formats.maps import read_map
     from robosaber.reports import render_playtest_report
     from robosaber.reports.agents import agent_entries
-    from pipeline.graph import stage_config
 
     cfg = _config(config, set_)
     map_path = locate_map(map_arg, cfg)
@@ -190,16 +189,16 @@ def playtest(
         psp_cfg = stage_config("psp_eval", cfg.stages)
     except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     try:
         bm = read_map(map_path)
         diff = pick_difficulty(bm, difficulty, characteristic)
     except InputError as exc:
         console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     except KeyError as exc:
         console.print(f"[red]error:[/red] {exc.args[0]}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     results, agents, skipped = run_population(map_path, bm, diff, pt_cfg)
     for msg in skipped:
         console.print(f"[yellow]{msg}[/yellow]")
@@ -262,7 +261,7 @@ def playtest(
                                            score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
         except InputError as exc:
             console.print(f"[red]error:[/red] {exc}")
-            raise typer.Exit(1)
+            raise typer.Exit(1) from None
     summary = {
         "report": str(index),
         "map_id": map_id,

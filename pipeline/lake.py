@@ -28,6 +28,7 @@ import time
 import uuid
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from pathlib import Path
 from typing import Iterable, Literal
 
 import pyarrow as pa
@@ -134,13 +135,11 @@ class Lake:
                             "set `inbox: /path` in the config (or --set inbox=/path, or ROBOSABER_INBOX)")
         return self._p("raw")
 
-    def model_dir(self, kind: str) -> "Path":
+    def model_dir(self, kind: str) -> Path:
         """Local folder for trained models of ``kind`` (``generator``, ``tracker``):
         ``<lake>/models/<kind>`` for a local lake; for an object-store lake, a per-lake user cache
         (``~/.cache/robosaber/models/<hash of the lake URI>/<kind>``), since training writes
         checkpoints with plain file I/O."""
-        from pathlib import Path
-
         if self.local:
             return Path(self.abspath("models")) / kind
         cache = Path(os.path.expanduser("~/.cache/robosaber/models"))

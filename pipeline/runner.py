@@ -16,7 +16,6 @@ each stage.
 from __future__ import annotations
 
 import json
-import subprocess
 import time
 import traceback
 from dataclasses import dataclass
@@ -27,12 +26,12 @@ import pyarrow as pa
 
 import robosaber
 from pipeline.catalog import refresh_catalog
-from robosaber.run_support import git_commit
 from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
 from pipeline.runtime import Runtime
 from pipeline.stage import InboxEntry, Stage, StageContext
+from robosaber.run_support import git_commit
 from schemas.core import RUNS
 
 BOOKKEEPING = {"runs", "quarantine", "ingested_inputs"}
