@@ -115,7 +115,8 @@ def locate_map(arg: str, cfg) -> Path:
 def physics_clip(diff, agents: list[dict], section_start_s: float | None, seconds: float, dest: Path,
                  device: str) -> tuple[Path | None, str]:
     """A rendered clip of the physics agent (hands x1 if there is one) playing the map's hardest
-    section (from 1 s before ``section_start_s``, else from the first note), or ``(None, reason)``.
+    section (from 1 s before ``section_start_s``, else from the first note), or ``(None, reason)``:
+    the GIF's path (an MP4 of the same frames lies beside it, ``physics_clip.mp4``).
 
     The agent's kinematic motion (seed 0) is tracked by its policy from the retargeted pose of the
     clip's first frame; a failure to track or render never fails the playtest, it is reported."""
@@ -141,8 +142,10 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     try:
         res = track(seg, body, policy=agent.definition["tracker"]["path"], backend=backend_for(device), device=device)
         dest.mkdir(parents=True, exist_ok=True)
+        # one set of frames: a 640x480 MP4 to watch, and the GIF the report page shows inline
         path = render_clip(res.qpos[0], res.fps, dest / "physics_clip.gif", body=body, t0=res.motion[0].t0,
-                           notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds)
+                           notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds,
+                           also=(dest / "physics_clip.mp4",))
     except (RuntimeError, ValueError, OSError) as exc:
         return None, f"could not render the physics clip: {exc}"
     return path, f"{agent.agent_id} (seed 0), {seg.t0:.1f}-{seg.t0 + seconds:.1f} s"
@@ -257,6 +260,7 @@ def playtest(
         try:  # the report copies the clip next to its page
             index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes,
                                            predictions=pred, clip_path=clip, agents=entries,
+                                           clip_video=clip.with_suffix(".mp4") if clip is not None else None,
                                            synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
                                            score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
         except InputError as exc:
@@ -272,6 +276,7 @@ def playtest(
         "predictions": pred.select(["profile", "predicted_score"]).to_pylist() if predicted else [],
         "predictions_note": pred_note,
         "clip": str(Path(index).parent / "clip.gif") if clip is not None else None,
+        "clip_mp4": str(Path(index).parent / "clip.mp4") if clip is not None else None,
     }
     if as_json:
         print(json.dumps(summary, default=str))

@@ -33,16 +33,25 @@ def _check_clip(clip_path: str | Path) -> str:
     return kind
 
 
-def _clip_html(clip_path: str | Path, out_dir: Path) -> str:
+def _copy_clip(clip_path: str | Path, out_dir: Path) -> Path:
     src = Path(clip_path)
-    kind = _check_clip(src)
     dest = out_dir / f"clip{src.suffix.lower()}"
     if src.resolve() != dest.resolve():
         shutil.copyfile(src, dest)
+    return dest
+
+
+def _clip_html(clip_path: str | Path, out_dir: Path, video: str | Path | None = None) -> str:
+    kind = _check_clip(clip_path)
+    dest = _copy_clip(clip_path, out_dir)
     if kind == "image":
         media = f'<img class="figure" alt="simulated play" src="{html.esc(dest.name)}">'
     else:
         media = f'<video controls loop muted width="640"><source src="{html.esc(dest.name)}" type="{kind}"></video>'
+    if video is not None:
+        _check_clip(video)
+        v = _copy_clip(video, out_dir)
+        media += f'<p><a href="{html.esc(v.name)}">The same clip as {html.esc(v.suffix[1:].upper())}</a></p>'
     return f"<h2>Simulated play</h2>{media}"
 
 
@@ -61,6 +70,7 @@ def render_playtest_report(
     highlight_top: int = 3,
     score_label: str = "score",
     agents: Sequence[Mapping[str, Any]] | None = None,
+    clip_video: str | Path | None = None,
 ) -> Path:
     """Write the playtest report and return the path of its ``index.html``.
 
@@ -70,7 +80,8 @@ def render_playtest_report(
     * ``per_note_outcomes``: note outcomes of the agent runs (see :mod:`robosaber.reports.sections`).
     * ``predictions``: ``profile, predicted_score`` (e.g. the output of ``predict_profiles``).
     * ``hardest_sections``: precomputed sections table; by default computed here with ``window_s``.
-    * ``clip_path``: a ``.gif``, ``.mp4`` or ``.webm`` clip, copied next to the page and shown.
+    * ``clip_path``: a ``.gif``, ``.mp4`` or ``.webm`` clip, copied next to the page and shown;
+      ``clip_video``: the same clip as a video file, copied too and linked under it.
     * ``synthetic``: show the synthetic-data banner.
     * ``agents``: per-run entries (:func:`robosaber.reports.agents.agent_entries`), shown as a table
       with the failed runs marked.
@@ -131,7 +142,7 @@ def render_playtest_report(
                                                      ("predicted_z", "predicted z")) if k in pred], "profile-predictions"),
     ]
     if clip_path is not None:
-        parts.append(_clip_html(clip_path, out))
+        parts.append(_clip_html(clip_path, out, clip_video))
     index = out / "index.html"
     index.write_text(html.page(f"Playtest report: {title}", parts, synthetic), encoding="utf-8")
     return index

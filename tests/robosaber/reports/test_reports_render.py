@@ -80,6 +80,37 @@ def test_playtest_report(tmp_path):
     assert "decile 10" in text
 
 
+def test_playtest_report_lists_every_run_and_marks_failures(tmp_path):
+    from robosaber.reports.agents import ENTRY_KEYS, agent_entries
+
+    base = {"ts_score": 0.5, "n_good": 10, "n_bad": 1, "n_miss": 2, "walls_hit": 0, "bombs_hit": 0, "lookahead_s": 1.0}
+    results = [
+        {**base, "agent_id": "phys-hm20", "kind": "physics", "hand_mass_scale": 20.0, "seed": 0, "score": 0.01,
+         "failed": True, "failed_at_s": 3.25, "fail_reason": "fall", "mean_hand_error_m": 0.14, "mean_head_error_m": 0.09,
+         "resets": 3, "falls": 1, "sim_unstable": 0},
+        {**base, "agent_id": "kin", "kind": "kinematic", "hand_mass_scale": 1.0, "seed": 1, "score": 0.9,
+         "failed": False, "failed_at_s": None, "fail_reason": None, "mean_hand_error_m": None, "mean_head_error_m": None,
+         "resets": None, "falls": None, "sim_unstable": None},
+    ]
+    entries = agent_entries(results)
+    assert [e["agent_id"] for e in entries] == ["kin", "phys-hm20"] and set(entries[0]) == set(ENTRY_KEYS)
+    assert entries[1]["good"] == 10 and entries[1]["failed_at_s"] == 3.25
+    video = tmp_path / "play.mp4"
+    video.write_bytes(b"not really a video")
+    clip = tmp_path / "play.gif"
+    clip.write_bytes(GIF)
+    index = render_playtest_report(tmp_path / "r", map_meta={"title": "m"}, agent_scores=pa.table({"score": [0.01, 0.9]}),
+                                   per_note_outcomes=outcomes(), predictions=pa.table({"profile": ["p"], "predicted_score": [0.5]}),
+                                   agents=entries, clip_path=clip, clip_video=video)
+    text = index.read_text()
+    table = text.split('class="agent-runs"')[1].split("</table>")[0]
+    rows = table.split("<tr")[2:]
+    assert "kin" in rows[0] and 'class="failed"' not in rows[0]
+    assert 'class="failed"' in rows[1] and "FELL at 3.2 s" in rows[1] and "0.140" in rows[1]
+    assert "1 of 2 run(s) failed" in text
+    assert (index.parent / "clip.mp4").read_bytes() == video.read_bytes() and 'href="clip.mp4"' in text
+
+
 def test_playtest_report_without_banner_and_bad_clip(tmp_path):
     kw = dict(map_meta={"map_id": "abc"}, agent_scores={"score": [0.8, 0.9]}, per_note_outcomes=outcomes(),
               predictions={"profile": ["alice"], "predicted_score": [0.7]})
