@@ -36,6 +36,7 @@ from robosaber.run_support import portable_args
 from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.body import BodyParams
 from robosaber.tracker.data import map_play_chunks, player_episodes, recording_chunks, sped_up
+from robosaber.tracker.env import EnvConfig
 from robosaber.tracker.evaluate import evaluate
 from robosaber.tracker.motions import swing_motions
 from robosaber.tracker.policy import ActorCritic, PolicyConfig
@@ -74,6 +75,8 @@ def main() -> None:
                     help="hand-mass scales trained on (default hands only, as the paper: x20 is a test-time body)")
     ap.add_argument("--heavy", type=float, default=20.0, help="hand-mass scale of the heavy evaluation")
     ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--ref-lead-frames", type=int, default=0,
+                    help="PD targets from the reference this many control frames ahead (the PD loop lags about one)")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -83,7 +86,7 @@ def main() -> None:
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
-                    policy=PolicyConfig())
+                    policy=PolicyConfig(), env=EnvConfig(ref_lead_frames=a.ref_lead_frames))
     report: dict = {"args": portable_args(vars(a))}
     if a.seconds > 0:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []

@@ -46,7 +46,7 @@ def track(
     seconds: Optional[float] = typer.Option(None, "--seconds", help="track only the first S seconds"),
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     out_file: Optional[Path] = typer.Option(None, "--out", help="write the physical 3p motion as XROR"),
-    video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.gif)"),
+    video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.mp4 or .gif)"),
     video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
@@ -94,6 +94,9 @@ def track(
         "falls": int(res.falls[0]),
         "resets": int(res.resets[0]),
         "falls_per_min": float(res.falls[0] / minutes) if minutes > 0 else 0.0,
+        "resets_per_min": float(res.resets[0] / minutes) if minutes > 0 else 0.0,
+        # numerical failures of the physics (MuJoCo's bad-acceleration warnings): 0 in a healthy run
+        "sim_unstable": int(res.unstable[0]) if res.unstable is not None else 0,
     }
     if out_file is not None:
         from robosaber.formats.xror import write_xror

@@ -2,8 +2,8 @@
 
 Each of ``W`` worlds plays a 3p motion resampled to the control rate (30 Hz by default). At control
 frame ``f`` the policy sees its body state and the targets of frame ``f + 1``, outputs 69 actions in
-[-1, 1], and the PD targets become ``q_ref(f + 1) + action_scale * a`` (clipped to the joint
-ranges), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
+[-1, 1], and the PD targets become ``q_ref(f + 1 + lead) + action_scale * a`` (clipped to the
+joint ranges; ``lead``: ``EnvConfig.ref_lead_frames``), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
 a residual on the kinematic retarget, so a zero action is the no-learning baseline and learning
 starts from a body that already stands and reaches.
 
@@ -69,6 +69,11 @@ class EnvConfig:
     w_power: float = 0.0002
     w_action_rate: float = 0.01
     ik_iters: int = 6
+    #: The PD targets come from the reference this many control frames past the frame the step
+    #: tracks: a PD loop with kd/kp = 50 ms lags its target by about one 30 Hz frame (the hands
+    #: trailed the target by 33 ms on fast real play), so leading it by one cut the hand error by a
+    #: fifth; 0 = the frame being tracked (the policies trained before this setting).
+    ref_lead_frames: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -406,7 +411,7 @@ class TrackingEnv:
         a = action.to(self.device, torch.float32).clamp(-1.0, 1.0)
         active = ~self.finished
         nxt = self.frame + 1
-        f = self._flat(self.motion_id, nxt)
+        f = self._flat(self.motion_id, nxt + self.cfg.ref_lead_frames)
         ref = self.bank.ref_qpos[self._geo_t, f, 7:].float()
         ctrl = torch.clamp(ref + self.cfg.action_scale * a, self._lo, self._hi)
         st = self.backend.state()

@@ -12,7 +12,7 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
-from robosaber.tracker.env import ACT_DIM, OBS_DIM
+from robosaber.tracker.env import ACT_DIM, OBS_DIM, EnvConfig
 
 
 class RunningNorm(nn.Module):
@@ -72,6 +72,9 @@ class ActorCritic(nn.Module):
         self.actor = _mlp([c.obs_dim, *c.hidden, c.act_dim])
         self.critic = _mlp([c.obs_dim, *c.hidden, 1])
         self.log_std = nn.Parameter(torch.full((c.act_dim,), c.init_log_std))
+        #: The environment settings the policy acts in (action scale, reference lead, feed-forward):
+        #: saved with the weights so ``track`` runs the policy as it was trained; None: defaults.
+        self.env_cfg: EnvConfig | None = None
         with torch.no_grad():
             self.actor[-1].weight.mul_(0.01)
             self.actor[-1].bias.zero_()
@@ -89,7 +92,10 @@ class ActorCritic(nn.Module):
         return a.clamp(-1.0, 1.0)
 
     def save(self, path) -> None:
-        torch.save({"policy_cfg": self.cfg.to_dict(), "state_dict": self.state_dict()}, path)
+        blob = {"policy_cfg": self.cfg.to_dict(), "state_dict": self.state_dict()}
+        if self.env_cfg is not None:
+            blob["env_cfg"] = self.env_cfg.to_dict()
+        torch.save(blob, path)
 
     @classmethod
     def load(cls, path, device: str | torch.device = "cpu") -> "ActorCritic":
@@ -99,7 +105,18 @@ class ActorCritic(nn.Module):
         cfg["hidden"] = tuple(cfg["hidden"])
         pol = cls(PolicyConfig(**cfg))
         pol.load_state_dict(blob["state_dict"] if "state_dict" in blob else blob["policy"])
+        if blob.get("env_cfg") is not None:
+            pol.env_cfg = env_config_from(blob["env_cfg"])
         return pol.to(device)
+
+
+def env_config_from(d: dict) -> EnvConfig:
+    """An ``EnvConfig`` from a saved dict; keys this version does not know are dropped (a newer
+    file) and missing ones take their defaults (an older file)."""
+    from dataclasses import fields
+
+    known = {f.name for f in fields(EnvConfig)}
+    return EnvConfig(**{k: v for k, v in d.items() if k in known})
 
 
 class IKBaseline:

@@ -8,7 +8,7 @@ frame and counted. Outputs are at the control rate (30 Hz by default) in the Tor
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -68,17 +68,20 @@ def _load_policy(policy, device):
 
 def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
-          device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5) -> TrackResult:
+          device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5,
+          env: EnvConfig | None = None) -> TrackResult:
     """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
     with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
-    or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``."""
+    or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``. ``env``:
+    the environment settings (default: those saved with the policy, else ``EnvConfig()``); the
+    reset distance and episode length are always ``reset_dist_m`` and unbounded."""
     # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
     # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
     from robosaber.run_support import torch_threads
 
     with torch_threads(1 if device == "cpu" else None):
-        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m)
+        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env)
 
 
 def _as_motions(motions) -> list[Motion3p]:
@@ -94,13 +97,15 @@ def _as_motions(motions) -> list[Motion3p]:
     return list(motions)
 
 
-def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> TrackResult:
+def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None) -> TrackResult:
     ms = _as_motions(motions)
     if not ms:
         raise InputError("track", "no motions given")
     params = _params_per_world(body_params, len(ms))
     sim = sim or SimConfig()
     pol = _load_policy(policy, device)
+    base = env_cfg or getattr(pol, "env_cfg", None) or EnvConfig()
+    run_cfg = replace(base, term_dist_m=reset_dist_m, max_episode_steps=10 ** 9)
     groups: dict = {}
     for i, p in enumerate(params):
         key = p.geometry_key() if backend == "mujoco_warp" else 0
@@ -111,7 +116,7 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m) -> 
     falls, resets, unstable = np.zeros(n, dtype=int), np.zeros(n, dtype=int), np.zeros(n, dtype=int)
     for idx in groups.values():
         env = TrackingEnv([ms[i] for i in idx], len(idx), [params[i] for i in idx], backend=backend,
-                          device=device, sim=sim, cfg=EnvConfig(term_dist_m=reset_dist_m, max_episode_steps=10 ** 9),
+                          device=device, sim=sim, cfg=run_cfg,
                           mode="track", assignment=np.arange(len(idx)))
         lengths = env.bank.lengths
         L = int(lengths.max())

@@ -117,6 +117,7 @@ def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | 
     env = TrackingEnv(motions, cfg.nworld, params, backend=cfg.backend, device=cfg.device, sim=cfg.sim,
                       cfg=cfg.env, mode="train", seed=cfg.seed)
     pol = ActorCritic(cfg.policy).to(dev)
+    pol.env_cfg = cfg.env  # saved with every policy.pt, so track() acts in the same environment
     opt = torch.optim.Adam(pol.parameters(), lr=cfg.lr)
     lr = cfg.lr
     start = 0
@@ -220,7 +221,7 @@ def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | 
 
 def _save(out: Path, pol: ActorCritic, opt, iteration: int, lr: float, env: TrackingEnv) -> None:
     blob = {"policy": pol.state_dict(), "optim": opt.state_dict(), "iteration": iteration, "lr": lr,
-            "policy_cfg": pol.cfg.to_dict(), "torch_rng": torch.get_rng_state(), "env_rng": env.gen.get_state()}
+            "policy_cfg": pol.cfg.to_dict(), "env_cfg": pol.env_cfg.to_dict() if pol.env_cfg else None, "torch_rng": torch.get_rng_state(), "env_rng": env.gen.get_state()}
     tmp = out / "ckpt_latest.pt.tmp"
     torch.save(blob, tmp)
     tmp.replace(out / "ckpt_latest.pt")

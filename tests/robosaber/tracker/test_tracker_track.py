@@ -45,3 +45,41 @@ def test_track_accepts_pose27_batch():
 
     with pytest.raises(InputError):
         track(np.zeros((2, 10, 9)))
+
+
+def test_the_policy_file_carries_its_environment_and_track_uses_it(tmp_path):
+    """A policy trained with PD targets one frame ahead is tracked that way: the settings travel
+    in policy.pt; an older file without them gets the defaults, and ``env=`` overrides either."""
+    import torch
+
+    from robosaber.tracker.env import EnvConfig
+    from robosaber.tracker.policy import ActorCritic
+
+    pol = ActorCritic()
+    pol.env_cfg = EnvConfig(ref_lead_frames=1)
+    pol.save(tmp_path / "lead.pt")
+    assert ActorCritic.load(tmp_path / "lead.pt").env_cfg.ref_lead_frames == 1
+    blob = torch.load(tmp_path / "lead.pt", weights_only=False)
+    blob["env_cfg"]["a_setting_from_the_future"] = 3
+    old = {k: v for k, v in blob.items() if k != "env_cfg"}
+    torch.save(blob, tmp_path / "newer.pt")
+    torch.save(old, tmp_path / "old.pt")
+    assert ActorCritic.load(tmp_path / "newer.pt").env_cfg.ref_lead_frames == 1
+    assert ActorCritic.load(tmp_path / "old.pt").env_cfg is None
+    ms = swing_motions(1, 1.5, seed=3)
+    lead, plain = track(ms, policy=tmp_path / "lead.pt"), track(ms, policy=tmp_path / "old.pt")
+    forced = track(ms, policy=tmp_path / "old.pt", env=EnvConfig(ref_lead_frames=1))
+    np.testing.assert_allclose(lead.qpos[0], forced.qpos[0], atol=1e-9)
+    assert np.abs(lead.qpos[0] - plain.qpos[0]).max() > 1e-3
+    assert lead.unstable.tolist() == [0] and lead.fall_frames[0].size == 0
+
+
+def test_leading_the_reference_by_a_frame_cuts_the_lag_of_fast_swings():
+    """The PD loop trails its target by about a control frame: with the targets one frame ahead the
+    IK baseline's hands follow a fast swing (up to 4 m/s) more closely."""
+    from robosaber.tracker.env import EnvConfig
+
+    ms = swing_motions(2, 3.0, seed=11, intensity=1.0)
+    lag = [evaluate(track(ms, policy=None, env=EnvConfig(ref_lead_frames=k))) for k in (0, 1)]
+    hands = [(m.pos_mean_m["left"] + m.pos_mean_m["right"]) / 2 for m in lag]
+    assert hands[1] < 0.9 * hands[0]
