@@ -22,7 +22,9 @@
 #   stage-real          (on the development machine) copy the real replays the tracker steps use into
 #                       .gpu/real (ignored by git; carry it to the device)
 #   tracker [SECONDS]   fine-tune the shipped tracker policy on scripted plays of all skills, synthetic
-#                       swings and chunks of 3 real replays, then evaluate on held-out plays and the 3
+#                       swings, chunks of 3 real replays (as recorded and 1.2x faster) and scripted
+#                       expert / intermediate plays of 2 real Expert+ maps, PD targets one frame
+#                       ahead of the reference, then evaluate on held-out plays and the 3
 #                       other replays with hands x1 and x20 (and Fig. 3 scores). Resumes from
 #                       .gpu/tracker_run when a previous run's files are put there. Default 420 s.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
@@ -41,6 +43,8 @@ if [ -z "${REAL_DATA:-}" ] && [ -d .gpu/real ] && [ "${1:-}" != stage-real ]; th
 R="${REAL_DATA:-../shared/data/real}"
 TRAIN_REAL="$R/metaguard-simsaber/bang/replay.bsor,$R/metaguard-simsaber/naughty-little-demon/replay.bsor,$R/metaguard-xror/sample2.bsor"
 EVAL_REAL="$R/metaguard-simsaber/as-it-was/replay.bsor,$R/metaguard-simsaber/king-for-a-day/replay.bsor,$R/metaguard-xror/sample1.bsor"
+# real Expert+ maps the scripted players play for training (king-for-a-day's map stays held out)
+TRAIN_MAPS="$R/metaguard-simsaber/bang/map,$R/metaguard-simsaber/naughty-little-demon/map"
 failed=()
 # run_step NAME SECONDS CMD...: run CMD under a time cap, its output to $OUT/NAME.txt (and the
 # terminal, without Warp's per-module compile lines); a failure is remembered, the next step still runs
@@ -57,11 +61,11 @@ step="${1:?usage: gpu_runs.sh stage-real | measure-generator | measure-torchsabe
 
 case "$step" in
   stage-real)
-    # exactly the files TRAIN_REAL and EVAL_REAL name, at the same paths under .gpu/real
-    for f in ${TRAIN_REAL//,/ } ${EVAL_REAL//,/ }; do
+    # exactly the files TRAIN_REAL and EVAL_REAL name and the TRAIN_MAPS folders, at the same paths under .gpu/real
+    for f in ${TRAIN_REAL//,/ } ${EVAL_REAL//,/ } ${TRAIN_MAPS//,/ }; do
       rel="${f#"$R"/}"
       mkdir -p ".gpu/real/$(dirname "$rel")"
-      cp "$f" ".gpu/real/$rel"
+      cp -r "$f" ".gpu/real/$rel"
     done
     du -sh .gpu/real
     ;;
@@ -101,6 +105,7 @@ case "$step" in
     if [ -f .gpu/tracker_run/ckpt_latest.pt ]; then cp .gpu/tracker_run/* "$OUT/run/"; fi
     python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
+      --real-speeds 1.0,1.2 --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
       --eval-motions 8 --eval-players 12 --real-eval "$EVAL_REAL" --eval-chunks-per-recording 3 \
       2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
     rm -f "$OUT/run/metrics.jsonl.tmp"
