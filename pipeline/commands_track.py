@@ -65,7 +65,7 @@ def track(
             rec = read_recording(path)
         except InputError as exc:
             console.print(f"[red]error:[/red] {exc}")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
         motion = recording_to_motion(rec, fps=60.0)
     else:
         motion = _motion_from_lake(recording)
@@ -113,7 +113,7 @@ def track(
                         t0=res.motion[0].t0, seconds=video_seconds)
         except (InputError, RuntimeError) as exc:
             console.print(f"[red]error:[/red] --video {video}: {exc}")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
         result["video"] = str(video)
     if as_json:
         print(json.dumps(result))
