@@ -16,8 +16,10 @@ GPU, one command (a CUDA torch plus warp-lang, mujoco and mujoco-warp; the READM
         --real-train REAL_DATA/metaguard-simsaber/bang/replay.bsor,... \\
         --real-eval REAL_DATA/metaguard-simsaber/as-it-was/replay.bsor,...
 
-``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``). To resume
-on a fresh machine, carry the fetched run folder back and pass it as ``--out``.
+``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``); with
+``--ref-lead-frames K`` it evaluates those weights acting on PD targets ``K`` control frames ahead
+of the reference and writes them so as ``--out/policy.pt``. To resume on a fresh machine, carry the
+fetched run folder back and pass it as ``--out``.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -75,8 +78,9 @@ def main() -> None:
                     help="hand-mass scales trained on (default hands only, as the paper: x20 is a test-time body)")
     ap.add_argument("--heavy", type=float, default=20.0, help="hand-mass scale of the heavy evaluation")
     ap.add_argument("--lr", type=float, default=1e-4)
-    ap.add_argument("--ref-lead-frames", type=int, default=0,
-                    help="PD targets from the reference this many control frames ahead (the PD loop lags about one)")
+    ap.add_argument("--ref-lead-frames", type=int, default=None,
+                    help="PD targets from the reference this many control frames ahead (the PD loop lags about one); "
+                         "training default 0; with --seconds 0 it re-targets the evaluated policy, saved as --out/policy.pt")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -86,7 +90,7 @@ def main() -> None:
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
-                    policy=PolicyConfig(), env=EnvConfig(ref_lead_frames=a.ref_lead_frames))
+                    policy=PolicyConfig(), env=EnvConfig(ref_lead_frames=a.ref_lead_frames or 0))
     report: dict = {"args": portable_args(vars(a))}
     if a.seconds > 0:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
@@ -112,6 +116,10 @@ def main() -> None:
     else:
         src = out / "policy.pt" if (out / "policy.pt").exists() else a.init
         policy = ActorCritic.load(src, device=a.device).eval()
+        if a.ref_lead_frames is not None:  # the same weights acting on PD targets further ahead
+            policy.env_cfg = replace(policy.env_cfg or EnvConfig(), ref_lead_frames=a.ref_lead_frames)
+            policy.save(out / "policy.pt")
+            report["ref_lead_frames"] = a.ref_lead_frames
         report["evaluated"] = str(src)
     report["train_s"] = time.time() - t0
 
