@@ -52,5 +52,7 @@ def _outcome(e: Mapping[str, Any]) -> str:
 
 def agents_table(entries: Sequence[Mapping[str, Any]]) -> str:
     """The report's per-agent table: one row per run, failed runs shaded and their outcome said."""
-    rows = [{**e, "outcome": _outcome(e)} for e in entries]
+    # physics-only columns of a kinematic run read "-", not "None"
+    rows = [{**{k: ("-" if v is None else v) for k, v in e.items()}, "outcome": _outcome(e),
+             "hand_mass_scale": f"x{e['hand_mass_scale']:g}"} for e in entries]
     return html.table(rows, _COLUMNS, "agent-runs", row_class=lambda r: "failed" if r.get("failed") else "")

@@ -42,3 +42,17 @@ def test_real_replay_chunk_runs(real_data):
     lost = np.nonzero((res.pos_err[0][1:-1] > 0.5).any(-1))[0] + 1
     assert set(lost.tolist()) <= set(res.reset_frames[0].tolist())
     assert int(res.resets[0]) == len(res.reset_frames[0])
+
+
+@pytest.mark.skipif(not MODEL.exists(), reason="no trained tracker policy in models/tracker")
+def test_shipped_policy_on_fast_real_expert_plus_play(real_data):
+    """Held-out fast Expert+ play (sample1, never trained on): the shipped policy follows the hands
+    well within 10 cm, far better than the IK baseline, without numerical failures; heavy hands (x20)
+    track measurably worse, as in the paper's Fig. 3."""
+    from robosaber.tracker.data import recording_chunks
+
+    chunk = recording_chunks([real_data / "metaguard-xror" / "sample1.bsor"], chunk_s=12.0, skip_s=30.0, max_chunks=1)
+    res = [track(chunk, BodyParams(hand_mass_scale=s), policy=p) for s, p in ((1.0, MODEL), (20.0, MODEL), (1.0, None))]
+    hands = [float(np.mean(r.pos_err[0][:, 1:])) for r in res]
+    assert all(int(r.unstable[0]) == 0 and int(r.falls[0]) == 0 for r in res)
+    assert hands[0] < 0.10 and hands[0] < 0.75 * hands[2] and hands[1] > 1.2 * hands[0], hands
