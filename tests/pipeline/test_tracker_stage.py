@@ -147,5 +147,9 @@ def test_track_command_video(tmp_path, real_data):
         pytest.skip(f"no offscreen OpenGL here: {res.output.strip()[-200:]}")
     assert res.exit_code == 0, res.output
     assert json.loads(res.output.strip().splitlines()[-1])["video"] == str(clip) and clip.stat().st_size > 1000
-    res = runner.invoke(app, ["track", str(bsor), "--seconds", "1", "--video", str(tmp_path / "clip.mp4")])
-    assert res.exit_code == 2 and "GIF" in res.output
+    mp4 = tmp_path / "clip.mp4"
+    res = runner.invoke(app, ["track", str(bsor), "--seconds", "1", "--json", "--video", str(mp4), "--video-seconds", "0.5"])
+    assert res.exit_code == 0, res.output
+    assert mp4.read_bytes()[4:8] == b"ftyp"  # an MP4 container
+    res = runner.invoke(app, ["track", str(bsor), "--seconds", "1", "--video", str(tmp_path / "clip.avi")])
+    assert res.exit_code == 2 and ".mp4" in res.output
