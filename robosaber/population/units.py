@@ -207,6 +207,8 @@ def score_play(motion: "Motion3p", diff: "Difficulty", height_m: float, device: 
 
 
 def _score_motion(motion: "Motion3p", diff: "Difficulty", height_m: float, device: str) -> dict[str, Any]:
+    """:func:`score_play` without a fall, plus ``_n_opportunities`` (the notes r_TS averages over).
+    Counts cover every note of the motion's window, also those after a game-rule fail."""
     from robosaber.torchsaber import TorchSaberConfig, prepare_objects, score_motion
     from robosaber.torchsaber.score import PLAYER_OUTCOMES
 
