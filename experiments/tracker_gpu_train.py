@@ -16,8 +16,10 @@ GPU, one command (a CUDA torch plus warp-lang, mujoco and mujoco-warp; the READM
         --real-train REAL_DATA/metaguard-simsaber/bang/replay.bsor,... \\
         --real-eval REAL_DATA/metaguard-simsaber/as-it-was/replay.bsor,...
 
-``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``). To resume
-on a fresh machine, carry the fetched run folder back and pass it as ``--out``.
+``--seconds 0`` skips training and evaluates ``--init`` (or the checkpoint in ``--out``); with
+``--ref-lead-frames K`` it evaluates those weights acting on PD targets ``K`` control frames ahead
+of the reference and writes them so as ``--out/policy.pt``. To resume on a fresh machine, carry the
+fetched run folder back and pass it as ``--out``.
 """
 
 from __future__ import annotations
@@ -25,21 +27,22 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
-
 from robosaber.motion.resample import resample_motion
-from robosaber.run_support import portable_args
 from robosaber.motion.types import Motion3p
+from robosaber.run_support import portable_args
+from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.body import BodyParams
-from robosaber.tracker.data import player_episodes, recording_chunks
+from robosaber.tracker.data import map_play_chunks, player_episodes, recording_chunks, sped_up
+from robosaber.tracker.env import EnvConfig
 from robosaber.tracker.evaluate import evaluate
 from robosaber.tracker.motions import swing_motions
 from robosaber.tracker.policy import ActorCritic, PolicyConfig
-from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.track import track
 from robosaber.tracker.train import PPOConfig, train
 
@@ -58,6 +61,11 @@ def main() -> None:
     ap.add_argument("--players", type=int, default=0, help="scripted-player motions in the training set")
     ap.add_argument("--real-train", default="", help="comma-separated BSOR/XROR files cut into training chunks")
     ap.add_argument("--chunk", type=float, default=10.0, help="seconds per real training chunk")
+    ap.add_argument("--real-speeds", default="1.0",
+                    help="comma-separated playback speeds of the real training chunks (1.2: 20%% faster hands)")
+    ap.add_argument("--map-train", default="",
+                    help="comma-separated map folders whose --map-difficulty the scripted expert and intermediate play")
+    ap.add_argument("--map-difficulty", default="ExpertPlus")
     ap.add_argument("--duration", type=float, default=8.0)
     ap.add_argument("--eval-motions", type=int, default=8)
     ap.add_argument("--eval-players", type=int, default=12)
@@ -70,6 +78,9 @@ def main() -> None:
                     help="hand-mass scales trained on (default hands only, as the paper: x20 is a test-time body)")
     ap.add_argument("--heavy", type=float, default=20.0, help="hand-mass scale of the heavy evaluation")
     ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--ref-lead-frames", type=int, default=None,
+                    help="PD targets from the reference this many control frames ahead (the PD loop lags about one); "
+                         "training default 0; with --seconds 0 it re-targets the evaluated policy, saved as --out/policy.pt")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -79,18 +90,24 @@ def main() -> None:
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
-                    policy=PolicyConfig())
+                    policy=PolicyConfig(), env=EnvConfig(ref_lead_frames=a.ref_lead_frames or 0))
     report: dict = {"args": portable_args(vars(a))}
     if a.seconds > 0:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
         if a.players:
             motions += [e[0] for e in player_episodes(a.players, duration_s=a.duration, seed=0)]
-        n_real = 0
+        n_real = n_maps = 0
         if a.real_train:
             real = recording_chunks(_paths(a.real_train), chunk_s=a.chunk)
+            real = [m if f == 1.0 else sped_up(m, f) for f in (float(x) for x in a.real_speeds.split(",")) for m in real]
             n_real = len(real)
             motions += real
-        report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real}
+        if a.map_train:
+            plays = map_play_chunks(_paths(a.map_train), a.map_difficulty, chunk_s=a.chunk)
+            n_maps = len(plays)
+            motions += plays
+        report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real,
+                                   "real_speeds": a.real_speeds, "map_play_chunks": n_maps}
         print(f"training motions: {report['train_motions']} ({time.time() - t0:.0f} s to build)", flush=True)
         res = train(motions, cfg, out, max_seconds=a.seconds, log=lambda s: print(s, flush=True), init_from=a.init)
         policy = res.policy.eval()
@@ -99,6 +116,10 @@ def main() -> None:
     else:
         src = out / "policy.pt" if (out / "policy.pt").exists() else a.init
         policy = ActorCritic.load(src, device=a.device).eval()
+        if a.ref_lead_frames is not None:  # the same weights acting on PD targets further ahead
+            policy.env_cfg = replace(policy.env_cfg or EnvConfig(), ref_lead_frames=a.ref_lead_frames)
+            policy.save(out / "policy.pt")
+            report["ref_lead_frames"] = a.ref_lead_frames
         report["evaluated"] = str(src)
     report["train_s"] = time.time() - t0
 

@@ -62,13 +62,12 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     """
     import pyarrow.compute as pc
 
-    from robosaber.run_support import torch_threads
-
+    from pipeline.queries import psp_inputs
     from robosaber.errors import InputError
     from robosaber.psp.data import MapSplit, training_rows
     from robosaber.psp.fit import FitConfig, fit
     from robosaber.psp.profiles import predict_profiles, skill_profiles
-    from pipeline.queries import psp_inputs
+    from robosaber.run_support import torch_threads
 
     data = psp_inputs(lake, psp_cfg.usable_only, psp_cfg.agent_score)
     human, agent = data["human_scores"], data["agent_scores"]
@@ -117,17 +116,18 @@ def locate_map(arg: str, cfg) -> Path:
 def physics_clip(diff, agents: list[dict], section_start_s: float | None, seconds: float, dest: Path,
                  device: str) -> tuple[Path | None, str]:
     """A rendered clip of the physics agent (hands x1 if there is one) playing the map's hardest
-    section (from 1 s before ``section_start_s``, else from the first note), or ``(None, reason)``.
+    section (from 1 s before ``section_start_s``, else from the first note), or ``(None, reason)``:
+    the GIF's path (an MP4 of the same frames lies beside it, ``physics_clip.mp4``).
 
     The agent's kinematic motion (seed 0) is tracked by its policy from the retargeted pose of the
     clip's first frame; a failure to track or render never fails the playtest, it is reported."""
     import numpy as np
 
     from robosaber.motion.types import Motion3p
+    from robosaber.population import body_for, kinematic_motion
+    from robosaber.tracker.backends import backend_for
     from robosaber.tracker.render import ClipNotes, render_clip
     from robosaber.tracker.track import track
-    from robosaber.tracker.backends import backend_for
-    from robosaber.population import body_for, kinematic_motion
 
     phys = sorted((a for a in agents if a.physics), key=lambda a: (a.hand_mass_scale != 1.0, a.agent_id))
     if not phys:
@@ -143,8 +143,10 @@ def physics_clip(diff, agents: list[dict], section_start_s: float | None, second
     try:
         res = track(seg, body, policy=agent.definition["tracker"]["path"], backend=backend_for(device), device=device)
         dest.mkdir(parents=True, exist_ok=True)
+        # one set of frames: a 640x480 MP4 to watch, and the GIF the report page shows inline
         path = render_clip(res.qpos[0], res.fps, dest / "physics_clip.gif", body=body, t0=res.motion[0].t0,
-                           notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds)
+                           notes=ClipNotes.from_difficulty(diff, height), start_s=seg.t0, seconds=seconds,
+                           also=(dest / "physics_clip.mp4",))
     except (RuntimeError, ValueError, OSError) as exc:
         return None, f"could not render the physics clip: {exc}"
     return path, f"{agent.agent_id} (seed 0), {seg.t0:.1f}-{seg.t0 + seconds:.1f} s"
@@ -178,10 +180,11 @@ def playtest(
     """Playtest a map with the Robo-Saber population; predict scores per player skill group; write the HTML report."""
     from rich.table import Table
 
+    from pipeline.graph import stage_config
     from robosaber.errors import InputError
     from robosaber.formats.maps import read_map
     from robosaber.reports import render_playtest_report
-    from pipeline.graph import stage_config
+    from robosaber.reports.agents import agent_entries
 
     cfg = _config(config, set_)
     map_path = locate_map(map_arg, cfg)
@@ -190,16 +193,16 @@ def playtest(
         psp_cfg = stage_config("psp_eval", cfg.stages)
     except ValueError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     try:
         bm = read_map(map_path)
         diff = pick_difficulty(bm, difficulty, characteristic)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     except KeyError as exc:
         console.print(f"[red]error:[/red] {esc(exc.args[0])}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     results, agents, skipped = run_population(map_path, bm, diff, pt_cfg)
     for msg in skipped:
         console.print(f"[yellow]{esc(msg)}[/yellow]")
@@ -245,6 +248,7 @@ def playtest(
     for i, msg in enumerate(skipped):
         meta[f"skipped {i + 1}"] = msg
     dest = out_dir or Path(f"playtest-{bm.hash[:8]}-{diff.difficulty}")
+    entries = agent_entries(results)
     from robosaber.reports import hardest_sections
 
     hard = hardest_sections(notes, window_s, 3).to_pylist()
@@ -256,21 +260,24 @@ def playtest(
             console.print(f"[yellow]no clip: {esc(clip_note)}[/yellow]")
         try:  # the report copies the clip next to its page
             index = render_playtest_report(dest, map_meta=meta, agent_scores=scores, per_note_outcomes=notes,
-                                           predictions=pred, clip_path=clip,
+                                           predictions=pred, clip_path=clip, agents=entries,
+                                           clip_video=clip.with_suffix(".mp4") if clip is not None else None,
                                            synthetic=bool(bm.synthetic or lake_synthetic), window_s=window_s,
                                            score_label="score (fraction of max)" if not use_ts else "TorchSaber score")
         except InputError as exc:
             console.print(f"[red]error:[/red] {esc(exc)}")
-            raise typer.Exit(1)
+            raise typer.Exit(1) from None
     summary = {
         "report": str(index),
         "map_id": map_id,
         "runs": len(results),
         "mean_score": float(sum(scores.column("score").to_pylist()) / len(results)),
+        "agents": entries,
         "hardest_sections": [{"start_s": h["start_s"], "end_s": h["end_s"], "miss_rate": h["miss_rate"]} for h in hard],
         "predictions": pred.select(["profile", "predicted_score"]).to_pylist() if predicted else [],
         "predictions_note": pred_note,
         "clip": str(Path(index).parent / "clip.gif") if clip is not None else None,
+        "clip_mp4": str(Path(index).parent / "clip.mp4") if clip is not None else None,
     }
     if as_json:
         print(json.dumps(summary, default=str))
@@ -280,6 +287,11 @@ def playtest(
     t.add_column("value")
     t.add_row("runs", str(summary["runs"]))
     t.add_row("mean score", f"{summary['mean_score']:.4f}")
+    for e in entries:
+        state = "passed" if not e["failed"] else f"FAILED at {e['failed_at_s']:.1f} s ({e['fail_reason']})"
+        extra = "" if e["kind"] == "kinematic" else (f", hands {e['mean_hand_error_m']:.3f} m off, {e['resets']} reset(s), "
+                                                      f"{e['falls']} fall(s)")
+        t.add_row(f"{e['agent_id']} seed {e['seed']}", f"{e['score']:.4f} {state}{extra}")
     for h in summary["hardest_sections"]:
         t.add_row("hard section", f"{h['start_s']:.0f}-{h['end_s']:.0f} s: miss rate {h['miss_rate']:.3f}")
     for p in summary["predictions"]:

@@ -25,7 +25,6 @@ quarantined, in ``rows_quarantined`` and ``rows_in``), so rows in = rows kept + 
 from __future__ import annotations
 
 import json
-import subprocess
 import time
 import traceback
 from collections.abc import Callable
@@ -37,7 +36,6 @@ import pyarrow as pa
 
 import robosaber
 from pipeline.catalog import refresh_catalog
-from robosaber.run_support import git_commit
 from pipeline.config import PipelineConfig, config_hash
 from pipeline.graph import Graph
 from pipeline.lake import Lake, new_run_id
@@ -45,6 +43,7 @@ from pipeline.lock import writer_lock
 from pipeline.maintenance import vacuum_lake
 from pipeline.runtime import Runtime
 from pipeline.stage import InboxEntry, Stage, StageContext
+from robosaber.run_support import git_commit
 from schemas.core import RUNS
 
 BOOKKEEPING = {"runs", "quarantine", "ingested_inputs"}
@@ -143,11 +142,13 @@ class Runner:
         fingerprint = config_hash({"config": cfg_json, "inputs": rebuild_inputs, "stage": stage_cls.name})
         last = self._last_success(stage_cls.name)
         unchanged = last is not None and last["fingerprint"] == fingerprint
-        full = force or not unchanged
+        # a schema bump of an output leaves its old rows unreadable: rebuild the stage in full
+        stale = [t for t in stage_cls.outputs if t not in BOOKKEEPING and self.lake.stale_files(t)]
+        full = force or not unchanged or bool(stale)
         new_inputs, duplicates = self._new_inputs(stage_cls, everything=full)
         outputs_exist = all(self.lake.has_table(t) for t in stage_cls.outputs if t not in BOOKKEEPING)
         always = getattr(stage_cls, "always_run", False)
-        if not always and not force and unchanged and not new_inputs and not duplicates and (outputs_exist or stage_cls.raw_kinds):
+        if not always and not full and not new_inputs and not duplicates and (outputs_exist or stage_cls.raw_kinds):
             outcome = StageOutcome(stage_cls.name, "skipped", 0, 0, 0, time.perf_counter() - t0, "nothing new")
             self._record(stage_cls, outcome, started, cfg_json, fingerprint, versions, [])
             return outcome

@@ -2,8 +2,8 @@
 
 Each of ``W`` worlds plays a 3p motion resampled to the control rate (30 Hz by default). At control
 frame ``f`` the policy sees its body state and the targets of frame ``f + 1``, outputs 69 actions in
-[-1, 1], and the PD targets become ``q_ref(f + 1) + action_scale * a`` (clipped to the joint
-ranges), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
+[-1, 1], and the PD targets become ``q_ref(f + 1 + lead) + action_scale * a`` (clipped to the
+joint ranges; ``lead``: ``EnvConfig.ref_lead_frames``), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
 a residual on the kinematic retarget, so a zero action is the no-learning baseline and learning
 starts from a body that already stands and reaches.
 
@@ -44,6 +44,14 @@ from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
 ACT_DIM = 69
+#: Speed limits of a reset state (rad/s for hinges; m/s and rad/s for the root). The IK reference's
+#: finite-difference speeds reach 100 rad/s where its solution jumps (a re-solve from the standing
+#: pose, a wrist flipping through a limit); a world started at such a speed blew up within a few
+#: physics steps ("Nan, Inf or huge value in QACC", 16 of 7000 frames of an Expert+ play), while
+#: none did at 20 rad/s, which fast real play stays under (99th percentile 14-23 rad/s).
+RESET_MAX_HINGE_SPEED = 20.0
+RESET_MAX_ROOT_SPEED = 2.0
+RESET_MAX_ROOT_SPIN = 5.0
 
 
 @dataclass(frozen=True)
@@ -61,9 +69,21 @@ class EnvConfig:
     w_power: float = 0.0002
     w_action_rate: float = 0.01
     ik_iters: int = 6
+    #: The PD targets come from the reference this many control frames past the frame the step
+    #: tracks: a PD loop with kd/kp = 50 ms lags its target by about one 30 Hz frame (the hands
+    #: trailed the target by 33 ms on fast real play), so leading it by one cut the hand error by a
+    #: fifth; 0 = the frame being tracked (the policies trained before this setting).
+    ref_lead_frames: int = 0
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:
+    """``qvel`` ``(W, nv)`` clamped to the reset speed limits (root linear 0:3, angular 3:6, hinges)."""
+    return torch.cat([qvel[:, :3].clamp(-RESET_MAX_ROOT_SPEED, RESET_MAX_ROOT_SPEED),
+                      qvel[:, 3:6].clamp(-RESET_MAX_ROOT_SPIN, RESET_MAX_ROOT_SPIN),
+                      qvel[:, 6:].clamp(-RESET_MAX_HINGE_SPEED, RESET_MAX_HINGE_SPEED)], dim=-1)
 
 
 def _heading_inv(root_mat: torch.Tensor) -> torch.Tensor:
@@ -236,7 +256,6 @@ def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, worker
         return [_refs(j) for j in jobs]
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
-
     from concurrent.futures.process import BrokenProcessPool
 
     # spawn, not fork: the caller may hold torch/Warp threads, and forking a threaded process can deadlock
@@ -324,7 +343,7 @@ class TrackingEnv:
         self.frame[worlds] = frame
         f = self._flat(self.motion_id[worlds], frame)
         g = self._geo_t[worlds]
-        self.backend.set_state(worlds, self.bank.ref_qpos[g, f], self.bank.ref_qvel[g, f])
+        self.backend.set_state(worlds, self.bank.ref_qpos[g, f], reset_velocity(self.bank.ref_qvel[g, f]))
         self.ep_steps[worlds] = 0
         self.prev_action[worlds] = 0.0
         st = self.backend.state()
@@ -392,7 +411,7 @@ class TrackingEnv:
         a = action.to(self.device, torch.float32).clamp(-1.0, 1.0)
         active = ~self.finished
         nxt = self.frame + 1
-        f = self._flat(self.motion_id, nxt)
+        f = self._flat(self.motion_id, nxt + self.cfg.ref_lead_frames)
         ref = self.bank.ref_qpos[self._geo_t, f, 7:].float()
         ctrl = torch.clamp(ref + self.cfg.action_scale * a, self._lo, self._hi)
         st = self.backend.state()
