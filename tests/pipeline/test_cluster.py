@@ -97,15 +97,16 @@ def test_two_node_cluster_runs_the_pipeline(tmp_path):
         _wait_nodes(f"127.0.0.1:{gcs}", 2, env, [head, worker])
         # the head's job agent starts after the node registers; on a loaded machine the first
         # submission can find none yet, and Ray's answer is to try again later
-        for _ in range(30):
+        deadline = time.monotonic() + 300
+        while True:
             job = subprocess.run(
                 [str(BIN / "ray"), "job", "submit", f"--address=http://127.0.0.1:{dash}", "--",
                  "robosaber", "--lake", str(lake_dir), "run", "--address", f"127.0.0.1:{gcs}"],
                 env=env, capture_output=True, text=True, timeout=300,
             )
-            if job.returncode == 0 or "No available agent" not in job.stdout + job.stderr:
+            if job.returncode == 0 or "No available agent" not in job.stdout + job.stderr or time.monotonic() > deadline:
                 break
-            time.sleep(2)
+            time.sleep(3)
         assert job.returncode == 0, job.stdout[-3000:] + job.stderr[-3000:]
         lake = Lake(lake_dir)
         runs = lake.read("runs").to_pylist()
