@@ -594,7 +594,7 @@ def lake_schema_versions(lake) -> dict[str, set[int]]:
     names = {t for c in lake.commits() for t in c.tables}
     out: dict[str, set[int]] = {}
     for name in sorted(names):
-        out[name] = {int(m.group(1)) for f in lake.table_files(name) if (m := _VERSION_DIR.match(f))}
+        out[name] = {int(m.group(1)) for f in lake.table_files(name, all_versions=True) if (m := _VERSION_DIR.match(f))}
     return out
 
 
