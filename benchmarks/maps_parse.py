@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pyarrow
 
+from benchmarks._common import git_commit
 from robosaber.formats import mapgen
 from robosaber.formats.maps import map_tables, read_map
-from benchmarks._common import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 

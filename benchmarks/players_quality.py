@@ -22,13 +22,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks._common import git_commit
 from robosaber.formats import mapgen
 from robosaber.formats.maps import read_map
 from robosaber.players.player import play
 from robosaber.players.skill import PRESETS
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.simulate import score_motion
-from benchmarks._common import git_commit
 
 REPO = Path(__file__).resolve().parents[1]
 #: Real maps with the human replay's difficulty and stored score (../shared/data/real/README.md).

@@ -71,6 +71,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+
 from benchmarks._common import ResultFile, git_commit, machine_info
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -22,12 +22,12 @@ import numpy as np
 import pyarrow as pa
 import torch
 
+from benchmarks._common import git_commit
 from robosaber.psp.data import target_pairs, training_rows
 from robosaber.psp.evaluate import pearson_r
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.synthetic import synthetic_psp
-from benchmarks._common import git_commit
 
 
 def _cpu_name() -> str:

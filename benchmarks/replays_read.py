@@ -28,13 +28,13 @@ from typing import Callable
 
 import numpy as np
 
+from benchmarks._common import git_commit
 from robosaber.formats.boxrr import iter_tar_recordings, read_member, write_user_tar
 from robosaber.formats.bsor import read_bsor, write_bsor
-from robosaber.synthetic.recording import make_synthetic_recording
-from stages.ingest_replays import recording_tables
 from robosaber.formats.xror import read_xror, write_xror
 from robosaber.motion.convert import recording_to_motion
-from benchmarks._common import git_commit
+from robosaber.synthetic.recording import make_synthetic_recording
+from stages.ingest_replays import recording_tables
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -51,13 +51,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
 
-import torch
+import torch  # noqa: E402  (after WARP_CACHE_PATH)
 
-from robosaber.formats.maps import read_map
-from robosaber.formats.recording import read_recording
-from robosaber.torchsaber import TorchSaberConfig, warm_up
-from robosaber.torchsaber.validate import compare_with_recording
-from benchmarks._common import git_commit
+from benchmarks._common import git_commit  # noqa: E402  (after WARP_CACHE_PATH)
+from robosaber.formats.maps import read_map  # noqa: E402  (after WARP_CACHE_PATH)
+from robosaber.formats.recording import read_recording  # noqa: E402  (after WARP_CACHE_PATH)
+from robosaber.torchsaber import TorchSaberConfig, warm_up  # noqa: E402  (after WARP_CACHE_PATH)
+from robosaber.torchsaber.validate import compare_with_recording  # noqa: E402  (after WARP_CACHE_PATH)
 
 
 def load(real: Path) -> list[tuple[str, object, object]]:

@@ -32,10 +32,9 @@ from pathlib import Path
 
 import torch
 
-
+from benchmarks._common import ResultFile, machine_info
 from robosaber.tracker.backends import make_backend
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, humanoid_xml
-from benchmarks._common import ResultFile, machine_info
 
 
 def _sync(device: str) -> None:
@@ -176,7 +175,8 @@ def main() -> None:
     print("\n| worlds | ours steps/s | testspeed steps/s | ours / testspeed | env control steps/s |")
     print("|---|---|---|---|---|")
     for r in out.data["rows"]:
-        f = (lambda v, k=",.0f": "" if v is None else format(v, k))
+        def f(v, k=",.0f"):
+            return ("" if v is None else format(v, k))
         print(f"| {r['nworlds']} | {f(r['ours_steps_per_s'])} | {f(r['testspeed_steps_per_s'])} | "
               f"{f(r['ours_vs_testspeed'], '.2f')} | {f(r['env_control_steps_per_s'])} |")
     print("machine:", json.dumps(info))

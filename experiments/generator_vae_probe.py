@@ -44,8 +44,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from benchmarks._common import git_commit
 
+from benchmarks._common import git_commit
 
 HAND_POS = [9, 10, 11, 18, 19, 20]  # pose27 layout: per point position (3) then 6-D rotation (6)
 HAND_Z = [11, 20]
@@ -101,7 +101,6 @@ def probe_model(a) -> None:
 
 def train_vae(a) -> None:
     from experiments.generator_gpu_train import _config  # the same field=value parsing as the training script
-
     from robosaber.generator.model import ChunkVAE, argmax_onehot, gumbel_onehot
 
     cfg = _config("tiny", a.set or [], a.seed)

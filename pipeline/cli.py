@@ -55,7 +55,7 @@ def _config(config_file: Optional[Path], overrides: list[str]) -> PipelineConfig
         return load_config(config_file, overrides, lake=state.lake)
     except ConfigError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
 
 
 def _lake(cfg: PipelineConfig, must_exist: bool = False):
@@ -68,11 +68,11 @@ def _lake(cfg: PipelineConfig, must_exist: bool = False):
         root = Path(cfg.lake)
         if root.exists() and not root.is_dir():
             console.print(f"[red]error:[/red] --lake {esc(str(root))} is a file, not a lake folder")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
         if must_exist and not (root / "_log").is_dir():
             console.print(f"[red]error:[/red] no lake at {esc(str(root.resolve()))} (no _log folder); check the path, or "
                           "create one: robosaber --lake PATH demo, or robosaber --lake PATH add INPUTS... then run")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
     if cfg.inbox:
         # Ray workers (started from this process) open the lake by its URI alone
         os.environ["ROBOSABER_INBOX"] = os.path.abspath(cfg.inbox)
@@ -97,7 +97,7 @@ def _writing(cfg: PipelineConfig, lake, purpose: str):
             yield
     except LakeLockTimeout as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(3)
+        raise typer.Exit(3) from None
 
 
 def _print_outcomes(outcomes) -> None:
@@ -161,7 +161,7 @@ def run(
         outcomes = run_pipeline(cfg, only=only or None, until=until, force=force, address=address)
     except (KeyError, ValueError) as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     _print_outcomes(outcomes)
     _report_failures(outcomes)
 
@@ -256,10 +256,10 @@ def sql(
             con.close()
     except ReadOnlySQLError as exc:
         console.print(f"[red]SQL refused:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     except duckdb.Error as exc:
         console.print(f"[red]SQL error:[/red] {esc(_sql_error(exc))}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     if len(results) == 1:
         _emit(results[0][1], format, output)
     elif format == "json":
@@ -309,7 +309,7 @@ def _flat_for_csv(result):
     import pyarrow as pa
 
     cols = []
-    for name, col in zip(result.column_names, result.columns):
+    for _name, col in zip(result.column_names, result.columns):
         t = col.type
         if pa.types.is_nested(t):
             col = pa.array([None if v is None else json.dumps(v, default=str) for v in col.to_pylist()], pa.string())
@@ -324,7 +324,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
     if format == "parquet":
         if output is None:
             console.print("[red]error:[/red] --format parquet needs --output FILE")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
         pq.write_table(result, output)
         return
     if format == "csv":
@@ -347,7 +347,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
         return
     if format != "table":
         console.print(f"[red]error:[/red] unknown format {esc(repr(format))} (table, csv, json, parquet)")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     t = _result_table(result)
     if output:
         with open(output, "w") as fh:

@@ -146,7 +146,7 @@ def _resolve_map(spec: str):
     if len(spec) == 40 and all(c in "0123456789abcdefABCDEF" for c in spec):
         return resolve_map(None, spec.upper())
     console.print(f"[red]error:[/red] {esc(spec)}: no such map folder or zip (nor a 40-hex map hash)")
-    raise typer.Exit(2)
+    raise typer.Exit(2) from None
 
 
 @app.command()
@@ -171,30 +171,30 @@ def play(
 
     if device not in ("cpu", "cuda"):
         console.print(f"[red]error:[/red] --device must be cpu or cuda, not {esc(repr(device))}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     if scorer not in ("torchsaber", "proximity"):
         console.print(f"[red]error:[/red] --scorer must be torchsaber or proximity, not {esc(repr(scorer))}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     if device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
             console.print("[red]error:[/red] --device cuda but torch sees no CUDA device")
-            raise typer.Exit(2)
+            raise typer.Exit(2) from None
     bm = _resolve_map(map_spec)
     try:
         diff = pick_difficulty(bm, difficulty, characteristic)
     except KeyError as exc:
         console.print(f"[red]error:[/red] {esc(exc.args[0])}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     try:
         model, version = load_model(model_path or SHIPPED_MODEL, device=device)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     summary, res, game = play_map(
         model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer
     )

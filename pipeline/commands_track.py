@@ -34,7 +34,7 @@ def _motion_from_lake(recording_id: str):
     if recording_id not in motions:
         why = skipped.get(recording_id, "not found")
         console.print(f"[red]error:[/red] recording {esc(repr(recording_id))} in the lake {esc(lake.uri)}: {esc(why)} (and no such file)")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     return motions[recording_id]
 
 
@@ -80,7 +80,7 @@ def track(
         res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
-        raise typer.Exit(2)
+        raise typer.Exit(2) from None
     pe = res.pos_err[0]
     hands = pe[:, 1:3].reshape(-1)
     minutes = len(pe) / res.fps / 60.0

@@ -19,10 +19,9 @@ import typing
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
+from pydantic import create_model
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-from pydantic import create_model
 
 from pipeline.config import StrictModel
 from robosaber.synthetic.corpus import CorpusSpec

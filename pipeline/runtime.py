@@ -262,7 +262,6 @@ class Runtime:
             import pickle
 
             import ray
-
             import ray.data
 
             # our own progress bar counts entries; Ray Data's bars and plan banners would interleave

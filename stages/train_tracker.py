@@ -180,9 +180,9 @@ class TrainTracker(Stage):
 
     @staticmethod
     def _train(cfg, lake_chunks, out: Path, init):
+        from robosaber.tracker.backends import backend_for
         from robosaber.tracker.data import player_motions
         from robosaber.tracker.motions import swing_motions
-        from robosaber.tracker.backends import backend_for
         from robosaber.tracker.policy import PolicyConfig
         from robosaber.tracker.train import PPOConfig, train
 

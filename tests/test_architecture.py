@@ -125,3 +125,15 @@ def test_cited_documents_are_the_projects_own():
         bad += [f"{name}: bare citation {m.group(0)}" for m in bare.finditer(text)]
         bad += [f"{name}: docs/{m.group(1)} does not exist" for m in cited.finditer(text) if not (ROOT / "docs" / m.group(1)).is_file()]
     assert not bad, bad
+
+
+def test_ruff_finds_nothing():
+    """The linter the project configures (``[tool.ruff]`` in pyproject.toml) passes on the whole tree."""
+    import shutil
+    import sys
+
+    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or shutil.which("ruff")
+    if ruff is None:
+        pytest.fail("ruff is not installed: pip install -e '.[test]' brings it")
+    res = subprocess.run([ruff, "check", "--no-cache", "."], cwd=ROOT, capture_output=True, text=True)
+    assert res.returncode == 0, res.stdout + res.stderr

@@ -33,6 +33,15 @@ from typing import Optional
 import numpy as np
 
 from robosaber.errors import InputError
+from robosaber.formats.recording import (
+    corrupt_saber_speed,
+    normalise_difficulty,
+    normalise_hash,
+    parse_modifiers,
+    recording_id_from_name,
+    repair_saber_speed,
+    split_versions,
+)
 from robosaber.game.recording import (
     EVENT_BAD,
     EVENT_GOOD,
@@ -48,7 +57,6 @@ from robosaber.game.recording import (
     Recording,
     WallHits,
 )
-from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, recording_id_from_name, repair_saber_speed, split_versions
 
 MAGIC = 0x442D3D69
 VERSION = 1

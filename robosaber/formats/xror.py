@@ -32,8 +32,32 @@ import fpzip
 import numpy as np
 
 from robosaber.errors import InputError, NotBeatSaberError
-from robosaber.game.recording import BEAT_SABER_APP_ID, EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, FLAG_FPZIP_FALLBACK_ROWS, FLAG_GARBAGE_BAD_CUTS, FLAG_NO_STORED_SCORE, FLAG_RUNTIME_API_SWAPPED, FLAG_SABER_SPEED_REPAIRED, Heights, NoteEvents, Pauses, Recording, WallHits
-from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, recording_id_from_name, repair_saber_speed, split_versions
+from robosaber.formats.recording import (
+    corrupt_saber_speed,
+    normalise_difficulty,
+    normalise_hash,
+    parse_modifiers,
+    recording_id_from_name,
+    repair_saber_speed,
+    split_versions,
+)
+from robosaber.game.recording import (
+    BEAT_SABER_APP_ID,
+    EVENT_BAD,
+    EVENT_BOMB,
+    EVENT_GOOD,
+    EVENT_MISS,
+    FLAG_FPZIP_FALLBACK_ROWS,
+    FLAG_GARBAGE_BAD_CUTS,
+    FLAG_NO_STORED_SCORE,
+    FLAG_RUNTIME_API_SWAPPED,
+    FLAG_SABER_SPEED_REPAIRED,
+    Heights,
+    NoteEvents,
+    Pauses,
+    Recording,
+    WallHits,
+)
 
 SCHEMA_URL = "https://metaguard.github.io/xror/schema/v1.0.0/schema.json"
 TILT_BRUSH_APP_ID = "327140"

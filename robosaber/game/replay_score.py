@@ -18,8 +18,8 @@ from robosaber.game.objects import ScoringType
 from robosaber.game.scoring import SCORE_DEFS, ComboMultiplier, cut_score
 
 if TYPE_CHECKING:
-    from robosaber.game.recording import Recording
     from robosaber.game.objects import Difficulty
+    from robosaber.game.recording import Recording
 
 _EVENT_GOOD = 0
 

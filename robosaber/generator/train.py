@@ -110,6 +110,7 @@ def rollout_loss(
     h, kf, r = cfg.history, cfg.keyframes, cfg.rollout_chunks
     keys = batch["keyframes"]
     hist = keys[:, :h]
+    pred_hist = hist  # the model's own last keyframes, set after each chunk (scheduled sampling)
     total = torch.zeros((), device=keys.device)
     recon = match = 0.0
     for k in range(r):

@@ -20,10 +20,10 @@ import pyarrow as pa
 import torch
 
 from robosaber.errors import InputError
-from robosaber.run_support import torch_threads
 from robosaber.psp.deepfm import DeepFM
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.tables import TableLike, as_str, columns
+from robosaber.run_support import torch_threads
 
 
 @dataclass(frozen=True)

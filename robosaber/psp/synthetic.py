@@ -83,7 +83,7 @@ def synthetic_psp(
     variants = [(la, False, 1.0) for la in lookaheads] + [(la, True, hm) for hm, la in product(hand_mass_scales, lookaheads)]
     agent_rows: dict[str, list] = {"agent_id": [], "lookahead_s": [], "physics": [], "hand_mass_scale": [], "seed": []}
     score_rows: dict[str, list] = {"agent_id": [], "map_id": [], "seed": [], "score": []}
-    for k, (la, physics, hm) in enumerate(variants):
+    for _k, (la, physics, hm) in enumerate(variants):
         agent_id = f"{'phys' if physics else 'kin'}-la{la:g}" + (f"-hm{hm:g}" if physics else "")
         a_skill = 1.5 + 0.4 * (la - 2.0) - (0.3 if physics else 0.0) - (0.4 * np.log10(hm) if physics else 0.0)
         a_u = 0.8 * rng.standard_normal(rank)

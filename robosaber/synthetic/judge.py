@@ -15,8 +15,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.game.recording import EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, NoteEvents, Recording, WallHits
 from robosaber.game.objects import DIFFICULTY_RANKS, Difficulty
+from robosaber.game.recording import EVENT_BAD, EVENT_BOMB, EVENT_GOOD, EVENT_MISS, NoteEvents, Recording, WallHits
 from robosaber.game.replay_score import recompute_score
 from robosaber.motion.convert import motion_to_frames
 from robosaber.motion.types import Motion3p

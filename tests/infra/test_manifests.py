@@ -76,16 +76,16 @@ def test_container_and_timers_call_the_cli():
     for rel in ("pyproject.toml", "robosaber", "pipeline", "stages", "schemas"):
         assert f"COPY {rel}" in dockerfile
     service = (INFRA / "systemd/robosaber.service").read_text()
-    exec_line = next(l for l in service.splitlines() if l.startswith("ExecStart="))
+    exec_line = next(line for line in service.splitlines() if line.startswith("ExecStart="))
     argv = shlex.split(exec_line.split("=", 1)[1])
     assert argv[0].endswith("/robosaber")
     _cli_accepts(["robosaber", *argv[1:]])
-    pre = [shlex.split(l.split("=", 1)[1].lstrip("-")) for l in service.splitlines() if l.startswith("ExecStartPre=")]
+    pre = [shlex.split(line.split("=", 1)[1].lstrip("-")) for line in service.splitlines() if line.startswith("ExecStartPre=")]
     assert pre and all(a[0].endswith("/robosaber") and a[1] == "fetch" for a in pre)  # fetch before the run
     for a in pre:
         _cli_accepts(["robosaber", *a[1:]])
     assert "OnCalendar=" in (INFRA / "systemd/robosaber.timer").read_text()
-    cron = [l for l in (INFRA / "cron/robosaber.cron").read_text().splitlines() if l and not l.startswith("#")]
+    cron = [line for line in (INFRA / "cron/robosaber.cron").read_text().splitlines() if line and not line.startswith("#")]
     assert len(cron) == 1 and len(cron[0].split()[:5]) == 5 and ".venv/bin/robosaber run" in cron[0]
     cron_cmds = _shell_robosaber_commands(" ".join(cron[0].split()[5:]))
     assert [c[1] for c in cron_cmds] == ["fetch", "run"]

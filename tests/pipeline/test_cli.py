@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import json
-import shutil
 
 import pyarrow.parquet as pq
 import pytest
 from typer.testing import CliRunner
 
-from pipeline.cli import app, main  # noqa: F401  (main registers the domain commands)
 import pipeline.commands  # noqa: F401
+from pipeline.cli import app, main  # noqa: F401  (main registers the domain commands)
 
 runner = CliRunner()
 
@@ -99,7 +98,8 @@ def test_real_inputs_ingest_end_to_end(real_data, tmp_path):
     assert res.exit_code == 0, res.output
     res = _invoke("--lake", str(lake), "run", "--until", "link_replays", "--set", "runtime.num_cpus=2")
     assert res.exit_code == 0, res.output
-    q = lambda s: json.loads(_invoke("--lake", str(lake), "sql", s, "--format", "json").output)
+    def q(s):
+        return json.loads(_invoke("--lake", str(lake), "sql", s, "--format", "json").output)
     reps = {r["recording_id"]: r for r in q("SELECT * FROM replays")}
     assert {"king-for-a-day-replay", "bang-replay", "sample1", "sample2"} <= set(reps)
     assert all(r["stored_score"] == r["recomputed_score"] for r in reps.values())

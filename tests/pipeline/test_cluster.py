@@ -6,7 +6,6 @@ test stops exactly the processes it started (never a machine-wide ``ray stop``).
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import socket

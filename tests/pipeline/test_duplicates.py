@@ -52,8 +52,8 @@ def test_the_same_bytes_under_five_names_are_one_recording(tmp_path):
 
 
 def test_a_renamed_copy_added_later_is_a_duplicate_of_the_first(tmp_path):
-    from robosaber.synthetic.recording import make_synthetic_recording
     from robosaber.formats.xror import write_xror
+    from robosaber.synthetic.recording import make_synthetic_recording
 
     xror = tmp_path / "in" / "take.xror"
     xror.parent.mkdir()

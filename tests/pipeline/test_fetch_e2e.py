@@ -50,7 +50,8 @@ def test_beatleader_score_to_linked_replay(fake_server, real_data, tmp_path):  #
 
     res = _cli("--lake", lake, "run", "--until", "link_replays", "--set", "runtime.num_cpus=2")
     assert res.exit_code == 0, res.output
-    q = lambda sql: json.loads(_cli("--lake", lake, "sql", sql, "--format", "json").output)
+    def q(sql):
+        return json.loads(_cli("--lake", lake, "sql", sql, "--format", "json").output)
     link = q("SELECT * FROM replay_links WHERE recording_id = 'beatleader-1234567'")
     assert len(link) == 1 and link[0]["map_in_lake"] and link[0]["usable"], link
     assert link[0]["map_hash"] == h

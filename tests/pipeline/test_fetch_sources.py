@@ -249,7 +249,8 @@ def test_boxrr_hub_listing_follows_pages(fake_server, tmp_path):  # noqa: F811
 
     s = fake_server
     api = "/api/datasets/cschell/boxrr-23/tree/main"
-    entry = lambda p: {"type": "file", "oid": "0" * 40, "size": 10, "path": p, "lfs": {"oid": "a" * 64, "size": 10, "pointerSize": 134}}
+    def entry(p):
+        return {"type": "file", "oid": "0" * 40, "size": 10, "path": p, "lfs": {"oid": "a" * 64, "size": 10, "pointerSize": 134}}
     s.add_json(f"{api}/users", sample("hub_tree_users.json"))
     s.add_json(f"{api}/users/0", [entry("users/0/0b.tar"), entry("users/0/0a.tar")],
                headers={"Link": f'<{s.base}{api}/users/0?cursor=p2>; rel="next"'})

@@ -6,6 +6,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from datetime import datetime, timezone
 
 import pyarrow as pa
 import pytest
@@ -14,8 +15,6 @@ import schemas
 from pipeline.lake import Lake
 from schemas.core import QUARANTINE
 from schemas.registry import SchemaMismatch, TableSchema, register
-
-from datetime import datetime, timezone
 
 NOW = datetime(2026, 1, 1, tzinfo=timezone.utc)
 

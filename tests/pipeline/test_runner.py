@@ -5,7 +5,7 @@ from __future__ import annotations
 import pyarrow as pa
 import pytest
 
-from pipeline.config import PipelineConfig, RuntimeConfig, StrictModel, load_config, ConfigError
+from pipeline.config import ConfigError, RuntimeConfig, StrictModel, load_config
 from pipeline.graph import Graph
 from pipeline.lake import Lake
 from pipeline.runner import Runner

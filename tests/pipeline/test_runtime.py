@@ -31,10 +31,9 @@ def test_batched_in_process():
 
 @pytest.mark.slow
 def test_fractional_gpu_tasks_on_local_ray(monkeypatch):
-    import ray
-
     import sys
 
+    import ray
     from ray import cloudpickle
 
     if ray.is_initialized():

@@ -14,7 +14,6 @@ from typing import Any
 
 from robosaber.errors import InputError
 
-
 _BIG = 2**53
 _INT_LIMIT = 2**31
 

@@ -20,8 +20,8 @@ from robosaber.formats.boxrr import (
     write_metadata,
     write_user_tar,
 )
-from robosaber.synthetic.recording import make_synthetic_recording
 from robosaber.formats.xror import read_xror, write_xror
+from robosaber.synthetic.recording import make_synthetic_recording
 
 USERS = ["3f2a9c1e-0000-4000-8000-000000000001", "a7b0c2d4-0000-4000-8000-000000000002"]
 

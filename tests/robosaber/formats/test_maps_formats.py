@@ -144,7 +144,8 @@ def test_combined_scoring_types_v3(tmp_path):
         {"b": 9, "x": 2, "y": 2, "c": 1, "d": 0},   # arc D tail -> ArcTail
         {"b": 11, "x": 3, "y": 0, "c": 1, "d": 1},  # tail of the arc that starts on the last chain's tail
     ]
-    arc = lambda b, x, y, tb, tx, ty, c: {"c": c, "b": b, "x": x, "y": y, "d": 1, "tb": tb, "tx": tx, "ty": ty, "tc": 0, "m": 0}
+    def arc(b, x, y, tb, tx, ty, c):
+        return {"c": c, "b": b, "x": x, "y": y, "d": 1, "tb": tb, "tx": tx, "ty": ty, "tc": 0, "m": 0}
     doc = {
         "version": "3.3.0",
         "colorNotes": notes,

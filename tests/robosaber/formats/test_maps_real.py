@@ -27,7 +27,7 @@ def _replay_hash(bsor: Path) -> str:
     data = bsor.read_bytes()
     assert data[:4] == b"\x69\x3d\x2d\x44" and data[5] == 0
     pos = 6
-    for k in range(10):
+    for _k in range(10):
         (n,) = struct.unpack_from("<i", data, pos)
         s = data[pos + 4 : pos + 4 + n].decode("utf-8", "replace")
         pos += 4 + n

@@ -8,14 +8,22 @@ import pytest
 
 from robosaber.errors import InputError, NotBeatSaberError
 from robosaber.formats.bsor import write_bsor
-from schemas.replays import REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA, REPLAYS_SCHEMA
-from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, NoteEvents
-from robosaber.formats.recording import corrupt_saber_speed, normalise_difficulty, normalise_hash, parse_modifiers, read_recording, repair_saber_speed, sniff_source
-from robosaber.synthetic.recording import make_synthetic_recording
 from robosaber.formats.qc import qc_check, qc_read
-from stages.ingest_replays import recording_tables
+from robosaber.formats.recording import (
+    corrupt_saber_speed,
+    normalise_difficulty,
+    normalise_hash,
+    parse_modifiers,
+    read_recording,
+    repair_saber_speed,
+    sniff_source,
+)
 from robosaber.formats.xror import write_xror
+from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, EVENT_MISS, NoteEvents
 from robosaber.motion.types import Motion3p
+from robosaber.synthetic.recording import make_synthetic_recording
+from schemas.replays import REPLAY_EVENTS_SCHEMA, REPLAY_MOTION_SCHEMA, REPLAYS_SCHEMA
+from stages.ingest_replays import recording_tables
 
 
 def test_dispatch_on_content(tmp_path):

@@ -11,9 +11,16 @@ import pytest
 
 from robosaber.errors import InputError, NotBeatSaberError
 from robosaber.formats.bsor import read_bsor, write_bsor
-from robosaber.game.recording import EVENT_BAD, EVENT_GOOD, FLAG_FPZIP_FALLBACK_ROWS, FLAG_NO_STORED_SCORE, FLAG_RUNTIME_API_SWAPPED, NoteEvents
-from robosaber.synthetic.recording import make_synthetic_recording
 from robosaber.formats.xror import fpzip_decompress_checked, read_xror, write_xror
+from robosaber.game.recording import (
+    EVENT_BAD,
+    EVENT_GOOD,
+    FLAG_FPZIP_FALLBACK_ROWS,
+    FLAG_NO_STORED_SCORE,
+    FLAG_RUNTIME_API_SWAPPED,
+    NoteEvents,
+)
+from robosaber.synthetic.recording import make_synthetic_recording
 
 
 def _assert_same_play(a, b) -> None:

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from robosaber.game.recording import EVENT_BOMB, EVENT_GOOD, EVENT_MISS
-from robosaber.synthetic.recording import make_synthetic_recording
 from robosaber.formats.recording import read_recording
+from robosaber.game.recording import EVENT_BOMB, EVENT_GOOD, EVENT_MISS
 from robosaber.game.replay_score import (
     decode_note_id,
     match_map_notes,
@@ -15,6 +14,7 @@ from robosaber.game.replay_score import (
     recompute_score,
     scoring_type_of,
 )
+from robosaber.synthetic.recording import make_synthetic_recording
 
 REAL_SCORES = {
     "metaguard-xror/sample1.bsor": 1406415,

@@ -7,14 +7,13 @@ import math
 import numpy as np
 import pytest
 import torch
+from conftest import make_difficulty
 
 from robosaber.generator.config import tiny
 from robosaber.generator.features import rest_pose
 from robosaber.generator.infer import TAIL_S, map_end_s, play, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import CandidateBatch, CandidateScores, ProximityScorer
-
-from conftest import make_difficulty
 
 
 @pytest.fixture(scope="module")

@@ -7,13 +7,12 @@ import json
 import numpy as np
 import pytest
 import torch
+from conftest import make_motion
 
 from robosaber.errors import InputError
 from robosaber.generator.config import GeneratorConfig, tiny
 from robosaber.generator.dataset import WindowStream, collate, windows_from_pair
 from robosaber.generator.train import load_generator, train
-
-from conftest import make_difficulty, make_motion
 
 
 def test_windows_hold_the_recorded_keyframes_and_features(pairs):

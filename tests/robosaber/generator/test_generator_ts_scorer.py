@@ -8,14 +8,14 @@ import torch
 
 pytest.importorskip("robosaber.torchsaber.simulate", reason="TorchSaber (robosaber.torchsaber) is not importable")
 
+from conftest import make_difficulty  # noqa: E402
+from test_generator_infer import _sweep  # noqa: E402
+
 from robosaber.generator.config import tiny  # noqa: E402
 from robosaber.generator.infer import play  # noqa: E402
 from robosaber.generator.model import Generator  # noqa: E402
 from robosaber.generator.scorer import CandidateBatch  # noqa: E402
 from robosaber.generator.ts_scorer import TorchSaberScorer  # noqa: E402
-
-from conftest import make_difficulty  # noqa: E402
-from test_generator_infer import _sweep  # noqa: E402
 
 
 def _three_note_map():

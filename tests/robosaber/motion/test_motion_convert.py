@@ -8,7 +8,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from robosaber.errors import InputError
-from robosaber.synthetic.recording import make_synthetic_recording
 from robosaber.formats.recording import read_recording
 from robosaber.formats.xror import read_xror, write_xror
 from robosaber.motion.convert import frames_to_motion, motion_to_frames, motion_to_recording, recording_to_motion
@@ -22,6 +21,7 @@ from robosaber.motion.frames import (
 from robosaber.motion.normalize import normalize_height, recenter
 from robosaber.motion.resample import clean_times, resample_poses, slerp, uniform_grid
 from robosaber.motion.types import HEAD, LEFT, REFERENCE_HEIGHT_M, RIGHT, Motion3p, quat_to_matrix
+from robosaber.synthetic.recording import make_synthetic_recording
 
 unit = st.floats(-1, 1, allow_nan=False)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.formats.maps import read_map
 from robosaber.formats.mapgen import write_map_folder
+from robosaber.formats.maps import read_map
 from robosaber.formats.recording import read_recording
 from robosaber.game.replay_score import recompute_score
 from robosaber.synthetic.corpus import CorpusSpec, build_maps, play_and_judge, sample_users
