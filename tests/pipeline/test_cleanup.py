@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pyarrow as pa
 import pytest
+from cli_helpers import invoke as _invoke
 from reliability_inputs import (
     CHEAP_RUN,
     cli_env,
@@ -20,16 +21,8 @@ from reliability_inputs import (
     still_alive,
     write_bsors,
 )
-from typer.testing import CliRunner
 
-from pipeline.cli import app
 from pipeline.lake import Lake
-
-runner = CliRunner()
-
-
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def _orphans(lake: Lake) -> list[str]:

@@ -6,17 +6,10 @@ import json
 
 import pyarrow.parquet as pq
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import invoke as _invoke
 
 import pipeline.commands  # noqa: F401
 from pipeline.cli import app, main  # noqa: F401  (main registers the domain commands)
-
-runner = CliRunner()
-
-
-def _invoke(*args: str):
-    res = runner.invoke(app, list(args), catch_exceptions=False)
-    return res
 
 
 @pytest.fixture(scope="module")

@@ -5,17 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from cli_helpers import invoke as _invoke
 from reliability_inputs import CHEAP_RUN, write_bsors
-from typer.testing import CliRunner
 
-from pipeline.cli import app
 from pipeline.lake import Lake
-
-runner = CliRunner()
-
-
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def _last_run(lake: Lake, stage: str) -> dict:

@@ -6,18 +6,12 @@ from __future__ import annotations
 
 import json
 
+from cli_helpers import invoke as _cli
 from fetch_fakes import fake_server, sample, zip_folder  # noqa: F401  (fixture)
-from typer.testing import CliRunner
 
-from pipeline.cli import app
 from robosaber.formats.maps import read_map
 
-runner = CliRunner()
 FAST = ["--backoff", "0.01", "--rate", "200", "--no-progress"]
-
-
-def _cli(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def test_beatleader_score_to_linked_replay(fake_server, real_data, tmp_path):  # noqa: F811

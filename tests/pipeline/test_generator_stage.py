@@ -7,13 +7,12 @@ import json
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import invoke as _invoke
+from cli_helpers import last_run
+from cli_helpers import sql_rows as _json
 
 import pipeline.commands  # noqa: F401  (registers the domain commands)
 import pipeline.commands_generator  # noqa: F401
-from pipeline.cli import app
-
-runner = CliRunner()
 
 TINY = [
     "--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600",
@@ -23,19 +22,8 @@ TINY = [
 ]  # fmt: skip
 
 
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
-
-
-def _json(lake: Path, query: str) -> list[dict]:
-    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
-    assert res.exit_code == 0, res.output
-    return json.loads(res.output)
-
-
 def _last_run(lake: Path, status: str | None = None) -> dict:
-    where = "stage = 'train_generator'" + (f" AND status = '{status}'" if status else "")
-    return _json(lake, f"SELECT run_id, status, message, error FROM runs WHERE {where} ORDER BY started_at DESC LIMIT 1")[0]
+    return last_run(lake, "train_generator", status)
 
 
 @pytest.fixture(scope="module")

@@ -7,20 +7,14 @@ import time
 from pathlib import Path
 
 import pytest
+from cli_helpers import invoke as _invoke
 from reliability_inputs import write_bsors
-from typer.testing import CliRunner
 
 from pipeline import inbox
-from pipeline.cli import app
 from pipeline.inbox import add_inputs, list_inbox
 from pipeline.lake import Lake
 
-runner = CliRunner()
 SECRET = b"root:x:0:0:SECRET-CONTENT-THAT-MUST-STAY-OUT\n"
-
-
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def _map_folder(folder: Path, seed: int = 0) -> Path:

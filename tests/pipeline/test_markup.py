@@ -4,21 +4,15 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from typer.testing import CliRunner
+from cli_helpers import invoke as _invoke
 
 import pipeline.commands  # noqa: F401  (registers the domain commands)
-from pipeline.cli import app
 
-runner = CliRunner()
 SONG = "[/] Evil [link=https://example.com/x]click[/link] [bold red]loud"
 
 
 def _squash(text: str) -> str:
     return "".join(text.split())
-
-
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
 
 
 def _map(folder: Path) -> Path:

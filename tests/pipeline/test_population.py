@@ -9,13 +9,11 @@ import shutil
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
+from cli_helpers import invoke as _invoke
+from cli_helpers import sql_rows as _json
 
 import pipeline.commands  # noqa: F401  (registers the domain commands)
 import pipeline.commands_playtest  # noqa: F401
-from pipeline.cli import app
-
-runner = CliRunner()
 
 BASE = ["--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600"]
 #: One scripted kinematic lookahead x two seeds: 2 units per difficulty (the generator and physics paths
@@ -28,21 +26,11 @@ PSP = ["--set", "psp_eval.epochs=60", "--set", "psp_eval.fit_seeds=[0,1]", "--se
 INGEST = ["scan_inbox", "ingest_maps", "ingest_replays", "ingest_truth", "link_replays"]
 
 
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
-
-
 def _run(lake: Path, *stages: str, extra: tuple[str, ...] = ()):
     args = ["--lake", str(lake), "run", *BASE, *POP, *PSP, *extra]
     for s in stages:
         args += ["--only", s]
     return _invoke(*args)
-
-
-def _json(lake: Path, query: str) -> list[dict]:
-    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
-    assert res.exit_code == 0, res.output
-    return json.loads(res.output)
 
 
 def _last(lake: Path, stage: str) -> dict:

@@ -7,16 +7,8 @@ import os
 from pathlib import Path
 
 import pytest
+from cli_helpers import invoke as _invoke
 from reliability_inputs import CHEAP_RUN, write_bsors
-from typer.testing import CliRunner
-
-from pipeline.cli import app
-
-runner = CliRunner()
-
-
-def _invoke(*args: str, input: str | None = None):
-    return runner.invoke(app, list(args), input=input, catch_exceptions=False)
 
 
 @pytest.fixture(scope="module")

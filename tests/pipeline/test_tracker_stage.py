@@ -7,6 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
+from cli_helpers import invoke as _invoke
+from cli_helpers import last_run
+from cli_helpers import sql_rows as _json
 from typer.testing import CliRunner
 
 import pipeline.commands  # noqa: F401  (registers the domain commands)
@@ -25,19 +28,8 @@ TINY = [
 ]  # fmt: skip
 
 
-def _invoke(*args: str):
-    return runner.invoke(app, list(args), catch_exceptions=False)
-
-
-def _json(lake: Path, query: str) -> list[dict]:
-    res = _invoke("--lake", str(lake), "sql", query, "--format", "json")
-    assert res.exit_code == 0, res.output
-    return json.loads(res.output)
-
-
 def _last_run(lake: Path) -> dict:
-    return _json(lake, "SELECT run_id, status, message, error FROM runs WHERE stage = 'train_tracker' "
-                       "ORDER BY started_at DESC LIMIT 1")[0]
+    return last_run(lake, "train_tracker")
 
 
 @pytest.fixture(scope="module")
