@@ -68,11 +68,11 @@ def _lake(cfg: PipelineConfig, must_exist: bool = False):
         root = Path(cfg.lake)
         if root.exists() and not root.is_dir():
             console.print(f"[red]error:[/red] --lake {esc(str(root))} is a file, not a lake folder")
-            raise typer.Exit(2) from None
+            raise typer.Exit(2)
         if must_exist and not (root / "_log").is_dir():
             console.print(f"[red]error:[/red] no lake at {esc(str(root.resolve()))} (no _log folder); check the path, or "
                           "create one: robosaber --lake PATH demo, or robosaber --lake PATH add INPUTS... then run")
-            raise typer.Exit(2) from None
+            raise typer.Exit(2)
     if cfg.inbox:
         # Ray workers (started from this process) open the lake by its URI alone
         os.environ["ROBOSABER_INBOX"] = os.path.abspath(cfg.inbox)
@@ -324,7 +324,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
     if format == "parquet":
         if output is None:
             console.print("[red]error:[/red] --format parquet needs --output FILE")
-            raise typer.Exit(2) from None
+            raise typer.Exit(2)
         pq.write_table(result, output)
         return
     if format == "csv":
@@ -347,7 +347,7 @@ def _emit(result, format: str, output: Optional[Path]) -> None:
         return
     if format != "table":
         console.print(f"[red]error:[/red] unknown format {esc(repr(format))} (table, csv, json, parquet)")
-        raise typer.Exit(2) from None
+        raise typer.Exit(2)
     t = _result_table(result)
     if output:
         with open(output, "w") as fh:

@@ -146,7 +146,7 @@ def _resolve_map(spec: str):
     if len(spec) == 40 and all(c in "0123456789abcdefABCDEF" for c in spec):
         return resolve_map(None, spec.upper())
     console.print(f"[red]error:[/red] {esc(spec)}: no such map folder or zip (nor a 40-hex map hash)")
-    raise typer.Exit(2) from None
+    raise typer.Exit(2)
 
 
 @app.command()
@@ -171,19 +171,19 @@ def play(
 
     if device not in ("cpu", "cuda"):
         console.print(f"[red]error:[/red] --device must be cpu or cuda, not {esc(repr(device))}")
-        raise typer.Exit(2) from None
+        raise typer.Exit(2)
     if scorer not in ("torchsaber", "proximity"):
         console.print(f"[red]error:[/red] --scorer must be torchsaber or proximity, not {esc(repr(scorer))}")
-        raise typer.Exit(2) from None
+        raise typer.Exit(2)
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
-        raise typer.Exit(2) from None
+        raise typer.Exit(2)
     if device == "cuda":
         import torch
 
         if not torch.cuda.is_available():
             console.print("[red]error:[/red] --device cuda but torch sees no CUDA device")
-            raise typer.Exit(2) from None
+            raise typer.Exit(2)
     bm = _resolve_map(map_spec)
     try:
         diff = pick_difficulty(bm, difficulty, characteristic)

@@ -34,7 +34,7 @@ def _motion_from_lake(recording_id: str):
     if recording_id not in motions:
         why = skipped.get(recording_id, "not found")
         console.print(f"[red]error:[/red] recording {esc(repr(recording_id))} in the lake {esc(lake.uri)}: {esc(why)} (and no such file)")
-        raise typer.Exit(2) from None
+        raise typer.Exit(2)
     return motions[recording_id]
 
 
