@@ -92,6 +92,9 @@ def score_play(motion, difficulty, player_height_m: float) -> tuple[dict, dict]:
         "n_notes": int(len(difficulty.notes)),
         "failed": bool(first(g["failed"])) if g.get("failed") is not None else None,
     }
+    from robosaber.generator.evaluate import mistake_report
+
+    summary["mistakes"] = mistake_report(difficulty, g)
     return summary, g
 
 
@@ -105,25 +108,44 @@ def play_map(
     argmax: bool = False,
     device: str = "cpu",
     scorer: str = "torchsaber",
+    rescue_rounds: int = 0,
+    start_s: float = 0.0,
+    end_s: float | None = None,
+    scorer_options: dict | None = None,
+    rescue_temperature: float = 1.5,
 ):
     """Play one difficulty and score it: ``(summary dict, PlayResult, game-rule result)``.
 
-    ``scorer``: ``torchsaber`` (candidates ranked by TorchSaber's eq. 8 reward, the paper's loop) or
-    ``proximity`` (the library's geometric stand-in). A single candidate is never scored by TorchSaber
-    (see the comment below); the whole-motion scores always are.
+    ``scorer``: ``torchsaber`` (candidates ranked by TorchSaber's eq. 8 reward, the paper's loop),
+    ``player`` (:class:`~robosaber.generator.ts_scorer.PlayerScorer`: TorchSaber's reward plus the
+    game's hit rules, penalising due notes left uncut, bad cuts, bombs and walls; with
+    ``rescue_rounds`` redraws while the best candidate still makes a mistake) or ``proximity`` (the
+    library's geometric stand-in). A single candidate is never scored by TorchSaber (see the comment
+    below); the whole-motion scores always are. ``start_s``/``end_s`` play a part of the map only
+    (the scores then count only the notes in it).
     """
     from robosaber.generator import play
-    from robosaber.generator.ts_scorer import TorchSaberScorer
+    from robosaber.generator.ts_scorer import PlayerScorer, TorchSaberScorer
 
     # With a single candidate (argmax, or --candidates 1) nothing is selected, so the scorer cannot
     # change the motion; the proximity scorer then stands in (cheaper, and TorchSaber's simulate
     # currently fails on one candidate against a chunk without notes).
     single = argmax or n_candidates == 1
-    sc = TorchSaberScorer.from_generator_config(model.cfg) if scorer == "torchsaber" and not single else None
+    sc = None
+    if scorer == "torchsaber" and not single:
+        sc = TorchSaberScorer.from_generator_config(model.cfg)
+    elif scorer == "player" and not single:
+        sc = PlayerScorer.from_generator_config(model.cfg, **(scorer_options or {}))
+    if start_s or end_s is not None:
+        from robosaber.generator.evaluate import slice_difficulty
+
+        difficulty = slice_difficulty(difficulty, start_s, end_s)
     t0 = time.perf_counter()
-    res = play(model, difficulty, lookahead_s=lookahead_s, n_candidates=n_candidates, seed=seed, argmax=argmax, scorer=sc, device=device)
+    res = play(model, difficulty, lookahead_s=lookahead_s, n_candidates=n_candidates, seed=seed, argmax=argmax, scorer=sc,
+               device=device, rescue_rounds=rescue_rounds, rescue_temperature=rescue_temperature, start_s=max(start_s - 1.0, 0.0))
     wall = time.perf_counter() - t0
     summary, game = score_play(res.motion, difficulty, model.cfg.player_height_m)
+    summary["rescue_draws"] = int(res.rescue_draws.sum())
     summary.update(
         wall_time_s=wall,
         motion_s=(len(res.motion) - 1) / res.motion.fps,

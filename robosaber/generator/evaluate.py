@@ -26,6 +26,58 @@ def whole_play_ts_score(results: Sequence[PlayResult], difficulties: Sequence[Di
     return [float(score_motion(r.motion, d, ts_config).r_ts.reshape(-1)[0]) for r, d in zip(results, difficulties)]
 
 
+def slice_difficulty(difficulty: Difficulty, start_s: float, end_s: float | None) -> Difficulty:
+    """The notes, bombs and walls of ``difficulty`` that start in ``[start_s, end_s)`` (arcs and chains
+    dropped), for playing part of a map."""
+    import dataclasses
+
+    end = np.inf if end_s is None else float(end_s)
+
+    def cut(objs):
+        t = np.asarray(objs.time_s, dtype=float)
+        keep = (t >= start_s) & (t < end)
+        changes = {f.name: np.asarray(getattr(objs, f.name))[keep] for f in dataclasses.fields(objs)
+                   if isinstance(getattr(objs, f.name), np.ndarray) and len(getattr(objs, f.name)) == len(t)}
+        return dataclasses.replace(objs, **changes)
+
+    return dataclasses.replace(difficulty, notes=cut(difficulty.notes), bombs=cut(difficulty.bombs), walls=cut(difficulty.walls),
+                               arcs=[], chains=[])
+
+
+#: Note rows by layer (0 bottom, 1 middle, 2 top).
+ROWS = ("bottom", "middle", "top")
+
+
+def mistake_report(difficulty: Difficulty, game: dict, max_times: int | None = None) -> dict:
+    """Where a play went wrong under the game rules (``game``: ``SimResult.to_numpy()`` of one motion).
+
+    Per row (``bottom``/``middle``/``top``): notes, misses (a miss or never cut) and bad cuts, and
+    the miss fraction; ``miss_times_s`` / ``bad_times_s``: the notes' song times (the first
+    ``max_times``, sorted); ``fail_time_s``: when the energy bar ran out (``None`` when it did not).
+    """
+    from robosaber.torchsaber import score as S
+
+    outcome = np.asarray(game["outcome"]).reshape(-1, len(difficulty.notes))[0] if len(difficulty.notes) else np.zeros(0)
+    layer = np.asarray(difficulty.notes.layer)
+    times = np.asarray(difficulty.notes.time_s, dtype=float)
+    missed, bad = S.missed(outcome), outcome == S.BAD
+    rows = {}
+    for k, name in enumerate(ROWS):
+        on = layer == k
+        n = int(on.sum())
+        rows[name] = {"notes": n, "miss": int(missed[on].sum()), "bad": int(bad[on].sum()),
+                      "miss_frac": float(missed[on].mean()) if n else None}
+    ft = game.get("fail_time")
+    ft = None if ft is None or not np.isfinite(np.asarray(ft, dtype=float).reshape(-1)[0]) else float(np.asarray(ft).reshape(-1)[0])
+    cut = slice(None) if max_times is None else slice(0, max_times)
+    return {
+        "rows": rows,
+        "miss_times_s": [round(float(t), 3) for t in np.sort(times[missed])[cut]],
+        "bad_times_s": [round(float(t), 3) for t in np.sort(times[bad])[cut]],
+        "fail_time_s": ft,
+    }
+
+
 def play_metrics(
     model: Generator,
     difficulties: Sequence[Difficulty],

@@ -42,6 +42,7 @@ class PlayResult:
     reward_mean: np.ndarray  # mean reward over the candidates
     notes_hit: np.ndarray  # notes the executed candidate cut in this chunk
     note_dead: np.ndarray  # bool per note of difficulty.notes: cut by the executed motion
+    rescue_draws: np.ndarray  # extra candidate batches drawn in this chunk (0 without rescue)
     seed: int
     lookahead_s: float
     n_candidates: int
@@ -71,6 +72,56 @@ def _motion_from_frames(frames: torch.Tensor, t0: float, fps: float) -> Motion3p
     return Motion3p(pos=p[..., 0:3].cpu().numpy(), quat=quat.float().cpu().numpy(), t0=t0, fps=fps)
 
 
+def _draw(model: Generator, z: torch.Tensor, anchor: torch.Tensor, gens: list, n: int, argmax: bool,
+          temperature: float = 1.0) -> torch.Tensor:
+    """``n`` candidate chunks ``(B, n, T, 27)`` from logits ``z``, each rollout's noise from its generator."""
+    cfg = model.cfg
+    if argmax:
+        keys = model.sample_keys(z, 1, argmax=True)
+    else:
+        shape = (n, cfg.channels, cfg.categories)
+        u = torch.stack([torch.rand(shape, generator=g) for g in gens]).to(z.device)
+        keys = model.sample_keys(z / temperature, n, uniform=u)
+    return expand(anchor[:, None].expand(z.shape[0], keys.shape[1], 27), keys, cfg.stride)
+
+
+def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, rescue_rounds, temperature):
+    """One chunk step: draw, score and pick per rollout, with rescue draws (see :func:`play_many`).
+
+    Returns the chosen frames ``(B, T, 27)``, the notes they hit ``(B, M)``, the chosen index, its
+    reward, the mean reward of the first draw and the number of rescue draws per rollout.
+    """
+    b = z.shape[0]
+    rows = torch.arange(b, device=z.device)
+    frames = _draw(model, z, anchor, gens, n, argmax)
+    sc = scorer(CandidateBatch(frames=frames, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+    best = sc.reward.argmax(-1)
+    chosen, hit, reward = frames[rows, best], sc.hit[rows, best], sc.reward[rows, best]
+    mean = sc.reward.mean(-1)
+    rescued = np.zeros(b, dtype=np.int64)
+    if argmax or sc.mistakes is None:
+        return chosen, hit, best, reward, mean, rescued
+    mistakes = sc.mistakes[rows, best]
+    for r in range(rescue_rounds):
+        need = mistakes > 0
+        if not bool(need.any()):
+            break
+        idx = [i for i in range(b) if bool(need[i])]
+        fresh = _draw(model, z[idx], anchor[idx], [gens[i] for i in idx], n, False, temperature)
+        cand = chosen[:, None].expand(b, n, *chosen.shape[1:]).clone()  # others: their pick, again
+        cand[idx] = fresh
+        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        nb = sc.reward.argmax(-1)
+        better = need & (sc.reward[rows, nb] > reward)
+        chosen = torch.where(better[:, None, None], cand[rows, nb], chosen)
+        hit = torch.where(better[:, None], sc.hit[rows, nb], hit)
+        mistakes = torch.where(better, sc.mistakes[rows, nb], mistakes)
+        reward = torch.where(better, sc.reward[rows, nb], reward)
+        best = torch.where(better, nb + n * (r + 1), best)
+        rescued[need.cpu().numpy()] += 1
+    return chosen, hit, best, reward, mean, rescued
+
+
 @torch.no_grad()
 def play_many(
     model: Generator,
@@ -86,6 +137,8 @@ def play_many(
     end_s: float | Sequence[float] | None = None,
     start_pose: np.ndarray | None = None,
     context_frames: int = 24,
+    rescue_rounds: int = 0,
+    rescue_temperature: float = 1.5,
 ) -> list[PlayResult]:
     """Play ``difficulties[b]`` with seed ``seeds[b]`` for every ``b``, batched; see :func:`play`.
 
@@ -93,6 +146,11 @@ def play_many(
     world pose held at ``start_s`` (default :func:`rest_pose`); ``context_frames`` executed frames are
     passed to the scorer (for swing angles before a cut). ``device`` defaults to the model's; a
     different one moves the model there (in place). ``scorer`` defaults to :class:`ProximityScorer`.
+
+    Rescue draws (issue 18): when the scorer reports ``mistakes`` and a rollout's best candidate
+    still makes one (a due note left uncut, a bad cut, a bomb or a wall), up to ``rescue_rounds``
+    more batches of candidates are drawn for that rollout, from logits divided by
+    ``rescue_temperature`` (wider), and the best over all draws is executed.
     """
     if len(difficulties) != len(seeds):
         raise InputError("play", f"{len(difficulties)} difficulties but {len(seeds)} seeds")
@@ -125,10 +183,9 @@ def play_many(
     context = pose0.expand(b, max(context_frames, 1), 27).clone()
     dead = torch.zeros(b, m, dtype=torch.bool, device=dev)
     gens = [torch.Generator().manual_seed(int(s)) for s in seeds]
-    rows = torch.arange(b, device=dev)
 
     executed = [anchor[:, None]]
-    info = {k: np.zeros((b, s_max)) for k in ("t0", "chosen", "reward", "mean", "hit")}
+    info = {k: np.zeros((b, s_max)) for k in ("t0", "chosen", "reward", "mean", "hit", "rescued")}
     for step in range(s_max):
         t_anchor = start_s + step * t_len / fps
         feats = _stack_features(
@@ -136,18 +193,10 @@ def play_many(
             dev,
         )
         z = model.game_logits(GameBatch(history=hist, **feats))
-        if argmax:
-            keys = model.sample_keys(z, 1, argmax=True)
-        else:
-            shape = (n_cand, cfg.channels, cfg.categories)
-            u = torch.stack([torch.rand(shape, generator=g) for g in gens]).to(dev)
-            keys = model.sample_keys(z, n_cand, uniform=u)
-        frames = expand(anchor[:, None].expand(b, n_cand, 27), keys, cfg.stride)  # (B, N, T, 27)
         t0 = torch.full((b,), t_anchor + 1.0 / fps, dtype=torch.float64, device=dev)
-        sc = scorer(CandidateBatch(frames=frames, context=context, t0_s=t0, fps=fps, dead=dead))
-        best = sc.reward.argmax(-1)
-        chosen = frames[rows, best]  # (B, T, 27)
-        hit = sc.hit[rows, best]
+        chosen, hit, best, best_reward, mean_reward, rescued = _select(
+            model, scorer, z, anchor, context, dead, t0, gens, n_cand, argmax, rescue_rounds, rescue_temperature
+        )
         dead |= hit
         executed.append(chosen)
         anchor = chosen[:, -1]
@@ -155,8 +204,9 @@ def play_many(
         context = torch.cat([context, chosen], dim=1)[:, -context.shape[1] :]
         info["t0"][:, step] = t_anchor + 1.0 / fps
         info["chosen"][:, step] = best.cpu().numpy()
-        info["reward"][:, step] = sc.reward[rows, best].cpu().numpy()
-        info["mean"][:, step] = sc.reward.mean(-1).cpu().numpy()
+        info["reward"][:, step] = best_reward.cpu().numpy()
+        info["mean"][:, step] = mean_reward.cpu().numpy()
+        info["rescued"][:, step] = rescued
         info["hit"][:, step] = hit.sum(-1).cpu().numpy()
 
     allf = torch.cat(executed, dim=1)  # (B, 1 + S*T, 27)
@@ -172,6 +222,7 @@ def play_many(
                 reward_mean=info["mean"][i, :s].copy(),
                 notes_hit=info["hit"][i, :s].astype(np.int64),
                 note_dead=dead[i, : len(d.notes)].cpu().numpy().copy(),
+                rescue_draws=info["rescued"][i, :s].astype(np.int64),
                 seed=int(seeds[i]),
                 lookahead_s=lookahead_s,
                 n_candidates=n_cand,

@@ -54,10 +54,16 @@ class CandidateBatch:
 
 @dataclass
 class CandidateScores:
-    """``reward`` ``(B, N)`` float; ``hit`` ``(B, N, M)`` bool: notes each candidate cuts (good or bad)."""
+    """``reward`` ``(B, N)`` float; ``hit`` ``(B, N, M)`` bool: notes each candidate cuts (good or bad).
+
+    ``mistakes`` ``(B, N)`` (optional): how many player mistakes a candidate makes in its chunk
+    (notes due in it left uncut, bad cuts, bombs touched, walls entered). The inference loop redraws
+    candidates (``rescue_rounds``) while the best one still makes a mistake.
+    """
 
     reward: torch.Tensor
     hit: torch.Tensor
+    mistakes: torch.Tensor | None = None
 
 
 class Scorer(Protocol):
