@@ -108,19 +108,18 @@ def play_map(
     argmax: bool = False,
     device: str = "cpu",
     scorer: str = "torchsaber",
-    rescue_rounds: int = 0,
+    selection=None,
     start_s: float = 0.0,
     end_s: float | None = None,
     scorer_options: dict | None = None,
-    rescue_temperature: float = 1.5,
 ):
     """Play one difficulty and score it: ``(summary dict, PlayResult, game-rule result)``.
 
     ``scorer``: ``torchsaber`` (candidates ranked by TorchSaber's eq. 8 reward, the paper's loop),
     ``player`` (:class:`~robosaber.generator.ts_scorer.PlayerScorer`: TorchSaber's reward plus the
-    game's hit rules, penalising due notes left uncut, bad cuts, bombs and walls; with
-    ``rescue_rounds`` redraws while the best candidate still makes a mistake) or ``proximity`` (the
-    library's geometric stand-in). A single candidate is never scored by TorchSaber (see the comment
+    game's hit rules, penalising due notes left uncut, bad cuts, bombs and walls) or ``proximity`` (the
+    library's geometric stand-in); ``selection`` (:class:`robosaber.generator.infer.Selection`):
+    two-chunk planning and rescue draws (default: the paper's best-of-N). A single candidate is never scored by TorchSaber (see the comment
     below); the whole-motion scores always are. ``start_s``/``end_s`` play a part of the map only
     (the scores then count only the notes in it).
     """
@@ -142,7 +141,7 @@ def play_map(
         difficulty = slice_difficulty(difficulty, start_s, end_s)
     t0 = time.perf_counter()
     res = play(model, difficulty, lookahead_s=lookahead_s, n_candidates=n_candidates, seed=seed, argmax=argmax, scorer=sc,
-               device=device, rescue_rounds=rescue_rounds, rescue_temperature=rescue_temperature, start_s=max(start_s - 1.0, 0.0))
+               device=device, selection=selection, start_s=max(start_s - 1.0, 0.0))
     wall = time.perf_counter() - t0
     summary, game = score_play(res.motion, difficulty, model.cfg.player_height_m)
     summary["rescue_draws"] = int(res.rescue_draws.sum())

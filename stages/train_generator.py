@@ -53,10 +53,12 @@ CADENCE_FIELDS = ("log_every", "val_every", "checkpoint_every", "keep_checkpoint
 WEIGHTS_NAME = "generator.pt"
 META_NAME = "generator.json"
 RESULT_NAME = "result.json"
-#: Below this ``val_map_dependence`` the game encoder does not follow the map: early in training
-#: (the demo's 200 tiny steps: 4e-4) or collapsed onto the pose history for good (4e-6 at 3000
-#: steps); healthy tiny models reach 0.1-0.2 by 1500 steps.
-MIN_MAP_DEPENDENCE = 1e-3
+#: Below this map dependence (``robosaber.generator.evaluate.map_dependence`` of the final model)
+#: the game encoder does not follow the map: early in training (the demo's 200 tiny steps: 4e-4 to
+#: 1.4e-3) or collapsed onto the pose history for good (4e-6 at 3000 steps); healthy models reach
+#: 0.1-0.2 (the shipped one: see its model card). Such a model is not shipped (issue 18).
+MIN_MAP_DEPENDENCE = 1e-2
+REFUSED_NAME = "refused.json"
 
 
 class TrainGeneratorConfig(StrictModel):
@@ -85,6 +87,11 @@ class TrainGeneratorConfig(StrictModel):
     cache_mb: int = 256
     #: CPU threads (and Ray CPUs) of the training.
     num_cpus: int = 1
+    #: The final model's map dependence must reach this for its weights to be written
+    #: (``generator.pt``); below it the run warns, keeps any earlier weights and records why (the
+    #: stage's quarantine table, and ``map_dependence`` / ``shipped`` rows in ``generator_metrics``).
+    #: 0 ships whatever was trained.
+    min_map_dependence: float = MIN_MAP_DEPENDENCE
     launcher: Literal["task", "ray_train"] = "task"
 
 
@@ -304,6 +311,7 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
         "val_every": cfg.val_every,
         "val_difficulties": cfg.val_difficulties,
         "val_candidates": cfg.val_candidates,
+        "min_map_dependence": cfg.min_map_dependence,
         "git_commit": git_commit(),
     }
 
@@ -346,6 +354,23 @@ def _val_fn(job: dict, gen_cfg):
     )
 
 
+def final_map_dependence(job: dict, gen_cfg, checkpoint: Path) -> float:
+    """Map dependence of a checkpoint on the held-out difficulties (else the first training maps)."""
+    from robosaber.formats.maps import read_map
+    from robosaber.generator import Generator
+    from robosaber.generator.evaluate import map_dependence
+    from robosaber.weights import load_weights
+
+    raw = Path(job["raw_dir"])
+    items = [(src, c, d) for src, c, d in job["val_items"][: max(job["val_difficulties"], 1)]]
+    if not items:
+        items = list(dict.fromkeys((src, mode, d) for _, _, src, mode, d in job["train_items"]))[:2]
+    diffs = [read_map(raw / src).difficulty(d, c) for src, c, d in items]
+    model = Generator(gen_cfg)
+    model.load_state_dict(load_weights(checkpoint, map_location="cpu")["model"])
+    return map_dependence(model.eval(), diffs)
+
+
 def train_job(job: dict, on_log=None) -> dict:
     """Train in this process (a Ray worker or the driver); see the module docstring.
 
@@ -384,6 +409,25 @@ def train_job(job: dict, on_log=None) -> dict:
         )
     if result.checkpoint is None:
         raise RuntimeError(f"training ended without a checkpoint in {ckdir}")
+    dep = final_map_dependence(job, gen_cfg, result.checkpoint)
+    floor = float(job.get("min_map_dependence", MIN_MAP_DEPENDENCE))
+    out = {
+        "step": result.step,
+        "resumed_from": resumed,
+        "metrics": result.metrics + [{"step": result.step, "map_dependence": dep, "shipped": float(dep >= floor)}],
+        "checkpoint": str(result.checkpoint),
+        "skipped": pairs.skipped,
+        "train_wall_s": time.perf_counter() - t0,
+        "map_dependence": dep,
+    }
+    if dep < floor:
+        out["weights"] = None
+        out["refused"] = (f"map dependence {dep:.3g} < {floor:g}: the game encoder ignores the map (collapsed or "
+                          f"undertrained); generator.pt not written, earlier weights kept")
+        (ckdir / REFUSED_NAME).write_text(json.dumps({"step": result.step, "reason": out["refused"]}) + "\n")
+        (ckdir / RESULT_NAME).write_text(json.dumps(out, default=str))
+        return out
+    (ckdir / REFUSED_NAME).unlink(missing_ok=True)
     weights = export_weights(
         result.checkpoint,
         ckdir / WEIGHTS_NAME,
@@ -395,17 +439,10 @@ def train_job(job: dict, on_log=None) -> dict:
             "holdout_map_hashes": job["holdout_map_hashes"],
             "git_commit": job.get("git_commit"),
             "device": job["device"],
+            "map_dependence": dep,
         },
     )
-    out = {
-        "step": result.step,
-        "resumed_from": resumed,
-        "metrics": result.metrics,
-        "checkpoint": str(result.checkpoint),
-        "weights": str(weights),
-        "skipped": pairs.skipped,
-        "train_wall_s": time.perf_counter() - t0,
-    }
+    out["weights"] = str(weights)
     (ckdir / RESULT_NAME).write_text(json.dumps(out, default=str))
     return out
 
@@ -488,9 +525,12 @@ class TrainGenerator(Stage):
             parts.append(f"loss {last['loss']:.4f}")
         if "val_ts" in last:
             parts.append(f"held-out ts {last['val_ts']:.4f}")
-        if "val_map_dependence" in last:
-            dep = last["val_map_dependence"]
-            parts.append(f"map dependence {dep:.3g}" + (
-                " (WARNING: the game encoder does not follow the map: train longer, or with another seed if it stays)" if dep < MIN_MAP_DEPENDENCE else ""))
-        parts.append(f"weights {res['weights']}")
+        dep = res.get("map_dependence", last.get("val_map_dependence"))
+        if dep is not None:
+            parts.append(f"map dependence {dep:.3g}")
+        if res.get("refused"):
+            ctx.quarantine(f"generator:{mid}", res["refused"])
+            parts.append(f"WARNING: not shipped: {res['refused']} (train longer, or with another seed or preset)")
+        else:
+            parts.append(f"weights {res['weights']}")
         ctx.message = "; ".join(parts)

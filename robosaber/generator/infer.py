@@ -85,29 +85,90 @@ def _draw(model: Generator, z: torch.Tensor, anchor: torch.Tensor, gens: list, n
     return expand(anchor[:, None].expand(z.shape[0], keys.shape[1], 27), keys, cfg.stride)
 
 
-def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, rescue_rounds, temperature):
-    """One chunk step: draw, score and pick per rollout, with rescue draws (see :func:`play_many`).
+def _reach(frames: torch.Tensor, gens: list, reach_m: float) -> torch.Tensor:
+    """Candidates ``(B, N, T, 27)`` with each hand shifted by its own random offset (uniform in
+    ``[-reach_m, reach_m]`` per axis y, z), ramped in linearly from 0 at the anchor to the full
+    offset at the chunk's last frame: a perturbation of the model's samples, as sampling-based MPC
+    does, for hands the decoder does not bring far enough."""
+    b, n, t_len, _ = frames.shape
+    off = torch.stack([torch.rand((n, 2, 2), generator=g) for g in gens]).to(frames) * 2 - 1  # (B, N, hand, yz)
+    ramp = torch.arange(1, t_len + 1, dtype=frames.dtype, device=frames.device) / t_len
+    out = frames.clone()
+    for hand in (0, 1):
+        c = 9 * (hand + 1)
+        out[..., c + 1 : c + 3] += reach_m * off[:, :, None, hand, :] * ramp[None, None, :, None]
+    return out
 
-    Returns the chosen frames ``(B, T, 27)``, the notes they hit ``(B, M)``, the chosen index, its
-    reward, the mean reward of the first draw and the number of rescue draws per rollout.
+
+@dataclass(frozen=True)
+class Selection:
+    """How the loop picks a candidate beyond the paper's best-of-N (issue 18; defaults: the paper's).
+
+    * ``rescue_rounds``: when the scorer reports ``mistakes`` and the best candidate still makes one,
+      up to this many more batches of ``N`` candidates are drawn, from logits divided by
+      ``rescue_temperature`` (wider); with ``reach_m`` > 0 their hands are also shifted by random
+      offsets of up to ``reach_m`` (:func:`_reach`).
+    * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by
+      ``plan_candidates`` samples of the next chunk (the model conditioned on that candidate's
+      keyframes), and the candidate with the best reward plus best continuation reward is executed
+      (only its own chunk: receding horizon). A chunk alone cannot see that notes just after it are
+      out of reach from where it leaves the hands.
+    """
+
+    rescue_rounds: int = 0
+    rescue_temperature: float = 1.5
+    reach_m: float = 0.0
+    plan_top: int = 0
+    plan_candidates: int = 16
+
+
+def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel: Selection) -> torch.Tensor:
+    """Index ``(B,)`` of the candidate with the best reward plus best next-chunk reward (see :class:`Selection`)."""
+    cfg = model.cfg
+    b, n = sc.reward.shape
+    rows = torch.arange(b, device=frames.device)
+    top = sc.reward.topk(min(sel.plan_top, n), dim=-1).indices  # (B, K)
+    t1 = t0 + cfg.chunk_frames / cfg.fps
+    value = torch.full((b, top.shape[1]), -torch.inf, device=frames.device)
+    for k in range(top.shape[1]):
+        cand = frames[rows, top[:, k]]  # (B, T, 27)
+        h = torch.cat([hist, subsample(cand, cfg.stride)], dim=1)[:, -cfg.history :]
+        nxt = _draw(model, next_z(h), cand[:, -1], gens, sel.plan_candidates, False)
+        ctx = torch.cat([context, cand], dim=1)[:, -context.shape[1] :]
+        sc2 = scorer(CandidateBatch(frames=nxt, context=ctx, t0_s=t1, fps=cfg.fps, dead=dead | sc.hit[rows, top[:, k]]))
+        value[:, k] = sc.reward[rows, top[:, k]] + sc2.reward.max(-1).values
+    return top[rows, value.argmax(-1)]
+
+
+def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: Selection, next_z=None, hist=None):
+    """One chunk step: draw, score and pick per rollout, with planning and rescue draws (:class:`Selection`).
+
+    ``next_z(history)`` gives the logits of the next chunk (for planning). Returns the chosen frames
+    ``(B, T, 27)``, the notes they hit ``(B, M)``, the chosen index, its reward, the mean reward of
+    the first draw and the number of rescue draws per rollout.
     """
     b = z.shape[0]
     rows = torch.arange(b, device=z.device)
     frames = _draw(model, z, anchor, gens, n, argmax)
     sc = scorer(CandidateBatch(frames=frames, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-    best = sc.reward.argmax(-1)
+    if sel.plan_top > 0 and not argmax and next_z is not None:
+        best = _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel)
+    else:
+        best = sc.reward.argmax(-1)
     chosen, hit, reward = frames[rows, best], sc.hit[rows, best], sc.reward[rows, best]
     mean = sc.reward.mean(-1)
     rescued = np.zeros(b, dtype=np.int64)
     if argmax or sc.mistakes is None:
         return chosen, hit, best, reward, mean, rescued
     mistakes = sc.mistakes[rows, best]
-    for r in range(rescue_rounds):
+    for r in range(sel.rescue_rounds):
         need = mistakes > 0
         if not bool(need.any()):
             break
         idx = [i for i in range(b) if bool(need[i])]
-        fresh = _draw(model, z[idx], anchor[idx], [gens[i] for i in idx], n, False, temperature)
+        fresh = _draw(model, z[idx], anchor[idx], [gens[i] for i in idx], n, False, sel.rescue_temperature)
+        if sel.reach_m > 0:
+            fresh = _reach(fresh, [gens[i] for i in idx], sel.reach_m)
         cand = chosen[:, None].expand(b, n, *chosen.shape[1:]).clone()  # others: their pick, again
         cand[idx] = fresh
         sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
@@ -137,8 +198,7 @@ def play_many(
     end_s: float | Sequence[float] | None = None,
     start_pose: np.ndarray | None = None,
     context_frames: int = 24,
-    rescue_rounds: int = 0,
-    rescue_temperature: float = 1.5,
+    selection: Selection | None = None,
 ) -> list[PlayResult]:
     """Play ``difficulties[b]`` with seed ``seeds[b]`` for every ``b``, batched; see :func:`play`.
 
@@ -146,11 +206,8 @@ def play_many(
     world pose held at ``start_s`` (default :func:`rest_pose`); ``context_frames`` executed frames are
     passed to the scorer (for swing angles before a cut). ``device`` defaults to the model's; a
     different one moves the model there (in place). ``scorer`` defaults to :class:`ProximityScorer`.
-
-    Rescue draws (issue 18): when the scorer reports ``mistakes`` and a rollout's best candidate
-    still makes one (a due note left uncut, a bad cut, a bomb or a wall), up to ``rescue_rounds``
-    more batches of candidates are drawn for that rollout, from logits divided by
-    ``rescue_temperature`` (wider), and the best over all draws is executed.
+    ``selection`` (:class:`Selection`) adds two-chunk planning and rescue draws to the paper's
+    best-of-N; the default is the paper's loop.
     """
     if len(difficulties) != len(seeds):
         raise InputError("play", f"{len(difficulties)} difficulties but {len(seeds)} seeds")
@@ -186,16 +243,22 @@ def play_many(
 
     executed = [anchor[:, None]]
     info = {k: np.zeros((b, s_max)) for k in ("t0", "chosen", "reward", "mean", "hit", "rescued")}
-    for step in range(s_max):
-        t_anchor = start_s + step * t_len / fps
+    sel = selection or Selection()
+
+    def logits_at(t_anchor: float):
         feats = _stack_features(
             [game_features(d, [t_anchor], n=cfg.n_objects, lookahead_s=lookahead_s, floor_s=cfg.floor_s) for d in difficulties],
             dev,
         )
-        z = model.game_logits(GameBatch(history=hist, **feats))
+        return lambda history: model.game_logits(GameBatch(history=history, **feats))
+
+    for step in range(s_max):
+        t_anchor = start_s + step * t_len / fps
+        z = logits_at(t_anchor)(hist)
         t0 = torch.full((b,), t_anchor + 1.0 / fps, dtype=torch.float64, device=dev)
+        next_z = logits_at(t_anchor + t_len / fps) if sel.plan_top > 0 else None
         chosen, hit, best, best_reward, mean_reward, rescued = _select(
-            model, scorer, z, anchor, context, dead, t0, gens, n_cand, argmax, rescue_rounds, rescue_temperature
+            model, scorer, z, anchor, context, dead, t0, gens, n_cand, argmax, sel, next_z, hist
         )
         dead |= hit
         executed.append(chosen)

@@ -19,7 +19,7 @@ TINY = [
     "--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600",
     "--set", "train_generator.log_every=2", "--set", "train_generator.checkpoint_every=2",
     "--set", "train_generator.val_difficulties=1", "--set", "train_generator.val_candidates=2",
-    "--set", "train_generator.holdout_maps=1",
+    "--set", "train_generator.holdout_maps=1", "--set", "train_generator.min_map_dependence=0",
 ]  # fmt: skip
 
 
@@ -175,3 +175,20 @@ def test_play_refuses_a_missing_model_and_a_missing_map(short_map, tmp_path):
     assert res.exit_code == 2 and "checkpoint" in res.output
     res = _invoke("play", str(tmp_path / "nope"))
     assert res.exit_code == 2
+
+
+def test_a_model_that_ignores_the_map_is_not_shipped(lake):
+    """4 tiny steps leave the game encoder blind to the map: the run warns, writes no generator.pt
+    and records why (quarantine, ``map_dependence``/``shipped`` metric rows)."""
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.max_steps=4",
+                  "--set", "train_generator.seed=1", "--set", "train_generator.min_map_dependence=0.01")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert run["status"] == "succeeded" and "WARNING: not shipped" in run["message"], run
+    mid = run["message"].split()[1]
+    folder = lake / "models" / "generator" / mid
+    assert not (folder / "generator.pt").exists() and (folder / "refused.json").is_file()
+    rows = {r["metric"]: r["value"] for r in _json(lake, f"SELECT metric, value FROM generator_metrics WHERE model_id = '{mid}' AND step = 4")}
+    assert rows["shipped"] == 0.0 and 0.0 <= rows["map_dependence"] < 0.01
+    q = _json(lake, f"SELECT reason FROM quarantine WHERE source = 'generator:{mid}'")
+    assert q and "map dependence" in q[0]["reason"]
