@@ -13,6 +13,11 @@ The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or
        python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz \\
            --out runs/gen --preset paper --seconds 420 --eval-candidates 64
 
+   Or, without a lake: ``export-scripted --count 300 --out corpus.pkl.gz`` writes scripted players'
+   plays on procedural maps of every difficulty (``robosaber.generator.scripted_data``, up to
+   real Expert+ densities) with held-out procedural difficulties. ``train --init-from W.pt``
+   fine-tunes those weights (their config, ``--set`` fields on top) instead of starting fresh.
+
    Training resumes from the newest ``step_*.pt`` in ``--out`` (carry the fetched folder back as
    ``--out``'s source with ``--resume-from``); every ``--chunk-steps`` steps it checks the clock.
    At the end it writes ``generator.pt`` (weights and config, what ``robosaber play --model``
@@ -55,10 +60,37 @@ def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
           f"difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB)")
 
 
-def _config(preset: str, overrides: list[str], seed: int):
+def export_scripted(out: str, count: int, seed: int, duration_s: float) -> None:
+    """A corpus of ``count`` scripted plays on procedural maps (``robosaber.generator.scripted_data``)
+    and one held-out procedural difficulty per difficulty name (another seed), same layout as
+    :func:`export`."""
+    import dataclasses
+
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, item_params, procedural_difficulty, scripted_pairs
+
+    spec = ScriptedDataSpec(seed=seed, duration_s=duration_s)
+    t0 = time.time()
+    pairs = list(scripted_pairs(spec, 0, count))
+    val = []
+    for name in spec.difficulties:
+        vs = dataclasses.replace(spec, seed=seed + 10_000, difficulties=(name,), difficulty_weights=(1.0,))
+        p = item_params(vs, 0)
+        val.append((f"procedural-{p['map_seed']}/Standard/{name}", procedural_difficulty(p, 60.0)))
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    with gzip.open(out, "wb", compresslevel=6) as f:
+        pickle.dump({"pairs": pairs, "val": val, "held_out_maps": [v[0] for v in val], "lake": None,
+                     "scripted_data": {**describe(spec), "count": count}}, f)
+    frames = sum(len(m) for m, _ in pairs)
+    print(f"exported {len(pairs)} scripted plays ({frames / 3600:.1f} min at 60 fps, {time.time() - t0:.0f} s) and "
+          f"{len(val)} held-out procedural difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB); "
+          f"data {describe(spec)['id']}")
+
+
+def _config(preset: str, overrides: list[str], seed: int, base=None):
+    """The preset's config (or ``base``) with ``field=value`` overrides and the seed."""
     from robosaber.generator import GeneratorConfig, tiny
 
-    cfg = tiny() if preset == "tiny" else GeneratorConfig()
+    cfg = base if base is not None else tiny() if preset == "tiny" else GeneratorConfig()
     changes = {}
     for o in overrides:
         k, v = o.split("=", 1)
@@ -68,7 +100,7 @@ def _config(preset: str, overrides: list[str], seed: int):
 
 
 def train_cmd(a) -> None:
-    from robosaber.generator import WindowStream, load_generator, train
+    from robosaber.generator import GeneratorConfig, WindowStream, load_generator, train
     from robosaber.generator.infer import play
     from robosaber.generator.ts_scorer import TorchSaberScorer
     from robosaber.torchsaber.simulate import play_scores
@@ -84,6 +116,12 @@ def train_cmd(a) -> None:
         for p in Path(a.resume_from).glob("*"):
             shutil.copy(p, out / p.name)
     stream = WindowStream(corpus["pairs"], cfg, seed=cfg.seed)
+    init = None
+    if a.init_from:
+        init_state = load_weights(a.init_from, map_location="cpu")
+        init = init_state["model"]
+        cfg = _config(a.preset, a.set or [], a.seed, base=GeneratorConfig.from_dict(init_state["config"], source=a.init_from))
+        stream = WindowStream(corpus["pairs"], cfg, seed=cfg.seed)
     done = max([int(p.stem.split("_")[1]) for p in out.glob("step_*.pt")], default=0)
     print(f"{len(corpus['pairs'])} recordings, {len(corpus['val'])} held-out difficulties; resuming at step {done}; "
           f"device {a.device}", flush=True)
@@ -92,7 +130,7 @@ def train_cmd(a) -> None:
     while time.time() - t_start < a.seconds and done < a.max_steps:
         target = min(done + a.chunk_steps, a.max_steps)
         res = train(cfg.replace(checkpoint_every=a.chunk_steps, log_every=max(a.chunk_steps // 5, 1)), stream,
-                    checkpoint_dir=out, resume=True, max_steps=target, device=a.device)
+                    checkpoint_dir=out, resume=True, max_steps=target, device=a.device, init_weights=init)
         done = res.step
         metrics = res.metrics
         last = {k: v for m in metrics for k, v in m.items()}
@@ -134,11 +172,17 @@ def main() -> None:
     e.add_argument("--out", required=True)
     e.add_argument("--holdout-maps", type=int, default=2)
     e.add_argument("--seed", type=int, default=0)
+    x = sub.add_parser("export-scripted", help="a corpus of scripted plays on procedural maps")
+    x.add_argument("--out", required=True)
+    x.add_argument("--count", type=int, default=300)
+    x.add_argument("--seed", type=int, default=0)
+    x.add_argument("--duration", type=float, default=40.0)
     t = sub.add_parser("train")
     t.add_argument("--corpus", required=True)
     t.add_argument("--out", required=True)
     t.add_argument("--resume-from", default=None, help="folder with an earlier run's step_*.pt")
     t.add_argument("--preset", choices=("tiny", "paper"), default="paper")
+    t.add_argument("--init-from", default=None, help="fine-tune: start from these weights (their config; --set lr/segments_per_batch apply)")
     t.add_argument("--set", action="append", help="generator config field=value (repeatable)")
     t.add_argument("--seconds", type=float, default=420.0)
     t.add_argument("--max-steps", type=int, default=1_000_000)
@@ -151,6 +195,8 @@ def main() -> None:
     a = ap.parse_args()
     if a.cmd == "export":
         export(a.lake, a.out, a.holdout_maps, a.seed)
+    elif a.cmd == "export-scripted":
+        export_scripted(a.out, a.count, a.seed, a.duration)
     else:
         train_cmd(a)
 

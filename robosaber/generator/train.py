@@ -157,6 +157,7 @@ def train(
     max_steps: int = 1000,
     device: str | torch.device = "cpu",
     on_log: Callable[[dict[str, float]], None] | None = None,
+    init_weights: dict | None = None,
 ) -> TrainResult:
     """Train a :class:`Generator` for ``max_steps`` optimiser steps (total, counting resumed ones).
 
@@ -165,12 +166,16 @@ def train(
     ``{step, loss, recon, match, ss_prob, windows, wall_s}`` is logged (and passed to ``on_log``);
     every ``val_every`` steps ``val_fn(model, step)`` adds ``val_*`` keys (e.g. a held-out
     TorchSaber score). With ``checkpoint_dir``, checkpoints are written every ``checkpoint_every``
-    steps and at the end; ``resume`` continues from the latest one there.
+    steps and at the end; ``resume`` continues from the latest one there. ``init_weights`` (a model
+    state dict of the same config) starts a fresh run from those weights (fine-tuning); a resumed
+    run ignores it.
     """
     device = torch.device(device)
     ckdir = Path(checkpoint_dir) if checkpoint_dir is not None else None
     torch.manual_seed(config.seed)
     model = Generator(config).to(device)
+    if init_weights is not None:
+        model.load_state_dict(init_weights)
     opt = torch.optim.AdamW(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
     gen = torch.Generator(device=device)
     gen.manual_seed(config.seed + 1)

@@ -1,0 +1,134 @@
+"""Candidate selection that plays like a player (issue 18): the game-rule scorer, rescue draws,
+two-chunk planning, the per-row mistake report, and the scripted-play training stream."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("robosaber.torchsaber.simulate", reason="TorchSaber (robosaber.torchsaber) is not importable")
+
+from robosaber.generator.config import tiny  # noqa: E402
+from robosaber.generator.evaluate import mistake_report, slice_difficulty  # noqa: E402
+from robosaber.generator.infer import Selection, play  # noqa: E402
+from robosaber.generator.model import Generator  # noqa: E402
+from robosaber.generator.scorer import CandidateBatch, CandidateScores, ProximityScorer  # noqa: E402
+from robosaber.generator.ts_scorer import PlayerScorer  # noqa: E402
+
+from conftest import make_difficulty  # noqa: E402
+from test_generator_infer import _sweep  # noqa: E402
+
+
+def _one_note_map():
+    d = make_difficulty(duration_s=1.0, bombs=False)
+    d.notes.time_s[:] = [0.5 + 7 / 60.0]  # inside the chunk starting at 0.5 s
+    d.notes.lane[:], d.notes.layer[:], d.notes.colour[:], d.notes.direction[:] = 2, 1, 1, 1  # blue, down
+    for f in ("beat", "angle", "scoring_type", "kind", "note_id"):
+        setattr(d.notes, f, getattr(d.notes, f)[:1])
+    d.walls.time_s[:] = [10.0]
+    return d
+
+
+def test_player_scorer_penalises_a_due_note_left_uncut():
+    d = _one_note_map()
+    z_note = 1.27
+    down, up, far = _sweep(z_note + 0.45, z_note - 0.45), _sweep(z_note - 0.45, z_note + 0.45), _sweep(z_note + 1.5, z_note + 1.2)
+    frames = torch.stack([down, up, far])[None].float()
+    sc = PlayerScorer.from_generator_config(tiny(), backend="reference", prep_weight=0.0)
+    sc.prepare([d], torch.device("cpu"))
+    out = sc(CandidateBatch(frames=frames, context=frames[:, 0, :1], t0_s=torch.tensor([0.5], dtype=torch.float64),
+                            fps=60.0, dead=torch.zeros(1, 1, dtype=torch.bool)))
+    assert out.mistakes is not None and out.mistakes.shape == (1, 3)
+    assert out.mistakes[0, 0] == 0 and bool(out.hit[0, 0, 0])  # the down swing cuts it well
+    assert out.mistakes[0, 2] == 1 and not bool(out.hit[0, 2, 0])  # far above: a miss
+    assert out.mistakes[0, 1] >= 1  # wrong direction: a bad cut under the game rules
+    assert out.reward[0, 0] > out.reward[0, 1] and out.reward[0, 0] > out.reward[0, 2]
+    # the note already cut is no longer due
+    out = sc(CandidateBatch(frames=frames, context=frames[:, 0, :1], t0_s=torch.tensor([0.5], dtype=torch.float64),
+                            fps=60.0, dead=torch.ones(1, 1, dtype=torch.bool)))
+    assert (out.mistakes == 0).all()
+
+
+class _Mistaken(ProximityScorer):
+    """The proximity scorer reporting ``mistakes`` everywhere (``always``) or nowhere."""
+
+    def __init__(self, always: bool) -> None:
+        super().__init__()
+        self.always = always
+        self.calls = 0
+
+    def __call__(self, batch: CandidateBatch) -> CandidateScores:
+        self.calls += 1
+        out = super().__call__(batch)
+        out.mistakes = torch.full_like(out.reward, 1.0 if self.always else 0.0)
+        return out
+
+
+@pytest.fixture(scope="module")
+def model() -> Generator:
+    torch.manual_seed(0)
+    return Generator(tiny()).eval()
+
+
+def test_rescue_draws_only_while_the_best_candidate_makes_mistakes(model):
+    d = make_difficulty(duration_s=2.0)
+    never, always = _Mistaken(False), _Mistaken(True)
+    calm = play(model, d, n_candidates=4, seed=1, scorer=never, selection=Selection(rescue_rounds=3))
+    assert (calm.rescue_draws == 0).all() and never.calls == len(calm.chosen)
+    busy = play(model, d, n_candidates=4, seed=1, scorer=always, selection=Selection(rescue_rounds=3))
+    assert (busy.rescue_draws == 3).all() and always.calls == 4 * len(busy.chosen)
+    assert busy.chosen.max() < 4 * 4  # indices count over all draws
+    again = play(model, d, n_candidates=4, seed=1, scorer=_Mistaken(True), selection=Selection(rescue_rounds=3))
+    assert np.array_equal(busy.motion.pos, again.motion.pos)  # deterministic by seed
+    # without mistakes reported, the paper's loop is unchanged by the rescue option
+    plain = play(model, d, n_candidates=4, seed=1, scorer=ProximityScorer())
+    assert np.array_equal(plain.motion.pos, calm.motion.pos)
+
+
+def test_planning_scores_each_top_candidate_with_a_continuation(model):
+    d = make_difficulty(duration_s=2.0)
+    sc = _Mistaken(False)
+    res = play(model, d, n_candidates=6, seed=2, scorer=sc, selection=Selection(plan_top=3, plan_candidates=4))
+    assert sc.calls == (1 + 3) * len(res.chosen)  # one draw + one continuation per top candidate
+    assert (res.chosen < 6).all() and len(res.motion) == 1 + 16 * len(res.chosen)
+
+
+def test_mistake_report_counts_rows_and_times():
+    d = make_difficulty(duration_s=4.0)
+    n = len(d.notes)
+    outcome = np.full(n, 1, np.int8)
+    outcome[[0, 3]] = 3  # misses
+    outcome[5] = 4  # never cut
+    outcome[6] = 2  # bad cut
+    rep = mistake_report(d, {"outcome": outcome[None], "fail_time": np.array([np.nan])})
+    assert sum(r["notes"] for r in rep["rows"].values()) == n
+    assert sum(r["miss"] for r in rep["rows"].values()) == 3 and sum(r["bad"] for r in rep["rows"].values()) == 1
+    assert rep["miss_times_s"] == sorted(round(float(d.notes.time_s[i]), 3) for i in (0, 3, 5))
+    assert rep["bad_times_s"] == [round(float(d.notes.time_s[6]), 3)] and rep["fail_time_s"] is None
+    layer0 = rep["rows"]["bottom"]
+    assert layer0["notes"] == int((d.notes.layer == 0).sum())
+
+
+def test_slice_difficulty_keeps_only_objects_in_range():
+    d = make_difficulty(duration_s=6.0)
+    s = slice_difficulty(d, 2.0, 4.0)
+    assert len(s.notes) and ((s.notes.time_s >= 2.0) & (s.notes.time_s < 4.0)).all()
+    assert len(s.notes.lane) == len(s.notes.time_s) == len(s.notes.direction)
+    assert list(s.bombs.time_s) == [2.75] and len(s.walls) == 1
+
+
+def test_scripted_stream_is_deterministic_and_reaches_expert_plus_densities():
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, item_params, scripted_pair
+
+    spec = ScriptedDataSpec(seed=3, duration_s=12.0, difficulties=("ExpertPlus",), difficulty_weights=(1.0,),
+                            skills=("expert",), skill_weights=(1.0,))
+    m1, d1, p1 = scripted_pair(spec, 0)
+    m2, d2, _ = scripted_pair(spec, 0)
+    assert np.array_equal(m1.pos, m2.pos) and np.array_equal(d1.notes.time_s, d2.notes.time_s)
+    assert item_params(spec, 1) != p1  # another item, another map
+    assert p1["difficulty"] == "ExpertPlus" and 5.5 <= p1["nps"] <= 9.5
+    span = d1.notes.time_s.max() - d1.notes.time_s.min()
+    assert len(d1.notes) / span > 4.5  # dense: real Expert+ territory
+    assert m1.t0 <= d1.notes.time_s.min() and m1.t0 + len(m1) / m1.fps >= d1.notes.time_s.max()
+    assert describe(spec)["id"] != describe(ScriptedDataSpec(seed=4))["id"]
