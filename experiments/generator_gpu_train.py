@@ -40,7 +40,6 @@ import numpy as np
 import torch
 
 
-
 def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
     from pipeline.lake import Lake
     from robosaber.formats.maps import read_map
