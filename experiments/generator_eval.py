@@ -237,7 +237,12 @@ def plot_lookahead(rows: list[dict], methods: list[str], path: Path, title: str)
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--model", default="models/generator", help="weights file or folder")
-    ap.add_argument("--maps", nargs="+", required=True, help="map folders or zips (held out from training)")
+    ap.add_argument("--maps", nargs="*", default=[], help="map folders or zips (held out from training)")
+    ap.add_argument("--procedural-seed", type=int, default=None,
+                    help="also play the held-out procedural difficulties of this scripted-data seed (one per difficulty, 60 s)")
+    ap.add_argument("--scorer", default="torchsaber", choices=("torchsaber", "player"), help="candidate scorer")
+    ap.add_argument("--rescue", type=int, default=0, help="rescue rounds (Selection.rescue_rounds)")
+    ap.add_argument("--plan-top", type=int, default=0, help="two-chunk planning over this many candidates")
     ap.add_argument("--hardest", type=int, default=0, help="only the N hardest Standard difficulties per map (0: all)")
     ap.add_argument("--candidates", type=int, nargs="+", default=[64], help="candidate counts to compare")
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
@@ -267,6 +272,13 @@ def main() -> None:
         ds = sorted((d for d in bm.difficulties if d.characteristic == "Standard"), key=lambda d: -d.rank)
         ds = ds[: args.hardest] if args.hardest else ds
         diffs.extend((Path(m).name, d) for d in ds)
+    if args.procedural_seed is not None:
+        from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties
+
+        diffs.extend(held_out_difficulties(ScriptedDataSpec(seed=args.procedural_seed)))
+    from robosaber.generator.infer import Selection
+
+    sel = Selection(rescue_rounds=args.rescue, plan_top=args.plan_top)
     rows = []
     t_all = time.perf_counter()
     for name, d in diffs:
@@ -275,7 +287,8 @@ def main() -> None:
         for la in lookaheads:
             for n in args.candidates:
                 for seed in args.seeds:
-                    s, _, g = play_map(model, d, lookahead_s=la, n_candidates=n, seed=seed, device=args.device)
+                    s, _, g = play_map(model, d, lookahead_s=la, n_candidates=n, seed=seed, device=args.device,
+                                       scorer=args.scorer, selection=sel)
                     rows.append(_row(gen_method(n), label, s, seed, la, s["wall_time_s"], row_misses(d, g)))
             if not args.no_argmax:
                 s, _, g = play_map(model, d, lookahead_s=la, argmax=True, device=args.device)

@@ -63,18 +63,12 @@ def export_scripted(out: str, count: int, seed: int, duration_s: float) -> None:
     """A corpus of ``count`` scripted plays on procedural maps (``robosaber.generator.scripted_data``)
     and one held-out procedural difficulty per difficulty name (another seed), same layout as
     :func:`export`."""
-    import dataclasses
-
-    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, item_params, procedural_difficulty, scripted_pairs
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, held_out_difficulties, scripted_pairs
 
     spec = ScriptedDataSpec(seed=seed, duration_s=duration_s)
     t0 = time.time()
     pairs = list(scripted_pairs(spec, 0, count))
-    val = []
-    for name in spec.difficulties:
-        vs = dataclasses.replace(spec, seed=seed + 10_000, difficulties=(name,), difficulty_weights=(1.0,))
-        p = item_params(vs, 0)
-        val.append((f"procedural-{p['map_seed']}/Standard/{name}", procedural_difficulty(p, 60.0)))
+    val = held_out_difficulties(spec)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(out, "wb", compresslevel=6) as f:
         pickle.dump({"pairs": pairs, "val": val, "held_out_maps": [v[0] for v in val], "lake": None,

@@ -25,6 +25,9 @@ import typer
 from pipeline.cli import app, console, out
 from pipeline.richtext import esc
 
+#: Candidate selection of ``robosaber play`` (issue 18: measured in models/generator/MODEL_CARD.md).
+DEFAULT_SCORER = "player"
+DEFAULT_RESCUE = 2
 #: The model shipped with the repository.
 SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "generator"
 WEIGHTS_NAME = "generator.pt"
@@ -107,7 +110,7 @@ def play_map(
     seed: int = 0,
     argmax: bool = False,
     device: str = "cpu",
-    scorer: str = "torchsaber",
+    scorer: str = DEFAULT_SCORER,
     selection=None,
     start_s: float = 0.0,
     end_s: float | None = None,
@@ -183,7 +186,9 @@ def play(
     as_json: bool = typer.Option(False, "--json", help="print one JSON object"),
     out_path: Optional[Path] = typer.Option(None, "--out", help="write the play as a judged XROR replay"),
     device: str = typer.Option("cpu", "--device", help="cpu | cuda"),
-    scorer: str = typer.Option("torchsaber", "--scorer", help="candidate scorer: torchsaber | proximity"),
+    scorer: str = typer.Option(DEFAULT_SCORER, "--scorer", help="candidate scorer: player | torchsaber | proximity"),
+    rescue: int = typer.Option(DEFAULT_RESCUE, "--rescue", help="rescue rounds: redraw while the best candidate makes a mistake"),
+    plan_top: int = typer.Option(0, "--plan-top", help="two-chunk planning over this many best candidates (0: off)"),
 ) -> None:
     """Play a whole map with the kinematic generator; print TorchSaber and game-rule scores."""
     from rich.table import Table
@@ -193,8 +198,11 @@ def play(
     if device not in ("cpu", "cuda"):
         console.print(f"[red]error:[/red] --device must be cpu or cuda, not {esc(repr(device))}")
         raise typer.Exit(2)
-    if scorer not in ("torchsaber", "proximity"):
-        console.print(f"[red]error:[/red] --scorer must be torchsaber or proximity, not {esc(repr(scorer))}")
+    if scorer not in ("player", "torchsaber", "proximity"):
+        console.print(f"[red]error:[/red] --scorer must be player, torchsaber or proximity, not {esc(repr(scorer))}")
+        raise typer.Exit(2)
+    if rescue < 0 or plan_top < 0:
+        console.print("[red]error:[/red] --rescue and --plan-top must be >= 0")
         raise typer.Exit(2)
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
@@ -216,8 +224,11 @@ def play(
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2)
+    from robosaber.generator.infer import Selection
+
     summary, res, game = play_map(
-        model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer
+        model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer,
+        selection=Selection(rescue_rounds=rescue, plan_top=plan_top),
     )
     summary = {
         "map": bm.song_name,
@@ -226,13 +237,15 @@ def play(
         "characteristic": diff.characteristic,
         "model_version": version,
         "scorer": scorer,
+        "rescue_rounds": rescue,
+        "plan_top": plan_top,
         **summary,
     }
     if out_path is not None:
         from robosaber.formats.xror import write_xror
         from robosaber.synthetic.judge import judged_recording
 
-        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead]).encode()).hexdigest()[:20]
+        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead, scorer, rescue, plan_top]).encode()).hexdigest()[:20]
         rec = judged_recording(
             res.motion, diff, game,
             map_hash=bm.hash, song_name=bm.song_name, mapper=bm.mapper,
@@ -248,5 +261,11 @@ def play(
     t.add_column("quantity")
     t.add_column("value")
     for k, v in summary.items():
+        if k == "mistakes":
+            for row, r in v["rows"].items():
+                t.add_row(f"misses {row} row", f"{r['miss']} of {r['notes']} (bad cuts {r['bad']})")
+            t.add_row("first misses at (s)", esc(", ".join(f"{x:.2f}" for x in v["miss_times_s"][:12]) or "-"))
+            t.add_row("energy ran out at (s)", "-" if v["fail_time_s"] is None else f"{v['fail_time_s']:.2f}")
+            continue
         t.add_row(k, f"{v:.4f}" if isinstance(v, float) else esc(v))
     out.print(t)

@@ -109,6 +109,17 @@ def procedural_difficulty(p: dict, duration_s: float) -> Difficulty:
         return read_map(folder).difficulty(p["difficulty"])
 
 
+def held_out_difficulties(spec: ScriptedDataSpec, duration_s: float = 60.0, offset: int = 10_000) -> list[tuple[str, Difficulty]]:
+    """One procedural difficulty per name of ``spec.difficulties``, drawn with seed ``spec.seed +
+    offset`` (maps the stream of ``spec`` never yields): ``(label, difficulty)``."""
+    out = []
+    for name in spec.difficulties:
+        vs = dataclasses.replace(spec, seed=spec.seed + offset, difficulties=(name,), difficulty_weights=(1.0,))
+        p = item_params(vs, 0)
+        out.append((f"procedural-{p['map_seed']}/Standard/{name}", procedural_difficulty(p, duration_s)))
+    return out
+
+
 def scripted_pair(spec: ScriptedDataSpec, index: int) -> tuple[Motion3p, Difficulty, dict]:
     """Item ``index``: ``(motion, difficulty, parameters)``."""
     from robosaber.players.player import play

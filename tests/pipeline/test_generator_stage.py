@@ -153,6 +153,9 @@ def test_play_json_prints_scores_and_writes_a_judged_xror(lake, short_map, tmp_p
         assert key in got, key
     assert got["difficulty"] == "Normal" and got["candidates"] == 4
     assert got["good"] + got["bad"] + got["miss"] == got["n_notes"]
+    rows = got["mistakes"]["rows"]  # where the misses happen, per row and time
+    assert sum(r["notes"] for r in rows.values()) == got["n_notes"] and sum(r["miss"] for r in rows.values()) == got["miss"]
+    assert len(got["mistakes"]["miss_times_s"]) == got["miss"] and got["scorer"] == "player"
     rec = read_recording(out)
     assert rec.user_id.startswith("robo-saber-generator-") and rec.map_hash == got["map_hash"] and rec.stored_score == got["stored_score"]
     assert len(rec.notes.event_type) >= got["n_notes"]  # one event per note (plus bombs hit)
