@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from robosaber.generator.config import GeneratorConfig
-from robosaber.generator.infer import map_end_s, play_many
+from robosaber.generator.infer import Selection, map_end_s, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import ProximityScorer
 from benchmarks._common import ResultFile, git_commit, machine_info
@@ -48,6 +48,10 @@ def _load_difficulty(map_path: str | None, duration_s: float, seed: int):
 
 
 def _make_scorer(kind: str, cfg: GeneratorConfig):
+    if kind == "player":
+        from robosaber.generator.ts_scorer import PlayerScorer
+
+        return PlayerScorer.from_generator_config(cfg), "player"
     if kind == "torchsaber":
         try:
             from robosaber.generator.ts_scorer import TorchSaberScorer
@@ -65,7 +69,9 @@ def main() -> None:
     ap.add_argument("--maps", type=int, nargs="+", default=[1], help="rollouts batched per call")
     ap.add_argument("--duration", type=float, default=180.0, help="generated map length (s)")
     ap.add_argument("--map", default=None, help="a map folder or zip instead of a generated map")
-    ap.add_argument("--scorer", choices=("proximity", "torchsaber"), default="proximity")
+    ap.add_argument("--scorer", choices=("proximity", "torchsaber", "player"), default="proximity")
+    ap.add_argument("--rescue", type=int, default=0, help="rescue rounds (robosaber.generator.infer.Selection)")
+    ap.add_argument("--plan-top", type=int, default=0, help="two-chunk planning over this many candidates")
     ap.add_argument("--threads", type=int, default=0, help="torch CPU threads (0 = leave)")
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--model", default=None, help="trained weights file or folder (default: random Table-1 model)")
@@ -104,6 +110,7 @@ def main() -> None:
     print(f"# map: {label}: {len(diff.notes)} notes, {len(diff.bombs)} bombs, {len(diff.walls)} walls, {song_s:.1f} s played, {steps} chunk steps")
     out = ResultFile(args.json, "generator_play", machine_info(str(dev), "robosaber/generator"), append=True)
     print()
+    print(f"# selection: rescue rounds {args.rescue}, plan top {args.plan_top}")
     print("| device | scorer | rollouts | candidates | wall s | ms / step | song s / wall s (all rollouts) | notes cut (rollout 0) |")
     print("|---|---|---|---|---|---|---|---|")
     # warm-up (kernel caches, allocator)
@@ -113,11 +120,12 @@ def main() -> None:
             if dev.type == "cuda":
                 torch.cuda.synchronize(dev)
             t = time.perf_counter()
-            res = play_many(model, [diff] * m, list(range(m)), n_candidates=args.candidates, scorer=scorer, device=dev)
+            res = play_many(model, [diff] * m, list(range(m)), n_candidates=args.candidates, scorer=scorer, device=dev,
+                            selection=Selection(rescue_rounds=args.rescue, plan_top=args.plan_top))
             if dev.type == "cuda":
                 torch.cuda.synchronize(dev)
             wall = time.perf_counter() - t
-            out.add({"device": args.device, "scorer": scorer_name, "model": model_label.rstrip(" ("),
+            out.add({"device": args.device, "scorer": scorer_name, "rescue": args.rescue, "plan_top": args.plan_top, "model": model_label.rstrip(" ("),
                      "parameters_m": sum(p.numel() for p in model.parameters()) / 1e6, "map": label,
                      "song_s": song_s, "notes": len(diff.notes), "rollouts": m, "candidates": args.candidates,
                      "wall_s": wall, "ms_per_step": 1000 * wall / steps, "song_s_per_wall_s": m * song_s / wall,
