@@ -25,11 +25,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from benchmarks._common import ResultFile, git_commit, machine_info
 from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.infer import Selection, map_end_s, play_many
 from robosaber.generator.model import Generator
 from robosaber.generator.scorer import ProximityScorer
-from benchmarks._common import ResultFile, git_commit, machine_info
 
 
 def _load_difficulty(map_path: str | None, duration_s: float, seed: int):
