@@ -1,14 +1,14 @@
 """Experiment: does a short CPU training run leave the game encoder blind to the map (issue 18)?
 
-Trains a fresh generator of a preset (``tiny``, ``demo`` or ``paper``; ``--set field=value`` on top)
+Trains a fresh generator of a preset (``tiny`` or ``paper``; ``--set field=value`` on top)
 for ``--steps`` steps on ``--pairs`` scripted plays of procedural maps
 (``robosaber.generator.scripted_data``), for every seed of ``--seeds``, and prints the map
 dependence of the final model (``robosaber.generator.evaluate.map_dependence``, on the held-out
 procedural difficulties; the stage refuses to ship below ``stages.train_generator.MIN_MAP_DEPENDENCE``),
-its last loss and the wall time. Used to pick the ``demo`` preset (the demo trains 200 steps).
+its last loss and the wall time. Used to pick the demo's training length (``train_generator.max_steps``).
 
-    python -m experiments.generator_collapse --preset tiny --steps 200 --seeds 0 1 2
-    python -m experiments.generator_collapse --preset demo --steps 200 --seeds 0 1 2
+    python -m experiments.generator_collapse --preset tiny --steps 200 --seeds 0 1
+    python -m experiments.generator_collapse --preset tiny --steps 600 --seeds 0 1
 """
 
 from __future__ import annotations
@@ -23,13 +23,12 @@ import torch
 def main() -> None:
     from experiments.generator_gpu_train import _config
     from robosaber.generator import WindowStream, train
-    from robosaber.generator.config import demo
     from robosaber.generator.evaluate import map_dependence
     from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties, scripted_pairs
     from stages.train_generator import MIN_MAP_DEPENDENCE
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--preset", choices=("tiny", "demo", "paper"), default="demo")
+    ap.add_argument("--preset", choices=("tiny", "paper"), default="tiny")
     ap.add_argument("--set", action="append", default=[])
     ap.add_argument("--steps", type=int, default=200)
     ap.add_argument("--pairs", type=int, default=40)
@@ -42,8 +41,7 @@ def main() -> None:
     val = [d for _, d in held_out_difficulties(spec)]
     deps = []
     for seed in a.seeds:
-        base = demo() if a.preset == "demo" else None
-        cfg = _config("tiny" if a.preset == "demo" else a.preset, a.set, seed, base=base)
+        cfg = _config(a.preset, a.set, seed)
         cfg = cfg.replace(val_every=1 << 62, log_every=max(a.steps // 4, 1), checkpoint_every=1 << 62)
         t0 = time.perf_counter()
         res = train(cfg, WindowStream(pairs, cfg, seed=seed), max_steps=a.steps)

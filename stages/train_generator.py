@@ -68,8 +68,10 @@ class TrainGeneratorConfig(StrictModel):
     preset: Literal["tiny", "paper"] = "tiny"
     #: Generator-config fields replacing the preset's, e.g. ``{"d_model": 64, "channels": 32}``.
     overrides: dict[str, int | float | bool | str] = {}
-    #: Optimiser steps in total (resumed steps count).
-    max_steps: int = 200
+    #: Optimiser steps in total (resumed steps count). 600 tiny steps (the demo's default) reach a map
+    #: dependence of 0.09-0.10 on scripted plays; 200 left it at 4e-4-2e-3, a model the stage now
+    #: refuses to ship (``experiments/generator_collapse.py``, models/generator/MODEL_CARD.md).
+    max_steps: int = 600
     device: Literal["cpu", "cuda"] = "cpu"
     seed: int = 0
     #: Maps kept out of training, used for validation.

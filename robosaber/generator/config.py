@@ -171,12 +171,3 @@ def tiny(**changes: Any) -> GeneratorConfig:
     base.update(changes)
     return GeneratorConfig(**base)
 
-
-def demo(**changes: Any) -> GeneratorConfig:
-    """The CPU preset of the demo's short training (issue 18): :func:`tiny` widths, but a matching
-    weight high enough that the game encoder follows the map within the demo's 200 steps (with
-    ``tiny``'s 1e-4 it is still blind then: map dependence about 1e-3, which the stage refuses to
-    ship). Measured with ``experiments/generator_collapse.py`` (models/generator/MODEL_CARD.md)."""
-    base: dict[str, Any] = dict(jsd_weight=1e-2)
-    base.update(changes)
-    return tiny(**base)
