@@ -96,6 +96,10 @@ class PlayerScorer:
     ``wall_weight`` per wall the head enters. ``mistakes`` counts those events (the inference loop
     redraws while the best candidate still makes one). Notes the game rules count as cut (good or
     bad) are marked dead, since that is what consumes a note in the game.
+
+    ``prep_weight`` > 0 also penalises sabers that end a chunk far from their colour's next note
+    (:meth:`_prep_penalty`). Off by default: on King for a Day Expert+ (30-60 s, shipped model) it
+    raised the misses from 21 to 26 at weight 1 (MODEL_CARD.md).
     """
 
     def __init__(
@@ -110,7 +114,7 @@ class PlayerScorer:
         bomb_weight: float = 1.0,
         wall_weight: float = 1.0,
         due_margin_frames: int = 2,
-        prep_weight: float = 1.0,
+        prep_weight: float = 0.0,
         prep_s: float = 0.4,
         prep_slack_m: float = 0.15,
     ) -> None:
