@@ -89,6 +89,12 @@ class TrainGeneratorConfig(StrictModel):
     cache_mb: int = 256
     #: CPU threads (and Ray CPUs) of the training.
     num_cpus: int = 1
+    #: Scripted plays on procedural maps of every difficulty (``robosaber.generator.scripted_data``,
+    #: up to real Expert+ densities) streamed into training beside the lake's recordings; their
+    #: description (spec, seed, count, id) enters the model id and ``generator.json``.
+    scripted_plays: int = 0
+    scripted_seed: int = 0
+    scripted_duration_s: float = 40.0
     #: The final model's map dependence must reach this for its weights to be written
     #: (``generator.pt``); below it the run warns, keeps any earlier weights and records why (the
     #: stage's quarantine table, and ``map_dependence`` / ``shipped`` rows in ``generator_metrics``).
@@ -294,7 +300,8 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
     gen_cfg = generator_config(cfg)
     train_items, val_items, held = select_data(lake, cfg.holdout_maps, cfg.seed)
     versions = {t: lake.table_version(t) for t in INPUT_TABLES}
-    mid = model_id(gen_cfg, versions, cfg.holdout_maps)
+    scripted = scripted_description(cfg)
+    mid = model_id(gen_cfg, {**versions, **({"scripted": scripted["id"]} if scripted else {})}, cfg.holdout_maps)
     return {
         "lake_root": lake.uri,
         "raw_dir": lake.raw_dir,
@@ -314,8 +321,46 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
         "val_difficulties": cfg.val_difficulties,
         "val_candidates": cfg.val_candidates,
         "min_map_dependence": cfg.min_map_dependence,
+        "scripted": scripted,
         "git_commit": git_commit(),
     }
+
+
+def scripted_description(cfg: TrainGeneratorConfig) -> dict | None:
+    """What ``scripted_plays`` adds to the training data (``None`` when nothing): the stream's spec,
+    its id and the count."""
+    if cfg.scripted_plays <= 0:
+        return None
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe
+
+    spec = ScriptedDataSpec(seed=cfg.scripted_seed, duration_s=cfg.scripted_duration_s)
+    d = {**describe(spec), "count": cfg.scripted_plays}
+    d["id"] = f"{d['id']}x{cfg.scripted_plays}"
+    return d
+
+
+class TrainingPairs:
+    """The lake's recordings interleaved with the scripted plays (picklable, re-iterable)."""
+
+    def __init__(self, lake_pairs: "LakeRecordingPairs", scripted: dict | None) -> None:
+        from robosaber.generator.scripted_data import ScriptedDataSpec, ScriptedPairs
+
+        self.lake_pairs = lake_pairs
+        self.scripted = None
+        if scripted:
+            spec = ScriptedDataSpec(seed=scripted["seed"], duration_s=scripted["duration_s"])
+            self.scripted = ScriptedPairs(spec, scripted["count"])
+
+    @property
+    def skipped(self) -> dict[str, str]:
+        return self.lake_pairs.skipped
+
+    def __iter__(self):
+        from robosaber.generator.scripted_data import interleave
+
+        if self.scripted is None:
+            return iter(self.lake_pairs)
+        return interleave(self.lake_pairs, len(self.lake_pairs.items), self.scripted, len(self.scripted))
 
 
 def export_weights(checkpoint: Path, dest: Path, meta: dict) -> Path:
@@ -368,6 +413,11 @@ def final_map_dependence(job: dict, gen_cfg, checkpoint: Path) -> float:
     if not items:
         items = list(dict.fromkeys((src, mode, d) for _, _, src, mode, d in job["train_items"]))[:2]
     diffs = [read_map(raw / src).difficulty(d, c) for src, c, d in items]
+    if not diffs and job.get("scripted"):
+        from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties
+
+        spec = ScriptedDataSpec(seed=job["scripted"]["seed"], duration_s=job["scripted"]["duration_s"])
+        diffs = [d for _, d in held_out_difficulties(spec, duration_s=30.0)[:2]]
     model = Generator(gen_cfg)
     model.load_state_dict(load_weights(checkpoint, map_location="cpu")["model"])
     return map_dependence(model.eval(), diffs)
@@ -396,7 +446,8 @@ def train_job(job: dict, on_log=None) -> dict:
     existing = sorted(ckdir.glob("step_*.pt"))
     if existing:
         resumed = int(existing[-1].stem.split("_")[1])
-    pairs = LakeRecordingPairs(job["lake_root"], job["train_items"], fps=gen_cfg.fps, cache_mb=job["cache_mb"])
+    pairs = TrainingPairs(LakeRecordingPairs(job["lake_root"], job["train_items"], fps=gen_cfg.fps, cache_mb=job["cache_mb"]),
+                          job.get("scripted"))
     t0 = time.perf_counter()
     with torch_threads(job["num_cpus"]):
         result = train(
@@ -438,6 +489,7 @@ def train_job(job: dict, on_log=None) -> dict:
             "generator_config": gen_cfg.to_dict(),
             "data_versions": job["data_versions"],
             "train_recordings": len(job["train_items"]),
+            "scripted_data": job.get("scripted"),
             "holdout_map_hashes": job["holdout_map_hashes"],
             "git_commit": job.get("git_commit"),
             "device": job["device"],
@@ -509,7 +561,7 @@ class TrainGenerator(Stage):
         job = make_job(ctx.lake, cfg)
         mid = job["model_id"]
         ctx.rows_in = len(job["train_items"])
-        if not job["train_items"]:
+        if not job["train_items"] and not job.get("scripted"):
             ctx.write("generator_metrics", pa.Table.from_pylist(old, schema=GENERATOR_METRICS.schema), mode="overwrite")
             ctx.message = "no usable replays outside the held-out maps: nothing trained"
             return
@@ -521,6 +573,9 @@ class TrainGenerator(Stage):
         ctx.write("generator_metrics", pa.Table.from_pylist(rows, schema=GENERATOR_METRICS.schema), mode="overwrite")
         last = {k: v for m in res["metrics"] for k, v in m.items()}
         parts = [f"model {mid} step {res['step']}"]
+        if job.get("scripted"):
+            parts.append(f"{len(job['train_items'])} lake recordings + {job['scripted']['count']} scripted plays "
+                         f"(data {job['scripted']['id']})")
         if res["resumed_from"]:
             parts.append(f"resumed from step {res['resumed_from']}")
         if "loss" in last:

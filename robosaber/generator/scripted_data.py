@@ -138,3 +138,43 @@ def scripted_pairs(spec: ScriptedDataSpec, start: int = 0, count: int | None = N
         motion, d, _ = scripted_pair(spec, i)
         yield motion, d
         i += 1
+
+
+class ScriptedPairs:
+    """Re-iterable ``count`` scripted pairs of ``spec`` (generated on the first pass, then kept in
+    memory: 40 s plays are about 0.2 MB each), for :class:`robosaber.generator.WindowStream`."""
+
+    def __init__(self, spec: ScriptedDataSpec, count: int) -> None:
+        self.spec, self.count = spec, int(count)
+        self._cache: list[tuple[Motion3p, Difficulty]] = []
+
+    def __getstate__(self) -> dict:
+        d = self.__dict__.copy()
+        d["_cache"] = []  # a worker copy regenerates (deterministically)
+        return d
+
+    def __len__(self) -> int:
+        return self.count
+
+    def __iter__(self) -> Iterator[tuple[Motion3p, Difficulty]]:
+        if len(self._cache) == self.count:
+            yield from self._cache
+            return
+        self._cache = []
+        for pair in scripted_pairs(self.spec, 0, self.count):
+            self._cache.append(pair)
+            yield pair
+
+
+def interleave(a, na: int, b, nb: int) -> Iterator:
+    """The ``na`` items of ``a`` and ``nb`` of ``b`` interleaved in proportion, so a shuffle block
+    mixes both (``WindowStream`` shuffles within consecutive blocks only)."""
+    ia, ib = iter(a), iter(b)
+    done_a = done_b = 0
+    while done_a < na or done_b < nb:
+        if done_b >= nb or (done_a < na and done_a * nb <= done_b * na):
+            yield next(ia)
+            done_a += 1
+        else:
+            yield next(ib)
+            done_b += 1

@@ -195,3 +195,16 @@ def test_a_model_that_ignores_the_map_is_not_shipped(lake):
     assert rows["shipped"] == 0.0 and 0.0 <= rows["map_dependence"] < 0.01
     q = _json(lake, f"SELECT reason FROM quarantine WHERE source = 'generator:{mid}'")
     assert q and "map dependence" in q[0]["reason"]
+
+
+def test_scripted_plays_join_the_training_data_and_are_recorded(lake):
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.max_steps=2",
+                  "--set", "train_generator.seed=2", "--set", "train_generator.scripted_plays=3",
+                  "--set", "train_generator.scripted_duration_s=8", "--set", "train_generator.val_every=0")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert "6 lake recordings + 3 scripted plays" in run["message"], run
+    weights = Path(run["message"].split("weights ")[1].strip())
+    meta = json.loads((weights.parent / "generator.json").read_text())
+    assert meta["scripted_data"]["count"] == 3 and meta["scripted_data"]["duration_s"] == 8.0
+    assert meta["train_recordings"] == 6 and meta["scripted_data"]["id"] in run["message"]

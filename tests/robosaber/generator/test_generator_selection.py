@@ -132,3 +132,11 @@ def test_scripted_stream_is_deterministic_and_reaches_expert_plus_densities():
     assert len(d1.notes) / span > 4.5  # dense: real Expert+ territory
     assert m1.t0 <= d1.notes.time_s.min() and m1.t0 + len(m1) / m1.fps >= d1.notes.time_s.max()
     assert describe(spec)["id"] != describe(ScriptedDataSpec(seed=4))["id"]
+
+
+def test_interleave_mixes_two_streams_in_proportion():
+    from robosaber.generator.scripted_data import interleave
+
+    got = list(interleave(["a"] * 2, 2, ["b"] * 6, 6))
+    assert sorted(got) == ["a"] * 2 + ["b"] * 6 and got.index("a") < 2 and got[4:].count("a") == 1
+    assert list(interleave([], 0, [1, 2], 2)) == [1, 2]
