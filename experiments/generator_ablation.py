@@ -200,7 +200,8 @@ def main() -> None:
             for label, d in diffs:
                 a, _, _ = play_map(model, d, lookahead_s=args.lookahead, argmax=True, device=args.device)
                 for es in args.eval_seeds:
-                    s, _, _ = play_map(model, d, lookahead_s=args.lookahead, n_candidates=args.candidates, seed=es, device=args.device)
+                    s, _, _ = play_map(model, d, lookahead_s=args.lookahead, n_candidates=args.candidates, seed=es, device=args.device,
+                                      scorer="torchsaber")
                     rows.append({"variant": name, "train_seed": seed, "eval_seed": es, "map": label, "ts_cand": s["ts_score"],
                                  "score_cand": s["simulated_score"] / s["max_score"] if s.get("max_score") else float("nan"),
                                  "ts_argmax": a["ts_score"]})
