@@ -43,7 +43,6 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
 from experiments.generator_eval import game_dependence, machine_lines, sem
 from pipeline.commands_generator import load_model, play_map
 

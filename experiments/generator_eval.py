@@ -44,9 +44,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
-from pipeline.commands_generator import load_model, play_map, score_play
 from benchmarks._common import git_commit
+from pipeline.commands_generator import load_model, play_map, score_play
 
 EXPERT = "scripted expert"
 ARGMAX = "argmax"
