@@ -9,15 +9,15 @@ import torch
 
 pytest.importorskip("robosaber.torchsaber.simulate", reason="TorchSaber (robosaber.torchsaber) is not importable")
 
+from conftest import make_difficulty  # noqa: E402
+from test_generator_infer import _sweep  # noqa: E402
+
 from robosaber.generator.config import tiny  # noqa: E402
 from robosaber.generator.evaluate import mistake_report, slice_difficulty  # noqa: E402
 from robosaber.generator.infer import Selection, play  # noqa: E402
 from robosaber.generator.model import Generator  # noqa: E402
 from robosaber.generator.scorer import CandidateBatch, CandidateScores, ProximityScorer  # noqa: E402
 from robosaber.generator.ts_scorer import PlayerScorer  # noqa: E402
-
-from conftest import make_difficulty  # noqa: E402
-from test_generator_infer import _sweep  # noqa: E402
 
 
 def _one_note_map():
