@@ -53,10 +53,12 @@ CADENCE_FIELDS = ("log_every", "val_every", "checkpoint_every", "keep_checkpoint
 WEIGHTS_NAME = "generator.pt"
 META_NAME = "generator.json"
 RESULT_NAME = "result.json"
-#: Below this ``val_map_dependence`` the game encoder does not follow the map: early in training
-#: (the demo's 200 tiny steps: 4e-4) or collapsed onto the pose history for good (4e-6 at 3000
-#: steps); healthy tiny models reach 0.1-0.2 by 1500 steps.
-MIN_MAP_DEPENDENCE = 1e-3
+#: Below this map dependence (``robosaber.generator.evaluate.map_dependence`` of the final model)
+#: the game encoder does not follow the map: early in training (the demo's 200 tiny steps: 4e-4 to
+#: 1.4e-3) or collapsed onto the pose history for good (4e-6 at 3000 steps); healthy models reach
+#: 0.1-0.2 (the shipped one: see its model card). Such a model is not shipped (issue 18).
+MIN_MAP_DEPENDENCE = 1e-2
+REFUSED_NAME = "refused.json"
 
 
 class TrainGeneratorConfig(StrictModel):
@@ -66,8 +68,10 @@ class TrainGeneratorConfig(StrictModel):
     preset: Literal["tiny", "paper"] = "tiny"
     #: Generator-config fields replacing the preset's, e.g. ``{"d_model": 64, "channels": 32}``.
     overrides: dict[str, int | float | bool | str] = {}
-    #: Optimiser steps in total (resumed steps count).
-    max_steps: int = 200
+    #: Optimiser steps in total (resumed steps count). 600 tiny steps (the demo's default) reach a map
+    #: dependence of 0.09-0.10 on scripted plays; 200 left it at 4e-4-2e-3, a model the stage now
+    #: refuses to ship (``experiments/generator_collapse.py``, models/generator/MODEL_CARD.md).
+    max_steps: int = 600
     device: Literal["cpu", "cuda"] = "cpu"
     seed: int = 0
     #: Maps kept out of training, used for validation.
@@ -85,6 +89,17 @@ class TrainGeneratorConfig(StrictModel):
     cache_mb: int = 256
     #: CPU threads (and Ray CPUs) of the training.
     num_cpus: int = 1
+    #: Scripted plays on procedural maps of every difficulty (``robosaber.generator.scripted_data``,
+    #: up to real Expert+ densities) streamed into training beside the lake's recordings; their
+    #: description (spec, seed, count, id) enters the model id and ``generator.json``.
+    scripted_plays: int = 0
+    scripted_seed: int = 0
+    scripted_duration_s: float = 40.0
+    #: The final model's map dependence must reach this for its weights to be written
+    #: (``generator.pt``); below it the run warns, keeps any earlier weights and records why (the
+    #: stage's quarantine table, and ``map_dependence`` / ``shipped`` rows in ``generator_metrics``).
+    #: 0 ships whatever was trained.
+    min_map_dependence: float = MIN_MAP_DEPENDENCE
     launcher: Literal["task", "ray_train"] = "task"
 
 
@@ -285,7 +300,8 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
     gen_cfg = generator_config(cfg)
     train_items, val_items, held = select_data(lake, cfg.holdout_maps, cfg.seed)
     versions = {t: lake.table_version(t) for t in INPUT_TABLES}
-    mid = model_id(gen_cfg, versions, cfg.holdout_maps)
+    scripted = scripted_description(cfg)
+    mid = model_id(gen_cfg, {**versions, **({"scripted": scripted["id"]} if scripted else {})}, cfg.holdout_maps)
     return {
         "lake_root": lake.uri,
         "raw_dir": lake.raw_dir,
@@ -304,8 +320,47 @@ def make_job(lake, cfg: TrainGeneratorConfig) -> dict:
         "val_every": cfg.val_every,
         "val_difficulties": cfg.val_difficulties,
         "val_candidates": cfg.val_candidates,
+        "min_map_dependence": cfg.min_map_dependence,
+        "scripted": scripted,
         "git_commit": git_commit(),
     }
+
+
+def scripted_description(cfg: TrainGeneratorConfig) -> dict | None:
+    """What ``scripted_plays`` adds to the training data (``None`` when nothing): the stream's spec,
+    its id and the count."""
+    if cfg.scripted_plays <= 0:
+        return None
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe
+
+    spec = ScriptedDataSpec(seed=cfg.scripted_seed, duration_s=cfg.scripted_duration_s)
+    d = {**describe(spec), "count": cfg.scripted_plays}
+    d["id"] = f"{d['id']}x{cfg.scripted_plays}"
+    return d
+
+
+class TrainingPairs:
+    """The lake's recordings interleaved with the scripted plays (picklable, re-iterable)."""
+
+    def __init__(self, lake_pairs: "LakeRecordingPairs", scripted: dict | None) -> None:
+        from robosaber.generator.scripted_data import ScriptedDataSpec, ScriptedPairs
+
+        self.lake_pairs = lake_pairs
+        self.scripted = None
+        if scripted:
+            spec = ScriptedDataSpec(seed=scripted["seed"], duration_s=scripted["duration_s"])
+            self.scripted = ScriptedPairs(spec, scripted["count"])
+
+    @property
+    def skipped(self) -> dict[str, str]:
+        return self.lake_pairs.skipped
+
+    def __iter__(self):
+        from robosaber.generator.scripted_data import interleave
+
+        if self.scripted is None:
+            return iter(self.lake_pairs)
+        return interleave(self.lake_pairs, len(self.lake_pairs.items), self.scripted, len(self.scripted))
 
 
 def export_weights(checkpoint: Path, dest: Path, meta: dict) -> Path:
@@ -346,6 +401,28 @@ def _val_fn(job: dict, gen_cfg):
     )
 
 
+def final_map_dependence(job: dict, gen_cfg, checkpoint: Path) -> float:
+    """Map dependence of a checkpoint on the held-out difficulties (else the first training maps)."""
+    from robosaber.formats.maps import read_map
+    from robosaber.generator import Generator
+    from robosaber.generator.evaluate import map_dependence
+    from robosaber.weights import load_weights
+
+    raw = Path(job["raw_dir"])
+    items = [(src, c, d) for src, c, d in job["val_items"][: max(job["val_difficulties"], 1)]]
+    if not items:
+        items = list(dict.fromkeys((src, mode, d) for _, _, src, mode, d in job["train_items"]))[:2]
+    diffs = [read_map(raw / src).difficulty(d, c) for src, c, d in items]
+    if not diffs and job.get("scripted"):
+        from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties
+
+        spec = ScriptedDataSpec(seed=job["scripted"]["seed"], duration_s=job["scripted"]["duration_s"])
+        diffs = [d for _, d in held_out_difficulties(spec, duration_s=30.0)[:2]]
+    model = Generator(gen_cfg)
+    model.load_state_dict(load_weights(checkpoint, map_location="cpu")["model"])
+    return map_dependence(model.eval(), diffs)
+
+
 def train_job(job: dict, on_log=None) -> dict:
     """Train in this process (a Ray worker or the driver); see the module docstring.
 
@@ -369,7 +446,8 @@ def train_job(job: dict, on_log=None) -> dict:
     existing = sorted(ckdir.glob("step_*.pt"))
     if existing:
         resumed = int(existing[-1].stem.split("_")[1])
-    pairs = LakeRecordingPairs(job["lake_root"], job["train_items"], fps=gen_cfg.fps, cache_mb=job["cache_mb"])
+    pairs = TrainingPairs(LakeRecordingPairs(job["lake_root"], job["train_items"], fps=gen_cfg.fps, cache_mb=job["cache_mb"]),
+                          job.get("scripted"))
     t0 = time.perf_counter()
     with torch_threads(job["num_cpus"]):
         result = train(
@@ -384,6 +462,25 @@ def train_job(job: dict, on_log=None) -> dict:
         )
     if result.checkpoint is None:
         raise RuntimeError(f"training ended without a checkpoint in {ckdir}")
+    dep = final_map_dependence(job, gen_cfg, result.checkpoint)
+    floor = float(job.get("min_map_dependence", MIN_MAP_DEPENDENCE))
+    out = {
+        "step": result.step,
+        "resumed_from": resumed,
+        "metrics": result.metrics + [{"step": result.step, "map_dependence": dep, "shipped": float(dep >= floor)}],
+        "checkpoint": str(result.checkpoint),
+        "skipped": pairs.skipped,
+        "train_wall_s": time.perf_counter() - t0,
+        "map_dependence": dep,
+    }
+    if dep < floor:
+        out["weights"] = None
+        out["refused"] = (f"map dependence {dep:.3g} < {floor:g}: the game encoder ignores the map (collapsed or "
+                          f"undertrained); generator.pt not written, earlier weights kept")
+        (ckdir / REFUSED_NAME).write_text(json.dumps({"step": result.step, "reason": out["refused"]}) + "\n")
+        (ckdir / RESULT_NAME).write_text(json.dumps(out, default=str))
+        return out
+    (ckdir / REFUSED_NAME).unlink(missing_ok=True)
     weights = export_weights(
         result.checkpoint,
         ckdir / WEIGHTS_NAME,
@@ -392,20 +489,14 @@ def train_job(job: dict, on_log=None) -> dict:
             "generator_config": gen_cfg.to_dict(),
             "data_versions": job["data_versions"],
             "train_recordings": len(job["train_items"]),
+            "scripted_data": job.get("scripted"),
             "holdout_map_hashes": job["holdout_map_hashes"],
             "git_commit": job.get("git_commit"),
             "device": job["device"],
+            "map_dependence": dep,
         },
     )
-    out = {
-        "step": result.step,
-        "resumed_from": resumed,
-        "metrics": result.metrics,
-        "checkpoint": str(result.checkpoint),
-        "weights": str(weights),
-        "skipped": pairs.skipped,
-        "train_wall_s": time.perf_counter() - t0,
-    }
+    out["weights"] = str(weights)
     (ckdir / RESULT_NAME).write_text(json.dumps(out, default=str))
     return out
 
@@ -470,7 +561,7 @@ class TrainGenerator(Stage):
         job = make_job(ctx.lake, cfg)
         mid = job["model_id"]
         ctx.rows_in = len(job["train_items"])
-        if not job["train_items"]:
+        if not job["train_items"] and not job.get("scripted"):
             ctx.write("generator_metrics", pa.Table.from_pylist(old, schema=GENERATOR_METRICS.schema), mode="overwrite")
             ctx.message = "no usable replays outside the held-out maps: nothing trained"
             return
@@ -482,15 +573,21 @@ class TrainGenerator(Stage):
         ctx.write("generator_metrics", pa.Table.from_pylist(rows, schema=GENERATOR_METRICS.schema), mode="overwrite")
         last = {k: v for m in res["metrics"] for k, v in m.items()}
         parts = [f"model {mid} step {res['step']}"]
+        if job.get("scripted"):
+            parts.append(f"{len(job['train_items'])} lake recordings + {job['scripted']['count']} scripted plays "
+                         f"(data {job['scripted']['id']})")
         if res["resumed_from"]:
             parts.append(f"resumed from step {res['resumed_from']}")
         if "loss" in last:
             parts.append(f"loss {last['loss']:.4f}")
         if "val_ts" in last:
             parts.append(f"held-out ts {last['val_ts']:.4f}")
-        if "val_map_dependence" in last:
-            dep = last["val_map_dependence"]
-            parts.append(f"map dependence {dep:.3g}" + (
-                " (WARNING: the game encoder does not follow the map: train longer, or with another seed if it stays)" if dep < MIN_MAP_DEPENDENCE else ""))
-        parts.append(f"weights {res['weights']}")
+        dep = res.get("map_dependence", last.get("val_map_dependence"))
+        if dep is not None:
+            parts.append(f"map dependence {dep:.3g}")
+        if res.get("refused"):
+            ctx.quarantine(f"generator:{mid}", res["refused"])
+            parts.append(f"WARNING: not shipped: {res['refused']} (train longer, or with another seed or preset)")
+        else:
+            parts.append(f"weights {res['weights']}")
         ctx.message = "; ".join(parts)

@@ -170,3 +170,4 @@ def tiny(**changes: Any) -> GeneratorConfig:
     )
     base.update(changes)
     return GeneratorConfig(**base)
+

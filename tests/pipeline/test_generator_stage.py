@@ -18,7 +18,7 @@ TINY = [
     "--set", "runtime.use_ray=false", "--set", "ingest_replays.min_frames=600",
     "--set", "train_generator.log_every=2", "--set", "train_generator.checkpoint_every=2",
     "--set", "train_generator.val_difficulties=1", "--set", "train_generator.val_candidates=2",
-    "--set", "train_generator.holdout_maps=1",
+    "--set", "train_generator.holdout_maps=1", "--set", "train_generator.min_map_dependence=0",
 ]  # fmt: skip
 
 
@@ -141,6 +141,9 @@ def test_play_json_prints_scores_and_writes_a_judged_xror(lake, short_map, tmp_p
         assert key in got, key
     assert got["difficulty"] == "Normal" and got["candidates"] == 4
     assert got["good"] + got["bad"] + got["miss"] == got["n_notes"]
+    rows = got["mistakes"]["rows"]  # where the misses happen, per row and time
+    assert sum(r["notes"] for r in rows.values()) == got["n_notes"] and sum(r["miss"] for r in rows.values()) == got["miss"]
+    assert len(got["mistakes"]["miss_times_s"]) == got["miss"] and got["scorer"] == "player"
     rec = read_recording(out)
     assert rec.user_id.startswith("robo-saber-generator-") and rec.map_hash == got["map_hash"] and rec.stored_score == got["stored_score"]
     assert len(rec.notes.event_type) >= got["n_notes"]  # one event per note (plus bombs hit)
@@ -163,3 +166,33 @@ def test_play_refuses_a_missing_model_and_a_missing_map(short_map, tmp_path):
     assert res.exit_code == 2 and "checkpoint" in res.output
     res = _invoke("play", str(tmp_path / "nope"))
     assert res.exit_code == 2
+
+
+def test_a_model_that_ignores_the_map_is_not_shipped(lake):
+    """4 tiny steps leave the game encoder blind to the map: the run warns, writes no generator.pt
+    and records why (quarantine, ``map_dependence``/``shipped`` metric rows)."""
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.max_steps=4",
+                  "--set", "train_generator.seed=1", "--set", "train_generator.min_map_dependence=0.01")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert run["status"] == "succeeded" and "WARNING: not shipped" in run["message"], run
+    mid = run["message"].split()[1]
+    folder = lake / "models" / "generator" / mid
+    assert not (folder / "generator.pt").exists() and (folder / "refused.json").is_file()
+    rows = {r["metric"]: r["value"] for r in _json(lake, f"SELECT metric, value FROM generator_metrics WHERE model_id = '{mid}' AND step = 4")}
+    assert rows["shipped"] == 0.0 and 0.0 <= rows["map_dependence"] < 0.01
+    q = _json(lake, f"SELECT reason FROM quarantine WHERE source = 'generator:{mid}'")
+    assert q and "map dependence" in q[0]["reason"]
+
+
+def test_scripted_plays_join_the_training_data_and_are_recorded(lake):
+    res = _invoke("--lake", str(lake), "run", "--only", "train_generator", *TINY, "--set", "train_generator.max_steps=2",
+                  "--set", "train_generator.seed=2", "--set", "train_generator.scripted_plays=3",
+                  "--set", "train_generator.scripted_duration_s=8", "--set", "train_generator.val_every=0")
+    assert res.exit_code == 0, res.output
+    run = _last_run(lake)
+    assert "6 lake recordings + 3 scripted plays" in run["message"], run
+    weights = Path(run["message"].split("weights ")[1].strip())
+    meta = json.loads((weights.parent / "generator.json").read_text())
+    assert meta["scripted_data"]["count"] == 3 and meta["scripted_data"]["duration_s"] == 8.0
+    assert meta["train_recordings"] == 6 and meta["scripted_data"]["id"] in run["message"]
