@@ -1,8 +1,9 @@
 """Score a predictor on the novel maps: MSE and Pearson r, with standard errors over repeated fits.
 
 The protocol of paper Sec. 6: train on human scores of the human maps plus agent scores of all maps,
-predict the human players' scores on the novel maps, and compare in the quantile-normalised space of
-the training scores. Each fit uses a different seed; the reported standard error is the standard
+predict the human players' scores on the novel maps, and compare in the truth scale of the split: the
+quantile-normalised space of the human training scores only (:func:`robosaber.psp.fit.row_scales`),
+the same for every configuration of agent runs trained on the same split. Each fit uses a different seed; the reported standard error is the standard
 deviation over fits divided by sqrt(n_fits) (0 for a single fit or a deterministic predictor).
 """
 
@@ -16,7 +17,7 @@ import pyarrow as pa
 
 from robosaber.errors import InputError
 from robosaber.psp.data import MapSplit, SeedMode, target_pairs, training_rows
-from robosaber.psp.fit import FitConfig, fit_predict
+from robosaber.psp.fit import FitConfig, fit_predict, normalised_rows
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.tables import TableLike
 
@@ -54,6 +55,11 @@ def standard_error(values: Sequence[float]) -> float:
     return float(v.std(ddof=1) / np.sqrt(v.size)) if v.size > 1 else 0.0
 
 
+def truth_scale(train: TableLike, config: FitConfig = FitConfig()) -> QuantileNormaliser:
+    """The truth scale of a training table: the normaliser of its human rows (every row when pooled)."""
+    return normalised_rows(train, config.scale)[3].human
+
+
 def evaluate_rows(
     train: pa.Table,
     targets: pa.Table,
@@ -67,8 +73,7 @@ def evaluate_rows(
         raise InputError("evaluate", "no held-out pairs (no human scores on novel maps by training players)")
     if len(fit_seeds) == 0:
         raise InputError("evaluate", "need at least one fit seed")
-    norm = QuantileNormaliser.fit(train.column("score").to_numpy())
-    truth = norm.transform(targets.column("score").to_numpy())
+    truth = truth_scale(train, config).transform(targets.column("score").to_numpy())
     pairs = targets.select(["player", "map"])
     mses, rs, preds = [], [], []
     for s in fit_seeds:

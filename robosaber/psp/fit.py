@@ -1,12 +1,28 @@
 """Fit a DeepFM on quantile-normalised scores and predict (player, map) pairs.
 
 Training follows the paper (Sec. 6, Table 1): RAdam with learning rate 1e-3, full-batch gradient
-steps (one step per epoch), MSE on scores quantile-normalised through the pooled training-score
-distribution. Early stopping on a held-out fraction of the training rows is optional. Fits are
-seeded and do not disturb torch's global random state.
+steps (one step per epoch), MSE on quantile-normalised scores. Fits are seeded and do not disturb
+torch's global random state.
 
-Predictions are in the normalised (standard-normal) space; :meth:`FittedPSP.predict_scores` maps
-them back to score units through the training distribution (or another reference).
+Scales (``FitConfig.scale``). With ``"split"`` (the default) human rows are normalised through the
+distribution of the *human training scores only* (:func:`row_scales`) -- the truth scale every
+evaluation of the same map split shares, whatever agent runs a configuration adds -- and agent rows
+through the distribution of the agent training scores, their own scale (agents far above or below
+the humans, or scored with another rule such as r_TS, do not distort the humans' scale). ``"pooled"``
+is the old single normaliser over every training row.
+
+Offset (``FitConfig.offset``). Each player's mean normalised training score is an offset the model
+adds its output to: the DeepFM learns only deviations from the per-player mean (a map's effect and
+the player x map interaction), so with heavy weight decay it falls back to the per-player mean
+baseline and anything better is what the agents' scores taught it.
+
+Early stopping (``early_stopping_patience``) validates on held-out *human maps* by default: the human
+rows of a random ``validation_fraction`` of the human training maps (agent rows stay in training, as
+they do for novel maps), which is the prediction task itself; ``validation="rows"`` holds out random
+rows instead.
+
+Predictions are in the normalised space of the human training scores;
+:meth:`FittedPSP.predict_scores` maps them back to score units through that distribution.
 """
 
 from __future__ import annotations
@@ -14,16 +30,18 @@ from __future__ import annotations
 import copy
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 import pyarrow as pa
 import torch
 
 from robosaber.errors import InputError
-from robosaber.run_support import torch_threads
+from robosaber.psp.data import HUMAN
 from robosaber.psp.deepfm import DeepFM
 from robosaber.psp.quantile import QuantileNormaliser
 from robosaber.psp.tables import TableLike, as_str, columns
+from robosaber.run_support import torch_threads
 
 
 @dataclass(frozen=True)
@@ -38,6 +56,8 @@ class FitConfig:
     ``None`` leaves torch's setting alone). One thread is the default because the tensors are small
     and, on a shared machine, OpenMP workers spinning for busy cores made a fit 13x slower with two
     threads than with one (2-core VM, load ~8); raise it on a dedicated machine.
+    ``scale``, ``offset`` and ``validation``: see the module docstring. ``weight_decay`` is RAdam's
+    L2 penalty (per unit of squared weight).
     """
 
     embed_dim: int = 16
@@ -48,6 +68,9 @@ class FitConfig:
     epochs: int = 2000
     early_stopping_patience: int | None = None
     validation_fraction: float = 0.1
+    validation: Literal["human_maps", "rows"] = "human_maps"
+    scale: Literal["split", "pooled"] = "split"
+    offset: bool = True
     fields: tuple[str, ...] = ("player", "map")
     device: str = "cpu"
     threads: int | None = 1
@@ -63,14 +86,69 @@ class FitConfig:
             raise InputError("FitConfig", "need at least one field")
         if self.threads is not None and self.threads < 1:
             raise InputError("FitConfig", f"threads must be >= 1 or None, got {self.threads}")
+        if self.scale not in ("split", "pooled") or self.validation not in ("human_maps", "rows"):
+            raise InputError("FitConfig", f"unknown scale {self.scale!r} or validation {self.validation!r}")
+        if self.weight_decay < 0:
+            raise InputError("FitConfig", f"weight_decay must be >= 0, got {self.weight_decay}")
+
+
+@dataclass(frozen=True)
+class RowScales:
+    """The normalisers of one training table: ``human`` (the truth scale: human training scores only)
+    and ``agent`` (agent training scores; ``None`` when the table has no agent row or the scale is
+    pooled, in which case ``human`` is fitted on every row)."""
+
+    human: QuantileNormaliser
+    agent: QuantileNormaliser | None = None
+
+
+def human_mask(players: np.ndarray, source: np.ndarray | None = None) -> np.ndarray:
+    """Rows that are human scores: ``source == "human"`` when the table has a ``source`` column, else
+    player keys starting with ``"human:"``; a table with neither (e.g. bare player ids) is all human."""
+    if source is not None:
+        mask = np.asarray([str(x) == "human" for x in source.tolist()], dtype=bool)
+    else:
+        mask = np.asarray([str(p).startswith(HUMAN) for p in players.tolist()], dtype=bool)
+    return mask if mask.any() else np.ones(len(players), dtype=bool)
+
+
+def row_scales(scores: np.ndarray, human: np.ndarray, scale: str = "split") -> tuple[RowScales, np.ndarray]:
+    """(the normalisers, each row's normalised score) of training scores ``scores`` with human mask ``human``."""
+    scores = np.asarray(scores, dtype=np.float64)
+    if scale == "pooled" or human.all():
+        norm = QuantileNormaliser.fit(scores)
+        return RowScales(norm), norm.transform(scores)
+    hn = QuantileNormaliser.fit(scores[human])
+    an = QuantileNormaliser.fit(scores[~human])
+    z = np.empty(len(scores))
+    z[human] = hn.transform(scores[human])
+    z[~human] = an.transform(scores[~human])
+    return RowScales(hn, an), z
+
+
+def normalised_rows(train_rows: TableLike, scale: str = "split") -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, RowScales]:
+    """(columns ``player, map, score[, source]``, normalised scores, human mask, scales) of a training table."""
+    cols = columns(train_rows, ["player", "map", "score"], source="train_rows", numeric=["score"], optional=["source"])
+    human = human_mask(as_str(cols["player"]), cols.get("source"))
+    scales, z = row_scales(cols["score"], human, scale)
+    return cols, z, human, scales
+
+
+def player_offsets(players: np.ndarray, z: np.ndarray) -> dict[str, float]:
+    """Each player's mean normalised training score (the per-player-mean offset)."""
+    uniq, inv = np.unique(players.astype(str), return_inverse=True)
+    return dict(zip(uniq.tolist(), (np.bincount(inv, weights=z) / np.bincount(inv)).tolist()))
 
 
 @dataclass
 class FittedPSP:
-    """A trained model with its field vocabularies and score normaliser.
+    """A trained model with its field vocabularies, score scales and player offsets.
 
-    ``vocab[field]`` holds the sorted distinct keys of that field; ``train_*`` keep the training rows
-    (keys and normalised scores) for player profiles; ``history`` the per-epoch training loss.
+    ``vocab[field]`` holds the sorted distinct keys of that field; ``normaliser`` is the truth scale
+    (human training scores; every row when pooled), ``agent_normaliser`` the agents' own scale;
+    ``offsets`` each player's mean normalised training score (empty without ``config.offset``), added
+    to the network's output; ``train_*`` keep the training rows (keys and normalised scores) for
+    player profiles; ``history`` the per-epoch training loss.
     """
 
     model: DeepFM
@@ -83,11 +161,20 @@ class FittedPSP:
     train_z: np.ndarray
     history: list[float] = field(default_factory=list)
     best_epoch: int = -1
+    agent_normaliser: QuantileNormaliser | None = None
+    offsets: dict[str, float] = field(default_factory=dict)
 
     def encode(self, pairs: TableLike, source: str = "predict_pairs") -> torch.Tensor:
         """Field indices (n, n_fields) of a table with the model's field columns; unknown keys raise."""
         cols = columns(pairs, list(self.config.fields), source=source)
         return _encode(cols, self.vocab, self.config.fields, source)
+
+    def offset_of(self, pairs: TableLike) -> np.ndarray:
+        """The player offsets of the rows of ``pairs`` (zeros without offsets)."""
+        if not self.offsets:
+            return np.zeros(len(columns(pairs, [self.config.fields[0]], source="predict_pairs")[self.config.fields[0]]))
+        players = as_str(columns(pairs, ["player"], source="predict_pairs")["player"])
+        return np.asarray([self.offsets[p] for p in players.tolist()], dtype=float)
 
     def predict_normal(self, pairs: TableLike) -> np.ndarray:
         """Predicted normalised scores (z) for the rows of ``pairs`` (columns as ``config.fields``)."""
@@ -96,10 +183,11 @@ class FittedPSP:
             return np.zeros(0)
         self.model.eval()
         with torch.no_grad(), torch_threads(self.config.threads):
-            return self.model(x.to(self.config.device)).double().cpu().numpy()
+            out = self.model(x.to(self.config.device)).double().cpu().numpy()
+        return out + self.offset_of(pairs)
 
     def predict_scores(self, pairs: TableLike, reference: QuantileNormaliser | None = None) -> np.ndarray:
-        """Predictions mapped back to score units through ``reference`` (default: training scores)."""
+        """Predictions mapped back to score units through ``reference`` (default: the truth scale)."""
         z = self.predict_normal(pairs)
         if z.size == 0:
             return z
@@ -121,17 +209,79 @@ def _encode(cols: dict[str, np.ndarray], vocab: dict[str, np.ndarray], fields: S
     return torch.from_numpy(out)
 
 
+def _validation_split(config: FitConfig, rng: np.random.Generator, n: int, maps: np.ndarray | None,
+                      human: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(train, validation) row indices for early stopping (see the module docstring)."""
+    if config.validation == "human_maps" and maps is not None and human.any() and not human.all():
+        hmaps = np.unique(maps[human].astype(str))
+        if len(hmaps) >= 2:
+            n_val = min(len(hmaps) - 1, max(1, int(round(config.validation_fraction * len(hmaps)))))
+            held = set(rng.permutation(hmaps)[:n_val].tolist())
+            val = human & np.asarray([m in held for m in maps.astype(str).tolist()], dtype=bool)
+            return np.flatnonzero(~val), np.flatnonzero(val)
+    perm = rng.permutation(n)
+    n_val = max(1, int(round(config.validation_fraction * n)))
+    if n - n_val < 2:
+        raise InputError("train_rows", f"{n} rows are too few to hold out a validation set")
+    return np.sort(perm[n_val:]), np.sort(perm[:n_val])
+
+
+def _train(model: DeepFM, config: FitConfig, x: torch.Tensor, y: torch.Tensor,
+           split: tuple[np.ndarray, np.ndarray] | None) -> tuple[list[float], int]:
+    """Full-batch RAdam steps with optional early stopping; returns (loss history, best epoch)."""
+    dev = config.device
+    train_idx = val_idx = None
+    if split is not None:
+        train_idx, val_idx = (torch.from_numpy(a).to(dev) for a in split)
+    xt = x if train_idx is None else x[train_idx]
+    yt = y if train_idx is None else y[train_idx]
+    opt = torch.optim.RAdam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    losses = torch.zeros(config.epochs, device=dev)  # read once at the end: no per-step sync
+    n_done = 0
+    best_val, best_epoch, best_state, waited = float("inf"), -1, None, 0
+    for epoch in range(config.epochs):
+        model.train()
+        opt.zero_grad(set_to_none=True)
+        loss = torch.nn.functional.mse_loss(model(xt), yt)
+        loss.backward()
+        opt.step()
+        losses[epoch] = loss.detach()
+        n_done = epoch + 1
+        if val_idx is not None:
+            model.eval()
+            with torch.no_grad():
+                val = float(torch.nn.functional.mse_loss(model(x[val_idx]), y[val_idx]))
+            if val < best_val:
+                best_val, best_epoch, waited = val, epoch, 0
+                best_state = copy.deepcopy(model.state_dict())
+            else:
+                waited += 1
+                if waited >= config.early_stopping_patience:
+                    break
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    else:
+        best_epoch = n_done - 1
+    return losses[:n_done].cpu().tolist(), best_epoch
+
+
 def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -> FittedPSP:
-    """Train a DeepFM on ``train_rows`` (columns ``config.fields`` + ``score``)."""
-    cols = columns(train_rows, [*config.fields, "score"], source="train_rows", numeric=["score"])
+    """Train a DeepFM on ``train_rows`` (columns ``config.fields`` + ``score``, optionally ``source``)."""
+    cols = columns(train_rows, [*config.fields, "score"], source="train_rows", numeric=["score"], optional=["source"])
     n = len(cols["score"])
     if n < 2:
         raise InputError("train_rows", f"need at least 2 training rows, got {n}")
+    if config.offset and "player" not in cols:
+        raise InputError("FitConfig", "offset=True needs a 'player' field")
     vocab = {name: np.unique(as_str(cols[name]).astype(str)) for name in config.fields}
     x = _encode(cols, vocab, config.fields, "train_rows")
-    normaliser = QuantileNormaliser.fit(cols["score"])
-    z = normaliser.transform(cols["score"])
-    y = torch.from_numpy(z.astype(np.float32))
+    players = as_str(cols["player"]) if "player" in cols else np.zeros(0, dtype=object)
+    maps = as_str(cols["map"]) if "map" in cols else None
+    human = human_mask(players, cols.get("source")) if len(players) else np.ones(n, dtype=bool)
+    scales, z = row_scales(cols["score"], human, config.scale)
+    offsets = player_offsets(players, z) if config.offset else {}
+    target = z - np.asarray([offsets[p] for p in players.tolist()]) if offsets else z
+    y = torch.from_numpy(target.astype(np.float32))
 
     device = torch.device(config.device)
     fork = [device.index or 0] if device.type == "cuda" else []
@@ -140,57 +290,24 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
         rng = np.random.default_rng(seed)
         model = DeepFM([len(vocab[f]) for f in config.fields], config.embed_dim, config.mlp_dims, config.dropout)
         model.to(config.device)
-        x_dev, y_dev = x.to(config.device), y.to(config.device)
-        train_idx = val_idx = None
+        split = None
         if config.early_stopping_patience is not None:
-            perm = rng.permutation(n)
-            n_val = max(1, int(round(config.validation_fraction * n)))
-            if n - n_val < 2:
-                raise InputError("train_rows", f"{n} rows are too few to hold out a validation set")
-            val_idx = torch.from_numpy(perm[:n_val]).to(config.device)
-            train_idx = torch.from_numpy(perm[n_val:]).to(config.device)
-        xt = x_dev if train_idx is None else x_dev[train_idx]
-        yt = y_dev if train_idx is None else y_dev[train_idx]
-        opt = torch.optim.RAdam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
-        losses = torch.zeros(config.epochs, device=config.device)  # read once at the end: no per-step sync
-        n_done = 0
-        best_val, best_epoch, best_state, waited = float("inf"), -1, None, 0
-        for epoch in range(config.epochs):
-            model.train()
-            opt.zero_grad(set_to_none=True)
-            loss = torch.nn.functional.mse_loss(model(xt), yt)
-            loss.backward()
-            opt.step()
-            losses[epoch] = loss.detach()
-            n_done = epoch + 1
-            if val_idx is not None:
-                model.eval()
-                with torch.no_grad():
-                    val = float(torch.nn.functional.mse_loss(model(x_dev[val_idx]), y_dev[val_idx]))
-                if val < best_val:
-                    best_val, best_epoch, waited = val, epoch, 0
-                    best_state = copy.deepcopy(model.state_dict())
-                else:
-                    waited += 1
-                    if waited >= config.early_stopping_patience:
-                        break
-        history = losses[:n_done].cpu().tolist()
-        if best_state is not None:
-            model.load_state_dict(best_state)
-        else:
-            best_epoch = n_done - 1
+            split = _validation_split(config, rng, n, maps, human)
+        history, best_epoch = _train(model, config, x.to(config.device), y.to(config.device), split)
     model.eval()
     return FittedPSP(
         model=model,
         config=config,
         seed=seed,
         vocab=vocab,
-        normaliser=normaliser,
-        train_player=as_str(cols["player"]) if "player" in cols else np.zeros(0, dtype=object),
-        train_map=as_str(cols["map"]) if "map" in cols else np.zeros(0, dtype=object),
+        normaliser=scales.human,
+        train_player=players,
+        train_map=maps if maps is not None else np.zeros(0, dtype=object),
         train_z=z,
         history=history,
         best_epoch=best_epoch,
+        agent_normaliser=scales.agent,
+        offsets=offsets,
     )
 
 
