@@ -48,6 +48,9 @@ ARM_REACH_FRAC = 0.40
 TRAVEL_SPEED_FRACTION = 0.5
 #: Reference palm normal that fixes the sign of the swing axis (see module doc).
 _Z_REF = normalize(np.array([0.0, 1.0, 0.5]))
+#: A misread note (:mod:`robosaber.players.reading`) is swung at this far (m) from its centre, across
+#: its cut direction: the hand goes to the wrong cell.
+LOST_SHIFT_M = 0.5
 #: A previous cut within this time (s) sets a dot's direction by flow.
 FLOW_MEMORY_S = 1.2
 
@@ -269,11 +272,13 @@ def _noisy_hit_times(
     timing_noise_s: Callable[[np.ndarray], np.ndarray],
     timing_bias_s: float,
     speed_accuracy: float,
+    late_e: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Hit times (s) of the elements with one timing error per swing, and each swing's noise load.
 
     The load ``1 + speed_accuracy * swing_rate`` (speed-accuracy trade-off: faster runs are less
-    precise) scales the timing noise here and the aim noise later. Swings stay in order, at least
+    precise) scales the timing noise here and the aim noise later. ``late_e`` (s, per element) adds
+    the reading delay (:mod:`robosaber.players.reading`). Swings stay in order, at least
     :data:`MIN_SWING_GAP_S` apart.
     """
     n_g = len(g_first)
@@ -282,6 +287,8 @@ def _noisy_hit_times(
     sd_t = timing_noise_s(t0_true) * load if n_g else np.zeros(0)
     dt_noise = timing_bias_s + rng.standard_normal(n_g) * sd_t
     e_t = e_t_true + dt_noise[e_group]
+    if late_e is not None:
+        e_t = e_t + late_e
     for gi in range(1, n_g):
         lo = e_t[g_last[gi - 1]] + MIN_SWING_GAP_S
         if e_t[g_first[gi]] < lo:
@@ -373,6 +380,8 @@ def plan_hand(
     max_hand_speed: float = np.inf,
     chains: Sequence[Chain] = (),
     speed_accuracy: float = 0.0,
+    late_s: np.ndarray | None = None,
+    lost: np.ndarray | None = None,
 ) -> HandPlan:
     """Plan the swings of the hand holding saber ``colour`` (0 left, 1 right).
 
@@ -383,7 +392,10 @@ def plan_hand(
     fast runs the hand stays near the middle and the blade's length does the reaching. ``chains``
     (the difficulty's :class:`Chain` list) place chain links on the head-to-tail line, as the game
     does, instead of at their rounded lanes and layers. ``speed_accuracy`` (s) scales both noises by
-    ``1 + speed_accuracy * swing_rate`` (Fitts-like: faster runs are less precise).
+    ``1 + speed_accuracy * swing_rate`` (Fitts-like: faster runs are less precise). ``late_s`` (s, one
+    per row of ``notes``) delays each element's hit by its first note's reading lateness; ``lost`` (bool,
+    one per row) marks misread notes, whose element is aimed :data:`LOST_SHIFT_M` off the note across
+    its cut direction.
     """
     device = 1 + int(colour)
     head_h = geo.head_height(height)
@@ -399,8 +411,17 @@ def plan_hand(
         np.array(g_dir).reshape(-1, 3), g_is_dot, e_t_true[g_first], e_t_true[g_last], e_note[g_first, 2], height
     )
 
+    if lost is not None:
+        lost_e = np.array([bool(lost[el[0]]) for el in elems], dtype=bool)
+        if lost_e.any():
+            d = g_dir_arr[e_group[lost_e]]
+            across = np.stack([np.zeros(len(d)), -d[:, 2], d[:, 1]], axis=1)
+            across[np.linalg.norm(across, axis=1) < 1e-9] = (0.0, 1.0, 0.0)  # dots: sideways
+            e_note = e_note.copy()
+            e_note[lost_e] += LOST_SHIFT_M * across / np.linalg.norm(across, axis=1, keepdims=True)
     # The random stream is drawn in this order: timing (one per swing), then aim (two per element).
-    e_t, load = _noisy_hit_times(e_t_true, e_group, g_first, g_last, rng, timing_noise_s, timing_bias_s, speed_accuracy)
+    late_e = None if late_s is None else np.array([late_s[el[0]] for el in elems], dtype=np.float64)
+    e_t, load = _noisy_hit_times(e_t_true, e_group, g_first, g_last, rng, timing_noise_s, timing_bias_s, speed_accuracy, late_e)
     aim = _aim_points(e_note, e_t_true, load[e_group], rng, aim_noise_m)
 
     g_t0, g_t1 = e_t[g_first], e_t[g_last]

@@ -6,6 +6,9 @@ sampled at ``fps`` from ``t_start`` to ``t_end`` (song seconds).
 
 Pipeline (one pass, vectorised per hand):
 
+0. the map is read (:mod:`~robosaber.players.reading`): notes the player cannot read in time are
+   misread (swung at in the wrong place, :data:`~robosaber.players.planner.LOST_SHIFT_M` off the note
+   across its cut direction, at the latest moment), the others are swung at late by their reading delay;
 1. walls and bombs -> head lean/duck offsets (:mod:`~robosaber.players.head`); the upper body follows;
 2. per hand: notes of its colour -> swings with hit targets (:mod:`~robosaber.players.planner`);
 3. swings -> key poses with wind-up, follow-through, flow merges, resets, ready and rest poses
@@ -31,6 +34,7 @@ from robosaber.players.avoid import bomb_pushes, head_obstacles
 from robosaber.players.head import HeadPlan, head_motion, plan_head_offsets
 from robosaber.players.limits import HEAD_MAX_ACCEL, HEAD_MAX_SPEED, limit_rotation, limit_track
 from robosaber.players.planner import HandPlan, plan_hand
+from robosaber.players.reading import Reading, read_map
 from robosaber.players.rot import rotate
 from robosaber.players.skill import Skill
 from robosaber.players.swing import HandStyle, build_hand_keys
@@ -55,6 +59,7 @@ class Performance:
     head: HeadPlan
     njs: float
     height_m: float
+    reading: Reading | None = None
 
 
 def _object_span(difficulty: Difficulty) -> tuple[float, float]:
@@ -116,6 +121,10 @@ def plan_play(
     bomb_t = np.asarray(bombs.time_s, dtype=np.float64)
     bomb_yz = np.column_stack([geo.lane_y(lane_positions(bombs)), geo.layer_z(layer_positions(bombs), height)]) if len(bombs) else np.zeros((0, 2))
 
+    reading = read_map(difficulty, lookahead_s=skill.lookahead_s, read_time_s=skill.read_time_s,
+                       reaction_s=skill.reaction_s, late_limit_s=skill.late_limit_s, fatigue_per_min=skill.fatigue_per_min)
+    late = np.where(reading.dropped, skill.late_limit_s, reading.late_s)
+
     pos = np.empty((n, 3, 3))
     quat = np.empty((n, 3, 4))
     plans = []
@@ -144,6 +153,8 @@ def plan_play(
             max_hand_speed=skill.max_hand_speed,
             chains=difficulty.chains,
             speed_accuracy=skill.speed_accuracy,
+            late_s=late,
+            lost=reading.dropped,
         )
         style = HandStyle(
             pre_deg=lambda t, amp=amp: skill.pre_swing_deg * amp(t),
@@ -185,7 +196,7 @@ def plan_play(
     pos[:, 0] = limit_track(hp, fps, HEAD_MAX_SPEED, HEAD_MAX_ACCEL)
     quat[:, 0] = hq
     motion = Motion3p(pos=pos[k0 : k0 + n_keep], quat=quat[k0 : k0 + n_keep], t0=t0, fps=fps)
-    return Performance(motion=motion, hands=(plans[0], plans[1]), head=head_plan, njs=njs, height_m=height)
+    return Performance(motion=motion, hands=(plans[0], plans[1]), head=head_plan, njs=njs, height_m=height, reading=reading)
 
 
 def play(

@@ -16,9 +16,10 @@ Distributions (all drawn from ``numpy.random.default_rng``, deterministic in the
   7.6 at +2.
 * **Activity** (how many maps a player plays): ``1 + NegativeBinomial(r = 1.2, mean 7)``, a long tail.
 
-Map choice (:func:`choose_maps`): a map is *eligible* when its nps is at most ``PASS_FACTOR`` (1.6)
-times the player's comfort (harder maps would be failed and are not chosen). Eligible maps are
-weighted ``w = (1 + popularity)^POPULARITY_POWER * exp(-(log nps - log comfort)^2 / (2 * 0.35^2))``
+Map choice (:func:`choose_maps`): a map is *eligible* when its nps is at most ``PASS_FACTOR`` (2.2)
+times the player's comfort (players try maps well above their level too, and fail or score badly
+on them; only far harder ones are never chosen). Eligible maps are
+weighted ``w = (1 + popularity)^POPULARITY_POWER * exp(-(log nps - log comfort)^2 / (2 * 0.5^2))``
 and ``min(activity, #eligible)`` of them are drawn without replacement (Gumbel top-k on ``log w``).
 With a heavy-tailed popularity (e.g. BeatSaver plays or upvotes) some maps get many players, most
 few, and hard or unpopular ones none.
@@ -48,8 +49,8 @@ COMFORT_LOG_SLOPE = 0.39
 COMFORT_LOG_SD = 0.15
 ACTIVITY_MEAN = 8.0
 ACTIVITY_R = 1.2
-PASS_FACTOR = 1.6
-DIFFICULTY_LOG_SD = 0.35
+PASS_FACTOR = 2.2
+DIFFICULTY_LOG_SD = 0.5
 POPULARITY_POWER = 1.0
 
 #: Traits drawn between the presets, and whether they interpolate in log space.
@@ -69,6 +70,8 @@ TRAITS: dict[str, bool] = {
     "fatigue_per_min": True,
     "off_hand_noise": True,
     "rest_after_s": False,
+    "read_time_s": True,
+    "reaction_s": False,
 }
 
 
@@ -114,9 +117,9 @@ def skill_at(positions: Mapping[str, float], height_m: float, handedness: str) -
             v = a + s * (b - a)
         values[name] = v
     # Keep extrapolated values physical.
-    for name in ("timing_noise_s", "aim_noise_m", "swing_reach_m", "fatigue_per_min"):
+    for name in ("timing_noise_s", "aim_noise_m", "swing_reach_m", "fatigue_per_min", "read_time_s"):
         values[name] = max(values[name], 0.0)
-    for name in ("lookahead_s", "max_hand_speed", "max_hand_accel", "max_swing_rate_dps", "rest_after_s"):
+    for name in ("lookahead_s", "max_hand_speed", "max_hand_accel", "max_swing_rate_dps", "rest_after_s", "reaction_s"):
         values[name] = max(values[name], 0.05)
     values["swing_snap"] = max(values["swing_snap"], 1.5)
     values["off_hand_noise"] = max(values["off_hand_noise"], 1.0)

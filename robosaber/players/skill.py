@@ -46,6 +46,12 @@ class Skill:
     * ``off_hand_noise`` [-]: noise multiplier of the off hand (amplitude is divided by its square root).
     * ``rest_after_s`` [s]: idle time after which the off hand drops to the rest pose (the dominant hand
       after four times as long).
+    * ``read_time_s`` [s]: time to read one object of the map (a note; jumps, crossovers, bombs and
+      walls weigh differently), one at a time, no earlier than ``lookahead_s`` before it arrives
+      (:mod:`robosaber.players.reading`); 0 turns reading limits off.
+    * ``reaction_s`` [s]: least time between having read a note and hitting it; a note read later is
+      swung at late by the difference.
+    * ``late_limit_s`` [s]: a note that would be swung at later than this is let pass (a miss).
     """
 
     lookahead_s: float = 1.0
@@ -65,6 +71,9 @@ class Skill:
     handedness: Hand = "right"
     off_hand_noise: float = 1.25
     rest_after_s: float = 1.5
+    read_time_s: float = 0.15
+    reaction_s: float = 0.3
+    late_limit_s: float = 0.08
 
     def __post_init__(self) -> None:
         if self.handedness not in ("right", "left"):
@@ -115,6 +124,8 @@ class Skill:
                 fatigue_per_min=0.01,
                 height_m=1.78,
                 off_hand_noise=1.15,
+                read_time_s=0.11,
+                reaction_s=0.25,
             ),
             **changes,
         )
@@ -139,6 +150,8 @@ class Skill:
                 fatigue_per_min=0.03,
                 height_m=1.75,
                 off_hand_noise=1.3,
+                read_time_s=0.15,
+                reaction_s=0.3,
             ),
             **changes,
         )
@@ -164,6 +177,8 @@ class Skill:
                 height_m=1.72,
                 off_hand_noise=1.5,
                 rest_after_s=1.0,
+                read_time_s=0.21,
+                reaction_s=0.36,
             ),
             **changes,
         )

@@ -18,8 +18,10 @@ class PopulationConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
-    #: Lookahead times (s) of the variants; the paper uses 2.0, 1.5, 1.0 and 0.5.
-    lookaheads: list[float] = [2.0, 1.0]
+    #: Lookahead times (s) of the variants, the paper's 2.0, 1.5, 1.0 and 0.5: the scripted player's
+    #: planning horizon for reading the map (:mod:`robosaber.players.reading`), so the short ones lose
+    #: notes on dense maps.
+    lookaheads: list[float] = [2.0, 1.5, 1.0, 0.5]
     #: Body variants by registered name (:data:`robosaber.population.variants.BODY_VARIANTS`); the
     #: paper uses all three of ``kinematic``, ``physics`` and ``physics_heavy``.
     variants: list[str] = ["kinematic", "physics", "physics_heavy"]
@@ -30,8 +32,10 @@ class PopulationConfig(BaseModel):
     physics_seeds: list[int] | None = [0]
     #: Hand-mass multiplier of the ``physics_heavy`` variant (the paper's heavy hands use 20).
     heavy_hand_mass_scale: float = 20.0
-    #: Skill preset of the scripted player used when no generator model is shipped.
-    scripted_preset: Literal["expert", "intermediate", "novice"] = "expert"
+    #: Skill preset of the scripted player used when no generator model is shipped. The intermediate
+    #: player (not the expert, who sits at the ceiling, 0.97 of the maximum on every map) so that
+    #: the agents' scores move with the map.
+    scripted_preset: Literal["expert", "intermediate", "novice"] = "intermediate"
     #: Generator weights (file, or folder with ``generator.pt`` / ``step_*.pt``), relative to the project
     #: root; used when set and present. Off by default: a play of the shipped generator takes about 2 s
     #: on one CPU core with 64 candidates against 0.06 s for a scripted player (and it scores 0.93 of
