@@ -135,9 +135,13 @@ REPORTS = register(
 PSP_METRICS = register(
     TableSchema(
         name="psp_metrics",
-        version=1,
+        # v2: bootstrap intervals over players and maps (ci_low, ci_high) and the number of map splits;
+        # new experiments/metrics beside v1's (agent_spread; mse_minus_reference, mse_ratio_to_reference);
+        # v1 rows are not read, the next psp_eval run rewrites the table
+        version=2,
         key=("experiment", "configuration", "metric"),
-        description="Score-prediction experiments on novel maps (ablation, embedding sweep, baselines, truth).",
+        description="Score-prediction experiments on novel maps (ablation, embedding sweep, baselines with controls, "
+                    "agent spread, truth), with paired bootstrap intervals.",
         schema=pa.schema(
             [
                 pa.field("experiment", pa.string(), nullable=False),
@@ -147,6 +151,10 @@ PSP_METRICS = register(
                 pa.field("standard_error", pa.float64()),
                 pa.field("n_fits", pa.int64()),
                 pa.field("n_pairs", pa.int64()),
+                # 95% paired bootstrap interval over players and maps (null where not computed)
+                pa.field("ci_low", pa.float64()),
+                pa.field("ci_high", pa.float64()),
+                pa.field("n_splits", pa.int64()),
                 pa.field("run_id", pa.string(), nullable=False),
             ]
         ),

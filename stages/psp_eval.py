@@ -37,6 +37,7 @@ from typing import Literal
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
+from pydantic import Field
 
 from pipeline.config import StrictModel
 from pipeline.lake import Lake
@@ -50,22 +51,47 @@ Experiment = Literal["diversity_ablation", "embedding_sweep", "baselines", "scat
 
 
 class PspEvalConfig(StrictModel):
-    """Which experiments run and how hard each fits (defaults sized for the demo on 2 cores)."""
+    """Which experiments run and how hard each fits (defaults sized for the demo on 2 cores).
+
+    The protocol (:mod:`robosaber.psp.protocol`): ``n_splits`` random map splits holding out
+    ``held_out_fraction`` of the human-played songs, ``fit_seeds`` fits per split, paired bootstrap
+    intervals (``n_boot`` draws) over players and maps; one truth scale per split (human training
+    scores only) for every baseline and ablation step, agents on their own scale.
+    """
 
     experiments: list[Experiment] = ["diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"]
-    #: Number of human maps; ``None`` = ``human_map_fraction`` of the map difficulties humans played.
+    #: Number of human maps of the single split ``psp_predictions`` uses; ``None`` =
+    #: ``human_map_fraction`` of the map difficulties humans played.
     n_human_maps: int | None = None
     human_map_fraction: float = 0.5
-    #: Agent score used for training: fraction of the game-rule maximum, or TorchSaber's r_TS.
+    #: Agent score used for training: fraction of the game-rule maximum, or TorchSaber's r_TS (agents
+    #: are normalised on their own scale, so either mixes safely with the humans' game fractions).
     agent_score: Literal["game", "torchsaber"] = "game"
     #: Only replays ``replay_links`` marks usable (Standard, unmodified, scored, map in the lake).
     usable_only: bool = True
     embed_dim: int = 16
-    #: Full-batch steps and RAdam learning rate (the paper: 1e-3; the small demo needs larger steps).
-    epochs: int = 300
-    lr: float = 1e-2
-    fit_seeds: list[int] = [0, 1, 2]
-    sweep_sizes: list[int] = [4, 8, 16]
+    #: Full-batch RAdam steps (at most; early stopping on held-out human maps), learning rate (the
+    #: paper's 1e-3), L2 weight decay, dropout (the paper's 0.5) and early-stopping patience (steps).
+    epochs: int = 3000
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    dropout: float = 0.5
+    patience: int = 200
+    validation_fraction: float = 0.2
+    #: Fit the DeepFM to deviations from each player's mean (the per-player-mean offset).
+    offset: bool = True
+    fit_seeds: list[int] = [0, 1]
+    #: Repeated map splits, their held-out share of the human-played songs and their random seed.
+    n_splits: int = Field(default=5, ge=1)
+    held_out_fraction: float = Field(default=0.3, gt=0.0, lt=1.0)
+    split_seed: int = 0
+    n_boot: int = Field(default=2000, ge=100)
+    #: The negative control (agent scores shuffled across maps) and the headroom oracle row.
+    shuffled_control: bool = True
+    headroom: bool = True
+    sweep_sizes: list[int] = [4, 16]
+    #: Splits the embedding sweep runs on (the first ones of the protocol's).
+    sweep_splits: int = Field(default=2, ge=1)
     device: str = "cpu"
     #: Torch CPU threads while fitting; tiny full-batch fits are fastest on one thread.
     torch_threads: int = 1
@@ -73,6 +99,22 @@ class PspEvalConfig(StrictModel):
     predictions: bool = True
     #: Number of skill groups of ``psp_predictions.skill_decile`` (10: deciles).
     skill_groups: int = 10
+
+    def fit_config(self):
+        """The :class:`robosaber.psp.fit.FitConfig` of these settings."""
+        from robosaber.psp.fit import FitConfig
+
+        return FitConfig(embed_dim=self.embed_dim, epochs=self.epochs, lr=self.lr, weight_decay=self.weight_decay,
+                         dropout=self.dropout, early_stopping_patience=self.patience,
+                         validation_fraction=self.validation_fraction, offset=self.offset, device=self.device,
+                         threads=self.torch_threads)
+
+    def protocol(self):
+        """The :class:`robosaber.psp.protocol.ProtocolConfig` of these settings."""
+        from robosaber.psp.protocol import ProtocolConfig
+
+        return ProtocolConfig(n_splits=self.n_splits, held_out_fraction=self.held_out_fraction,
+                              fit_seeds=tuple(self.fit_seeds), n_boot=self.n_boot, seed=self.split_seed)
 
 
 def make_split(human: pa.Table, agent: pa.Table, n_human_maps: int | None, fraction: float):
@@ -204,6 +246,77 @@ def truth_rows(scatter: pa.Table, truth: pa.Table) -> list[dict]:
     return rows
 
 
+def agent_spread_rows(agent: pa.Table) -> list[dict]:
+    """Each agent's score across maps (game-rule fraction, seeds averaged per map): the mean, the SD
+    across maps and the range -- an agent at the ceiling (tiny SD) carries no map information."""
+    by: dict[str, dict[str, list[float]]] = {}
+    for a, m, sc in zip(agent.column("agent_id").to_pylist(), agent.column("map_id").to_pylist(),
+                        agent.column("score").to_pylist()):
+        by.setdefault(a, {}).setdefault(m, []).append(float(sc))
+    rows = []
+    for a in sorted(by):
+        per_map = np.asarray([np.mean(v) for v in by[a].values()])
+        for metric, v in (("mean_score", per_map.mean()), ("sd_across_maps", per_map.std(ddof=1) if per_map.size > 1 else 0.0),
+                          ("min_score", per_map.min()), ("max_score", per_map.max())):
+            rows.append({"experiment": "agent_spread", "configuration": a, "metric": metric, "value": float(v),
+                         "standard_error": None, "n_fits": None, "n_pairs": int(per_map.size)})
+    return rows
+
+
+def _ablation_methods(runs: pa.Table, methods: list, notes: list[str]) -> dict[str, str]:
+    """Add the Fig. 6 steps' DeepFMs to ``methods``; returns {step name: method name}. The step that
+    selects every run, seeds averaged, is the baselines' ``DeepFM`` (fitted once)."""
+    from robosaber.psp import experiments as X
+    from robosaber.psp import protocol as P
+    from robosaber.psp.data import select_agent_runs
+
+    steps, skipped = _dedupe_steps(X.default_ablation_steps(runs), runs)
+    notes += skipped
+    every = set(zip(runs.column("agent_id").to_pylist(), runs.column("seed").to_pylist()))
+    names: dict[str, str] = {}
+    have = {m.name for m in methods}
+    for step in steps:
+        sel = select_agent_runs(runs, step.predicate)
+        if step.seeds == "average" and "DeepFM" in have and set(zip(sel.column("agent_id").to_pylist(), sel.column("seed").to_pylist())) == every:
+            names[step.name] = "DeepFM"
+            continue
+        methods.append(P.Method(f"ablation {step.name}", agent_runs=sel, seeds=step.seeds))
+        names[step.name] = f"ablation {step.name}"
+    return names
+
+
+def study_tables(cfg: PspEvalConfig, human: pa.Table, agent: pa.Table, runs: pa.Table, notes: list[str]) -> dict[str, pa.Table]:
+    """Baselines, controls, the Fig. 6 ablation, the scatter and the embedding sweep, all on the
+    protocol's repeated splits (:mod:`robosaber.psp.protocol`)."""
+    from dataclasses import replace
+
+    from robosaber.psp import protocol as P
+    from robosaber.psp.baselines import BASELINES, player_mean
+
+    todo = set(cfg.experiments)
+    fc, proto = cfg.fit_config(), cfg.protocol()
+    splits = P.repeated_splits(human, sorted(set(agent.column("map_id").to_pylist())), proto)
+    methods = P.baseline_methods(BASELINES, shuffled_control=cfg.shuffled_control, headroom=cfg.headroom)
+    base_names = [m.name for m in methods]
+    ablation = _ablation_methods(runs, methods, notes) if "diversity_ablation" in todo else {}
+    res = P.run_study(human, agent, splits, methods, fc, fit_seeds=proto.fit_seeds, shuffle_seed=proto.seed)
+    tables: dict[str, pa.Table] = {}
+    if "baselines" in todo:
+        tables["baselines"] = P.summarise(P.select_methods(res, {n: n for n in base_names}), "baselines", proto)
+    if ablation:
+        sub = P.select_methods(res, {P.REFERENCE: P.REFERENCE, **ablation})
+        tables["ablation"] = P.summarise(sub, "diversity_ablation", proto)
+    if "scatter" in todo or "synthetic_truth" in todo:
+        tables["scatter"] = P.scatter_table(res, "DeepFM", 0)
+    if "embedding_sweep" in todo:
+        sweep = [P.Method(P.REFERENCE, player_mean, deterministic=True)]
+        sweep += [P.Method(str(int(k)), config=replace(fc, embed_dim=int(k))) for k in cfg.sweep_sizes]
+        sres = P.run_study(human, agent, splits[: cfg.sweep_splits], sweep, fc, fit_seeds=proto.fit_seeds)
+        tables["sweep"] = P.summarise(P.select_methods(sres, {m.name: m.name for m in sweep[1:]}), "embedding_sweep",
+                                      proto, reference=None)
+    return tables
+
+
 def _publish(lake: Lake, local_dir: Path, rel: str) -> None:
     if lake.local:
         return
@@ -231,8 +344,7 @@ class PspEval(Stage):
 
     def _run(self, ctx: StageContext) -> None:
         from robosaber.errors import InputError
-        from robosaber.psp import experiments as X
-        from robosaber.psp.fit import FitConfig
+        from robosaber.psp.protocol import verdict
         from robosaber.reports import render_psp_report
 
         cfg: PspEvalConfig = ctx.config
@@ -245,27 +357,16 @@ class PspEval(Stage):
             ctx.write("psp_predictions", PSP_PREDICTIONS.empty(), mode="overwrite")
             return
         split, human = make_split(human, agent, cfg.n_human_maps, cfg.human_map_fraction)
-        fc = FitConfig(embed_dim=cfg.embed_dim, epochs=cfg.epochs, lr=cfg.lr, device=cfg.device)
-        seeds = tuple(cfg.fit_seeds)
+        fc = cfg.fit_config()
         h = human.select(["player_id", "map_id", "score"])
         tables: dict[str, pa.Table] = {}
-        rows: list[dict] = []
         notes: list[str] = []
-        todo = list(dict.fromkeys(cfg.experiments))
         try:
-            if "diversity_ablation" in todo:
-                steps, skipped_steps = _dedupe_steps(X.default_ablation_steps(runs), runs)
-                notes += skipped_steps
-                tables["ablation"] = X.diversity_ablation(h, agent, runs, split, fc, fit_seeds=seeds, steps=steps)
-            if "embedding_sweep" in todo:
-                tables["sweep"] = X.embedding_sweep(h, agent, split, fc, sizes=tuple(cfg.sweep_sizes), fit_seeds=seeds)
-            if "baselines" in todo:
-                tables["baselines"] = X.baseline_comparison(h, agent, split, fc, fit_seeds=seeds)
-            if "scatter" in todo or "synthetic_truth" in todo:
-                tables["scatter"] = X.scatter_data(h, agent, split, fc, fit_seeds=seeds)
+            tables = study_tables(cfg, h, agent, runs, notes)
         except InputError as exc:
-            # e.g. no human score on a novel map by a player seen in training: too little data to evaluate
+            # e.g. no human score on a held-out map by a player seen in training: too little data to evaluate
             notes.append(f"stopped: {exc}")
+        rows: list[dict] = agent_spread_rows(data["agent_game_scores"])
         for key in ("ablation", "sweep", "baselines"):
             if key in tables:
                 rows += tables[key].to_pylist()
@@ -274,13 +375,13 @@ class PspEval(Stage):
             r = float(sc.schema.metadata[b"pearson_r"].decode()) if sc.schema.metadata else float("nan")
             rows.append({"experiment": "scatter", "configuration": "DeepFM", "metric": "pearson_r",
                          "value": None if math.isnan(r) else r, "standard_error": None,
-                         "n_fits": len(seeds), "n_pairs": sc.num_rows})
+                         "n_fits": len(cfg.fit_seeds), "n_pairs": sc.num_rows})
             truth = ctx.lake.read("synthetic_users", columns=["user_id", "ability"])
-            if "synthetic_truth" in todo and truth.num_rows:
+            if "synthetic_truth" in cfg.experiments and truth.num_rows:
                 rows += truth_rows(sc, truth)
         for r in rows:
             r["run_id"] = ctx.run_id
-            for k in ("value", "standard_error"):
+            for k in ("value", "standard_error", "ci_low", "ci_high"):
                 if r.get(k) is not None and not math.isfinite(r[k]):
                     r[k] = None
         ctx.write("psp_metrics", pa.Table.from_pylist(rows, schema=PSP_METRICS.schema), mode="overwrite")
@@ -292,21 +393,24 @@ class PspEval(Stage):
                 line = f"no psp_predictions: {exc}"
             notes.append(line)
         ctx.write("psp_predictions", predictions, mode="overwrite")
+        said = verdict(tables["baselines"]) if "baselines" in tables else None
         report = None
         if any(k in tables for k in ("ablation", "sweep", "scatter", "baselines")):
             with tempfile.TemporaryDirectory() as tmp:
                 local = Path(ctx.lake.abspath(REPORT_DIR)) if ctx.lake.local else Path(tmp) / "psp"
                 if ctx.lake.local:
                     shutil.rmtree(local, ignore_errors=True)
+                spread = pa.Table.from_pylist([r for r in rows if r["experiment"] == "agent_spread"], schema=PSP_METRICS.schema)
                 render_psp_report(local, ablation=tables.get("ablation"), sweep=tables.get("sweep"),
-                                  scatter=tables.get("scatter") if "scatter" in todo else None,
+                                  scatter=tables.get("scatter") if "scatter" in cfg.experiments else None,
                                   baselines=tables.get("baselines"), synthetic=data["synthetic"],
-                                  notes=[n for n in notes if n.startswith("ablation step")])
+                                  notes=[n for n in notes if n.startswith("ablation step")], verdict=said,
+                                  agent_spread=spread)
                 _publish(ctx.lake, local, REPORT_DIR)
             report = f"{ctx.lake.abspath(REPORT_DIR)}/index.html"
-        summary = (f"{human.num_rows} human score(s) on {len(set(h.column('map_id').to_pylist()))} map difficulties "
-                   f"({len(split.human_maps)} human maps), {agent.num_rows} agent run(s); {len(rows)} metric row(s)")
-        best = [r for r in rows if r["experiment"] == "baselines" and r["configuration"] == "DeepFM" and r["metric"] == "mse"]
-        if best and best[0]["value"] is not None:
-            summary += f"; DeepFM novel-map MSE {best[0]['value']:.3f}"
+        summary = (f"{human.num_rows} human score(s) on {len(set(h.column('map_id').to_pylist()))} map difficulties, "
+                   f"{agent.num_rows} agent run(s); {cfg.n_splits} map split(s) x {len(cfg.fit_seeds)} fit seed(s); "
+                   f"{len(rows)} metric row(s)")
+        if said:
+            summary += f"; {said}"
         ctx.message = "; ".join([summary, *notes] + ([report] if report else []))

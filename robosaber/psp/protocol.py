@@ -79,7 +79,8 @@ class Method:
     """One row of a comparison: ``predictor`` trained on ``agent_runs`` (``None``: every run).
 
     ``deterministic`` predictors are fitted once per split; ``shuffle`` permutes the agents' map
-    labels; ``oracle`` ignores ``predictor`` and computes the headroom row.
+    labels; ``oracle`` ignores ``predictor`` and computes the headroom row; ``config`` replaces the
+    study's fit settings for this method (e.g. another embedding size).
     """
 
     name: str
@@ -89,6 +90,7 @@ class Method:
     deterministic: bool = False
     shuffle: bool = False
     oracle: bool = False
+    config: FitConfig | None = None
 
 
 @dataclass
@@ -176,7 +178,7 @@ def run_study(human_scores: TableLike, agent_scores: TableLike, splits: Sequence
             if key not in cache:
                 cache[key] = training_rows(human_scores, shuffled if m.shuffle else agent_scores, split,
                                            agent_runs=m.agent_runs, seeds=m.seeds)
-            preds = _method_preds(m, cache[key], pairs, truth, config, fit_seeds)
+            preds = _method_preds(m, cache[key], pairs, truth, m.config or config, fit_seeds)
             res.fit_mse.setdefault(m.name, []).extend(float(np.mean((p - truth) ** 2)) for p in preds)
             res.fit_r.setdefault(m.name, []).extend(pearson_r(p, truth) for p in preds)
             n = len(truth)
@@ -294,3 +296,33 @@ def verdict(table: pa.Table, method: str = "DeepFM", reference: str = REFERENCE,
     if d["ci_low"] is not None and d["ci_low"] > 0:
         return text + f"{method} is WORSE than {reference}: the agents' scores do not help here."
     return text + f"{method} does NOT beat {reference} (the interval includes zero or the ratio is above {ratio_bar})."
+
+
+def select_methods(result: StudyResult, names: dict[str, str]) -> StudyResult:
+    """A sub-study of ``result``: ``{new name: method name}`` in order (a method may appear under
+    another name, e.g. the full-population ablation step as the ``"DeepFM"`` fits)."""
+    t = result.pairs
+    method = np.asarray(t.column("method").to_pylist(), dtype=object)
+    parts = []
+    for new, old in names.items():
+        if old not in result.methods:
+            raise InputError("select_methods", f"no method {old!r} in the study")
+        idx = np.flatnonzero(method == old)
+        part = t.take(pa.array(idx))
+        parts.append(part.set_column(part.schema.get_field_index("method"), "method", pa.array([new] * len(idx), pa.string())))
+    out = StudyResult(pa.concat_tables(parts), list(names), result.n_splits)
+    out.fit_mse = {new: result.fit_mse[old] for new, old in names.items()}
+    out.fit_r = {new: result.fit_r[old] for new, old in names.items()}
+    return out
+
+
+def scatter_table(result: StudyResult, method: str = "DeepFM", split: int = 0) -> pa.Table:
+    """Fig. 5 data of one split: ``player, map, predicted, truth`` (schema metadata: ``pearson_r``)."""
+    t = result.pairs
+    keep = [i for i, (m, s) in enumerate(zip(t.column("method").to_pylist(), t.column("split").to_pylist()))
+            if m == method and s == split]
+    sub = t.take(pa.array(keep, pa.int64()))
+    out = pa.table({"player": sub.column("player"), "map": sub.column("map"),
+                    "predicted": sub.column("pred_z"), "truth": sub.column("truth_z")})
+    r = pearson_r(np.asarray(out.column("predicted").to_numpy(), float), np.asarray(out.column("truth").to_numpy(), float))
+    return out.replace_schema_metadata({"pearson_r": repr(r)})

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from robosaber.errors import InputError
-from robosaber.players.population import MapMeta, choice_weights, choose_maps, sample_users, skill_at
+from robosaber.players.population import PASS_FACTOR, MapMeta, choice_weights, choose_maps, sample_users, skill_at
 from robosaber.players.skill import Skill
 
 
@@ -55,18 +55,21 @@ def test_map_choice_follows_ability_and_popularity():
     maps = _catalogue()
     users = sample_users(600, seed=2)
     counts = np.zeros(len(maps))
-    mean_nps, ability = [], []
+    mean_nps, ability, above = [], [], 0
     for u in users:
         picked = choose_maps(u, maps, seed=3)
         ids = [m.map_id for m in picked]
         assert len(ids) == len(set(ids)) and len(ids) <= u.activity
-        assert all(m.nps <= 1.6 * u.comfort_nps for m in picked)
+        assert all(m.nps <= PASS_FACTOR * u.comfort_nps for m in picked)
+        above += sum(m.nps > 1.3 * u.comfort_nps for m in picked)
         for m in picked:
             counts[int(m.map_id[1:])] += 1
         if picked:
             mean_nps.append(np.mean([m.nps for m in picked]))
             ability.append(u.ability)
     assert np.corrcoef(ability, np.log(mean_nps))[0, 1] > 0.6
+    # players also try maps well above their level (and score badly on them)
+    assert above > 0.05 * counts.sum()
     pop = np.array([m.popularity for m in maps])
     assert np.corrcoef(np.log1p(pop), np.log1p(counts))[0, 1] > 0.3
     assert (counts == 0).sum() > 0 and counts.max() > 10 * max(np.median(counts), 1)
