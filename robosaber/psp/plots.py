@@ -58,12 +58,27 @@ def plot_scatter(table: TableLike, path: str | Path, title: str = "Predicted vs 
     return save_png(fig, path)
 
 
+def _intervals(table: TableLike, metric: str, value: np.ndarray) -> np.ndarray | None:
+    """Asymmetric error bars (2, n) from ``ci_low`` / ``ci_high`` when the table has them."""
+    cols = columns(table, ["metric"], source="diversity_ablation", optional=["ci_low", "ci_high"])
+    if "ci_low" not in cols or "ci_high" not in cols:
+        return None
+    keep = as_str(cols["metric"]) == metric
+    lo = np.asarray([np.nan if v is None else float(v) for v in cols["ci_low"][keep].tolist()])
+    hi = np.asarray([np.nan if v is None else float(v) for v in cols["ci_high"][keep].tolist()])
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+        return None
+    return np.stack([np.maximum(value - lo, 0.0), np.maximum(hi - value, 0.0)])
+
+
 def plot_ablation(table: TableLike, path: str | Path, metric: str = "mse") -> Path:
-    """Fig. 6: one bar per population configuration, error caps = standard errors over fits."""
+    """Fig. 6: one bar per population configuration; error caps are the bootstrap intervals when the
+    table has them (``ci_low`` / ``ci_high``), else the standard errors over fits."""
     names, value, se = _metric_rows(table, metric, "diversity_ablation")
+    err = _intervals(table, metric, value)
     fig = new_figure(5.5, 3.5)
     ax = fig.add_subplot()
-    ax.bar(np.arange(len(names)), value, yerr=se, capsize=4, color="tab:blue")
+    ax.bar(np.arange(len(names)), value, yerr=se if err is None else err, capsize=4, color="tab:blue")
     ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
     ax.set_ylabel("MSE (novel maps)" if metric == "mse" else metric)
     ax.set_title("Robo-Saber population diversity vs prediction error", fontsize=9)

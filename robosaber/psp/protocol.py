@@ -253,9 +253,9 @@ def summarise(result: StudyResult, experiment: str, cfg: ProtocolConfig = Protoc
                          standard_error(rs), n_fits, n_rows, _ci(np.asarray(rs), cfg.level) if len(rs) > 1 else None,
                          result.n_splits))
         if ref is not None and j != ref:
-            rows.append(_row(experiment, name, "mse_minus_reference", float(point[j] - point[ref]), None, n_fits, n_rows,
+            rows.append(_row(experiment, name, "mse_minus_reference", float(point[j] - point[ref]), float("nan"), n_fits, n_rows,
                              _ci(draws[:, j] - draws[:, ref], cfg.level), result.n_splits))
-            rows.append(_row(experiment, name, "mse_ratio_to_reference", float(point[j] / point[ref]), None, n_fits,
+            rows.append(_row(experiment, name, "mse_ratio_to_reference", float(point[j] / point[ref]), float("nan"), n_fits,
                              n_rows, _ci(draws[:, j] / draws[:, ref], cfg.level), result.n_splits))
     return pa.Table.from_pylist(rows, schema=METRICS_SCHEMA)
 
