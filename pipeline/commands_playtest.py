@@ -54,6 +54,20 @@ def run_population(map_path: Path, bm, diff, cfg, desc: str = "playtesting") -> 
     return results, agents, skipped
 
 
+def lake_verdict(lake) -> str:
+    """What the lake's last ``psp_eval`` measured: whether the DeepFM beats the per-player mean on
+    held-out maps, with the interval (:func:`robosaber.psp.protocol.verdict`), or why it is unknown."""
+    from robosaber.psp.protocol import verdict
+
+    if not lake.has_table("psp_metrics"):
+        return "accuracy unknown: run psp_eval to measure the DeepFM against the per-player mean"
+    rows = lake.read("psp_metrics")
+    base = [r for r in rows.to_pylist() if r["experiment"] == "baselines"]
+    if not base or "ci_low" not in rows.column_names:
+        return "accuracy unknown: the lake's psp_metrics has no baselines with intervals (rerun psp_eval)"
+    return "psp_eval on this lake: " + verdict(pa.Table.from_pylist(base))
+
+
 def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles: int) -> tuple[pa.Table | None, str, bool]:
     """Profile predictions on ``map_id`` from the lake's scores plus the new map's agent runs.
 
@@ -65,7 +79,7 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     from pipeline.queries import psp_inputs
     from robosaber.errors import InputError
     from robosaber.psp.data import MapSplit, training_rows
-    from robosaber.psp.fit import FitConfig, fit
+    from robosaber.psp.fit import fit
     from robosaber.psp.profiles import predict_profiles, skill_profiles
     from robosaber.run_support import torch_threads
 
@@ -86,7 +100,7 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
     split = MapSplit(human_maps=human_maps, novel_maps=frozenset(set(agent.column("map_id").to_pylist()) - human_maps))
     train = training_rows(human.select(["player_id", "map_id", "score"]), agent, split)
     with torch_threads(psp_cfg.torch_threads):
-        model = fit(train, FitConfig(embed_dim=psp_cfg.embed_dim, epochs=psp_cfg.epochs, lr=psp_cfg.lr, device=psp_cfg.device), seed=0)
+        model = fit(train, psp_cfg.fit_config(), seed=0)
     n_players = len(set(human.column("player_id").to_pylist()))
     groups = max(1, min(n_profiles, n_players))
     try:
@@ -95,7 +109,7 @@ def predict_for_map(lake, map_id: str, new_scores: pa.Table, psp_cfg, n_profiles
         return None, f"no predictions: {exc}", data["synthetic"]
     pred = predict_profiles(model, map_id, profiles)
     note = (f"DeepFM trained on {human.num_rows} human and {agent.num_rows} agent score(s) of {lake.uri}; "
-            f"{groups} skill group(s) of {n_players} player(s)")
+            f"{groups} skill group(s) of {n_players} player(s); {lake_verdict(lake)}")
     return pred, note, data["synthetic"]
 
 
@@ -298,5 +312,7 @@ def playtest(
         t.add_row(esc(f"predicted ({p['profile']})"), f"{p['predicted_score']:.4f}")
     if not predicted:
         t.add_row("predictions", esc(pred_note))
+    else:
+        t.add_row("prediction accuracy", esc(lake_verdict(lake)))
     t.add_row("report", esc(index))
     out.print(t)

@@ -43,7 +43,7 @@ class CorpusSpec:
 
     seed: int = 7
     n_maps: int = 14
-    n_users: int = 16
+    n_users: int = 40
     plays_per_user: int = 5
     min_duration_s: float = 40.0
     max_duration_s: float = 60.0

@@ -60,7 +60,7 @@ def test_sweep_baselines_scatter_and_plots(study, tmp_path):
     assert sweep.column("configuration").to_pylist() == ["2", "2", "8", "8"]
     base = baseline_comparison(study.human_scores, study.agent_scores, study.split, QUICK, fit_seeds=(0, 1))
     configs = base.column("configuration").to_pylist()[::2]
-    assert configs == ["global mean", "per-player mean", "per-map agent mean", "DeepFM"]
+    assert configs == ["global mean", "per-player mean", "per-map agent mean", "player mean + agent map effect", "DeepFM"]
     gm = [r for r in base.to_pylist() if r["configuration"] == "global mean"]
     assert gm[0]["standard_error"] == 0.0 and np.isnan(gm[1]["value"])  # constant prediction: r undefined
     scatter = scatter_data(study.human_scores, study.agent_scores, study.split, QUICK)
