@@ -235,7 +235,7 @@ def _train(model: DeepFM, config: FitConfig, x: torch.Tensor, y: torch.Tensor,
         train_idx, val_idx = (torch.from_numpy(a).to(dev) for a in split)
     xt = x if train_idx is None else x[train_idx]
     yt = y if train_idx is None else y[train_idx]
-    opt = torch.optim.RAdam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    opt = torch.optim.RAdam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay, foreach=True)
     losses = torch.zeros(config.epochs, device=dev)  # read once at the end: no per-step sync
     n_done = 0
     best_val, best_epoch, best_state, waited = float("inf"), -1, None, 0
