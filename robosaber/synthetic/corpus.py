@@ -1,18 +1,34 @@
 """The embedded demo corpus: procedural maps and a population of synthetic users who play them.
 
 Everything here is synthetic and says so (maps carry ``_robosaberSynthetic``, recordings
-``synthetic=True``). The corpus has the shape the personalised score prediction needs:
+``synthetic=True``).
 
-* maps: ``n_maps`` procedural maps (``robosaber.formats.mapgen``) cycling through map format v2, v3
-  and v4, each with two or three difficulties spanning Easy to ExpertPlus (notes per second and NJS
-  rise with difficulty); map popularity follows a Zipf law, and the last ``novel_fraction`` of the
-  maps get no players at all;
-* users and their choices: ``robosaber.players.population`` (latent ability, per-trait skill between
-  the novice and expert presets, height, handedness, a comfort difficulty and a heavy-tailed
-  activity; maps chosen by popularity among those they can pass), at most ``plays_per_user`` maps
-  each;
-* a play: the scripted player's motion, judged by TorchSaber's ``game`` rule set into a recording
-  with note events and a stored score reproducible from them (``robosaber.synthetic.judge``).
+Generative model of the demo world (what makes a human's score depend on the map):
+
+1. **Maps.** ``n_maps`` procedural maps (``robosaber.formats.mapgen``) cycling through map format
+   v2, v3 and v4, each with two or three difficulties spanning Easy to ExpertPlus: notes per second
+   ``NPS[difficulty] x U(0.85, 1.2)`` (per map), NJS rising with difficulty, BPM from 100-150 (fast
+   streams at high BPM), and the generator's own random mix of singles, jumps, streams, crossovers,
+   bombs and wall sections. Popularity follows a Zipf law; the last ``novel_fraction`` of the maps
+   get no players at all.
+2. **Users** (``robosaber.players.population``): latent ability ``a ~ N(0, 1)``; every skill trait
+   between the novice and expert presets at ``0.5 + 0.3 (a + e_k)`` with a per-trait deviation
+   ``e_k`` -- reading speed, reaction time, lookahead (planning horizon), timing and aim noise, the
+   speed-accuracy trade-off, hand speed and acceleration limits, swing amplitudes, stamina; height,
+   handedness, a comfort difficulty (nps) and a heavy-tailed activity.
+3. **Choice.** Each user draws ``min(activity, plays_per_user)`` maps by popularity times a
+   log-normal spread (SD 0.5 in log nps) around their comfort, up to 2.2x it: many play maps well
+   above their level, and fail or score badly there.
+4. **A play** is the scripted player (``robosaber.players.player``) meeting the map: it reads every
+   object through a single-server queue (``robosaber.players.reading``: no earlier than its
+   lookahead, ``read_time_s`` per object, jumps, crossovers, bombs and walls weigh more, slower with
+   fatigue) and misreads notes it cannot read ``reaction_s`` before they arrive (swung at in the
+   wrong cell: a miss or bad cut) or swings late; hand speed and acceleration limits cap reach on
+   wide patterns; noise grows with swing rate (speed-accuracy) and with minutes played (stamina).
+   So dense sections, jumps, crossovers, bombs and walls cost weaker players more -- a map x skill
+   interaction, not only a difficulty offset. The motion is judged by TorchSaber's ``game`` rule set
+   into a recording with note events and a stored score reproducible from them
+   (``robosaber.synthetic.judge``).
 
 The truth (each user's ability and skill vector) is returned separately and must never reach the
 stages that predict.
