@@ -37,7 +37,6 @@ stages that predict.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -170,7 +169,6 @@ def play_and_judge(map_dir: Path, difficulty: str, user: CorpusUser, recording_i
 def judged_play(map_dir: Path, difficulty: str, user: CorpusUser, recording_id: str, seed: int) -> tuple[bytes, dict]:
     """One play as (XROR bytes, BOXRR-23 metadata document)."""
     from robosaber.formats.boxrr import metadata_doc
-
     from robosaber.formats.maps import read_map
     from robosaber.formats.xror import write_xror
     from robosaber.players.player import play
