@@ -99,7 +99,7 @@ class StudyResult:
 
     ``pairs``: ``split, method, player, map, truth_z, pred_z, sq_err`` (``pred_z`` the mean and
     ``sq_err`` the mean squared error over the method's fit seeds); ``fit_mse`` / ``fit_r``: per
-    method, the MSE and Pearson r of each (split, fit seed).
+    method, the MSE and Pearson r of each (split, fit seed); ``n_splits`` the splits scored.
     """
 
     pairs: pa.Table
@@ -107,6 +107,8 @@ class StudyResult:
     n_splits: int
     fit_mse: dict[str, list[float]] = field(default_factory=dict)
     fit_r: dict[str, list[float]] = field(default_factory=dict)
+    #: splits without a held-out human score by a player seen in training (not scored)
+    skipped_splits: list[int] = field(default_factory=list)
 
 
 def map_group(map_key: str) -> str:
@@ -169,8 +171,9 @@ def run_study(human_scores: TableLike, agent_scores: TableLike, splits: Sequence
         cache: dict[tuple[int, bool, str], pa.Table] = {}
         base = training_rows(human_scores, agent_scores, split)
         targets = target_pairs(human_scores, split, base)
-        if targets.num_rows == 0:
-            raise InputError("run_study", f"split {si}: no held-out human score by a player seen in training")
+        if targets.num_rows == 0:  # nothing to score on this split (tiny corpora): skip it
+            res.skipped_splits.append(si)
+            continue
         truth = truth_scale(base, config).transform(targets.column("score").to_numpy())
         pairs = targets.select(["player", "map"])
         for m in methods:
@@ -191,6 +194,9 @@ def run_study(human_scores: TableLike, agent_scores: TableLike, splits: Sequence
             recs["sq_err"] += np.mean([(p - truth) ** 2 for p in preds], axis=0).tolist()
         if on_split is not None:
             on_split(si)
+    if len(res.skipped_splits) == len(splits):
+        raise InputError("run_study", "no split has a held-out human score by a player seen in training")
+    res.n_splits = len(splits) - len(res.skipped_splits)
     res.pairs = pa.table(recs)
     return res
 
@@ -316,9 +322,12 @@ def select_methods(result: StudyResult, names: dict[str, str]) -> StudyResult:
     return out
 
 
-def scatter_table(result: StudyResult, method: str = "DeepFM", split: int = 0) -> pa.Table:
-    """Fig. 5 data of one split: ``player, map, predicted, truth`` (schema metadata: ``pearson_r``)."""
+def scatter_table(result: StudyResult, method: str = "DeepFM", split: int | None = None) -> pa.Table:
+    """Fig. 5 data of one split (default: the first scored): ``player, map, predicted, truth``
+    (schema metadata: ``pearson_r``)."""
     t = result.pairs
+    if split is None:
+        split = min(t.column("split").to_pylist())
     keep = [i for i, (m, s) in enumerate(zip(t.column("method").to_pylist(), t.column("split").to_pylist()))
             if m == method and s == split]
     sub = t.take(pa.array(keep, pa.int64()))
