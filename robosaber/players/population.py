@@ -16,10 +16,10 @@ Distributions (all drawn from ``numpy.random.default_rng``, deterministic in the
   7.6 at +2.
 * **Activity** (how many maps a player plays): ``1 + NegativeBinomial(r = 1.2, mean 7)``, a long tail.
 
-Map choice (:func:`choose_maps`): a map is *eligible* when its nps is at most ``PASS_FACTOR`` (2.2)
+Map choice (:func:`choose_maps`): a map is *eligible* when its nps is at most ``PASS_FACTOR`` (3.5)
 times the player's comfort (players try maps well above their level too, and fail or score badly
 on them; only far harder ones are never chosen). Eligible maps are
-weighted ``w = (1 + popularity)^POPULARITY_POWER * exp(-(log nps - log comfort)^2 / (2 * 0.5^2))``
+weighted ``w = (1 + popularity)^POPULARITY_POWER * exp(-(log nps - log comfort)^2 / (2 * 0.9^2))``
 and ``min(activity, #eligible)`` of them are drawn without replacement (Gumbel top-k on ``log w``).
 With a heavy-tailed popularity (e.g. BeatSaver plays or upvotes) some maps get many players, most
 few, and hard or unpopular ones none.
@@ -49,8 +49,8 @@ COMFORT_LOG_SLOPE = 0.39
 COMFORT_LOG_SD = 0.15
 ACTIVITY_MEAN = 8.0
 ACTIVITY_R = 1.2
-PASS_FACTOR = 2.2
-DIFFICULTY_LOG_SD = 0.5
+PASS_FACTOR = 3.5
+DIFFICULTY_LOG_SD = 0.9
 POPULARITY_POWER = 1.0
 
 #: Traits drawn between the presets, and whether they interpolate in log space.

@@ -17,7 +17,7 @@ Generative model of the demo world (what makes a human's score depend on the map
    speed-accuracy trade-off, hand speed and acceleration limits, swing amplitudes, stamina; height,
    handedness, a comfort difficulty (nps) and a heavy-tailed activity.
 3. **Choice.** Each user draws ``min(activity, plays_per_user)`` maps by popularity times a
-   log-normal spread (SD 0.5 in log nps) around their comfort, up to 2.2x it: many play maps well
+   log-normal spread (SD 0.9 in log nps) around their comfort, up to 3.5x it: many play maps well
    above their level, and fail or score badly there.
 4. **A play** is the scripted player (``robosaber.players.player``) meeting the map: it reads every
    object through a single-server queue (``robosaber.players.reading``: no earlier than its

@@ -67,7 +67,7 @@ def test_map_choice_follows_ability_and_popularity():
         if picked:
             mean_nps.append(np.mean([m.nps for m in picked]))
             ability.append(u.ability)
-    assert np.corrcoef(ability, np.log(mean_nps))[0, 1] > 0.6
+    assert np.corrcoef(ability, np.log(mean_nps))[0, 1] > 0.45  # a wide spread around the comfort level (issue 16)
     # players also try maps well above their level (and score badly on them)
     assert above > 0.05 * counts.sum()
     pop = np.array([m.popularity for m in maps])
