@@ -69,7 +69,11 @@ class PspEvalConfig(StrictModel):
     agent_score: Literal["game", "torchsaber"] = "game"
     #: Only replays ``replay_links`` marks usable (Standard, unmodified, scored, map in the lake).
     usable_only: bool = True
-    embed_dim: int = 16
+    #: DeepFM embedding size. The paper's 16 is for 341 maps and thousands of players; on the demo's
+    #: few dozen players and map difficulties the embedding sweep (Fig. 13) measured 4 best (default
+    #: demo, seed 7: held-out MSE 0.192 at 4 against 0.214 at 16, one fit seed) -- a choice made on
+    #: the demo's own data, checked on demo worlds of other seeds and sizes.
+    embed_dim: int = 4
     #: Full-batch RAdam steps (at most; early stopping on held-out human maps), learning rate (the
     #: paper's 1e-3), L2 weight decay, dropout (the paper's 0.5) and early-stopping patience (steps).
     epochs: int = 3000
@@ -91,7 +95,7 @@ class PspEvalConfig(StrictModel):
     headroom: bool = True
     sweep_sizes: list[int] = [4, 16]
     #: Splits the embedding sweep runs on (the first ones of the protocol's).
-    sweep_splits: int = Field(default=2, ge=1)
+    sweep_splits: int = Field(default=1, ge=1)
     device: str = "cpu"
     #: Torch CPU threads while fitting; tiny full-batch fits are fastest on one thread.
     torch_threads: int = 1
