@@ -70,9 +70,9 @@ class PspEvalConfig(StrictModel):
     #: Only replays ``replay_links`` marks usable (Standard, unmodified, scored, map in the lake).
     usable_only: bool = True
     #: DeepFM embedding size. The paper's 16 is for 341 maps and thousands of players; on the demo's
-    #: few dozen players and map difficulties the embedding sweep (Fig. 13) measured 4 best (default
-    #: demo, seed 7: held-out MSE 0.192 at 4 against 0.214 at 16, one fit seed) -- a choice made on
-    #: the demo's own data, checked on demo worlds of other seeds and sizes.
+    #: few dozen players and map difficulties the protocol (5 splits, one fit seed) measured 4 better
+    #: (default demo, seed 7: held-out MSE 0.192 at 4, 0.198 at 8, 0.214 at 16, 0.247 at 2) -- a
+    #: choice made on the demo's own data, so it is checked on demo worlds of other seeds and sizes.
     embed_dim: int = 4
     #: Full-batch RAdam steps (at most; early stopping on held-out human maps), learning rate (the
     #: paper's 1e-3), L2 weight decay, dropout (the paper's 0.5) and early-stopping patience (steps).
