@@ -53,7 +53,8 @@ def _wide(table: TableLike, source: str) -> list[dict]:
         for extra in ("n_fits", "n_pairs", "n_splits"):
             if r.get(extra) is not None:
                 row[extra] = int(r[extra])
-    return list(rows.values())
+    keys = {k for cols in (_RESULT_COLUMNS, _SPREAD_COLUMNS) for k, _ in cols}
+    return [{**{k: "" for k in keys}, **row} for row in rows.values()]
 
 
 def render_psp_report(
@@ -97,7 +98,7 @@ def render_psp_report(
     if ablation is not None:
         f = plot_ablation(ablation, fig_dir / "fig6_ablation.png")
         parts += ["<h2>Population diversity (Fig. 6)</h2>",
-                  html.png_figure(f, "MSE as sources of Robo-Saber diversity are added; caps are standard errors.", "ablation"),
+                  html.png_figure(f, "MSE as sources of Robo-Saber diversity are added, on one truth scale per split; caps are 95% bootstrap intervals over players and maps.", "ablation"),
                   html.table(_wide(ablation, "ablation"), _RESULT_COLUMNS, "ablation")]
         parts += [f"<p class=\"note\">{html.esc(n)}</p>" for n in notes or []]
     if sweep is not None:
