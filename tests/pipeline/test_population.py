@@ -102,7 +102,7 @@ def test_playtest_scores_every_unit_once_and_a_rerun_adds_nothing(played):
                      "walls": True, "err": None, "resets": None}
     agents = _json(played, "SELECT agent_id, kind, physics, model_version FROM agents")
     assert len(agents) == 1 and agents[0]["physics"] is False
-    assert agents[0]["kind"] == "scripted-kinematic" and agents[0]["model_version"] == "scripted:expert"
+    assert agents[0]["kind"] == "scripted-kinematic" and agents[0]["model_version"] == "scripted:intermediate"
     # per-note outcomes add up to the unit totals
     tot = _json(played, "SELECT CAST(sum(n_good + n_bad + n_miss) AS BIGINT) AS n FROM agent_scores")[0]["n"]
     assert _json(played, "SELECT count(*) AS n FROM agent_note_outcomes")[0]["n"] == tot
