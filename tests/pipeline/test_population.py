@@ -208,7 +208,18 @@ def test_psp_eval_writes_metrics_and_report(evaluated):
     assert {"diversity_ablation", "embedding_sweep", "baselines", "scatter", "synthetic_truth"} <= experiments, run
     mse = [r["value"] for r in rows if r["metric"] == "mse"]
     assert mse and all(v is None or v >= 0 for v in mse)
-    assert {r["configuration"] for r in rows if r["experiment"] == "baselines"} >= {"DeepFM", "global mean"}
+    assert {r["configuration"] for r in rows if r["experiment"] == "baselines"} >= {
+        "DeepFM", "global mean", "per-player mean", "per-map agent mean", "DeepFM, agent scores shuffled across maps",
+        "headroom: player mean + true held-out map mean"}
+    # v2: paired intervals and the difference to the per-player mean; one agent_spread row set per agent
+    diff = _json(lake, "SELECT value, ci_low, ci_high, n_splits FROM psp_metrics WHERE experiment = 'baselines' "
+                       "AND configuration = 'DeepFM' AND metric = 'mse_minus_reference'")
+    assert len(diff) == 1 and diff[0]["ci_low"] <= diff[0]["value"] <= diff[0]["ci_high"] and diff[0]["n_splits"] >= 1
+    assert {r["configuration"] for r in rows if r["experiment"] == "agent_spread"} == {
+        r["agent_id"] for r in _json(lake, "SELECT DISTINCT agent_id FROM agent_scores")}
+    # the run says plainly whether the DeepFM beats the per-player mean, with the interval
+    assert "vs per-player mean" in run["message"] and "95% interval" in run["message"]
+    assert "beats per-player mean" in run["message"] or "NOT beat" in run["message"] or "WORSE" in run["message"]
     page = (lake / "reports/psp/index.html").read_text()
     assert "synthetic-banner" in page and (lake / "reports/psp/figures/fig6_ablation.png").exists()
 
@@ -315,6 +326,15 @@ def test_playtest_command_writes_the_report_with_profile_predictions(played, tmp
     page = (out / "index.html").read_text()
     assert "Hardest sections" in page and (out / "figures/profile_predictions.png").exists()
     assert 'class="agent-runs"' in page and page.count(summary["agents"][0]["agent_id"]) >= 2
+
+
+def test_playtest_says_whether_the_lakes_deepfm_beats_the_player_mean(played, evaluated):
+    from pipeline.commands_playtest import lake_verdict
+    from pipeline.lake import Lake
+
+    assert lake_verdict(Lake(str(played))).startswith("accuracy unknown: run psp_eval")
+    said = lake_verdict(Lake(str(evaluated)))
+    assert said.startswith("psp_eval on this lake: DeepFM") and "per-player mean" in said and "95% interval" in said
 
 
 def test_playtest_command_renders_a_clip_of_the_physics_agent(played, tmp_path):
