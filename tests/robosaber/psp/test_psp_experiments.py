@@ -3,7 +3,7 @@ import pyarrow as pa
 import pytest
 
 from robosaber.errors import InputError
-from robosaber.psp.data import select_agent_runs
+from robosaber.psp.data import select_agent_runs, training_rows
 from robosaber.psp.experiments import (
     RESULT_SCHEMA,
     AblationStep,
@@ -14,7 +14,6 @@ from robosaber.psp.experiments import (
     scatter_data,
 )
 from robosaber.psp.fit import FitConfig, fit
-from robosaber.psp.data import training_rows
 from robosaber.psp.plots import plot_ablation, plot_embedding_sweep, plot_scatter
 from robosaber.psp.profiles import predict_profiles, skill_profiles
 from robosaber.psp.synthetic import synthetic_psp
