@@ -38,8 +38,8 @@ class PlaytestConfig(PopulationConfig):
     (``physics_lookaheads``, ``physics_seeds``, ``physics_difficulties_per_map``; ``None`` = the same
     as the kinematic ones: the paper's full product). A physics run costs 30-60 kinematic runs (C
     MuJoCo on CPU: ~7 s for a 40-60 s map on one free core, ~10 s with two units per 2 cores), so the
-    defaults keep the demo within about 4 minutes on 2 cores: kinematic agents at 2 lookaheads x 2
-    seeds on every difficulty (4 runs each), the two physics agents at one lookahead and one seed on
+    defaults keep the demo within minutes on 2 cores (README "Demo sizes"): kinematic agents at 4 lookaheads x 2
+    seeds on every difficulty (8 runs each), the two physics agents at one lookahead and one seed on
     each map's hardest difficulty -- enough for every step of the psp_eval diversity ablation
     (lookahead, physics, hand mass, seeds) to have runs to measure.
     """
