@@ -261,8 +261,11 @@ def summarise(result: StudyResult, experiment: str, cfg: ProtocolConfig = Protoc
         if ref is not None and j != ref:
             rows.append(_row(experiment, name, "mse_minus_reference", float(point[j] - point[ref]), float("nan"), n_fits, n_rows,
                              _ci(draws[:, j] - draws[:, ref], cfg.level), result.n_splits))
-            rows.append(_row(experiment, name, "mse_ratio_to_reference", float(point[j] / point[ref]), float("nan"), n_fits,
-                             n_rows, _ci(draws[:, j] / draws[:, ref], cfg.level), result.n_splits))
+            # a draw whose reference MSE is 0 (tiny corpora) has no ratio: _ci leaves it out
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ratio, ratio_draws = point[j] / point[ref], draws[:, j] / draws[:, ref]
+            rows.append(_row(experiment, name, "mse_ratio_to_reference", float(ratio), float("nan"), n_fits,
+                             n_rows, _ci(ratio_draws, cfg.level), result.n_splits))
     return pa.Table.from_pylist(rows, schema=METRICS_SCHEMA)
 
 
