@@ -25,15 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.psp.fit import FitConfig, normalised_rows, player_offsets
+from robosaber.psp.fit import FitConfig, group_means, normalised_rows
 from robosaber.psp.tables import TableLike, as_str, columns
-
-
-def _group_mean(keys: np.ndarray, z: np.ndarray) -> dict[str, float]:
-    uniq, inv = np.unique(keys.astype(str), return_inverse=True)
-    sums = np.bincount(inv, weights=z)
-    counts = np.bincount(inv)
-    return dict(zip(uniq.tolist(), (sums / counts).tolist()))
 
 
 def _lookup(means: dict[str, float], keys: np.ndarray, default: float) -> np.ndarray:
@@ -59,14 +52,14 @@ def player_mean(train_rows: TableLike, predict_pairs: TableLike, config: FitConf
     """Each player's mean normalised training score."""
     cols, z, human, _ = normalised_rows(train_rows, _scale(config))
     pairs = _pairs(predict_pairs)
-    return _lookup(player_offsets(as_str(cols["player"]), z), pairs["player"], float(z[human].mean()))
+    return _lookup(group_means(as_str(cols["player"]), z), pairs["player"], float(z[human].mean()))
 
 
 def _agent_map_means(cols: dict[str, np.ndarray], z: np.ndarray, human: np.ndarray) -> tuple[dict[str, float], float]:
     agent = ~human
     if not agent.any():
         return {}, 0.0
-    return _group_mean(as_str(cols["map"])[agent], z[agent]), float(z[agent].mean())
+    return group_means(as_str(cols["map"])[agent], z[agent]), float(z[agent].mean())
 
 
 def map_agent_mean(train_rows: TableLike, predict_pairs: TableLike, config: FitConfig | None = None, seed: int = 0) -> np.ndarray:
@@ -81,7 +74,7 @@ def player_plus_agent_map(train_rows: TableLike, predict_pairs: TableLike, confi
     """Player mean + ``beta`` x the map's agent-mean deviation (see the module docstring)."""
     cols, z, human, _ = normalised_rows(train_rows, _scale(config))
     players = as_str(cols["player"])
-    offsets = player_offsets(players, z)
+    offsets = group_means(players, z)
     means, centre = _agent_map_means(cols, z, human)
     pairs = _pairs(predict_pairs)
     base = _lookup(offsets, pairs["player"], float(z[human].mean()))
@@ -102,7 +95,7 @@ def player_plus_true_map(train_rows: TableLike, targets: TableLike, truth_z: np.
     """
     cols, z, human, _ = normalised_rows(train_rows, _scale(config))
     pairs = _pairs(targets)
-    base = _lookup(player_offsets(as_str(cols["player"]), z), pairs["player"], float(z[human].mean()))
+    base = _lookup(group_means(as_str(cols["player"]), z), pairs["player"], float(z[human].mean()))
     resid = np.asarray(truth_z, dtype=float) - base
     uniq, inv = np.unique(pairs["map"].astype(str), return_inverse=True)
     sums, counts = np.bincount(inv, weights=resid), np.bincount(inv)

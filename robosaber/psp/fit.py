@@ -134,9 +134,9 @@ def normalised_rows(train_rows: TableLike, scale: str = "split") -> tuple[dict[s
     return cols, z, human, scales
 
 
-def player_offsets(players: np.ndarray, z: np.ndarray) -> dict[str, float]:
-    """Each player's mean normalised training score (the per-player-mean offset)."""
-    uniq, inv = np.unique(players.astype(str), return_inverse=True)
+def group_means(keys: np.ndarray, z: np.ndarray) -> dict[str, float]:
+    """The mean of ``z`` per key (of players: the per-player-mean offset; of maps: map means)."""
+    uniq, inv = np.unique(keys.astype(str), return_inverse=True)
     return dict(zip(uniq.tolist(), (np.bincount(inv, weights=z) / np.bincount(inv)).tolist()))
 
 
@@ -279,7 +279,7 @@ def fit(train_rows: TableLike, config: FitConfig = FitConfig(), seed: int = 0) -
     maps = as_str(cols["map"]) if "map" in cols else None
     human = human_mask(players, cols.get("source")) if len(players) else np.ones(n, dtype=bool)
     scales, z = row_scales(cols["score"], human, config.scale)
-    offsets = player_offsets(players, z) if config.offset else {}
+    offsets = group_means(players, z) if config.offset else {}
     target = z - np.asarray([offsets[p] for p in players.tolist()]) if offsets else z
     y = torch.from_numpy(target.astype(np.float32))
 
