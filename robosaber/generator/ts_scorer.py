@@ -20,7 +20,8 @@ import torch
 from robosaber.game.objects import Difficulty
 from robosaber.generator.config import GeneratorConfig
 from robosaber.generator.keyframes import DEVICES, matrix_to_quat, sixd_to_matrix
-from robosaber.generator.scorer import CandidateBatch, CandidateScores, _segment_distance
+from robosaber.generator.scorer import CandidateBatch, CandidateScores, _segment_distance, blade
+from robosaber.torchsaber import kernels as K
 from robosaber.torchsaber import score as ts_score
 from robosaber.torchsaber.config import TorchSaberConfig, rule_set
 from robosaber.torchsaber.objects import SimObjects, prepare_objects
@@ -31,6 +32,19 @@ def pose27_to_pos_quat(frames: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor
     """``(..., 27)`` poses -> positions ``(..., 3, 3)`` and quaternions ``(..., 3, 4)`` (x, y, z, w)."""
     p = frames.unflatten(-1, (DEVICES, 9))
     return p[..., 0:3].contiguous(), matrix_to_quat(sixd_to_matrix(p[..., 3:9])).contiguous()
+
+
+def _chunk_frames(batch: CandidateBatch) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, list[tuple[float, float]]]:
+    """The candidates with the anchor frame first ``(B, N, T+1, 27)``, their positions and quaternions
+    (:func:`pose27_to_pos_quat`) and each rollout's simulated window ``(first, last)`` frame time (s)."""
+    b, n, t_len, _ = batch.frames.shape
+    seq = torch.cat([batch.context[:, None, -1:].expand(b, n, 1, -1), batch.frames], dim=2)
+    pos, quat = pose27_to_pos_quat(seq.float())  # (B, N, T+1, 3, 3|4)
+    spans = []
+    for i in range(b):
+        t_first = float(batch.t0_s[i]) - 1.0 / batch.fps  # the anchor frame
+        spans.append((t_first, t_first + t_len / batch.fps))
+    return seq, pos, quat, spans
 
 
 class TorchSaberScorer:
@@ -65,15 +79,12 @@ class TorchSaberScorer:
         self.objects = [prepare_objects(d, self.config) for d in difficulties]
 
     def __call__(self, batch: CandidateBatch) -> CandidateScores:
-        b, n, t_len, _ = batch.frames.shape
+        b, n = batch.frames.shape[:2]
         dev = batch.frames.device
-        seq = torch.cat([batch.context[:, None, -1:].expand(b, n, 1, -1), batch.frames], dim=2)
-        pos, quat = pose27_to_pos_quat(seq.float())  # (B, N, T+1, 3, 3|4)
+        _, pos, quat, spans = _chunk_frames(batch)
         reward = torch.zeros(b, n, device=dev)
         hit = torch.zeros(b, n, batch.dead.shape[1], dtype=torch.bool, device=dev)
-        for i in range(b):
-            t_first = float(batch.t0_s[i]) - 1.0 / batch.fps  # the anchor frame
-            t_last = t_first + t_len / batch.fps
+        for i, (t_first, t_last) in enumerate(spans):
             win = self.objects[i].window(t_first, t_last)
             sl = win.note_slice
             dead = batch.dead[i, sl][None].expand(n, -1)
@@ -140,16 +151,13 @@ class PlayerScorer:
         self.game_objects = [prepare_objects(d, self.game) for d in difficulties]
 
     def __call__(self, batch: CandidateBatch) -> CandidateScores:
-        b, n, t_len, _ = batch.frames.shape
+        b, n = batch.frames.shape[:2]
         dev = batch.frames.device
-        seq = torch.cat([batch.context[:, None, -1:].expand(b, n, 1, -1), batch.frames], dim=2)
-        pos, quat = pose27_to_pos_quat(seq.float())  # (B, N, T+1, 3, 3|4)
+        seq, pos, quat, spans = _chunk_frames(batch)
         reward = torch.zeros(b, n, device=dev)
         mistakes = torch.zeros(b, n, device=dev)
         hit = torch.zeros(b, n, batch.dead.shape[1], dtype=torch.bool, device=dev)
-        for i in range(b):
-            t_first = float(batch.t0_s[i]) - 1.0 / batch.fps  # the anchor frame
-            t_last = t_first + t_len / batch.fps
+        for i, (t_first, t_last) in enumerate(spans):
             win = self.ts_objects[i].window(t_first, t_last)
             sl = win.note_slice
             res = simulate(pos[i], quat[i], t_first, win, self.ts, dead=batch.dead[i, sl][None].expand(n, -1), backend=self.backend)
@@ -176,9 +184,6 @@ class PlayerScorer:
         (y, z) from the saber's blade at the chunk's last frame to the note, beyond ``prep_slack_m``,
         weighted by how soon the note comes (1 at the chunk's end, 0 at ``prep_s``). A chunk is
         otherwise blind to notes just after it, whose hands then cannot get there in time."""
-        from robosaber.generator.scorer import blade
-        from robosaber.torchsaber import kernels as K
-
         a, b = np.searchsorted(objs.note_time, [t_last, t_last + self.prep_s], side="right")
         out = torch.zeros(last.shape[0], device=last.device)
         if b <= a:
