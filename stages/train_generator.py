@@ -339,17 +339,21 @@ def scripted_description(cfg: TrainGeneratorConfig) -> dict | None:
     return d
 
 
+def scripted_spec(scripted: dict):
+    """The :class:`~robosaber.generator.scripted_data.ScriptedDataSpec` of a :func:`scripted_description`."""
+    from robosaber.generator.scripted_data import ScriptedDataSpec
+
+    return ScriptedDataSpec(seed=scripted["seed"], duration_s=scripted["duration_s"])
+
+
 class TrainingPairs:
     """The lake's recordings interleaved with the scripted plays (picklable, re-iterable)."""
 
     def __init__(self, lake_pairs: "LakeRecordingPairs", scripted: dict | None) -> None:
-        from robosaber.generator.scripted_data import ScriptedDataSpec, ScriptedPairs
+        from robosaber.generator.scripted_data import ScriptedPairs
 
         self.lake_pairs = lake_pairs
-        self.scripted = None
-        if scripted:
-            spec = ScriptedDataSpec(seed=scripted["seed"], duration_s=scripted["duration_s"])
-            self.scripted = ScriptedPairs(spec, scripted["count"])
+        self.scripted = ScriptedPairs(scripted_spec(scripted), scripted["count"]) if scripted else None
 
     @property
     def skipped(self) -> dict[str, str]:
@@ -409,15 +413,14 @@ def final_map_dependence(job: dict, gen_cfg, checkpoint: Path) -> float:
     from robosaber.weights import load_weights
 
     raw = Path(job["raw_dir"])
-    items = [(src, c, d) for src, c, d in job["val_items"][: max(job["val_difficulties"], 1)]]
+    items = list(job["val_items"][: max(job["val_difficulties"], 1)])
     if not items:
         items = list(dict.fromkeys((src, mode, d) for _, _, src, mode, d in job["train_items"]))[:2]
     diffs = [read_map(raw / src).difficulty(d, c) for src, c, d in items]
     if not diffs and job.get("scripted"):
-        from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties
+        from robosaber.generator.scripted_data import held_out_difficulties
 
-        spec = ScriptedDataSpec(seed=job["scripted"]["seed"], duration_s=job["scripted"]["duration_s"])
-        diffs = [d for _, d in held_out_difficulties(spec, duration_s=30.0)[:2]]
+        diffs = [d for _, d in held_out_difficulties(scripted_spec(job["scripted"]), duration_s=30.0)[:2]]
     model = Generator(gen_cfg)
     model.load_state_dict(load_weights(checkpoint, map_location="cpu")["model"])
     return map_dependence(model.eval(), diffs)
