@@ -41,6 +41,7 @@ from robosaber.torchsaber import swing as SW
 from robosaber.torchsaber.config import TorchSaberConfig
 from robosaber.torchsaber.objects import SimObjects, prepare_objects
 from robosaber.torchsaber.params import HitParams, WallParams
+from robosaber.torchsaber.warp_setup import cpu_compiler_available
 
 
 @dataclass
@@ -182,9 +183,13 @@ def simulate(
     (never cut again, not counted as opportunities). ``config`` defaults to the one the objects were
     prepared with; geometry fields are baked into the objects, so pass a config that differs only in
     rule or window fields. ``backend``: ``"warp"`` (kernels) or ``"reference"`` (the plain torch
-    implementation, for tests and benchmarks).
+    implementation, for tests and benchmarks). Warp kernels on CPU tensors need Warp's CPU compiler;
+    a Warp build without it (some CUDA-only installs) runs the reference tests there instead, with
+    one warning, rather than failing mid-run.
     """
     cfg = config or objects.config
+    if backend == "warp" and objects.device.type == "cpu" and not cpu_compiler_available():
+        backend = "reference"
     tests = _backend(backend)
     fr = _frames(pos, quat, t0, frame_times, objects, cfg)
     dead_t = _dead_mask(dead, fr.B, objects.n_notes, objects.device)
@@ -301,7 +306,8 @@ def _note_turn(fr: _Frames, objects: SimObjects, cfg: TorchSaberConfig) -> tuple
     if not (cfg.look_at_head and cfg.note_turn and objects.n_notes):
         return None
     note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=objects.device)
-    rot, k0, n = NT.note_rotations(fr.pos[:, :, 0], fr.times, objects.note_f, note_abs, cfg)
+    impl = "torch" if objects.device.type == "cpu" and not cpu_compiler_available() else "warp"
+    rot, k0, n = NT.note_rotations(fr.pos[:, :, 0], fr.times, objects.note_f, note_abs, cfg, impl=impl)
     return torch.cat(NT.note_axes(rot), dim=-1).contiguous(), k0, n
 
 

@@ -8,8 +8,10 @@ share memory with torch tensors, so no copies or host round trips happen on CUDA
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
+import warnings
 
 import torch
 
@@ -59,3 +61,14 @@ def warm_up(device: torch.device | str = "cpu") -> float:
     t = time.perf_counter()
     kernels.load_module(device)
     return time.perf_counter() - t
+
+
+@functools.cache
+def cpu_compiler_available() -> bool:
+    """Whether this Warp build compiles kernels for the CPU (warns once when it cannot: some
+    CUDA-only installs leave out Warp's CPU compiler)."""
+    ok = bool(init_warp().is_cpu_available())
+    if not ok:
+        warnings.warn("Warp has no CPU compiler in this install: TorchSaber runs its torch reference "
+                      "tests on CPU tensors (same results, slower)", RuntimeWarning, stacklevel=3)
+    return ok

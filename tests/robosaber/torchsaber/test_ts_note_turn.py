@@ -84,3 +84,34 @@ def test_warp_recurrence_matches_torch(helpers):
     # q and -q are the same rotation
     err = torch.minimum((rw - rt).abs().amax(-1), (rw + rt).abs().amax(-1))
     assert float(err[used].max()) < 1e-3
+
+
+def test_without_warps_cpu_compiler_the_torch_reference_runs_with_one_warning(helpers, monkeypatch):
+    """A CUDA-only Warp install has no CPU compiler: CPU tensors then take the reference tests and
+    the torch note turn, with the kernels' results and a warning, instead of failing mid-run."""
+    import pytest
+
+    from robosaber.torchsaber import warp_setup
+
+    cfg = TorchSaberConfig.game(player_height=1.7)
+    diff = helpers.random_difficulty(7, n_notes=30, n_bombs=4, n_walls=2, t_max=6.0)
+    objs = prepare_objects(diff, cfg)
+    pos, quat = helpers.random_motion(7, B=2, F=400)
+    t0 = torch.tensor([-1.0, 0.0], dtype=torch.float64)
+    a = simulate(pos, quat, t0, objs, cfg)
+
+    def no_kernels(*args, **kwargs):
+        raise AssertionError("a Warp kernel was launched without a CPU compiler")
+
+    warp_setup.cpu_compiler_available.cache_clear()
+    monkeypatch.setattr(warp_setup.init_warp(), "is_cpu_available", lambda: False)
+    for name in ("launch_object_hits", "launch_wall_tests", "launch_smoothed_speed", "launch_note_turn"):
+        monkeypatch.setattr(K, name, no_kernels)
+    try:
+        with pytest.warns(RuntimeWarning, match="no CPU compiler"):
+            b = simulate(pos, quat, t0, objs, cfg)
+    finally:
+        warp_setup.cpu_compiler_available.cache_clear()
+    assert torch.equal(a.codes, b.codes)
+    assert torch.equal(a.outcome, b.outcome)
+    torch.testing.assert_close(a.swing, b.swing)
