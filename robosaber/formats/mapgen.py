@@ -50,6 +50,60 @@ _DOWN, _UP, _DOT = 1, 0, 8
 _DOWN_OUT = {0: 6, 1: 7}  # down-left for the left hand, down-right for the right
 _UP_OUT = {0: 4, 1: 5}
 _SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH = "side_left", "side_right", "crouch"
+#: Short one-lane walls over the top layers of the two centre lanes, one per beat (a duck; common in
+#: real maps as flashing "ceiling" walls): notes drop to layer 0 as under a crouch wall.
+_OVERHEAD = "overhead"
+
+
+@dataclass(frozen=True)
+class MapStyle:
+    """How a procedural difficulty places its objects (the defaults are the demo maps' style).
+
+    Real Expert+ maps put far more notes on the top layer (20-30 % against the default's ~10 %),
+    use more diagonals and crossovers and often many walls; training data drawn with other styles
+    covers them. Probabilities are per swing (layers, straight arrows, crossovers) or per wall
+    block of ``wall_block_beats`` beats.
+    """
+
+    up_layer_p: tuple[float, float, float] = (0.7, 0.25, 0.05)
+    down_layer_p: tuple[float, float, float] = (0.55, 0.3, 0.15)
+    straight_p: float = 0.75
+    crossover_p: float = 0.03
+    wall_block_p: float = 0.5
+    wall_block_beats: float = 16.0
+    wall_kinds: tuple[str, ...] = (_SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH)
+
+    def __post_init__(self) -> None:
+        for name in ("up_layer_p", "down_layer_p"):
+            v = getattr(self, name)
+            if len(v) != 3 or min(v) < 0 or abs(sum(v) - 1.0) > 1e-6:
+                raise ValueError(f"MapStyle.{name} must be 3 probabilities summing to 1, got {v}")
+        unknown = set(self.wall_kinds) - {_SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH, _OVERHEAD}
+        if unknown or not self.wall_kinds:
+            raise ValueError(f"MapStyle.wall_kinds: unknown or empty {sorted(unknown)}")
+        if not (self.wall_block_beats >= 8.0 and 0 <= self.wall_block_p <= 1):
+            raise ValueError("MapStyle: wall_block_beats must be >= 8 and wall_block_p in [0, 1]")
+
+
+DEMO_STYLE = MapStyle()
+
+
+def draw_style(rng: np.random.Generator) -> MapStyle:
+    """A random style spanning the default and real maps' (more top-layer notes, diagonals,
+    crossovers, walls and overhead walls)."""
+    top_down = float(rng.uniform(0.15, 0.45))
+    top_up = float(rng.uniform(0.05, 0.2))
+    mid_down, mid_up = float(rng.uniform(0.2, 0.35)), float(rng.uniform(0.2, 0.35))
+    kinds = [k for k in (_SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH, _OVERHEAD) if rng.random() < 0.6] or [_OVERHEAD]
+    return MapStyle(
+        up_layer_p=(1.0 - top_up - mid_up, mid_up, top_up),
+        down_layer_p=(1.0 - top_down - mid_down, mid_down, top_down),
+        straight_p=float(rng.uniform(0.45, 0.8)),
+        crossover_p=float(rng.uniform(0.0, 0.1)),
+        wall_block_p=float(rng.uniform(0.2, 0.9)),
+        wall_block_beats=float(rng.choice([8.0, 16.0])),
+        wall_kinds=tuple(kinds),
+    )
 
 
 @dataclass
@@ -107,6 +161,7 @@ def generate_difficulty_spec(
     njs: float | None = None,
     tempo: list[tuple[float, float]] | None = None,
     characteristic: str = "Standard",
+    style: MapStyle = DEMO_STYLE,
 ) -> DifficultySpec:
     """Generate one difficulty (deterministic in ``seed`` and the arguments).
 
@@ -125,7 +180,7 @@ def generate_difficulty_spec(
     target_nps = float(nps if nps is not None else DEFAULT_NPS[difficulty])
     timer = BeatTimer.from_bpm_events(bpm, tempo)
     end_beat = _beat_at(timer, duration_s - LEAD_OUT_S)
-    plan = _plan_walls(rng, end_beat)
+    plan = _plan_walls(rng, end_beat, style)
     has_v3 = version in ("3", "4")
 
     hands = [_Hand(), _Hand()]
@@ -140,23 +195,23 @@ def generate_difficulty_spec(
             run = int(rng.integers(4, 9))
             for _ in range(run):
                 h = 0 if hands[0].last_beat <= hands[1].last_beat else 1
-                _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, crossover_ok=False)
+                _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style)
                 b += step
             gap_notes = 1.0
         elif roll < 0.12 + 0.22 * min(1.0, target_nps / 3):
             for h in (0, 1):
-                _swing(rng, hands, h, b, notes, section, spb, has_v3, crossover_ok=False)
+                _swing(rng, hands, h, b, notes, section, spb, has_v3, False, style)
             gap_notes = 2.0
         else:
             h = 0 if hands[0].last_beat <= hands[1].last_beat else 1
-            _swing(rng, hands, h, b, notes, section, spb, has_v3, crossover_ok=section is None)
+            _swing(rng, hands, h, b, notes, section, spb, has_v3, section is None, style)
             gap_notes = 1.0
         gap_beats = gap_notes / target_nps / spb * float(rng.choice([0.5, 1.0, 1.0, 1.0, 1.5]))
         b = _q(b + max(GRID, _q(gap_beats)))
 
     notes.sort(key=lambda n: (n.beat, n.c))
     notes = _drop_collisions(notes)
-    walls = [_wall(s, e, kind) for s, e, kind in plan.sections]
+    walls = [w for s, e, kind in plan.sections for w in _walls(s, e, kind)]
     bombs = _bombs(rng, notes, plan)
     arcs = _arcs(rng, notes, 0.05)
     chains = _chains(rng, notes, arcs, 0.05) if has_v3 else []
@@ -192,24 +247,28 @@ def _beat_at(timer: BeatTimer, t: float) -> float:
     return lo
 
 
-def _plan_walls(rng: np.random.Generator, end_beat: float) -> _Plan:
+def _plan_walls(rng: np.random.Generator, end_beat: float, style: MapStyle = DEMO_STYLE) -> _Plan:
     plan = _Plan()
-    block = 16.0
+    block = style.wall_block_beats
     b = START_BEAT + 8.0
     while b + block < end_beat:
-        if rng.random() < 0.5:
-            start = b + 4.0 * int(rng.integers(0, 3))
+        if rng.random() < style.wall_block_p:
+            start = b + 4.0 * int(rng.integers(0, 3 if block >= 16.0 else 1))
             length = float(rng.choice([2.0, 3.0, 4.0]))
-            kind = str(rng.choice([_SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH]))
+            kind = str(rng.choice(list(style.wall_kinds)))
             plan.sections.append((start, start + length, kind))
         b += block
     return plan
 
 
-def _wall(start: float, end: float, kind: str) -> RawWall:
+def _walls(start: float, end: float, kind: str) -> list[RawWall]:
+    """The walls of one section (beats): one long wall, or for ``_OVERHEAD`` short ceiling walls
+    over both centre lanes on every beat."""
     if kind == _CROUCH:
-        return RawWall(start, end - start, 0, 2, 4, 3)
-    return RawWall(start, end - start, 0 if kind == _SIDE_WALL_LEFT else 3, 0, 1, 5)
+        return [RawWall(start, end - start, 0, 2, 4, 3)]
+    if kind == _OVERHEAD:
+        return [RawWall(start + k, 0.125, lane, 2, 1, 3) for k in range(int(end - start)) for lane in (1, 2)]
+    return [RawWall(start, end - start, 0 if kind == _SIDE_WALL_LEFT else 3, 0, 1, 5)]
 
 
 def _swing(
@@ -222,6 +281,7 @@ def _swing(
     spb: float,
     angles: bool,
     crossover_ok: bool,
+    style: MapStyle = DEMO_STYLE,
 ) -> None:
     hand = hands[h]
     if (beat - hand.last_beat) * spb < MIN_HAND_GAP_S:
@@ -231,21 +291,21 @@ def _swing(
     home = (0, 1) if h == 0 else (2, 3)
     inner, outer = (1, 0) if h == 0 else (2, 3)
     lane = int(rng.choice(home, p=[0.4, 0.6] if h == 0 else [0.6, 0.4]))
-    if crossover_ok and rng.random() < 0.03 and abs(beat - other.last_beat) * spb > 0.6:
+    if crossover_ok and rng.random() < style.crossover_p and abs(beat - other.last_beat) * spb > 0.6:
         lane = 2 if h == 0 else 1
     if (section == _SIDE_WALL_LEFT and h == 0) or (section == _SIDE_WALL_RIGHT and h == 1):
         lane = inner
     if up:
-        layer = int(rng.choice([0, 1, 2], p=[0.7, 0.25, 0.05]))
-        d = _UP if rng.random() < 0.75 else _UP_OUT[h]
+        layer = int(rng.choice([0, 1, 2], p=list(style.up_layer_p)))
+        d = _UP if rng.random() < style.straight_p else _UP_OUT[h]
     else:
-        layer = int(rng.choice([0, 1, 2], p=[0.55, 0.3, 0.15]))
-        d = _DOWN if rng.random() < 0.75 else _DOWN_OUT[h]
+        layer = int(rng.choice([0, 1, 2], p=list(style.down_layer_p)))
+        d = _DOWN if rng.random() < style.straight_p else _DOWN_OUT[h]
     if lane != outer and d not in (_UP, _DOWN):
         d = _UP if up else _DOWN  # outward diagonals only from the outer lane
     if rng.random() < 0.04:
         d = _DOT
-    if section == _CROUCH:
+    if section in (_CROUCH, _OVERHEAD):
         layer = 0
     # Draw the angle whatever the version, so v2 output differs from v3/v4 only by what v2 cannot store.
     tilt, tilt_roll = float(rng.choice([-15.0, 15.0])), rng.random()

@@ -4,7 +4,9 @@ The demo corpus has 58 recordings (49 minutes); the model needs far more judged 
 dense as real Expert+ ones. :func:`scripted_pairs` streams ``(Motion3p, Difficulty)`` pairs, the
 input of :class:`robosaber.generator.WindowStream`: item ``i`` is a procedural map
 (:func:`robosaber.formats.mapgen.generate_difficulty_spec`: singles, jumps, streams, crossovers,
-bombs, side and crouch walls, arcs and chains, written as a real v2/v3/v4 file and read back
+bombs, side, crouch and overhead walls, arcs and chains, in the demo style or, for
+``styled_share`` of the items, a drawn :class:`~robosaber.formats.mapgen.MapStyle` with real maps'
+share of top-layer notes, diagonals and walls, written as a real v2/v3/v4 file and read back
 through the map reader) of a difficulty drawn from :attr:`ScriptedDataSpec.difficulties`, with a
 density up to ``max_nps`` notes per second, played by a scripted player of a drawn skill and height
 (:func:`robosaber.players.player.play`). Every item is deterministic in ``(seed, i)``, so a stream
@@ -36,7 +38,7 @@ NPS_RANGES = {
     "Expert": (4.0, 6.5),
     "ExpertPlus": (5.5, 9.5),
 }
-NJS_RANGES = {"Easy": (8, 12), "Normal": (10, 14), "Hard": (12, 16), "Expert": (14, 19), "ExpertPlus": (16, 23)}
+NJS_RANGES = {"Easy": (8, 12), "Normal": (10, 14), "Hard": (12, 16), "Expert": (14, 21), "ExpertPlus": (16, 25)}
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,9 @@ class ScriptedDataSpec:
     #: Player heights (m). The generator has no height input and plays at its ``player_height_m``
     #: (1.5044 m), where the game places the notes for that height: train it there.
     height_range_m: tuple[float, float] = (1.5044, 1.5044)
+    #: Share of items placed in a random :class:`~robosaber.formats.mapgen.MapStyle` (real maps'
+    #: top-layer notes, diagonals, crossovers, dense and overhead walls) instead of the demo style.
+    styled_share: float = 0.6
 
     def __post_init__(self) -> None:
         if len(self.difficulties) != len(self.difficulty_weights) or len(self.skills) != len(self.skill_weights):
@@ -93,16 +98,30 @@ def item_params(spec: ScriptedDataSpec, index: int) -> dict:
         "skill": spec.skills[int(rng.choice(len(sw), p=sw / sw.sum()))],
         "height_m": float(rng.uniform(*spec.height_range_m)),
         "play_seed": int(rng.integers(1 << 31)),
+        "style": _item_style(spec, index),
     }
+
+
+def _item_style(spec: ScriptedDataSpec, index: int) -> dict | None:
+    """Item ``index``'s map style as plain values (``None``: the demo style), from its own random
+    stream so that the other drawn parameters do not depend on ``styled_share``."""
+    from robosaber.formats.mapgen import draw_style
+
+    rng = np.random.default_rng([spec.seed, index, 19])
+    if rng.random() >= spec.styled_share:
+        return None
+    return dataclasses.asdict(draw_style(rng))
 
 
 def procedural_difficulty(p: dict, duration_s: float) -> Difficulty:
     """The procedural difficulty of :func:`item_params` ``p``, written as map files and read back."""
-    from robosaber.formats.mapgen import generate_difficulty_spec, write_map_files, write_map_folder
+    from robosaber.formats.mapgen import DEMO_STYLE, MapStyle, generate_difficulty_spec, write_map_files, write_map_folder
     from robosaber.formats.maps import read_map
 
+    st = p.get("style")
+    style = DEMO_STYLE if st is None else MapStyle(**{k: tuple(v) if isinstance(v, list) else v for k, v in st.items()})
     spec = generate_difficulty_spec(p["map_seed"], p["difficulty"], version=p["version"], bpm=p["bpm"],
-                                    duration_s=duration_s, nps=p["nps"], njs=p["njs"])
+                                    duration_s=duration_s, nps=p["nps"], njs=p["njs"], style=style)
     files = write_map_files([spec], version=p["version"], bpm=p["bpm"], duration_s=duration_s)
     with tempfile.TemporaryDirectory() as tmp:
         folder = write_map_folder(files, Path(tmp) / "map")
@@ -114,7 +133,8 @@ def held_out_difficulties(spec: ScriptedDataSpec, duration_s: float = 60.0, offs
     offset`` (maps the stream of ``spec`` never yields): ``(label, difficulty)``."""
     out = []
     for name in spec.difficulties:
-        vs = dataclasses.replace(spec, seed=spec.seed + offset, difficulties=(name,), difficulty_weights=(1.0,))
+        # the demo style: the held-out set stays the one earlier models were measured on
+        vs = dataclasses.replace(spec, seed=spec.seed + offset, difficulties=(name,), difficulty_weights=(1.0,), styled_share=0.0)
         p = item_params(vs, 0)
         out.append((f"procedural-{p['map_seed']}/Standard/{name}", procedural_difficulty(p, duration_s)))
     return out

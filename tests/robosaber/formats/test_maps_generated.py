@@ -201,3 +201,22 @@ def test_custom_tempo_round_trip(tmp_path, version):
         assert len(json.loads(files["AudioData.dat"])["bpmData"]) == 3
     no_change = mapgen.generate_map(2, difficulties=("Hard",), version="4", duration_s=30.0, bpm_change=False)
     assert len(json.loads(no_change["AudioData.dat"])["bpmData"]) == 1
+
+
+def test_a_drawn_style_puts_real_maps_share_on_the_top_layer_and_adds_overhead_walls():
+    """Real Expert+ maps have 20-30 % top-layer notes and often many walls; the demo style ~10 %.
+    Drawn styles reach that range, stay readable and playable-shaped, and the demo style is the
+    default (same maps as before the style existed)."""
+    assert mapgen.generate_difficulty_spec(3, "Expert").raw == mapgen.generate_difficulty_spec(3, "Expert", style=mapgen.DEMO_STYLE).raw
+    tops, overhead = [], 0
+    for s in range(12):
+        st = mapgen.draw_style(np.random.default_rng(s))
+        raw = mapgen.generate_difficulty_spec(s, "ExpertPlus", version="3", bpm=150, duration_s=60, style=st).raw
+        tops.append(np.mean([n.y == 2 for n in raw.notes]))
+        overhead += sum(w.y == 2 and w.w == 1 for w in raw.walls)
+    demo = [np.mean([n.y == 2 for n in mapgen.generate_difficulty_spec(s, "ExpertPlus").raw.notes]) for s in range(12)]
+    assert np.mean(demo) < 0.13 < np.mean(tops)
+    assert max(tops) > 0.18
+    assert overhead > 0
+    with pytest.raises(ValueError, match="up_layer_p"):
+        mapgen.MapStyle(up_layer_p=(0.5, 0.5, 0.5))
