@@ -32,6 +32,9 @@
 #                       (`python -m experiments.generator_gpu_train export --lake ./lake --out
 #                       .gpu/gen/corpus.pkl.gz`), resuming from .gpu/gen/run when present, then play the
 #                       held-out maps with 64 candidates vs argmax.
+#   generator-scripted [SECONDS]  fine-tune INIT (default the shipped generator) on 16 x 150 scripted plays
+#                       generated on the machine (LR, default 3e-4); evaluate the result here with
+#                       experiments.generator_eval. Default 330 s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 : "${OUT:?set OUT, the folder results go to}"
@@ -57,7 +60,7 @@ run_step() {
   set -e
   if [ "$rc" -ne 0 ]; then echo "== $name FAILED (exit $rc)"; failed+=("$name"); fi
 }
-step="${1:?usage: gpu_runs.sh stage-real | measure-generator | measure-torchsaber | measure-tracker | measure-population | measure-physics | measure | tracker [SECONDS] | tracker-eval | generator [SECONDS] | speed | population}"
+step="${1:?usage: gpu_runs.sh stage-real | measure-generator | measure-torchsaber | measure-tracker | measure-population | measure-physics | measure | tracker [SECONDS] | tracker-eval | generator [SECONDS] | generator-scripted [SECONDS] | speed | population}"
 
 case "$step" in
   stage-real)
@@ -124,6 +127,19 @@ case "$step" in
     python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz --out "$OUT/gen" \
       --preset paper --seconds "${2:-360}" --eval-candidates 64 --eval-difficulties 5 "${resume[@]}" \
       2>&1 | tee "$OUT/gen/log.txt"
+    ;;
+  generator-scripted)
+    # fine-tune a generator (INIT, default the shipped one) on scripted plays made here: 16 streams x
+    # 150 plays of 40 s on procedural maps of every difficulty (scripted_data), built once per machine
+    mkdir -p "$OUT/gen"
+    C=/tmp/scripted_corpus.pkl.gz
+    [ -f "$C" ] || python3 -m experiments.generator_gpu_train export-scripted --count 150 --seeds "$(seq -s, 0 15)" \
+      --workers "$(nproc)" --duration 40 --out "$C"
+    python3 -m experiments.generator_gpu_train train --corpus "$C" --out "$OUT/gen" --init-from "${INIT:-models/generator/generator.pt}" \
+      --set samples_per_batch=32 --set segments_per_batch=256 --set shuffle_buffer=4096 --set lr="${LR:-3e-4}" \
+      --set log_every=100 --set val_every=100000 --set ss_start_step=0 --set ss_end_step=1 --set ss_max_prob=0.5 \
+      --seconds "${2:-330}" --chunk-steps 1000 --eval-difficulties 0 2>&1 | tee "$OUT/gen/log.txt"
+    rm -f "$OUT"/gen/step_*.pt
     ;;
   *)
     echo "unknown step $step" >&2

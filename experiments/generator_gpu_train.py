@@ -13,8 +13,8 @@ The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or
        python3 -m experiments.generator_gpu_train train --corpus .gpu/gen/corpus.pkl.gz \\
            --out runs/gen --preset paper --seconds 420 --eval-candidates 64
 
-   Or, without a lake: ``export-scripted --count 300 --out corpus.pkl.gz`` writes scripted players'
-   plays on procedural maps of every difficulty (``robosaber.generator.scripted_data``, up to
+   Or, without a lake: ``export-scripted --count 150 --seeds 0,1,2,3 --workers 4 --out corpus.pkl.gz``
+   writes scripted players' plays on procedural maps of every difficulty (``robosaber.generator.scripted_data``, up to
    real Expert+ densities) with held-out procedural difficulties. ``train --init-from W.pt``
    fine-tunes those weights (their config, ``--set`` fields on top) instead of starting fresh.
 
@@ -59,20 +59,38 @@ def export(lake_root: str, out: str, holdout_maps: int, seed: int) -> None:
           f"difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB)")
 
 
-def export_scripted(out: str, count: int, seed: int, duration_s: float) -> None:
-    """A corpus of ``count`` scripted plays on procedural maps (``robosaber.generator.scripted_data``)
-    and one held-out procedural difficulty per difficulty name (another seed), same layout as
-    :func:`export`."""
-    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, held_out_difficulties, scripted_pairs
+def _scripted_part(args: tuple[int, int, float, float]) -> list:
+    from robosaber.generator.scripted_data import ScriptedDataSpec, scripted_pairs
 
-    spec = ScriptedDataSpec(seed=seed, duration_s=duration_s)
+    seed, count, duration_s, styled_share = args
+    return list(scripted_pairs(ScriptedDataSpec(seed=seed, duration_s=duration_s, styled_share=styled_share), 0, count))
+
+
+def export_scripted(out: str, count: int, seeds: list[int], duration_s: float, workers: int = 1,
+                    styled_share: float | None = None) -> None:
+    """A corpus of ``count`` scripted plays per seed on procedural maps
+    (``robosaber.generator.scripted_data``; one stream per seed, ``workers`` processes) and one
+    held-out procedural difficulty per difficulty name (the first seed's held-out maps, which no
+    stream yields), same layout as :func:`export`."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from robosaber.generator.scripted_data import ScriptedDataSpec, describe, held_out_difficulties
+
+    share = ScriptedDataSpec().styled_share if styled_share is None else styled_share
+    spec = ScriptedDataSpec(seed=seeds[0], duration_s=duration_s, styled_share=share)
     t0 = time.time()
-    pairs = list(scripted_pairs(spec, 0, count))
+    jobs = [(s, count, duration_s, share) for s in seeds]
+    if workers > 1:
+        with ProcessPoolExecutor(min(workers, len(jobs))) as pool:
+            parts = list(pool.map(_scripted_part, jobs))
+    else:
+        parts = [_scripted_part(j) for j in jobs]
+    pairs = [p for part in parts for p in part]
     val = held_out_difficulties(spec)
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     with gzip.open(out, "wb", compresslevel=6) as f:
         pickle.dump({"pairs": pairs, "val": val, "held_out_maps": [v[0] for v in val], "lake": None,
-                     "scripted_data": {**describe(spec), "count": count}}, f)
+                     "scripted_data": {**describe(spec), "count": len(pairs), "seeds": list(seeds)}}, f)
     frames = sum(len(m) for m, _ in pairs)
     print(f"exported {len(pairs)} scripted plays ({frames / 3600:.1f} min at 60 fps, {time.time() - t0:.0f} s) and "
           f"{len(val)} held-out procedural difficulties to {out} ({Path(out).stat().st_size / 1e6:.1f} MB); "
@@ -167,8 +185,12 @@ def main() -> None:
     e.add_argument("--seed", type=int, default=0)
     x = sub.add_parser("export-scripted", help="a corpus of scripted plays on procedural maps")
     x.add_argument("--out", required=True)
-    x.add_argument("--count", type=int, default=300)
+    x.add_argument("--count", type=int, default=300, help="plays per seed")
     x.add_argument("--seed", type=int, default=0)
+    x.add_argument("--seeds", default=None, help="comma-separated stream seeds (instead of --seed), e.g. 0,1,2,3")
+    x.add_argument("--workers", type=int, default=1, help="processes generating the streams")
+    x.add_argument("--styled-share", type=float, default=None,
+                   help="share of items in a drawn map style (default: ScriptedDataSpec's; 0 = the demo style only)")
     x.add_argument("--duration", type=float, default=40.0)
     t = sub.add_parser("train")
     t.add_argument("--corpus", required=True)
@@ -189,7 +211,8 @@ def main() -> None:
     if a.cmd == "export":
         export(a.lake, a.out, a.holdout_maps, a.seed)
     elif a.cmd == "export-scripted":
-        export_scripted(a.out, a.count, a.seed, a.duration)
+        seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else [a.seed]
+        export_scripted(a.out, a.count, seeds, a.duration, a.workers, a.styled_share)
     else:
         train_cmd(a)
 
