@@ -10,7 +10,8 @@ planned) before the player can act on it:
   time in time order (a queue with one server), with weight ``w_i``: 1 for a note, ``JUMP_WEIGHT``
   for a note that lands more than ``JUMP_CELLS`` grid cells from its saber's previous note (a jump),
   ``CROSS_WEIGHT`` for a note in the other hand's half (a crossover), ``BOMB_WEIGHT`` per bomb and
-  ``WALL_WEIGHT`` per wall, and ``STACK_WEIGHT`` for a note within ``STACK_DT_S`` of the note before
+  ``WALL_WEIGHT`` per wall formation (walls starting within ``WALL_GROUP_S`` of the formation's end
+  -- a corridor, or a row of short "ceiling" walls one per beat -- are read as one obstacle), and ``STACK_WEIGHT`` for a note within ``STACK_DT_S`` of the note before
   it (both notes of a jump or a stack are read as one pattern); chain links cost nothing and are
   never misread (the head's cut sweeps them); stamina (``fatigue_per_min``) slows reading over the song;
 * the object must be read ``reaction_s`` before ``t_i`` (the motor reaction time). Reading finishes
@@ -39,6 +40,7 @@ JUMP_WEIGHT = 1.5
 CROSS_WEIGHT = 1.5
 BOMB_WEIGHT = 0.5
 WALL_WEIGHT = 1.0
+WALL_GROUP_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -76,13 +78,31 @@ def note_weights(difficulty: Difficulty) -> np.ndarray:
     return w
 
 
+def wall_weights(difficulty: Difficulty) -> np.ndarray:
+    """Reading weight of every wall: ``WALL_WEIGHT`` for the first wall of a formation, 0 for walls
+    that start within ``WALL_GROUP_S`` of the formation's end so far (real maps place hundreds of
+    short walls in rows; a player reads the row, not each wall)."""
+    walls = difficulty.walls
+    w = np.zeros(len(walls))
+    if not len(walls):
+        return w
+    start = np.asarray(walls.time_s, float)
+    end = start + np.maximum(np.asarray(walls.duration_s, float), 0.0)
+    formation_end = -np.inf
+    for i in np.argsort(start, kind="stable").tolist():
+        if start[i] > formation_end + WALL_GROUP_S:
+            w[i] = WALL_WEIGHT
+        formation_end = max(formation_end, end[i]) if start[i] <= formation_end + WALL_GROUP_S else end[i]
+    return w
+
+
 def read_map(difficulty: Difficulty, *, lookahead_s: float, read_time_s: float, reaction_s: float,
              late_limit_s: float, fatigue_per_min: float = 0.0) -> Reading:
     """Run the reading queue over ``difficulty`` (see the module docstring for the model)."""
     notes = difficulty.notes
     n_notes = len(notes)
     t = [np.asarray(notes.time_s, float), np.asarray(difficulty.bombs.time_s, float), np.asarray(difficulty.walls.time_s, float)]
-    w = [note_weights(difficulty), np.full(len(t[1]), BOMB_WEIGHT), np.full(len(t[2]), WALL_WEIGHT)]
+    w = [note_weights(difficulty), np.full(len(t[1]), BOMB_WEIGHT), wall_weights(difficulty)]
     times, weights = np.concatenate(t), np.concatenate(w)
     is_note = np.arange(len(times)) < n_notes
     order = np.argsort(times, kind="stable")

@@ -80,3 +80,23 @@ def test_short_lookahead_scores_worse_on_dense_maps_only(maps):
     easy, dense = maps
     assert score(dense, 0.5) < score(dense, 2.0) - 0.03
     assert score(easy, 0.5) == pytest.approx(score(easy, 2.0), abs=0.01)
+
+
+def test_a_row_of_walls_is_read_as_one_formation():
+    """Real maps place hundreds of short walls in rows (one per beat): each row is read once, a wall
+    after a gap longer than WALL_GROUP_S starts a new formation, and overlapping walls join one."""
+    from types import SimpleNamespace
+
+    from robosaber.game.objects import Walls
+    from robosaber.players.reading import WALL_GROUP_S, WALL_WEIGHT, wall_weights
+
+    row = [10.0 + 0.35 * k for k in range(20)]  # 0.02 s walls every 0.35 s: one formation
+    later = [row[-1] + 0.02 + WALL_GROUP_S + 0.1, 30.0]  # a new one after the gap; a lone wall
+    t = np.array(row + later)
+    dur = np.array([0.02] * 20 + [3.0, 0.5])
+    w = wall_weights(SimpleNamespace(walls=Walls(time_s=t, duration_s=dur)))
+    assert w.sum() == 3 * WALL_WEIGHT
+    assert w[0] == w[20] == w[21] == WALL_WEIGHT and not w[1:20].any()
+    # a long wall holds its formation open until it ends: a wall inside it costs nothing
+    w2 = wall_weights(SimpleNamespace(walls=Walls(time_s=np.array([0.0, 2.5]), duration_s=np.array([3.0, 0.1]))))
+    assert w2.tolist() == [WALL_WEIGHT, 0.0]
