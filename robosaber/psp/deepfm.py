@@ -71,7 +71,12 @@ class DeepFM(nn.Module):
         for hidden in mlp_dims:
             layers += [nn.Linear(width, int(hidden)), nn.BatchNorm1d(int(hidden)), nn.ReLU(), nn.Dropout(dropout)]
             width = int(hidden)
-        layers.append(nn.Linear(width, 1))
+        head = nn.Linear(width, 1)
+        # Zero-initialised head: the deep part starts at 0 (as the first order), so an untrained
+        # model outputs only the small FM term -- with a fitted offset, the model starts at the offset.
+        nn.init.zeros_(head.weight)
+        nn.init.zeros_(head.bias)
+        layers.append(head)
         self.mlp = nn.Sequential(*layers)
 
     def field_embeddings(self, x: torch.Tensor) -> torch.Tensor:
