@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from robosaber.psp.fit import FitConfig, group_means, normalised_rows
+from robosaber.psp.fit import FitConfig, fit_yardstick, group_means, normalised_rows
 from robosaber.psp.tables import TableLike, as_str, columns
 
 
@@ -71,20 +71,17 @@ def map_agent_mean(train_rows: TableLike, predict_pairs: TableLike, config: FitC
 
 def player_plus_agent_map(train_rows: TableLike, predict_pairs: TableLike, config: FitConfig | None = None,
                           seed: int = 0) -> np.ndarray:
-    """Player mean + ``beta`` x the map's agent-mean deviation (see the module docstring)."""
+    """Player mean + ``beta`` x the map's agent-mean deviation (see the module docstring): the
+    DeepFM's linear-yardstick offset (:func:`robosaber.psp.fit.fit_yardstick`) without its
+    cross-validated shrinkage and without the network."""
     cols, z, human, _ = normalised_rows(train_rows, _scale(config))
     players = as_str(cols["player"])
-    offsets = group_means(players, z)
-    means, centre = _agent_map_means(cols, z, human)
     pairs = _pairs(predict_pairs)
-    base = _lookup(offsets, pairs["player"], float(z[human].mean()))
-    if not means:
-        return base
-    dev = _lookup(means, as_str(cols["map"])[human], centre) - centre
-    resid = z[human] - _lookup(offsets, players[human], 0.0)
-    denom = float(dev @ dev)
-    beta = float(dev @ resid) / denom if denom > 1e-12 else 0.0
-    return base + beta * (_lookup(means, pairs["map"], centre) - centre)
+    yard = fit_yardstick(FitConfig(yardstick_shrink=False), players, as_str(cols["map"]), z, human)
+    assert yard is not None  # offset=True
+    base = _lookup(yard.offsets, pairs["player"], float(z[human].mean()))
+    effect = _lookup(yard.map_effect, pairs["map"], 0.0)
+    return base + yard.slope * effect
 
 
 def player_plus_true_map(train_rows: TableLike, targets: TableLike, truth_z: np.ndarray, config: FitConfig | None = None) -> np.ndarray:

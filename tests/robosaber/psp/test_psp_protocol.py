@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pyarrow as pa
 import pytest
@@ -116,12 +118,18 @@ def test_player_plus_agent_map_recovers_the_slope():
     assert pred[1] - base > 0 > pred[0] - base  # the map the agents found easiest is predicted best
 
 
-def test_offset_model_with_heavy_decay_is_the_player_mean():
+def test_offset_model_with_heavy_decay_is_its_linear_part():
     st = synthetic_psp(n_players=30, n_maps=12, n_human_maps=6, n_seeds=1, seed=5)
     train = training_rows(st.human_scores, st.agent_scores, st.split)
     pairs = pa.table({"player": [human_key(i) for i in range(5)], "map": ["m8"] * 5})
-    model = fit(train, FitConfig(epochs=300, lr=1e-2, weight_decay=50.0, offset=True), seed=0)
-    np.testing.assert_allclose(model.predict_normal(pairs), player_mean(train, pairs), atol=0.05)
+    heavy = FitConfig(epochs=300, lr=1e-2, weight_decay=50.0, offset=True)
+    plain = fit(train, replace(heavy, yardstick=False), seed=0)
+    np.testing.assert_allclose(plain.predict_normal(pairs), player_mean(train, pairs), atol=0.05)
+    # with the linear-yardstick offset (default) and no shrinkage it is the linear baseline
+    yard = fit(train, replace(heavy, yardstick_shrink=False), seed=0)
+    np.testing.assert_allclose(yard.predict_normal(pairs), player_plus_agent_map(train, pairs), atol=0.05)
+    np.testing.assert_allclose(yard.offset_of(pairs), player_plus_agent_map(train, pairs), atol=1e-9)
+    assert yard.yardstick.slope > 0  # the agents' map effect carries over to the humans
 
 
 def test_validation_holds_out_human_maps_only():
