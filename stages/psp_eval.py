@@ -8,8 +8,8 @@ The map difficulties with the most human players are the *human maps* (their hum
 model); the others are *novel* and only their agent scores are seen -- the humans' true scores there
 are the targets (paper Sec. 6).
 
-It runs :mod:`robosaber.psp.experiments` (diversity ablation, embedding sweep, baselines, scatter),
-writes ``psp_metrics`` and the experiments page with its figures to ``<lake>/reports/psp/``. When the
+It runs the diversity ablation (populations of :mod:`robosaber.psp.experiments`), embedding sweep,
+baselines and scatter on the protocol's repeated splits (:mod:`robosaber.psp.protocol`), writes ``psp_metrics`` and the experiments page with its figures to ``<lake>/reports/psp/``. When the
 lake holds the demo truth (``synthetic_users``), it also reports how well each player's mean predicted
 score on novel maps ranks their true ability; the truth is read only for that comparison.
 
@@ -82,8 +82,13 @@ class PspEvalConfig(StrictModel):
     dropout: float = 0.5
     patience: int = 200
     validation_fraction: float = 0.2
-    #: Fit the DeepFM to deviations from each player's mean (the per-player-mean offset).
+    #: Fit the DeepFM to deviations from each player's mean (the per-player-mean offset); with
+    #: ``yardstick`` the offset also holds the linear yardstick (cross-validated slope x the agents'
+    #: map effect) and ``blend`` keeps as much of the network's residual as inner validation maps
+    #: support (:mod:`robosaber.psp.fit`).
     offset: bool = True
+    yardstick: bool = True
+    blend: bool = True
     fit_seeds: list[int] = [0, 1]
     #: Repeated map splits, their held-out share of the human-played songs and their random seed.
     n_splits: int = Field(default=5, ge=1)
@@ -110,7 +115,8 @@ class PspEvalConfig(StrictModel):
 
         return FitConfig(embed_dim=self.embed_dim, epochs=self.epochs, lr=self.lr, weight_decay=self.weight_decay,
                          dropout=self.dropout, early_stopping_patience=self.patience,
-                         validation_fraction=self.validation_fraction, offset=self.offset, device=self.device,
+                         validation_fraction=self.validation_fraction, offset=self.offset,
+                         yardstick=self.yardstick, blend=self.blend, device=self.device,
                          threads=self.torch_threads)
 
     def protocol(self):
@@ -196,7 +202,7 @@ def prediction_rows(cfg: PspEvalConfig, split, human: pa.Table, agent: pa.Table,
         "n_runs": int(agent.num_rows),
         "agent_score": "game",
         "deepfm": {"embed_dim": fc.embed_dim, "mlp_dims": list(fc.mlp_dims), "dropout": fc.dropout, "lr": fc.lr,
-                   "epochs": fc.epochs},
+                   "epochs": fc.epochs, "offset": fc.offset, "yardstick": fc.yardstick, "blend": fc.blend},
         "fit_seeds": list(cfg.fit_seeds),
         "human_maps": len(split.human_maps),
         "skill_groups": cfg.skill_groups,
