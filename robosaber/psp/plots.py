@@ -10,6 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -59,8 +61,14 @@ def plot_scatter(table: TableLike, path: str | Path, title: str = "Predicted vs 
 
 
 def _intervals(table: TableLike, metric: str, value: np.ndarray) -> np.ndarray | None:
-    """Asymmetric error bars (2, n) from ``ci_low`` / ``ci_high`` when the table has them."""
-    cols = columns(table, ["metric"], source="diversity_ablation", optional=["ci_low", "ci_high"])
+    """Asymmetric error bars (2, n) from ``ci_low`` / ``ci_high`` when the table has them (for every
+    row of ``metric``; other metrics' rows may lack one, e.g. the correlation of a single fit)."""
+    if isinstance(table, (pa.Table, pa.RecordBatch)) and "metric" in table.column_names:
+        table = table.filter(pc.equal(table.column("metric"), metric))
+    try:
+        cols = columns(table, ["metric"], source="diversity_ablation", optional=["ci_low", "ci_high"])
+    except InputError:  # a row of this metric without an interval: no error bars
+        return None
     if "ci_low" not in cols or "ci_high" not in cols:
         return None
     keep = as_str(cols["metric"]) == metric
