@@ -3,10 +3,10 @@ of well-played maps plus Robo-Saber scores of every map, predicting humans' scor
 
 Modules: :mod:`~robosaber.psp.quantile` (normal scores), :mod:`~robosaber.psp.deepfm` (model),
 :mod:`~robosaber.psp.data` (map split, training rows), :mod:`~robosaber.psp.fit` (training,
-prediction), :mod:`~robosaber.psp.evaluate` (MSE / Pearson r with SEs over fits),
+prediction; a DeepFM with a linear-yardstick offset), :mod:`~robosaber.psp.evaluate` (MSE / Pearson r with SEs over fits),
 :mod:`~robosaber.psp.baselines`, :mod:`~robosaber.psp.protocol` (repeated map splits x fit seeds, one
 truth scale per split, paired bootstrap intervals over players and maps, the shuffled-agent control
-and the headroom oracle), :mod:`~robosaber.psp.experiments` (Figs. 5, 6, 13 as tidy tables, one split),
+and the headroom oracle), :mod:`~robosaber.psp.experiments` (the Fig. 6 ablation's populations),
 :mod:`~robosaber.psp.plots`, :mod:`~robosaber.psp.profiles` (designer-facing player profiles),
 :mod:`~robosaber.psp.synthetic` (synthetic studies for tests and demos).
 """

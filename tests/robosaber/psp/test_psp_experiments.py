@@ -1,18 +1,14 @@
+from dataclasses import replace
+
 import numpy as np
 import pyarrow as pa
 import pytest
 
 from robosaber.errors import InputError
+from robosaber.psp import protocol as P
+from robosaber.psp.baselines import BASELINES
 from robosaber.psp.data import select_agent_runs, training_rows
-from robosaber.psp.experiments import (
-    RESULT_SCHEMA,
-    AblationStep,
-    baseline_comparison,
-    default_ablation_steps,
-    diversity_ablation,
-    embedding_sweep,
-    scatter_data,
-)
+from robosaber.psp.experiments import default_ablation_steps
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.plots import plot_ablation, plot_embedding_sweep, plot_scatter
 from robosaber.psp.profiles import predict_profiles, skill_profiles
@@ -37,43 +33,56 @@ def test_default_ablation_steps_select_the_paper_populations(study):
     assert selected[0].column("agent_id").to_pylist() == ["kin-la2"]
 
 
-def test_ablation_rows(study):
-    table = diversity_ablation(study.human_scores, study.agent_scores, study.agents, study.split, QUICK, fit_seeds=(0, 1))
-    assert table.schema == RESULT_SCHEMA
-    rows = table.to_pylist()
-    assert [(r["configuration"], r["metric"]) for r in rows] == [
-        (c, m) for c in ["1 kinematic", "+ lookahead", "+ physics", "+ hand mass", "+ seeds"] for m in ("mse", "pearson_r")
-    ]
-    assert all(r["experiment"] == "diversity_ablation" and r["n_fits"] == 2 and r["n_pairs"] > 0 for r in rows)
-    assert all(np.isfinite(r["value"]) and r["standard_error"] >= 0 for r in rows)
+@pytest.fixture(scope="module")
+def protocol_tables(study):
+    """The Fig. 6 ablation, the Fig. 13 sweep and the baselines on one protocol split, with its scatter."""
+    proto = P.ProtocolConfig(n_splits=1, fit_seeds=(0, 1), n_boot=200)
+    splits = P.repeated_splits(study.human_scores, study.maps.column("map_id").to_pylist(), proto)
+    steps = default_ablation_steps(study.agents)
+    methods = P.ablation_methods(steps, lambda s: select_agent_runs(study.agents, s.predicate))
+    methods += [P.Method(str(k), config=replace(QUICK, embed_dim=k)) for k in (2, 8)]
+    methods += [m for m in P.baseline_methods(BASELINES, headroom=False) if m.name != P.REFERENCE]  # one reference
+    res = P.run_study(study.human_scores, study.agent_scores, splits, methods, QUICK, fit_seeds=proto.fit_seeds)
+    ablation = P.summarise(P.select_methods(res, {P.REFERENCE: P.REFERENCE, **{s.name: s.name for s in steps}}),
+                           "diversity_ablation", proto)
+    sweep = P.summarise(P.select_methods(res, {"2": "2", "8": "8"}), "embedding_sweep", proto, reference=None)
+    names = [m.name for m in P.baseline_methods(BASELINES, headroom=False)]
+    base = P.summarise(P.select_methods(res, {n: n for n in names}), "baselines", proto)
+    return ablation, sweep, base, P.scatter_table(res, "DeepFM")
 
 
-def test_ablation_step_that_selects_nothing_raises(study):
-    with pytest.raises(InputError, match="selects no agent runs"):
-        diversity_ablation(study.human_scores, study.agent_scores, study.agents, study.split, QUICK, fit_seeds=(0,),
-                           steps=[AblationStep("none", lambda r: False)])
+def test_ablation_rows(protocol_tables):
+    ablation = protocol_tables[0]
+    assert ablation.schema == P.METRICS_SCHEMA
+    rows = {(r["configuration"], r["metric"]): r for r in ablation.to_pylist()}
+    steps = ["1 kinematic", "+ lookahead", "+ physics", "+ hand mass", "+ seeds"]
+    assert list(dict.fromkeys(c for c, _ in rows)) == [P.REFERENCE, *steps]
+    for step in steps:  # every step on the reference's scale, with its paired difference
+        mse, diff = rows[(step, "mse")], rows[(step, "mse_minus_reference")]
+        assert mse["n_fits"] == 2 and mse["n_pairs"] > 0 and mse["n_splits"] == 1
+        assert np.isfinite(mse["value"]) and mse["standard_error"] >= 0
+        assert diff["value"] == pytest.approx(mse["value"] - rows[(P.REFERENCE, "mse")]["value"])
 
 
-def test_sweep_baselines_scatter_and_plots(study, tmp_path):
-    sweep = embedding_sweep(study.human_scores, study.agent_scores, study.split, QUICK, sizes=(2, 8), fit_seeds=(0, 1))
+def test_sweep_baselines_scatter_and_plots(protocol_tables, tmp_path):
+    ablation, sweep, base, scatter = protocol_tables
     assert sweep.column("configuration").to_pylist() == ["2", "2", "8", "8"]
-    base = baseline_comparison(study.human_scores, study.agent_scores, study.split, QUICK, fit_seeds=(0, 1))
-    configs = base.column("configuration").to_pylist()[::2]
-    assert configs == ["global mean", "per-player mean", "per-map agent mean", "player mean + agent map effect", "DeepFM"]
-    gm = [r for r in base.to_pylist() if r["configuration"] == "global mean"]
-    assert gm[0]["standard_error"] == 0.0 and np.isnan(gm[1]["value"])  # constant prediction: r undefined
-    scatter = scatter_data(study.human_scores, study.agent_scores, study.split, QUICK)
+    configs = list(dict.fromkeys(base.column("configuration").to_pylist()))
+    assert configs == ["global mean", "per-player mean", "per-map agent mean", "player mean + agent map effect", "DeepFM",
+                       "DeepFM, agent scores shuffled across maps"]
+    gm = {r["metric"]: r for r in base.to_pylist() if r["configuration"] == "global mean"}
+    assert gm["mse"]["standard_error"] == 0.0 and np.isnan(gm["pearson_r"]["value"])  # constant prediction: r undefined
     assert scatter.column_names == ["player", "map", "predicted", "truth"]
     assert scatter.num_rows == sweep.column("n_pairs")[0].as_py()
     r = float(scatter.schema.metadata[b"pearson_r"])
     assert -1 <= r <= 1
-    ablation = pa.table({"configuration": ["a", "b"], "metric": ["mse", "mse"], "value": [0.5, 0.4], "standard_error": [0.1, 0.05]})
     for path in (plot_scatter(scatter, tmp_path / "fig5.png"), plot_ablation(ablation, tmp_path / "fig6.png"),
                  plot_embedding_sweep(sweep, tmp_path / "fig13.png")):
         data = path.read_bytes()
         assert data.startswith(PNG) and len(data) > 5000
     with pytest.raises(InputError, match="no rows with metric"):
-        plot_ablation(ablation, tmp_path / "x.png", metric="pearson_r")
+        plot_ablation(ablation.filter(pa.compute.equal(ablation.column("metric"), "mse")), tmp_path / "x.png",
+                      metric="pearson_r")
 
 
 def test_profiles(study):

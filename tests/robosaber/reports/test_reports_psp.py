@@ -1,13 +1,16 @@
 import base64
 import re
+from dataclasses import replace
 
 import numpy as np
 import pyarrow as pa
 import pytest
 
 from robosaber.errors import InputError
-from robosaber.psp.data import training_rows
-from robosaber.psp.experiments import baseline_comparison, diversity_ablation, embedding_sweep, scatter_data
+from robosaber.psp import protocol as P
+from robosaber.psp.baselines import BASELINES
+from robosaber.psp.data import select_agent_runs, training_rows
+from robosaber.psp.experiments import default_ablation_steps
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.profiles import predict_profiles, skill_profiles
 from robosaber.psp.synthetic import synthetic_psp
@@ -26,12 +29,25 @@ def _pngs(text):
     return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', text)]
 
 
+def _protocol_tables(study):
+    """Ablation, sweep, baselines and scatter tables of one protocol split (the stage's table shapes)."""
+    proto = P.ProtocolConfig(n_splits=1, fit_seeds=(0, 1), n_boot=200)
+    splits = P.repeated_splits(study.human_scores, study.maps.column("map_id").to_pylist(), proto)
+    steps = default_ablation_steps(study.agents)
+    methods = P.ablation_methods(steps, lambda s: select_agent_runs(study.agents, s.predicate))
+    methods += [P.Method(str(k), config=replace(QUICK, embed_dim=k)) for k in (2, 4)]
+    methods += [P.Method(n, p, deterministic=True) for n, p in BASELINES.items() if n != P.REFERENCE]
+    methods.append(P.Method("DeepFM"))
+    res = P.run_study(study.human_scores, study.agent_scores, splits, methods, QUICK, fit_seeds=proto.fit_seeds)
+    ablation = P.summarise(P.select_methods(res, {P.REFERENCE: P.REFERENCE, **{s.name: s.name for s in steps}}),
+                           "diversity_ablation", proto)
+    sweep = P.summarise(P.select_methods(res, {"2": "2", "4": "4"}), "embedding_sweep", proto, reference=None)
+    base = P.summarise(P.select_methods(res, {n: n for n in [*BASELINES, "DeepFM"]}), "baselines", proto)
+    return ablation, sweep, P.scatter_table(res, "DeepFM"), base
+
+
 def test_psp_report_from_experiment_tables(study, tmp_path):
-    args = (study.human_scores, study.agent_scores)
-    ablation = diversity_ablation(*args, study.agents, study.split, QUICK, fit_seeds=(0, 1))
-    sweep = embedding_sweep(*args, study.split, QUICK, sizes=(2, 4), fit_seeds=(0, 1))
-    scatter = scatter_data(*args, study.split, QUICK)
-    base = baseline_comparison(*args, study.split, QUICK, fit_seeds=(0,))
+    ablation, sweep, scatter, base = _protocol_tables(study)
     index = render_psp_report(tmp_path / "psp", ablation=ablation, sweep=sweep, scatter=scatter, baselines=base,
                               synthetic=True)
     text = index.read_text()
@@ -40,7 +56,7 @@ def test_psp_report_from_experiment_tables(study, tmp_path):
     assert figs == ["fig13_embedding_sweep.png", "fig5_scatter.png", "fig6_ablation.png"]
     assert len(_pngs(text)) == 3 and all(p.startswith(PNG) for p in _pngs(text))
     abl = text.split('class="ablation"')[1].split("</table>")[0]
-    assert abl.count("<tr>") == 1 + 5  # header + five populations
+    assert abl.count("<tr>") == 1 + 6  # header + the per-player mean + five populations
     first = ablation.to_pylist()[0]
     assert f"{first['value']:.3f}" in abl.split("</tr>")[1]
     assert "per-map agent mean" in text
