@@ -251,7 +251,8 @@ class FittedPSP:
     ``offsets`` each player's mean normalised training score (empty without ``config.offset``) and
     ``yardstick`` the linear part (player offsets + slope x map effect; ``None`` without offsets),
     added to ``blend`` x the network's output; ``train_*`` keep the training rows (keys and normalised
-    scores) for player profiles; ``history`` the per-epoch training loss.
+    scores) for player profiles; ``history`` the per-epoch training loss; ``best_epoch`` the step whose
+    weights were kept (-1: early stopping kept the untrained network).
     """
 
     model: DeepFM
