@@ -10,7 +10,7 @@ is small, so it is re-implemented here in plain PyTorch following the same struc
 * first-order term: ``Embedding(sum(field_dims), 1)`` summed over fields, plus a bias;
 * FM pairwise term: ``0.5 * sum_k[(sum_i v_ik)^2 - sum_i v_ik^2]`` (all field pairs in O(n k));
 * deep part: flattened field embeddings -> (Linear -> BatchNorm -> ReLU -> Dropout) per hidden layer
-  -> Linear(1);
+  -> Linear(1), zero-initialised (the deep part starts at 0);
 * output = first order + FM + deep part. Unlike pytorch-fm there is no sigmoid: the target is a
   quantile-normalised score (standard normal), trained with MSE.
 
