@@ -1,12 +1,11 @@
-from dataclasses import replace
 
 import numpy as np
 import pyarrow as pa
 import pytest
+from psp_tables import one_split_tables
 
 from robosaber.errors import InputError
 from robosaber.psp import protocol as P
-from robosaber.psp.baselines import BASELINES
 from robosaber.psp.data import select_agent_runs, training_rows
 from robosaber.psp.experiments import default_ablation_steps
 from robosaber.psp.fit import FitConfig, fit
@@ -36,19 +35,7 @@ def test_default_ablation_steps_select_the_paper_populations(study):
 @pytest.fixture(scope="module")
 def protocol_tables(study):
     """The Fig. 6 ablation, the Fig. 13 sweep and the baselines on one protocol split, with its scatter."""
-    proto = P.ProtocolConfig(n_splits=1, fit_seeds=(0, 1), n_boot=200)
-    splits = P.repeated_splits(study.human_scores, study.maps.column("map_id").to_pylist(), proto)
-    steps = default_ablation_steps(study.agents)
-    methods = P.ablation_methods(steps, lambda s: select_agent_runs(study.agents, s.predicate))
-    methods += [P.Method(str(k), config=replace(QUICK, embed_dim=k)) for k in (2, 8)]
-    methods += [m for m in P.baseline_methods(BASELINES, headroom=False) if m.name != P.REFERENCE]  # one reference
-    res = P.run_study(study.human_scores, study.agent_scores, splits, methods, QUICK, fit_seeds=proto.fit_seeds)
-    ablation = P.summarise(P.select_methods(res, {P.REFERENCE: P.REFERENCE, **{s.name: s.name for s in steps}}),
-                           "diversity_ablation", proto)
-    sweep = P.summarise(P.select_methods(res, {"2": "2", "8": "8"}), "embedding_sweep", proto, reference=None)
-    names = [m.name for m in P.baseline_methods(BASELINES, headroom=False)]
-    base = P.summarise(P.select_methods(res, {n: n for n in names}), "baselines", proto)
-    return ablation, sweep, base, P.scatter_table(res, "DeepFM")
+    return one_split_tables(study, QUICK, (2, 8))
 
 
 def test_ablation_rows(protocol_tables):

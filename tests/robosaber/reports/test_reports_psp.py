@@ -1,16 +1,13 @@
 import base64
 import re
-from dataclasses import replace
 
 import numpy as np
 import pyarrow as pa
 import pytest
+from psp_tables import one_split_tables
 
 from robosaber.errors import InputError
-from robosaber.psp import protocol as P
-from robosaber.psp.baselines import BASELINES
-from robosaber.psp.data import select_agent_runs, training_rows
-from robosaber.psp.experiments import default_ablation_steps
+from robosaber.psp.data import training_rows
 from robosaber.psp.fit import FitConfig, fit
 from robosaber.psp.profiles import predict_profiles, skill_profiles
 from robosaber.psp.synthetic import synthetic_psp
@@ -30,20 +27,9 @@ def _pngs(text):
 
 
 def _protocol_tables(study):
-    """Ablation, sweep, baselines and scatter tables of one protocol split (the stage's table shapes)."""
-    proto = P.ProtocolConfig(n_splits=1, fit_seeds=(0, 1), n_boot=200)
-    splits = P.repeated_splits(study.human_scores, study.maps.column("map_id").to_pylist(), proto)
-    steps = default_ablation_steps(study.agents)
-    methods = P.ablation_methods(steps, lambda s: select_agent_runs(study.agents, s.predicate))
-    methods += [P.Method(str(k), config=replace(QUICK, embed_dim=k)) for k in (2, 4)]
-    methods += [P.Method(n, p, deterministic=True) for n, p in BASELINES.items() if n != P.REFERENCE]
-    methods.append(P.Method("DeepFM"))
-    res = P.run_study(study.human_scores, study.agent_scores, splits, methods, QUICK, fit_seeds=proto.fit_seeds)
-    ablation = P.summarise(P.select_methods(res, {P.REFERENCE: P.REFERENCE, **{s.name: s.name for s in steps}}),
-                           "diversity_ablation", proto)
-    sweep = P.summarise(P.select_methods(res, {"2": "2", "4": "4"}), "embedding_sweep", proto, reference=None)
-    base = P.summarise(P.select_methods(res, {n: n for n in [*BASELINES, "DeepFM"]}), "baselines", proto)
-    return ablation, sweep, P.scatter_table(res, "DeepFM"), base
+    """Ablation, sweep, scatter and baselines tables of one protocol split (the stage's table shapes)."""
+    ablation, sweep, base, scatter = one_split_tables(study, QUICK, (2, 4), shuffled_control=False)
+    return ablation, sweep, scatter, base
 
 
 def test_psp_report_from_experiment_tables(study, tmp_path):
