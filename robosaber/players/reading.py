@@ -92,7 +92,9 @@ def wall_weights(difficulty: Difficulty) -> np.ndarray:
     for i in np.argsort(start, kind="stable").tolist():
         if start[i] > formation_end + WALL_GROUP_S:
             w[i] = WALL_WEIGHT
-        formation_end = max(formation_end, end[i]) if start[i] <= formation_end + WALL_GROUP_S else end[i]
+            formation_end = end[i]
+        else:
+            formation_end = max(formation_end, end[i])
     return w
 
 
