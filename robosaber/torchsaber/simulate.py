@@ -188,7 +188,7 @@ def simulate(
     one warning, rather than failing mid-run.
     """
     cfg = config or objects.config
-    if backend == "warp" and objects.device.type == "cpu" and not cpu_compiler_available():
+    if backend == "warp" and not _warp_runs_on(objects.device):
         backend = "reference"
     tests = _backend(backend)
     fr = _frames(pos, quat, t0, frame_times, objects, cfg)
@@ -214,6 +214,11 @@ class _Backend:
     object_hits: Callable[..., torch.Tensor]
     wall_tests: Callable[..., tuple[torch.Tensor, torch.Tensor]]
     smoothed_speed: Callable[..., torch.Tensor]
+
+
+def _warp_runs_on(device: torch.device) -> bool:
+    """Whether Warp kernels can launch on ``device`` (CPU ones need Warp's CPU compiler)."""
+    return device.type != "cpu" or cpu_compiler_available()
 
 
 def _backend(name: str) -> _Backend:
@@ -306,7 +311,7 @@ def _note_turn(fr: _Frames, objects: SimObjects, cfg: TorchSaberConfig) -> tuple
     if not (cfg.look_at_head and cfg.note_turn and objects.n_notes):
         return None
     note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=objects.device)
-    impl = "torch" if objects.device.type == "cpu" and not cpu_compiler_available() else "warp"
+    impl = "warp" if _warp_runs_on(objects.device) else "torch"
     rot, k0, n = NT.note_rotations(fr.pos[:, :, 0], fr.times, objects.note_f, note_abs, cfg, impl=impl)
     return torch.cat(NT.note_axes(rot), dim=-1).contiguous(), k0, n
 
