@@ -47,6 +47,7 @@ LEAD_OUT_S = 2.0
 MIN_HAND_GAP_S = 0.2
 
 _DOWN, _UP, _DOT = 1, 0, 8
+_LEFT, _RIGHT = 2, 3
 _DOWN_OUT = {0: 6, 1: 7}  # down-left for the left hand, down-right for the right
 _UP_OUT = {0: 4, 1: 5}
 _SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH = "side_left", "side_right", "crouch"
@@ -72,6 +73,14 @@ class MapStyle:
     wall_block_p: float = 0.5
     wall_block_beats: float = 16.0
     wall_kinds: tuple[str, ...] = (_SIDE_WALL_LEFT, _SIDE_WALL_RIGHT, _CROUCH)
+    #: Per swing: the hand reaches into the centre lane of the other hand's side (real Expert+ maps:
+    #: 17-34 % of notes on the other hand's side; the demo style: none).
+    reach_p: float = 0.0
+    #: Per swing: a horizontal arrow (left or right) instead of an up / down one (real maps: 1-10 %).
+    horizontal_p: float = 0.0
+    #: Diagonals in every lane and both ways (real maps: 30-45 % diagonals); off: outward diagonals
+    #: from the outer lane only, as in the demo maps.
+    any_diagonal: bool = False
 
     def __post_init__(self) -> None:
         for name in ("up_layer_p", "down_layer_p"):
@@ -83,6 +92,9 @@ class MapStyle:
             raise ValueError(f"MapStyle.wall_kinds: unknown or empty {sorted(unknown)}")
         if not (self.wall_block_beats >= 8.0 and 0 <= self.wall_block_p <= 1):
             raise ValueError("MapStyle: wall_block_beats must be >= 8 and wall_block_p in [0, 1]")
+        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise ValueError(f"MapStyle.{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 DEMO_STYLE = MapStyle()
@@ -90,7 +102,8 @@ DEMO_STYLE = MapStyle()
 
 def draw_style(rng: np.random.Generator) -> MapStyle:
     """A random style spanning the default and real maps' (more top-layer notes, diagonals,
-    crossovers, walls and overhead walls)."""
+    crossovers, walls and overhead walls; hands reaching across the centre, horizontal arrows and
+    diagonals everywhere)."""
     top_down = float(rng.uniform(0.15, 0.45))
     top_up = float(rng.uniform(0.05, 0.2))
     mid_down, mid_up = float(rng.uniform(0.2, 0.35)), float(rng.uniform(0.2, 0.35))
@@ -103,6 +116,9 @@ def draw_style(rng: np.random.Generator) -> MapStyle:
         wall_block_p=float(rng.uniform(0.2, 0.9)),
         wall_block_beats=float(rng.choice([8.0, 16.0])),
         wall_kinds=tuple(kinds),
+        reach_p=float(rng.uniform(0.05, 0.4)),
+        horizontal_p=float(rng.uniform(0.0, 0.12)),
+        any_diagonal=bool(rng.random() < 0.8),
     )
 
 
@@ -293,15 +309,27 @@ def _swing(
     lane = int(rng.choice(home, p=[0.4, 0.6] if h == 0 else [0.6, 0.4]))
     if crossover_ok and rng.random() < style.crossover_p and abs(beat - other.last_beat) * spb > 0.6:
         lane = 2 if h == 0 else 1
+    # styles only: the demo maps' random stream must not change, so nothing is drawn when off
+    if style.reach_p > 0 and rng.random() < style.reach_p:
+        lane = _reach_lane(h, beat, other)
     if (section == _SIDE_WALL_LEFT and h == 0) or (section == _SIDE_WALL_RIGHT and h == 1):
         lane = inner
+    o = other.last_note
+    if style.reach_p > 0 and other.last_beat == beat and o is not None and (o.x >= lane if h == 1 else o.x <= lane):
+        lane = o.x + 1 if h == 1 else o.x - 1  # a jump keeps the arms uncrossed
+        if not 0 <= lane <= 3 or lane == {_SIDE_WALL_LEFT: 0, _SIDE_WALL_RIGHT: 3}.get(section or "", -1):
+            return
     if up:
         layer = int(rng.choice([0, 1, 2], p=list(style.up_layer_p)))
         d = _UP if rng.random() < style.straight_p else _UP_OUT[h]
     else:
         layer = int(rng.choice([0, 1, 2], p=list(style.down_layer_p)))
         d = _DOWN if rng.random() < style.straight_p else _DOWN_OUT[h]
-    if lane != outer and d not in (_UP, _DOWN):
+    if style.any_diagonal and d not in (_UP, _DOWN) and rng.random() < 0.5:
+        d = (_UP_OUT if up else _DOWN_OUT)[1 - h]  # the inward diagonal
+    if style.horizontal_p > 0 and rng.random() < style.horizontal_p:
+        d = _LEFT if rng.random() < 0.5 else _RIGHT
+    if lane != outer and d not in (_UP, _DOWN, _LEFT, _RIGHT) and not style.any_diagonal:
         d = _UP if up else _DOWN  # outward diagonals only from the outer lane
     if rng.random() < 0.04:
         d = _DOT
@@ -315,6 +343,16 @@ def _swing(
     hand.next_up = not up
     hand.last_beat = beat
     hand.last_note = note
+
+
+def _reach_lane(h: int, beat: float, other: _Hand) -> int:
+    """The centre lane on the other hand's side, unless the other hand has a note on this beat that
+    the reach would cross (arms stay uncrossed on a jump): then this hand's own inner lane."""
+    lane = 2 if h == 0 else 1
+    o = other.last_note
+    if other.last_beat == beat and o is not None and (o.x <= lane if h == 0 else o.x >= lane):
+        return 1 if h == 0 else 2
+    return lane
 
 
 def _drop_collisions(notes: list[RawNote]) -> list[RawNote]:

@@ -220,3 +220,24 @@ def test_a_drawn_style_puts_real_maps_share_on_the_top_layer_and_adds_overhead_w
     assert overhead > 0
     with pytest.raises(ValueError, match="up_layer_p"):
         mapgen.MapStyle(up_layer_p=(0.5, 0.5, 0.5))
+
+
+def test_drawn_styles_reach_across_the_centre_with_horizontal_and_inward_diagonal_arrows():
+    """Real Expert+ maps put 17-34 % of the notes on the other hand's side, 1-10 % horizontal and
+    30-45 % diagonal arrows, inward ones included; the demo style has none of the first two. Drawn
+    styles cover them, and a jump never crosses the arms (red left of blue on one beat)."""
+    cross, horizontal, inward, n = 0, 0, 0, 0
+    for s in range(10):
+        raw = mapgen.generate_difficulty_spec(s, "ExpertPlus", bpm=160, duration_s=60,
+                                              style=mapgen.draw_style(np.random.default_rng(100 + s))).raw
+        by_beat: dict[float, dict[int, int]] = {}
+        for note in raw.notes:
+            n += 1
+            cross += (note.c == 0 and note.x >= 2) or (note.c == 1 and note.x <= 1)
+            horizontal += note.d in (2, 3)
+            inward += (note.c == 0 and note.d in (5, 7)) or (note.c == 1 and note.d in (4, 6))
+            by_beat.setdefault(note.beat, {})[note.c] = note.x
+        assert all(v[0] < v[1] for v in by_beat.values() if len(v) == 2), f"crossed arms on a jump (seed {s})"
+    assert 0.08 < cross / n < 0.4 and 0.01 < horizontal / n < 0.12 and inward / n > 0.03
+    demo = mapgen.generate_difficulty_spec(3, "ExpertPlus").raw.notes
+    assert not any(note.d in (2, 3) for note in demo)
