@@ -98,6 +98,9 @@ class MapStyle:
 
 
 DEMO_STYLE = MapStyle()
+#: Version of what :func:`draw_style` draws (2: hands reaching across the centre, horizontal arrows,
+#: diagonals everywhere); recorded with scripted training data.
+STYLE_VERSION = 2
 
 
 def draw_style(rng: np.random.Generator) -> MapStyle:

@@ -77,6 +77,10 @@ def describe(spec: ScriptedDataSpec) -> dict:
     d = dataclasses.asdict(spec)
     d["nps_ranges"] = {k: NPS_RANGES[k] for k in spec.difficulties}
     d["njs_ranges"] = {k: NJS_RANGES[k] for k in spec.difficulties}
+    from robosaber.formats.mapgen import STYLE_VERSION
+
+    # the drawn styles are code, not spec fields: their version keeps two generations of maps apart
+    d["style_version"] = STYLE_VERSION
     d["id"] = hashlib.sha1(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
     return d
 
