@@ -7,6 +7,9 @@ The generator works in beats on a quarter-beat grid and models two hands:
 * patterns: singles (alternating hands), jumps (both hands on one beat), streams (quick runs
   alternating hands), rare crossovers (a hand in the other hand's lanes, only when the other hand
   is idle nearby);
+* drawn styles (:class:`MapStyle`, :func:`draw_style`; training data, not the demo maps) add what real
+  Expert+ maps have: more top-layer notes, hands reaching into the other hand's centre lane,
+  horizontal arrows, diagonals in every lane, one-handed runs down to 0.12 s a swing, overhead walls;
 * bombs only in the outer lane of a side whose hand swings vertically in the inner lane before and
   after, so they sit off the swing path;
 * wall sections: full-height side walls in lane 0 or 3 (that side's notes move to the inner lane, the
@@ -81,6 +84,11 @@ class MapStyle:
     #: Diagonals in every lane and both ways (real maps: 30-45 % diagonals); off: outward diagonals
     #: from the outer lane only, as in the demo maps.
     any_diagonal: bool = False
+    #: Least time (s) between two swings of one hand (real Expert+ maps: one-handed runs at 0.13 s).
+    min_hand_gap_s: float = MIN_HAND_GAP_S
+    #: Per stream: the whole run is one hand's (every swing ``min_hand_gap_s`` or more apart, lanes and
+    #: layers drawn per swing: real maps' wide one-handed diagonal runs); off: streams alternate hands.
+    one_hand_p: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("up_layer_p", "down_layer_p"):
@@ -92,15 +100,18 @@ class MapStyle:
             raise ValueError(f"MapStyle.wall_kinds: unknown or empty {sorted(unknown)}")
         if not (self.wall_block_beats >= 8.0 and 0 <= self.wall_block_p <= 1):
             raise ValueError("MapStyle: wall_block_beats must be >= 8 and wall_block_p in [0, 1]")
-        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p"):
+        if not 0.05 <= self.min_hand_gap_s <= 1.0:
+            raise ValueError(f"MapStyle.min_hand_gap_s must be in [0.05, 1] s, got {self.min_hand_gap_s}")
+        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p", "one_hand_p"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"MapStyle.{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 DEMO_STYLE = MapStyle()
 #: Version of what :func:`draw_style` draws (2: hands reaching across the centre, horizontal arrows,
-#: diagonals everywhere); recorded with scripted training data.
-STYLE_VERSION = 2
+#: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart); recorded with
+#: scripted training data.
+STYLE_VERSION = 3
 
 
 def draw_style(rng: np.random.Generator) -> MapStyle:
@@ -122,6 +133,8 @@ def draw_style(rng: np.random.Generator) -> MapStyle:
         reach_p=float(rng.uniform(0.05, 0.4)),
         horizontal_p=float(rng.uniform(0.0, 0.12)),
         any_diagonal=bool(rng.random() < 0.8),
+        min_hand_gap_s=float(rng.uniform(0.12, 0.2)),
+        one_hand_p=float(rng.uniform(0.1, 0.5)),
     )
 
 
@@ -212,8 +225,12 @@ def generate_difficulty_spec(
         if roll < 0.12 and section is None and target_nps >= 2.5:
             step = GRID if target_nps >= 4.5 else 2 * GRID
             run = int(rng.integers(4, 9))
+            one = -1  # the hand of a one-handed run (styles only: nothing drawn in the demo style)
+            if style.one_hand_p > 0 and rng.random() < style.one_hand_p:
+                one = int(rng.integers(2))
+                step = GRID * max(1, int(np.ceil(style.min_hand_gap_s / spb / GRID - 1e-9)))
             for _ in range(run):
-                h = 0 if hands[0].last_beat <= hands[1].last_beat else 1
+                h = one if one >= 0 else (0 if hands[0].last_beat <= hands[1].last_beat else 1)
                 _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style)
                 b += step
             gap_notes = 1.0
@@ -303,7 +320,7 @@ def _swing(
     style: MapStyle = DEMO_STYLE,
 ) -> None:
     hand = hands[h]
-    if (beat - hand.last_beat) * spb < MIN_HAND_GAP_S:
+    if (beat - hand.last_beat) * spb < style.min_hand_gap_s - 1e-9:
         return
     other = hands[1 - h]
     up = hand.next_up

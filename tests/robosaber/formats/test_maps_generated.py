@@ -241,3 +241,22 @@ def test_drawn_styles_reach_across_the_centre_with_horizontal_and_inward_diagona
     assert 0.08 < cross / n < 0.4 and 0.01 < horizontal / n < 0.12 and inward / n > 0.03
     demo = mapgen.generate_difficulty_spec(3, "ExpertPlus").raw.notes
     assert not any(note.d in (2, 3) for note in demo)
+
+
+def test_drawn_styles_have_fast_one_handed_runs_and_the_demo_style_keeps_its_hand_gap():
+    """Real Expert+ maps have one-handed runs with 0.13 s between one hand's swings (a quarter of King
+    for a Day's same-hand gaps are 0.1-0.2 s); the demo maps keep every hand's swings 0.2 s apart."""
+    timer = BeatTimer.from_bpm_events(200.0, [])
+
+    def hand_gaps(raw) -> np.ndarray:
+        return np.concatenate([np.diff(timer.seconds(np.array([n.beat for n in raw.notes if n.c == c]))) for c in (0, 1)])
+
+    styled = np.concatenate([hand_gaps(mapgen.generate_difficulty_spec(
+        s, "ExpertPlus", bpm=200, duration_s=60, tempo=[], style=mapgen.draw_style(np.random.default_rng(s))).raw)
+        for s in range(8)])
+    demo = np.concatenate([hand_gaps(mapgen.generate_difficulty_spec(s, "ExpertPlus", bpm=200, duration_s=60, tempo=[]).raw)
+                           for s in range(8)])
+    assert demo.min() >= mapgen.MIN_HAND_GAP_S - 1e-9
+    assert styled.min() >= 0.12 - 1e-9 and (styled < mapgen.MIN_HAND_GAP_S - 1e-9).mean() > 0.05
+    with pytest.raises(ValueError, match="min_hand_gap_s"):
+        mapgen.MapStyle(min_hand_gap_s=0.01)
