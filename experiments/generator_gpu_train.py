@@ -18,6 +18,10 @@ The GPU machine has torch, numpy, warp-lang and mujoco but no pyarrow, DuckDB or
    real Expert+ densities) with held-out procedural difficulties. ``train --init-from W.pt``
    fine-tunes those weights (their config, ``--set`` fields on top) instead of starting fresh.
 
+   ``merge --out C.pkl.gz A.pkl.gz B.pkl.gz`` concatenates corpora (their data descriptions kept under
+   ``parts``); ``ship --run DIR --model-id ID --trained-by TEXT`` writes a run's ``generator.pt`` to
+   ``models/generator/`` with its provenance (the corpus's data, the model it fine-tuned, the commit).
+
    Training resumes from the newest ``step_*.pt`` in ``--out`` (carry the fetched folder back as
    ``--out``'s source with ``--resume-from``); every ``--chunk-steps`` steps it checks the clock.
    At the end it writes ``generator.pt`` (weights and config, what ``robosaber play --model``
@@ -175,6 +179,49 @@ def train_cmd(a) -> None:
     print(json.dumps(report["mean"], indent=1))
 
 
+def merge(out: str, parts: list[str]) -> None:
+    """Concatenate corpora: the pairs of all, the held-out difficulties of the first."""
+    loaded = []
+    for p in parts:
+        with gzip.open(p, "rb") as f:
+            loaded.append(pickle.load(f))
+    merged = dict(loaded[0])
+    merged["pairs"] = [pair for c in loaded for pair in c["pairs"]]
+    merged["parts"] = [c.get("scripted_data") or {"lake": c.get("lake")} for c in loaded]
+    merged["scripted_data"] = {"merged": merged["parts"], "count": len(merged["pairs"])}
+    with gzip.open(out, "wb", compresslevel=1) as f:
+        pickle.dump(merged, f)
+    print(f"merged {len(parts)} corpora: {len(merged['pairs'])} recordings -> {out}")
+
+
+def ship(run: str, dest: str, model_id: str, trained_by: str, corpus: str | None, device: str) -> None:
+    """Write ``run``'s ``generator.pt`` to ``dest`` with ``generator.json`` (what it fine-tuned, the
+    training data of the corpus, the commit, the device)."""
+    from benchmarks._common import git_commit
+    from stages.train_generator import META_NAME, export_weights
+
+    dest_dir = Path(dest)
+    prev = json.loads((dest_dir / META_NAME).read_text()) if (dest_dir / META_NAME).is_file() else {}
+    state = torch.load(Path(run) / "generator.pt", map_location="cpu", weights_only=False)
+    data = None
+    if corpus:
+        with gzip.open(corpus, "rb") as f:
+            c = pickle.load(f)
+        data = {"scripted_data": c.get("scripted_data"), "recordings": len(c["pairs"])}
+    meta = {
+        "model_id": model_id,
+        "fine_tune_of": prev.get("version"),
+        "generator_config": str(state["config"]),
+        "git_commit": git_commit(),
+        "device": device,
+        "trained_by": trained_by,
+        "training_data": data,
+        "total_steps": int(prev.get("total_steps", prev.get("step", 0))) + int(state["step"]),
+    }
+    w = export_weights(Path(run) / "generator.pt", dest_dir / "generator.pt", meta)
+    print(f"shipped {json.loads((dest_dir / META_NAME).read_text())['version']} -> {w}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -207,8 +254,22 @@ def main() -> None:
     t.add_argument("--eval-difficulties", type=int, default=8)
     t.add_argument("--eval-candidates", type=int, default=64)
     t.add_argument("--lookahead", type=float, default=2.0)
+    m = sub.add_parser("merge", help="concatenate corpora")
+    m.add_argument("--out", required=True)
+    m.add_argument("parts", nargs="+")
+    sh = sub.add_parser("ship", help="write a run's weights to models/generator with provenance")
+    sh.add_argument("--run", required=True, help="a train --out folder (its generator.pt)")
+    sh.add_argument("--dest", default="models/generator")
+    sh.add_argument("--model-id", required=True)
+    sh.add_argument("--trained-by", required=True, help="the commands that trained it, for generator.json")
+    sh.add_argument("--corpus", default=None, help="the corpus it was trained on (its data description is recorded)")
+    sh.add_argument("--device", default="cpu")
     a = ap.parse_args()
-    if a.cmd == "export":
+    if a.cmd == "merge":
+        merge(a.out, a.parts)
+    elif a.cmd == "ship":
+        ship(a.run, a.dest, a.model_id, a.trained_by, a.corpus, a.device)
+    elif a.cmd == "export":
         export(a.lake, a.out, a.holdout_maps, a.seed)
     elif a.cmd == "export-scripted":
         seeds = [int(v) for v in a.seeds.split(",")] if a.seeds else [a.seed]
