@@ -270,7 +270,9 @@ def main() -> None:
         bm = read_map(m)
         ds = sorted((d for d in bm.difficulties if d.characteristic == "Standard"), key=lambda d: -d.rank)
         ds = ds[: args.hardest] if args.hardest else ds
-        diffs.extend((Path(m).name, d) for d in ds)
+        # a map folder named "map" (one per song folder) is labelled by its song folder
+        label = Path(m).parent.name if Path(m).name == "map" else Path(m).name
+        diffs.extend((label, d) for d in ds)
     if args.procedural_seed is not None:
         from robosaber.generator.scripted_data import ScriptedDataSpec, held_out_difficulties
 

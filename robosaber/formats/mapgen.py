@@ -89,6 +89,12 @@ class MapStyle:
     #: Per stream: the whole run is one hand's (every swing ``min_hand_gap_s`` or more apart, lanes and
     #: layers drawn per swing: real maps' wide one-handed diagonal runs); off: streams alternate hands.
     one_hand_p: float = 0.0
+    #: Per one-handed run: a windmill, the hand swinging to and fro between a low and a high cell
+    #: with the arrows along the line between them (King for a Day Expert+: lane 1 bottom down-left,
+    #: lane 3 top up-right, 0.13 s a swing).
+    windmill_p: float = 0.0
+    #: Per step: a stream (a quick run of 4-8 swings) starts, outside wall sections.
+    stream_p: float = 0.12
 
     def __post_init__(self) -> None:
         for name in ("up_layer_p", "down_layer_p"):
@@ -102,16 +108,16 @@ class MapStyle:
             raise ValueError("MapStyle: wall_block_beats must be >= 8 and wall_block_p in [0, 1]")
         if not 0.05 <= self.min_hand_gap_s <= 1.0:
             raise ValueError(f"MapStyle.min_hand_gap_s must be in [0.05, 1] s, got {self.min_hand_gap_s}")
-        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p", "one_hand_p"):
+        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p", "one_hand_p", "windmill_p", "stream_p"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"MapStyle.{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 DEMO_STYLE = MapStyle()
 #: Version of what :func:`draw_style` draws (2: hands reaching across the centre, horizontal arrows,
-#: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart); recorded with
-#: scripted training data.
-STYLE_VERSION = 3
+#: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart; 4: windmills);
+#: recorded with scripted training data.
+STYLE_VERSION = 4
 
 
 def draw_style(rng: np.random.Generator) -> MapStyle:
@@ -134,7 +140,9 @@ def draw_style(rng: np.random.Generator) -> MapStyle:
         horizontal_p=float(rng.uniform(0.0, 0.12)),
         any_diagonal=bool(rng.random() < 0.8),
         min_hand_gap_s=float(rng.uniform(0.12, 0.2)),
-        one_hand_p=float(rng.uniform(0.1, 0.5)),
+        one_hand_p=float(rng.uniform(0.2, 0.6)),
+        windmill_p=float(rng.uniform(0.3, 0.8)),
+        stream_p=float(rng.uniform(0.12, 0.3)),
     )
 
 
@@ -222,19 +230,22 @@ def generate_difficulty_spec(
         spb = 60.0 / float(timer.bpm_at(b))
         section = plan.at(b)
         roll = rng.random()
-        if roll < 0.12 and section is None and target_nps >= 2.5:
+        if roll < style.stream_p and section is None and target_nps >= 2.5:
             step = GRID if target_nps >= 4.5 else 2 * GRID
             run = int(rng.integers(4, 9))
-            one = -1  # the hand of a one-handed run (styles only: nothing drawn in the demo style)
+            one, mill = -1, None  # a one-handed run's hand (styles only: nothing drawn in the demo style)
             if style.one_hand_p > 0 and rng.random() < style.one_hand_p:
                 one = int(rng.integers(2))
                 step = GRID * max(1, int(np.ceil(style.min_hand_gap_s / spb / GRID - 1e-9)))
+                if style.windmill_p > 0 and rng.random() < style.windmill_p:
+                    mill = _windmill(rng, one)
+                    run = int(rng.integers(6, 13))
             for _ in range(run):
                 h = one if one >= 0 else (0 if hands[0].last_beat <= hands[1].last_beat else 1)
-                _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style)
+                _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style, mill)
                 b += step
             gap_notes = 1.0
-        elif roll < 0.12 + 0.22 * min(1.0, target_nps / 3):
+        elif roll < style.stream_p + 0.22 * min(1.0, target_nps / 3):
             for h in (0, 1):
                 _swing(rng, hands, h, b, notes, section, spb, has_v3, False, style)
             gap_notes = 2.0
@@ -318,7 +329,11 @@ def _swing(
     angles: bool,
     crossover_ok: bool,
     style: MapStyle = DEMO_STYLE,
+    mill: tuple[tuple[int, int, int], tuple[int, int, int]] | None = None,
 ) -> None:
+    """One swing of hand ``h`` at ``beat`` (appended to ``out``), or none when the hand swung too
+    recently; ``mill``: the (low, high) ``(lane, layer, direction)`` cells of a windmill, the note
+    is the one of the swing's way (down: low, up: high)."""
     hand = hands[h]
     if (beat - hand.last_beat) * spb < style.min_hand_gap_s - 1e-9:
         return
@@ -330,6 +345,12 @@ def _swing(
     if crossover_ok and rng.random() < style.crossover_p and abs(beat - other.last_beat) * spb > 0.6:
         lane = 2 if h == 0 else 1
     # styles only: the demo maps' random stream must not change, so nothing is drawn when off
+    if mill is not None:
+        lane, layer, d = mill[1] if up else mill[0]
+        note = RawNote(beat, lane, 0 if section in (_CROUCH, _OVERHEAD) else layer, h, d, 0.0)
+        out.append(note)
+        hand.next_up, hand.last_beat, hand.last_note = not up, beat, note
+        return
     if style.reach_p > 0 and rng.random() < style.reach_p:
         lane = _reach_lane(h, beat, other)
     if (section == _SIDE_WALL_LEFT and h == 0) or (section == _SIDE_WALL_RIGHT and h == 1):
@@ -363,6 +384,22 @@ def _swing(
     hand.next_up = not up
     hand.last_beat = beat
     hand.last_note = note
+
+
+#: Arrow of a swing along (lane step, layer step) signs: (0, 1) up ... (1, -1) down-right.
+_ARROW = {(0, 1): 0, (0, -1): 1, (-1, 0): 2, (1, 0): 3, (-1, 1): 4, (1, 1): 5, (-1, -1): 6, (1, -1): 7}
+
+
+def _windmill(rng: np.random.Generator, h: int) -> tuple[tuple[int, int, int], tuple[int, int, int]]:
+    """The low and high cells ``(lane, layer, direction)`` of a windmill of hand ``h``: lanes within
+    the hand's side and the centre, the arrows along the line between the cells."""
+    lanes = (0, 1, 2) if h == 0 else (1, 2, 3)
+    lo_lane, hi_lane = (int(x) for x in rng.choice(lanes, size=2))
+    lo_layer, hi_layer = 0, int(rng.choice([1, 2], p=[0.3, 0.7]))
+    dx = int(np.sign(hi_lane - lo_lane))
+    up = _ARROW[(dx, 1)]
+    down = _ARROW[(-dx, -1)]
+    return (lo_lane, lo_layer, down), (hi_lane, hi_layer, up)
 
 
 def _reach_lane(h: int, beat: float, other: _Hand) -> int:

@@ -260,3 +260,22 @@ def test_drawn_styles_have_fast_one_handed_runs_and_the_demo_style_keeps_its_han
     assert styled.min() >= 0.12 - 1e-9 and (styled < mapgen.MIN_HAND_GAP_S - 1e-9).mean() > 0.05
     with pytest.raises(ValueError, match="min_hand_gap_s"):
         mapgen.MapStyle(min_hand_gap_s=0.01)
+
+
+def test_windmills_swing_one_hand_to_and_fro_along_the_line_between_two_cells():
+    """A windmill (King for a Day Expert+: lane 1 bottom down-left, lane 3 top up-right) repeats one
+    hand's low and high cell with the arrows along the line between them."""
+    rng = np.random.default_rng(0)
+    for h in (0, 1):
+        for _ in range(20):
+            (la, ya, da), (lb, yb, db) = mapgen._windmill(rng, h)
+            assert ya == 0 < yb and {la, lb} <= ({0, 1, 2} if h == 0 else {1, 2, 3})
+            dx = int(np.sign(lb - la))
+            assert db == mapgen._ARROW[(dx, 1)] and da == mapgen._ARROW[(-dx, -1)]
+    style = mapgen.MapStyle(one_hand_p=1.0, windmill_p=1.0, stream_p=0.5, min_hand_gap_s=0.13)
+    notes = mapgen.generate_difficulty_spec(4, "ExpertPlus", bpm=200, duration_s=40, style=style).raw.notes
+    repeats = 0
+    for c in (0, 1):
+        hand = [(n.x, n.y, n.d) for n in notes if n.c == c]
+        repeats += sum(hand[i] == hand[i + 2] and hand[i] != hand[i + 1] for i in range(len(hand) - 2))
+    assert repeats > 20
