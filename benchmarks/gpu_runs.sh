@@ -33,7 +33,8 @@
 #                       .gpu/gen/corpus.pkl.gz`), resuming from .gpu/gen/run when present, then play the
 #                       held-out maps with 64 candidates vs argmax.
 #   generator-scripted [SECONDS]  fine-tune INIT (default the shipped generator) on 16 x 150 scripted plays
-#                       generated on the machine (LR, default 3e-4); evaluate the result here with
+#                       generated on the machine, STYLED (default 0.8) of them in drawn map styles
+#                       (LR, default 3e-4); evaluate the result here with
 #                       experiments.generator_eval. Default 330 s.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -134,7 +135,7 @@ case "$step" in
     mkdir -p "$OUT/gen"
     C=/tmp/scripted_corpus.pkl.gz
     [ -f "$C" ] || python3 -m experiments.generator_gpu_train export-scripted --count 150 --seeds "$(seq -s, 0 15)" \
-      --workers "$(nproc)" --duration 40 --out "$C"
+      --workers "$(nproc)" --duration 40 --styled-share "${STYLED:-0.8}" --out "$C"
     python3 -m experiments.generator_gpu_train train --corpus "$C" --out "$OUT/gen" --init-from "${INIT:-models/generator/generator.pt}" \
       --set samples_per_batch=32 --set segments_per_batch=256 --set shuffle_buffer=4096 --set lr="${LR:-3e-4}" \
       --set log_every=100 --set val_every=100000 --set ss_start_step=0 --set ss_end_step=1 --set ss_max_prob=0.5 \
