@@ -194,9 +194,11 @@ def merge(out: str, parts: list[str]) -> None:
     print(f"merged {len(parts)} corpora: {len(merged['pairs'])} recordings -> {out}")
 
 
-def ship(run: str, dest: str, model_id: str, trained_by: str, corpus: str | None, device: str) -> None:
+def ship(run: str, dest: str, model_id: str, trained_by: str, corpus: str | None, device: str,
+         intermediate_steps: int = 0) -> None:
     """Write ``run``'s ``generator.pt`` to ``dest`` with ``generator.json`` (what it fine-tuned, the
-    training data of the corpus, the commit, the device)."""
+    training data of the corpus, the commit, the device); ``intermediate_steps``: steps of unshipped
+    fine-tunes between the shipped model and ``run`` (they count in ``total_steps``)."""
     from benchmarks._common import git_commit
     from stages.train_generator import META_NAME, export_weights
 
@@ -216,7 +218,7 @@ def ship(run: str, dest: str, model_id: str, trained_by: str, corpus: str | None
         "device": device,
         "trained_by": trained_by,
         "training_data": data,
-        "total_steps": int(prev.get("total_steps", prev.get("step", 0))) + int(state["step"]),
+        "total_steps": int(prev.get("total_steps", prev.get("step", 0))) + intermediate_steps + int(state["step"]),
     }
     w = export_weights(Path(run) / "generator.pt", dest_dir / "generator.pt", meta)
     print(f"shipped {json.loads((dest_dir / META_NAME).read_text())['version']} -> {w}")
@@ -264,11 +266,12 @@ def main() -> None:
     sh.add_argument("--trained-by", required=True, help="the commands that trained it, for generator.json")
     sh.add_argument("--corpus", default=None, help="the corpus it was trained on (its data description is recorded)")
     sh.add_argument("--device", default="cpu")
+    sh.add_argument("--intermediate-steps", type=int, default=0, help="steps of unshipped fine-tunes in between")
     a = ap.parse_args()
     if a.cmd == "merge":
         merge(a.out, a.parts)
     elif a.cmd == "ship":
-        ship(a.run, a.dest, a.model_id, a.trained_by, a.corpus, a.device)
+        ship(a.run, a.dest, a.model_id, a.trained_by, a.corpus, a.device, a.intermediate_steps)
     elif a.cmd == "export":
         export(a.lake, a.out, a.holdout_maps, a.seed)
     elif a.cmd == "export-scripted":
