@@ -95,6 +95,10 @@ class MapStyle:
     windmill_p: float = 0.0
     #: Per step: a stream (a quick run of 4-8 swings) starts, outside wall sections.
     stream_p: float = 0.12
+    #: Per two-handed stream: a fast one, on eighth beats where a hand's swings stay at least
+    #: ``min_hand_gap_s`` (and 0.12 s) apart, 8-16 notes (King for a Day Expert+: 14.7 notes/s, the
+    #: hands crossing the centre lanes on every pair).
+    fast_stream_p: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("up_layer_p", "down_layer_p"):
@@ -108,16 +112,16 @@ class MapStyle:
             raise ValueError("MapStyle: wall_block_beats must be >= 8 and wall_block_p in [0, 1]")
         if not 0.05 <= self.min_hand_gap_s <= 1.0:
             raise ValueError(f"MapStyle.min_hand_gap_s must be in [0.05, 1] s, got {self.min_hand_gap_s}")
-        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p", "one_hand_p", "windmill_p", "stream_p"):
+        for name in ("straight_p", "crossover_p", "reach_p", "horizontal_p", "one_hand_p", "windmill_p", "stream_p", "fast_stream_p"):
             if not 0 <= getattr(self, name) <= 1:
                 raise ValueError(f"MapStyle.{name} must be in [0, 1], got {getattr(self, name)}")
 
 
 DEMO_STYLE = MapStyle()
 #: Version of what :func:`draw_style` draws (2: hands reaching across the centre, horizontal arrows,
-#: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart; 4: windmills);
-#: recorded with scripted training data.
-STYLE_VERSION = 4
+#: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart; 4: windmills;
+#: 5: fast two-handed streams on eighth beats); recorded with scripted training data.
+STYLE_VERSION = 5
 
 
 def draw_style(rng: np.random.Generator) -> MapStyle:
@@ -143,6 +147,7 @@ def draw_style(rng: np.random.Generator) -> MapStyle:
         one_hand_p=float(rng.uniform(0.2, 0.6)),
         windmill_p=float(rng.uniform(0.3, 0.8)),
         stream_p=float(rng.uniform(0.12, 0.3)),
+        fast_stream_p=float(rng.uniform(0.2, 0.6)),
     )
 
 
@@ -240,6 +245,10 @@ def generate_difficulty_spec(
                 if style.windmill_p > 0 and rng.random() < style.windmill_p:
                     mill = _windmill(rng, one)
                     run = int(rng.integers(6, 13))
+            elif style.fast_stream_p > 0 and rng.random() < style.fast_stream_p:
+                gap = max(style.min_hand_gap_s, 0.12)
+                step = GRID / 2 * max(1, int(np.ceil(gap / 2 / spb / (GRID / 2) - 1e-9)))
+                run = int(rng.integers(8, 17))
             for _ in range(run):
                 h = one if one >= 0 else (0 if hands[0].last_beat <= hands[1].last_beat else 1)
                 _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style, mill)

@@ -279,3 +279,16 @@ def test_windmills_swing_one_hand_to_and_fro_along_the_line_between_two_cells():
         hand = [(n.x, n.y, n.d) for n in notes if n.c == c]
         repeats += sum(hand[i] == hand[i + 2] and hand[i] != hand[i + 1] for i in range(len(hand) - 2))
     assert repeats > 20
+
+
+def test_fast_streams_alternate_hands_on_eighth_beats_with_each_hand_at_least_0_12_s_apart():
+    """King for a Day Expert+ has an alternating stream of a note every 0.068 s; a fast stream puts
+    notes on eighth beats while one hand's swings stay ``min_hand_gap_s`` (at least 0.12 s) apart."""
+    style = mapgen.MapStyle(fast_stream_p=1.0, stream_p=0.5, min_hand_gap_s=0.12)
+    timer = BeatTimer.from_bpm_events(120.0, [])
+    notes = mapgen.generate_difficulty_spec(2, "ExpertPlus", bpm=120, duration_s=40, tempo=[], style=style).raw.notes
+    beats = np.array([n.beat for n in notes])
+    assert (np.abs(beats * 8 - np.round(beats * 8)) < 1e-9).all() and (np.abs(beats * 4 - np.round(beats * 4)) > 1e-9).any()
+    for c in (0, 1):
+        assert np.diff(timer.seconds(np.array([n.beat for n in notes if n.c == c]))).min() >= 0.12 - 1e-9
+    assert np.diff(timer.seconds(np.unique(beats))).min() < 0.1
