@@ -241,13 +241,13 @@ def generate_difficulty_spec(
             one, mill = -1, None  # a one-handed run's hand (styles only: nothing drawn in the demo style)
             if style.one_hand_p > 0 and rng.random() < style.one_hand_p:
                 one = int(rng.integers(2))
-                step = GRID * max(1, int(np.ceil(style.min_hand_gap_s / spb / GRID - 1e-9)))
+                step = _grid_step(GRID, style.min_hand_gap_s, spb)
                 if style.windmill_p > 0 and rng.random() < style.windmill_p:
                     mill = _windmill(rng, one)
                     run = int(rng.integers(6, 13))
             elif style.fast_stream_p > 0 and rng.random() < style.fast_stream_p:
                 gap = max(style.min_hand_gap_s, 0.12)
-                step = GRID / 2 * max(1, int(np.ceil(gap / 2 / spb / (GRID / 2) - 1e-9)))
+                step = _grid_step(GRID / 2, gap / 2, spb)
                 run = int(rng.integers(8, 17))
             for _ in range(run):
                 h = one if one >= 0 else (0 if hands[0].last_beat <= hands[1].last_beat else 1)
@@ -356,12 +356,10 @@ def _swing(
     # styles only: the demo maps' random stream must not change, so nothing is drawn when off
     if mill is not None:
         lane, layer, d = mill[1] if up else mill[0]
-        note = RawNote(beat, lane, 0 if section in (_CROUCH, _OVERHEAD) else layer, h, d, 0.0)
-        out.append(note)
-        hand.next_up, hand.last_beat, hand.last_note = not up, beat, note
+        _place(hand, RawNote(beat, lane, 0 if section in (_CROUCH, _OVERHEAD) else layer, h, d, 0.0), out)
         return
     if style.reach_p > 0 and rng.random() < style.reach_p:
-        lane = _reach_lane(h, beat, other)
+        lane = 2 if h == 0 else 1  # the other side's centre lane; the jump guard below uncrosses the arms
     if (section == _SIDE_WALL_LEFT and h == 0) or (section == _SIDE_WALL_RIGHT and h == 1):
         lane = inner
     o = other.last_note
@@ -388,11 +386,20 @@ def _swing(
     # Draw the angle whatever the version, so v2 output differs from v3/v4 only by what v2 cannot store.
     tilt, tilt_roll = float(rng.choice([-15.0, 15.0])), rng.random()
     a = tilt if angles and d != _DOT and tilt_roll < 0.05 else 0.0
-    note = RawNote(beat, lane, layer, h, d, a)
+    _place(hand, RawNote(beat, lane, layer, h, d, a), out)
+
+
+def _place(hand: _Hand, note: RawNote, out: list[RawNote]) -> None:
+    """Append ``note`` and make it the hand's last swing (the next one goes the other way)."""
     out.append(note)
-    hand.next_up = not up
-    hand.last_beat = beat
+    hand.next_up = not hand.next_up
+    hand.last_beat = note.beat
     hand.last_note = note
+
+
+def _grid_step(unit: float, gap_s: float, spb: float) -> float:
+    """The least whole number (at least 1) of ``unit`` beats lasting ``gap_s`` or more at ``spb`` s a beat."""
+    return unit * max(1, int(np.ceil(gap_s / spb / unit - 1e-9)))
 
 
 #: Arrow of a swing along (lane step, layer step) signs: (0, 1) up ... (1, -1) down-right.
@@ -409,16 +416,6 @@ def _windmill(rng: np.random.Generator, h: int) -> tuple[tuple[int, int, int], t
     up = _ARROW[(dx, 1)]
     down = _ARROW[(-dx, -1)]
     return (lo_lane, lo_layer, down), (hi_lane, hi_layer, up)
-
-
-def _reach_lane(h: int, beat: float, other: _Hand) -> int:
-    """The centre lane on the other hand's side, unless the other hand has a note on this beat that
-    the reach would cross (arms stay uncrossed on a jump): then this hand's own inner lane."""
-    lane = 2 if h == 0 else 1
-    o = other.last_note
-    if other.last_beat == beat and o is not None and (o.x <= lane if h == 0 else o.x >= lane):
-        return 1 if h == 0 else 2
-    return lane
 
 
 def _drop_collisions(notes: list[RawNote]) -> list[RawNote]:
