@@ -317,6 +317,12 @@ def _crossing_ratings(
     seg_end = frames[..., 1:]
     valid = (c[..., None] + steps <= F - 1) & (walk.tpick(seg_end) - walk.tpick(c[..., None]) <= walk.cfg.swing_window_s)
     cross = ~same & valid
+    # the counter finishes at the first non-crossing segment whose normal is more than
+    # normal_stop_deg from the cut normal (or past the window): a crossing after that is never seen
+    nd = _angle_deg(walk.pick(walk.nrm, seg_end), n_cut[:, :, None]).nan_to_num(180.0)
+    stop = ~cross & ((nd > walk.cfg.normal_stop_deg) | ~valid)
+    alive = torch.cumprod(torch.cat([torch.ones_like(stop[..., :1]), ~stop[..., :-1]], dim=-1).to(torch.int8), dim=-1).bool()
+    cross = cross & alive
     has_x = cross.any(-1)
     i = torch.where(cross, steps, win).amin(-1).clamp(max=win - 1)  # (B, N) step of the crossing
     f = (c + i).clamp(max=F - 1)
@@ -329,7 +335,9 @@ def _crossing_ratings(
     cut_blade = tp0 + frac[..., None] * (tp1 - tp0) - 0.5 * (bt0 + bt1)
     before = torch.where(has_x, walk.walk_back(f, _angle_deg(cut_blade, tp0 - bt0)), walk.walk_back(c, None))
     after = walk.walk_forward(f[..., None] + steps, f, n_cut, _angle_deg(cut_blade, tp1 - bt1))
-    return before, torch.where(has_x, after, 0.0)
+    # no crossing: what the counter summed from the cut frame's own segment until it finished
+    after_no_x = walk.walk_forward(c[..., None] + steps, c, n_cut)
+    return before, torch.where(has_x, after, after_no_x)
 
 
 def _segment_ratings(walk: _SwingWalk, c: torch.Tensor, n_cut: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -367,8 +375,11 @@ def game_ratings(
     beyond which the walk stops; divided by ``pre_full_deg`` (100). After-cut rating: the angle from
     the crossing blade to frame ``f``'s, then frames after ``f`` up to ``swing_window_s`` after it,
     weighted against the cut normal, stopping at ``normal_stop_deg``; divided by ``post_full_deg``
-    (60). Without a crossing the before rating walks back from the cut frame and the after rating is
-    0. Without ``plane_crossing`` the older whole-segment approximation is used (rating frame ``c``,
+    (60). The counter finishes at the first segment (from the cut frame's on) that does not cross the
+    plane and whose normal is more than ``normal_stop_deg`` from the cut normal, so a crossing after
+    that (the blade coming back) is never seen. Without a seen crossing (the tip passed the plane
+    before the cut frame) the before rating walks back from the cut frame and the after rating sums
+    the cut frame's own segment and those after it, weighted and stopped the same way. Without ``plane_crossing`` the older whole-segment approximation is used (rating frame ``c``,
     or ``c + 1`` with ``pre_through_next``; after-cut frames from ``c + 1``).
 
     Distance (m): from ``note_centre`` to the cut plane through the hilt with the cut normal (BSOR

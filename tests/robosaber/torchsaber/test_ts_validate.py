@@ -83,7 +83,7 @@ def test_game_rules_meet_validation_numbers(real_data):
     assert caught >= 12  # of 13 (target 85 %)
     assert flagged <= 1  # target <= 0.5 % of 1985
     assert exact / good >= 0.975  # pre + post + accuracy points all exact; target 0.90
-    assert pre / good >= 0.995 and post / good >= 0.995 and acc / good >= 0.98
+    assert pre / good >= 0.998 and post / good >= 0.999 and acc / good >= 0.98
 
 
 def test_smoothed_blade_speed_is_the_recorded_saber_speed(real_data):
@@ -113,10 +113,7 @@ def test_smoothed_blade_speed_is_the_recorded_saber_speed(real_data):
 
 # Issue 15's bars, per replay: every cut component exact on >= 95 % of good cuts, note agreement
 # >= 99.7 %, >= 95 % of recorded mistakes caught, the stored score reproduced exactly from the events,
-# and the simulated score within 0.05 % where the simulation gets there (king-for-a-day does not
-# yet: its remaining 0.10 % comes from four cuts whose after-cut note-plane crossing the simulation
-# misses, see the benchmark's per-replay table).
-SCORE_WITHIN_0_05 = ("as-it-was", "bang", "naughty-little-demon")
+# and the simulated score within 0.05 %.
 
 
 @pytest.mark.parametrize("name", REPLAYS)
@@ -129,7 +126,7 @@ def test_each_real_replay_meets_the_issue_bars(real_data, name):
     assert r["note_agreement"] >= 0.997
     assert r["mistakes_caught"] >= 0.95 * r["mistakes"]
     dev = abs(r["simulated_score"] - r["stored_score"]) / r["stored_score"]
-    assert dev <= (0.0005 if name in SCORE_WITHIN_0_05 else 0.0015), dev
+    assert dev <= 0.0005, dev
 
 
 def test_automatic_height_events_move_objects_by_their_jump_offset():
