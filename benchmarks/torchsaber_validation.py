@@ -36,7 +36,7 @@ least 95 % of good cuts, score within 0.05 %, agreement at least 99.7 %, mistake
 Threads: ``--threads 1`` (default) times each replay on one torch thread. The validation's tensors
 are small, and on a shared 2-core machine torch's intra-op thread pool costs far more than it
 gives (king-for-a-day: 0.07 s on one thread, 1.8-2.1 s on two while other jobs run).
-Usage: ``python -m benchmarks.torchsaber_validation [--real PATH] [--tune] [--json out.json] [--threads N]``.
+Usage: ``python -m benchmarks.torchsaber_validation [--real PATH] [--tune] [--json out.json] [--results benchmarks/results/torchsaber_validation_cpu.json] [--threads N]``.
 """
 
 from __future__ import annotations
@@ -163,12 +163,25 @@ def tune(items: list) -> tuple[float, float]:
     return best[1], best[2]
 
 
+def result_row(name: str, r: dict) -> dict:
+    """One replay's game-rule numbers for the results file."""
+    pe = r["points_exact"] or {}
+    stored = r["stored_score"]
+    diff = None if not stored or r["simulated_score"] is None else 100.0 * (r["simulated_score"] - stored) / stored
+    keys = ("n_notes", "good_recorded", "note_agreement", "mistakes", "mistakes_caught", "good_flagged",
+            "simulated_score", "stored_score", "recomputed_score")
+    return {"replay": name, **{k: r[k] for k in keys}, **{f"{k}_exact": pe.get(k) for k in ("pre", "post", "acc", "all")},
+            "score_diff_pct": diff}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--real", type=Path, default=Path(os.environ.get("ROBOSABER_REAL_DATA", ROOT.parent / "shared" / "data" / "real")))
     ap.add_argument("--tune", action="store_true")
     ap.add_argument("--tune-bad-box", action="store_true", help="re-run the bad-cut box measurement")
     ap.add_argument("--json", type=Path, default=None, help="write the full per-note reports here")
+    ap.add_argument("--results", type=Path, default=None,
+                    help="write the per-replay game-rule results (benchmarks/results format: machine, rows) here")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads (see the module docstring)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
@@ -187,6 +200,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     reports = []
     game_rows = []
+    result_rows: list[dict] = []
     totals: dict[str, dict[str, float]] = {}
     for name, rec, diff in items:
         for cfg in (TorchSaberConfig.torchsaber(), TorchSaberConfig.game()):
@@ -197,6 +211,7 @@ def main() -> None:
             reports.append({"replay": name, **r})
             if cfg.is_game:
                 game_rows.append(replay_row(name, rec, r))
+                result_rows.append(result_row(name, r))
             tt = totals.setdefault(cfg.rules, {"notes": 0, "agree": 0, "mistakes": 0, "caught": 0, "good": 0, "flagged": 0, "exact": 0, "max_s": 0.0})
             tt["notes"] += r["n_notes"]
             tt["agree"] += round(r["note_agreement"] * r["n_notes"])
@@ -222,6 +237,12 @@ def main() -> None:
     print("\nbars (issue 15): pre, post and acc each exact on >= 0.95 of good cuts; |diff| <= 0.05 %; agreement >= 0.997; mistakes caught >= 95 %")
     if args.json:
         args.json.write_text(json.dumps(reports, indent=1))
+    if args.results:
+        machine = (f"{platform.node()} | {platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | "
+                   f"python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit}")
+        doc = {"benchmark": "benchmarks/torchsaber_validation.py (game rules, raw frames)", "machine": machine,
+               "complete": True, "rows": result_rows}
+        args.results.write_text(json.dumps(doc, indent=1) + "\n")
     if args.tune:
         tune(items)
     if args.tune_bad_box:
