@@ -108,6 +108,12 @@ class Selection:
       up to this many more batches of ``N`` candidates are drawn, from logits divided by
       ``rescue_temperature`` (wider); with ``reach_m`` > 0 their hands are also shifted by random
       offsets of up to ``reach_m`` (:func:`_reach`).
+    * ``crossover_top`` >= 2: when the best candidate still makes a mistake, the ``crossover_top``
+      best candidates are recombined hand by hand (head and left hand of one, right hand of
+      another: ``crossover_top`` squared pairs, one more scorer call) and the best pair is executed
+      if it beats the pick. All candidates start from the same anchor, so a pair is as continuous as
+      its parts; in a two-handed stream each hand's notes are cut by its own saber, and the best
+      left hand and the best right hand are seldom in the same sample.
     * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by
       ``plan_candidates`` samples of the next chunk (the model conditioned on that candidate's
       keyframes), and the candidate with the best reward plus best continuation reward is executed
@@ -120,6 +126,23 @@ class Selection:
     reach_m: float = 0.0
     plan_top: int = 0
     plan_candidates: int = 16
+    crossover_top: int = 0
+
+
+#: Columns of the right controller in a 27-wide pose (head, left, right; 9 values each).
+RIGHT_HAND = slice(18, 27)
+
+
+def _crossover(frames: torch.Tensor, reward: torch.Tensor, k: int) -> torch.Tensor:
+    """``(B, k*k, T, 27)``: head and left hand of candidate ``i`` with the right hand of candidate
+    ``j`` for every pair of the ``k`` best candidates by ``reward`` (``i == j``: the candidate itself)."""
+    b, n = reward.shape
+    k = min(k, n)
+    top = reward.topk(k, dim=-1).indices  # (B, k)
+    src = frames[torch.arange(b, device=frames.device)[:, None], top]  # (B, k, T, 27)
+    pairs = src[:, :, None].expand(b, k, k, *src.shape[2:]).clone()
+    pairs[..., RIGHT_HAND] = src[:, None, :, :, RIGHT_HAND].expand(b, k, k, src.shape[2], 9)
+    return pairs.reshape(b, k * k, *src.shape[2:])
 
 
 def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel: Selection) -> torch.Tensor:
@@ -161,6 +184,17 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
     if argmax or sc.mistakes is None:
         return chosen, hit, best, reward, mean, rescued
     mistakes = sc.mistakes[rows, best]
+    if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
+        pairs = _crossover(frames, sc.reward, sel.crossover_top)
+        xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        nb = xs.reward.argmax(-1)
+        better = (mistakes > 0) & (xs.reward[rows, nb] > reward)
+        chosen = torch.where(better[:, None, None], pairs[rows, nb], chosen)
+        hit = torch.where(better[:, None], xs.hit[rows, nb], hit)
+        mistakes = torch.where(better, xs.mistakes[rows, nb], mistakes)
+        reward = torch.where(better, xs.reward[rows, nb], reward)
+        # a pair's index counts on after every candidate the rescue rounds could draw
+        best = torch.where(better, nb + n * (sel.rescue_rounds + 1), best)
     for r in range(sel.rescue_rounds):
         need = mistakes > 0
         if not bool(need.any()):

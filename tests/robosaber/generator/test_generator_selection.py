@@ -94,6 +94,41 @@ def test_planning_scores_each_top_candidate_with_a_continuation(model):
     assert (res.chosen < 6).all() and len(res.motion) == 1 + 16 * len(res.chosen)
 
 
+class _HandsApart(ProximityScorer):
+    """Rewards each hand for its own thing (left hilt high, right hilt low at the chunk's end) and
+    reports a mistake unless both are met; counts its calls."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls = 0
+
+    def __call__(self, batch: CandidateBatch) -> CandidateScores:
+        self.calls += 1
+        out = super().__call__(batch)
+        left_z, right_z = batch.frames[:, :, -1, 11], batch.frames[:, :, -1, 20]
+        reward = left_z - right_z
+        return CandidateScores(reward=reward, hit=out.hit, mistakes=(reward < 10.0).float())
+
+
+def test_crossover_pairs_the_best_left_hand_with_the_best_right_hand(model):
+    from robosaber.generator.infer import RIGHT_HAND, _crossover
+
+    frames = torch.arange(3, dtype=torch.float32).view(1, 3, 1, 1).expand(1, 3, 2, 27).clone()
+    pairs = _crossover(frames, torch.tensor([[0.1, 0.9, 0.5]]), 2)  # the two best: 1, then 2
+    assert pairs.shape == (1, 4, 2, 27)
+    assert pairs[0, :, 0, 0].tolist() == [1, 1, 2, 2]  # head and left hand of i
+    assert pairs[0, :, 0, 9].tolist() == [1, 1, 2, 2]
+    assert pairs[0, :, 0, RIGHT_HAND.start].tolist() == [1, 2, 1, 2]  # right hand of j
+    d = make_difficulty(duration_s=2.0)
+    plain_sc, cross_sc = _HandsApart(), _HandsApart()
+    plain = play(model, d, n_candidates=8, seed=3, scorer=plain_sc)
+    cross = play(model, d, n_candidates=8, seed=3, scorer=cross_sc, selection=Selection(crossover_top=4))
+    assert cross_sc.calls == 2 * len(cross.chosen)  # one pair batch a chunk: every chunk has a mistake
+    # the first chunk starts from the same anchor in both: the pair is at least as good as the pick
+    assert cross.reward[0] >= plain.reward[0] - 1e-6
+    assert (cross.reward >= cross.reward_mean).all() and (cross.chosen >= 8).any()
+
+
 def test_mistake_report_counts_rows_and_times():
     d = make_difficulty(duration_s=4.0)
     n = len(d.notes)
