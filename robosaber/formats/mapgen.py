@@ -99,8 +99,14 @@ class MapStyle:
     #: ``min_hand_gap_s`` (and 0.12 s) apart, 8-16 notes (King for a Day Expert+: 14.7 notes/s, the
     #: hands crossing the centre lanes on every pair).
     fast_stream_p: float = 0.0
+    #: Notes in a fast stream, drawn uniformly from this range (King for a Day Expert+: a 6 s
+    #: stream of 88 notes; speed maps hold such streams for several seconds).
+    fast_stream_notes: tuple[int, int] = (8, 16)
 
     def __post_init__(self) -> None:
+        lo, hi = self.fast_stream_notes
+        if not 1 <= lo <= hi:
+            raise ValueError(f"MapStyle.fast_stream_notes must be 1 <= low <= high, got {self.fast_stream_notes}")
         for name in ("up_layer_p", "down_layer_p"):
             v = getattr(self, name)
             if len(v) != 3 or min(v) < 0 or abs(sum(v) - 1.0) > 1e-6:
@@ -120,8 +126,9 @@ class MapStyle:
 DEMO_STYLE = MapStyle()
 #: Version of what :func:`draw_style` draws (2: hands reaching across the centre, horizontal arrows,
 #: diagonals everywhere; 3: one-handed runs, swings of one hand down to 0.12 s apart; 4: windmills;
-#: 5: fast two-handed streams on eighth beats); recorded with scripted training data.
-STYLE_VERSION = 5
+#: 5: fast two-handed streams on eighth beats; 6: fast streams of up to 48 notes); recorded with
+#: scripted training data.
+STYLE_VERSION = 6
 
 
 def draw_style(rng: np.random.Generator) -> MapStyle:
@@ -148,6 +155,7 @@ def draw_style(rng: np.random.Generator) -> MapStyle:
         windmill_p=float(rng.uniform(0.3, 0.8)),
         stream_p=float(rng.uniform(0.12, 0.3)),
         fast_stream_p=float(rng.uniform(0.2, 0.6)),
+        fast_stream_notes=(8, 48),
     )
 
 
@@ -248,7 +256,7 @@ def generate_difficulty_spec(
             elif style.fast_stream_p > 0 and rng.random() < style.fast_stream_p:
                 gap = max(style.min_hand_gap_s, 0.12)
                 step = _grid_step(GRID / 2, gap / 2, spb)
-                run = int(rng.integers(8, 17))
+                run = int(rng.integers(style.fast_stream_notes[0], style.fast_stream_notes[1] + 1))
             for _ in range(run):
                 h = one if one >= 0 else (0 if hands[0].last_beat <= hands[1].last_beat else 1)
                 _swing(rng, hands, h, b, notes, plan.at(b), spb, has_v3, False, style, mill)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import astuple
+from dataclasses import astuple, replace
 
 import numpy as np
 import pytest
@@ -292,3 +292,25 @@ def test_fast_streams_alternate_hands_on_eighth_beats_with_each_hand_at_least_0_
     for c in (0, 1):
         assert np.diff(timer.seconds(np.array([n.beat for n in notes if n.c == c]))).min() >= 0.12 - 1e-9
     assert np.diff(timer.seconds(np.unique(beats))).min() < 0.1
+
+
+def test_fast_streams_run_as_long_as_the_style_draws():
+    """``fast_stream_notes`` sets a fast stream's length; :func:`draw_style` draws streams of up to
+    48 notes (King for a Day Expert+ holds one for 88 notes)."""
+
+    def longest_fast_run(style: mapgen.MapStyle) -> int:
+        notes = mapgen.generate_difficulty_spec(3, "ExpertPlus", bpm=120, duration_s=60, tempo=[], style=style).raw.notes
+        t = np.unique(BeatTimer.from_bpm_events(120.0, []).seconds(np.array([n.beat for n in notes])))
+        fast = np.diff(t) < 0.07
+        best = run = 0
+        for f in fast:
+            run = run + 1 if f else 0
+            best = max(best, run)
+        return best + 1
+
+    short = mapgen.MapStyle(fast_stream_p=1.0, stream_p=0.5, min_hand_gap_s=0.12)
+    long = replace(short, fast_stream_notes=(40, 48))
+    assert longest_fast_run(short) <= 16 < 40 <= longest_fast_run(long)
+    assert mapgen.draw_style(np.random.default_rng(0)).fast_stream_notes == (8, 48)
+    with pytest.raises(ValueError, match="fast_stream_notes"):
+        mapgen.MapStyle(fast_stream_notes=(5, 2))
