@@ -108,8 +108,8 @@ class Selection:
       up to this many more batches of ``N`` candidates are drawn, from logits divided by
       ``rescue_temperature`` (wider); with ``reach_m`` > 0 their hands are also shifted by random
       offsets of up to ``reach_m`` (:func:`_reach`).
-    * ``crossover_top`` >= 2: when the best candidate still makes a mistake, the ``crossover_top``
-      best candidates are recombined hand by hand (head and left hand of one, right hand of
+    * ``crossover_top`` >= 2: when the best candidate still makes a mistake after the rescue
+      draws, the ``crossover_top`` best of all candidates drawn for the chunk are recombined hand by hand (head and left hand of one, right hand of
       another: ``crossover_top`` squared pairs, one more scorer call) and the best pair is executed
       if it beats the pick. All candidates start from the same anchor, so a pair is as continuous as
       its parts; in a two-handed stream each hand's notes are cut by its own saber, and the best
@@ -184,17 +184,7 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
     if argmax or sc.mistakes is None:
         return chosen, hit, best, reward, mean, rescued
     mistakes = sc.mistakes[rows, best]
-    if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
-        pairs = _crossover(frames, sc.reward, sel.crossover_top)
-        xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-        nb = xs.reward.argmax(-1)
-        better = (mistakes > 0) & (xs.reward[rows, nb] > reward)
-        chosen = torch.where(better[:, None, None], pairs[rows, nb], chosen)
-        hit = torch.where(better[:, None], xs.hit[rows, nb], hit)
-        mistakes = torch.where(better, xs.mistakes[rows, nb], mistakes)
-        reward = torch.where(better, xs.reward[rows, nb], reward)
-        # a pair's index counts on after every candidate the rescue rounds could draw
-        best = torch.where(better, nb + n * (sel.rescue_rounds + 1), best)
+    pool_frames, pool_reward = [frames], [sc.reward]  # every candidate drawn for this chunk
     for r in range(sel.rescue_rounds):
         need = mistakes > 0
         if not bool(need.any()):
@@ -214,6 +204,18 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         reward = torch.where(better, sc.reward[rows, nb], reward)
         best = torch.where(better, nb + n * (r + 1), best)
         rescued[need.cpu().numpy()] += 1
+        pool_frames.append(cand)
+        pool_reward.append(sc.reward)
+    if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
+        pairs = _crossover(torch.cat(pool_frames, dim=1), torch.cat(pool_reward, dim=1), sel.crossover_top)
+        xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        nb = xs.reward.argmax(-1)
+        better = (mistakes > 0) & (xs.reward[rows, nb] > reward)
+        chosen = torch.where(better[:, None, None], pairs[rows, nb], chosen)
+        hit = torch.where(better[:, None], xs.hit[rows, nb], hit)
+        reward = torch.where(better, xs.reward[rows, nb], reward)
+        # a pair's index counts on after every candidate the rescue rounds could draw
+        best = torch.where(better, nb + n * (sel.rescue_rounds + 1), best)
     return chosen, hit, best, reward, mean, rescued
 
 

@@ -127,6 +127,11 @@ def test_crossover_pairs_the_best_left_hand_with_the_best_right_hand(model):
     # the first chunk starts from the same anchor in both: the pair is at least as good as the pick
     assert cross.reward[0] >= plain.reward[0] - 1e-6
     assert (cross.reward >= cross.reward_mean).all() and (cross.chosen >= 8).any()
+    # after rescue draws the pairs come from every candidate drawn for the chunk: one call more
+    pooled_sc = _HandsApart()
+    pooled = play(model, d, n_candidates=8, seed=3, scorer=pooled_sc, selection=Selection(rescue_rounds=1, crossover_top=4))
+    assert pooled_sc.calls == 3 * len(pooled.chosen) and (pooled.rescue_draws == 1).all()
+    assert pooled.reward[0] >= plain.reward[0] - 1e-6  # never worse than the first draw's pick
 
 
 def test_mistake_report_counts_rows_and_times():
