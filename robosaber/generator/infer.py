@@ -109,9 +109,9 @@ class Selection:
       ``rescue_temperature`` (wider); with ``reach_m`` > 0 their hands are also shifted by random
       offsets of up to ``reach_m`` (:func:`_reach`).
     * ``crossover_top`` >= 2: when the best candidate still makes a mistake after the rescue
-      draws, the ``crossover_top`` best of all candidates drawn for the chunk are recombined hand by hand (head and left hand of one, right hand of
-      another: ``crossover_top`` squared pairs, one more scorer call) and the best pair is executed
-      if it beats the pick. All candidates start from the same anchor, so a pair is as continuous as
+      draws, the ``crossover_top`` best of all candidates drawn for the chunk are recombined hand by
+      hand (head and left hand of one, right hand of another: ``crossover_top`` squared pairs, one
+      more scorer call) and the best pair is executed if it beats the pick. All candidates start from the same anchor, so a pair is as continuous as
       its parts; in a two-handed stream each hand's notes are cut by its own saber, and the best
       left hand and the best right hand are seldom in the same sample.
     * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by

@@ -379,8 +379,9 @@ def game_ratings(
     plane and whose normal is more than ``normal_stop_deg`` from the cut normal, so a crossing after
     that (the blade coming back) is never seen. Without a seen crossing (the tip passed the plane
     before the cut frame) the before rating walks back from the cut frame and the after rating sums
-    the cut frame's own segment and those after it, weighted and stopped the same way. Without ``plane_crossing`` the older whole-segment approximation is used (rating frame ``c``,
-    or ``c + 1`` with ``pre_through_next``; after-cut frames from ``c + 1``).
+    the cut frame's own segment and those after it, weighted and stopped the same way. Without
+    ``plane_crossing`` the older whole-segment approximation is used (rating frame ``c``, or
+    ``c + 1`` with ``pre_through_next``; after-cut frames from ``c + 1``).
 
     Distance (m): from ``note_centre`` to the cut plane through the hilt with the cut normal (BSOR
     ``cutDistanceToCenter``). NaN where there is no cut.
