@@ -111,9 +111,10 @@ class Selection:
     * ``crossover_top`` >= 2: when the best candidate still makes a mistake after the rescue
       draws, the ``crossover_top`` best of all candidates drawn for the chunk are recombined hand by
       hand (head and left hand of one, right hand of another: ``crossover_top`` squared pairs, one
-      more scorer call) and the best pair is executed if it beats the pick. All candidates start from the same anchor, so a pair is as continuous as
-      its parts; in a two-handed stream each hand's notes are cut by its own saber, and the best
-      left hand and the best right hand are seldom in the same sample.
+      more scorer call) and the best pair is executed if it beats the pick. All candidates start
+      from the same anchor, so a pair is as continuous as its parts; in a two-handed stream each
+      hand's notes are cut by its own saber, and the best left hand and the best right hand are
+      seldom in the same sample.
     * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by
       ``plan_candidates`` samples of the next chunk (the model conditioned on that candidate's
       keyframes), and the candidate with the best reward plus best continuation reward is executed
@@ -185,6 +186,18 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         return chosen, hit, best, reward, mean, rescued
     mistakes = sc.mistakes[rows, best]
     pool_frames, pool_reward = [frames], [sc.reward]  # every candidate drawn for this chunk
+
+    def adopt(cand: torch.Tensor, scores, need: torch.Tensor, offset: int) -> None:
+        """Where ``need`` and the best of ``cand`` beats the pick, take it (index + ``offset``)."""
+        nonlocal chosen, hit, mistakes, reward, best
+        nb = scores.reward.argmax(-1)
+        better = need & (scores.reward[rows, nb] > reward)
+        chosen = torch.where(better[:, None, None], cand[rows, nb], chosen)
+        hit = torch.where(better[:, None], scores.hit[rows, nb], hit)
+        mistakes = torch.where(better, scores.mistakes[rows, nb], mistakes)
+        reward = torch.where(better, scores.reward[rows, nb], reward)
+        best = torch.where(better, nb + offset, best)
+
     for r in range(sel.rescue_rounds):
         need = mistakes > 0
         if not bool(need.any()):
@@ -196,26 +209,15 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         cand = chosen[:, None].expand(b, n, *chosen.shape[1:]).clone()  # others: their pick, again
         cand[idx] = fresh
         sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-        nb = sc.reward.argmax(-1)
-        better = need & (sc.reward[rows, nb] > reward)
-        chosen = torch.where(better[:, None, None], cand[rows, nb], chosen)
-        hit = torch.where(better[:, None], sc.hit[rows, nb], hit)
-        mistakes = torch.where(better, sc.mistakes[rows, nb], mistakes)
-        reward = torch.where(better, sc.reward[rows, nb], reward)
-        best = torch.where(better, nb + n * (r + 1), best)
+        adopt(cand, sc, need, n * (r + 1))
         rescued[need.cpu().numpy()] += 1
         pool_frames.append(cand)
         pool_reward.append(sc.reward)
     if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
         pairs = _crossover(torch.cat(pool_frames, dim=1), torch.cat(pool_reward, dim=1), sel.crossover_top)
         xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-        nb = xs.reward.argmax(-1)
-        better = (mistakes > 0) & (xs.reward[rows, nb] > reward)
-        chosen = torch.where(better[:, None, None], pairs[rows, nb], chosen)
-        hit = torch.where(better[:, None], xs.hit[rows, nb], hit)
-        reward = torch.where(better, xs.reward[rows, nb], reward)
         # a pair's index counts on after every candidate the rescue rounds could draw
-        best = torch.where(better, nb + n * (sel.rescue_rounds + 1), best)
+        adopt(pairs, xs, mistakes > 0, n * (sel.rescue_rounds + 1))
     return chosen, hit, best, reward, mean, rescued
 
 
