@@ -264,15 +264,19 @@ class _SwingWalk:
         """Times (s) of frames (B, N, ...)."""
         return torch.gather(self.times, 1, frames.clamp(0, self.F - 1).reshape(self.B, -1)).view(frames.shape)
 
+    def normal_diff(self, frames: torch.Tensor, ref_normal: torch.Tensor) -> torch.Tensor:
+        """Angle (deg) of the segment normal at ``frames`` (B, N, W) from ``ref_normal`` (B, N, 3);
+        NaN where the frame has no normal (frame 0)."""
+        cosd = (self.pick(self.nrm, frames) * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
+        return torch.rad2deg(torch.acos(cosd))
+
     def accumulate(self, frames: torch.Tensor, inside: torch.Tensor, ref_normal: torch.Tensor, first: torch.Tensor | None = None) -> torch.Tensor:
         """Weighted angle sum over ``frames`` (B, N, W) while ``inside`` and the segment normal stays
         within ``normal_stop_deg`` of ``ref_normal`` (B, N, 3); ``first`` (B, N) replaces step 0's
         angle (the split crossing segment, weight 1)."""
         cfg = self.cfg
         a = self.pick(self.ang, frames)
-        n = self.pick(self.nrm, frames)
-        cosd = (n * ref_normal[:, :, None]).sum(-1).clamp(-1.0, 1.0)
-        diff = torch.rad2deg(torch.acos(cosd))
+        diff = self.normal_diff(frames, ref_normal)
         ok = inside & (diff <= cfg.normal_stop_deg) & ~torch.isnan(diff)
         w = _normal_weight(diff.nan_to_num(180.0), cfg)
         if first is not None:
@@ -319,7 +323,7 @@ def _crossing_ratings(
     cross = ~same & valid
     # the counter finishes at the first non-crossing segment whose normal is more than
     # normal_stop_deg from the cut normal (or past the window): a crossing after that is never seen
-    nd = _angle_deg(walk.pick(walk.nrm, seg_end), n_cut[:, :, None]).nan_to_num(180.0)
+    nd = walk.normal_diff(seg_end, n_cut).nan_to_num(180.0)
     stop = ~cross & ((nd > walk.cfg.normal_stop_deg) | ~valid)
     alive = torch.cumprod(torch.cat([torch.ones_like(stop[..., :1]), ~stop[..., :-1]], dim=-1).to(torch.int8), dim=-1).bool()
     cross = cross & alive
