@@ -53,7 +53,7 @@ os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
 
 import torch  # noqa: E402  (after WARP_CACHE_PATH)
 
-from benchmarks._common import git_commit  # noqa: E402  (after WARP_CACHE_PATH)
+from benchmarks._common import ResultFile, git_commit, machine_info  # noqa: E402  (after WARP_CACHE_PATH)
 from robosaber.formats.maps import read_map  # noqa: E402  (after WARP_CACHE_PATH)
 from robosaber.formats.recording import read_recording  # noqa: E402  (after WARP_CACHE_PATH)
 from robosaber.torchsaber import TorchSaberConfig, warm_up  # noqa: E402  (after WARP_CACHE_PATH)
@@ -106,7 +106,8 @@ def replay_row(name: str, rec, r: dict) -> str:
     """One per-replay row (``game`` rules): recorded setup, exact points, agreement, mistakes, score."""
     pe = r["points_exact"]
     ss, st = r["simulated_score"], r["stored_score"]
-    dev = 100.0 * (ss - st) / st if st else float("nan")
+    dev = score_diff_pct(r)
+    dev = float("nan") if dev is None else dev
     return (
         f"| {name} | {recorded_setup(rec)} | {r['good_recorded']} | {pe['pre']:.3f} | {pe['post']:.3f} | {pe['acc']:.3f} | "
         f"{pe['all']:.3f} | {r['note_agreement']:.4f} | {r['mistakes_caught']}/{r['mistakes']} | {ss} | {st} | {dev:+.3f} |"
@@ -163,15 +164,19 @@ def tune(items: list) -> tuple[float, float]:
     return best[1], best[2]
 
 
+def score_diff_pct(r: dict) -> float | None:
+    """Simulated minus stored score, in % of the stored one (None without both)."""
+    ss, st = r["simulated_score"], r["stored_score"]
+    return None if not st or ss is None else 100.0 * (ss - st) / st
+
+
 def result_row(name: str, r: dict) -> dict:
     """One replay's game-rule numbers for the results file."""
     pe = r["points_exact"] or {}
-    stored = r["stored_score"]
-    diff = None if not stored or r["simulated_score"] is None else 100.0 * (r["simulated_score"] - stored) / stored
     keys = ("n_notes", "good_recorded", "note_agreement", "mistakes", "mistakes_caught", "good_flagged",
             "simulated_score", "stored_score", "recomputed_score")
     return {"replay": name, **{k: r[k] for k in keys}, **{f"{k}_exact": pe.get(k) for k in ("pre", "post", "acc", "all")},
-            "score_diff_pct": diff}
+            "score_diff_pct": score_diff_pct(r)}
 
 
 def main() -> None:
@@ -200,7 +205,8 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     reports = []
     game_rows = []
-    result_rows: list[dict] = []
+    results = ResultFile(args.results, "benchmarks/torchsaber_validation.py (game rules, raw frames)",
+                         machine_info("cpu", "robosaber/torchsaber"), {"threads": args.threads}) if args.results else None
     totals: dict[str, dict[str, float]] = {}
     for name, rec, diff in items:
         for cfg in (TorchSaberConfig.torchsaber(), TorchSaberConfig.game()):
@@ -211,7 +217,8 @@ def main() -> None:
             reports.append({"replay": name, **r})
             if cfg.is_game:
                 game_rows.append(replay_row(name, rec, r))
-                result_rows.append(result_row(name, r))
+                if results is not None:
+                    results.add(result_row(name, r))
             tt = totals.setdefault(cfg.rules, {"notes": 0, "agree": 0, "mistakes": 0, "caught": 0, "good": 0, "flagged": 0, "exact": 0, "max_s": 0.0})
             tt["notes"] += r["n_notes"]
             tt["agree"] += round(r["note_agreement"] * r["n_notes"])
@@ -237,12 +244,8 @@ def main() -> None:
     print("\nbars (issue 15): pre, post and acc each exact on >= 0.95 of good cuts; |diff| <= 0.05 %; agreement >= 0.997; mistakes caught >= 95 %")
     if args.json:
         args.json.write_text(json.dumps(reports, indent=1))
-    if args.results:
-        machine = (f"{platform.node()} | {platform.machine()} | {os.cpu_count()} cpus | torch threads {torch.get_num_threads()} | "
-                   f"python {platform.python_version()} | torch {torch.__version__} | warp {wp.__version__} | commit {commit}")
-        doc = {"benchmark": "benchmarks/torchsaber_validation.py (game rules, raw frames)", "machine": machine,
-               "complete": True, "rows": result_rows}
-        args.results.write_text(json.dumps(doc, indent=1) + "\n")
+    if results is not None:
+        results.finish()
     if args.tune:
         tune(items)
     if args.tune_bad_box:
