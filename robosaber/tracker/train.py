@@ -128,8 +128,8 @@ def train(motions: list[Motion3p], cfg: PPOConfig | None = None, out_dir: str | 
         pol.load_state_dict(blob["policy"])
         opt.load_state_dict(blob["optim"])
         start, lr = int(blob["iteration"]), float(blob["lr"])
-        torch.set_rng_state(blob["torch_rng"])
-        env.gen.set_state(blob["env_rng"])
+        torch.set_rng_state(blob["torch_rng"].cpu())
+        env.gen.set_state(blob["env_rng"].cpu())
         log(f"resumed from {ckpt} at iteration {start}")
     elif init_from is not None:
         pol.load_state_dict(ActorCritic.load(init_from, device=dev).state_dict())
