@@ -37,7 +37,7 @@ class PlayResult:
 
     motion: Motion3p
     chunk_t0_s: np.ndarray  # song time of each chunk's first frame (s)
-    chosen: np.ndarray  # index of the executed candidate
+    chosen: np.ndarray  # index of the executed candidate (first draw, rescue draws, crossover pairs, hand search)
     reward: np.ndarray  # its reward
     reward_mean: np.ndarray  # mean reward over the candidates
     notes_hit: np.ndarray  # notes the executed candidate cut in this chunk
@@ -115,6 +115,11 @@ class Selection:
       from the same anchor, so a pair is as continuous as its parts; in a two-handed stream each
       hand's notes are cut by its own saber, and the best left hand and the best right hand are
       seldom in the same sample.
+    * ``hand_rounds`` > 0: when the pick still makes a mistake after the rescue draws (and the
+      crossover), a per-hand coordinate search over every candidate drawn for the chunk: the pick's
+      head and left hand are replaced by each candidate's (its right hand kept), the best is taken,
+      then its right hand by each candidate's; ``hand_rounds`` such pairs of scorer calls. Unlike the
+      crossover it looks at every candidate's hand, not only the ``crossover_top`` best pairs'.
     * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by
       ``plan_candidates`` samples of the next chunk (the model conditioned on that candidate's
       keyframes), and the candidate with the best reward plus best continuation reward is executed
@@ -128,10 +133,13 @@ class Selection:
     plan_top: int = 0
     plan_candidates: int = 16
     crossover_top: int = 0
+    hand_rounds: int = 0
 
 
 #: Columns of the right controller in a 27-wide pose (head, left, right; 9 values each).
 RIGHT_HAND = slice(18, 27)
+#: Columns of the head and the left controller.
+HEAD_LEFT = slice(0, 18)
 
 
 def _crossover(frames: torch.Tensor, reward: torch.Tensor, k: int) -> torch.Tensor:
@@ -144,6 +152,13 @@ def _crossover(frames: torch.Tensor, reward: torch.Tensor, k: int) -> torch.Tens
     pairs = src[:, :, None].expand(b, k, k, *src.shape[2:]).clone()
     pairs[..., RIGHT_HAND] = src[:, None, :, :, RIGHT_HAND].expand(b, k, k, src.shape[2], 9)
     return pairs.reshape(b, k * k, *src.shape[2:])
+
+
+def _hand_swap(base: torch.Tensor, pool: torch.Tensor, cols: slice) -> torch.Tensor:
+    """``(B, P, T, 27)``: ``base`` ``(B, T, 27)`` with columns ``cols`` of each of the ``P`` ``pool`` candidates."""
+    cand = base[:, None].expand(base.shape[0], pool.shape[1], *base.shape[1:]).clone()
+    cand[..., cols] = pool[..., cols]
+    return cand
 
 
 def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel: Selection) -> torch.Tensor:
@@ -218,6 +233,16 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
         # a pair's index counts on after every candidate the rescue rounds could draw
         adopt(pairs, xs, mistakes > 0, n * (sel.rescue_rounds + 1))
+    pool = torch.cat(pool_frames, dim=1)
+    # indices count on after the rescue draws and the crossover's pairs
+    offset = n * (sel.rescue_rounds + 1) + (min(sel.crossover_top, pool.shape[1]) ** 2 if sel.crossover_top >= 2 else 0)
+    for step in range(2 * sel.hand_rounds if n >= 2 else 0):
+        need = mistakes > 0
+        if not bool(need.any()):
+            break
+        cand = _hand_swap(chosen, pool, HEAD_LEFT if step % 2 == 0 else RIGHT_HAND)
+        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        adopt(cand, sc, need, offset + step * pool.shape[1])
     return chosen, hit, best, reward, mean, rescued
 
 

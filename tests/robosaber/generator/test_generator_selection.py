@@ -134,6 +134,36 @@ def test_crossover_pairs_the_best_left_hand_with_the_best_right_hand(model):
     assert pooled.reward[0] >= plain.reward[0] - 1e-6  # never worse than the first draw's pick
 
 
+def test_hand_search_takes_each_hand_from_the_whole_pool(model):
+    from robosaber.generator.infer import HEAD_LEFT, RIGHT_HAND, _hand_swap
+
+    pool = torch.arange(3, dtype=torch.float32).view(1, 3, 1, 1).expand(1, 3, 2, 27).clone()
+    base = torch.full((1, 2, 27), 9.0)
+    left = _hand_swap(base, pool, HEAD_LEFT)
+    assert left.shape == (1, 3, 2, 27)
+    assert left[0, :, 0, 0].tolist() == [0, 1, 2] and left[0, :, 0, RIGHT_HAND.start].tolist() == [9, 9, 9]
+    right = _hand_swap(base, pool, RIGHT_HAND)
+    assert right[0, :, 0, 0].tolist() == [9, 9, 9] and right[0, :, 0, RIGHT_HAND.start].tolist() == [0, 1, 2]
+    d = make_difficulty(duration_s=2.0)
+    plain_sc, hand_sc = _HandsApart(), _HandsApart()
+    plain = play(model, d, n_candidates=8, seed=3, scorer=plain_sc)
+    hands = play(model, d, n_candidates=8, seed=3, scorer=hand_sc, selection=Selection(hand_rounds=1))
+    # every chunk keeps a mistake (reward < 10): one left and one right search call each
+    assert hand_sc.calls == 3 * len(hands.chosen)
+    # the first chunk starts from the same anchor in both; the highest left hand with the lowest right hand
+    # of the 8 draws is at least as good as the pick and as the best crossover of the pick's pair
+    assert hands.reward[0] >= plain.reward[0] - 1e-6 and (hands.chosen >= 8).any()
+    cross = play(model, d, n_candidates=8, seed=3, scorer=_HandsApart(), selection=Selection(crossover_top=8))
+    assert hands.reward[0] >= cross.reward[0] - 1e-6
+    # two rounds: two more calls a chunk; none without a mistake to mend
+    two_sc = _HandsApart()
+    play(model, d, n_candidates=8, seed=3, scorer=two_sc, selection=Selection(hand_rounds=2))
+    assert two_sc.calls == 5 * len(hands.chosen)
+    clean_sc = _Mistaken(always=False)
+    clean = play(model, d, n_candidates=8, seed=3, scorer=clean_sc, selection=Selection(hand_rounds=2))
+    assert clean_sc.calls == len(clean.chosen)
+
+
 def test_mistake_report_counts_rows_and_times():
     d = make_difficulty(duration_s=4.0)
     n = len(d.notes)
