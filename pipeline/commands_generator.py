@@ -191,6 +191,7 @@ def play(
     plan_top: int = typer.Option(0, "--plan-top", help="two-chunk planning over this many best candidates (0: off)"),
     crossover: int = typer.Option(0, "--crossover", help="recombine the hands of this many best candidates while the pick makes a mistake (0: off)"),
     hand_rounds: int = typer.Option(0, "--hand-rounds", help="per-hand search over every drawn candidate while the pick makes a mistake (rounds; 0: off)"),
+    warp_frames: int = typer.Option(0, "--warp-frames", help="replay each hand of the pick up to this many frames faster or slower while it makes a mistake (0: off)"),
 ) -> None:
     """Play a whole map with the kinematic generator; print TorchSaber and game-rule scores."""
     from rich.table import Table
@@ -203,8 +204,8 @@ def play(
     if scorer not in ("player", "torchsaber", "proximity"):
         console.print(f"[red]error:[/red] --scorer must be player, torchsaber or proximity, not {esc(repr(scorer))}")
         raise typer.Exit(2)
-    if rescue < 0 or plan_top < 0 or hand_rounds < 0 or crossover < 0 or crossover == 1:
-        console.print("[red]error:[/red] --rescue, --plan-top and --hand-rounds must be >= 0, --crossover 0 (off) or >= 2")
+    if min(rescue, plan_top, hand_rounds, warp_frames) < 0 or crossover < 0 or crossover == 1:
+        console.print("[red]error:[/red] --rescue, --plan-top, --hand-rounds and --warp-frames must be >= 0, --crossover 0 (off) or >= 2")
         raise typer.Exit(2)
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
@@ -230,7 +231,8 @@ def play(
 
     summary, res, game = play_map(
         model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer,
-        selection=Selection(rescue_rounds=rescue, plan_top=plan_top, crossover_top=crossover, hand_rounds=hand_rounds),
+        selection=Selection(rescue_rounds=rescue, plan_top=plan_top, crossover_top=crossover, hand_rounds=hand_rounds,
+                            warp_frames=warp_frames),
     )
     summary = {
         "map": bm.song_name,
@@ -243,13 +245,14 @@ def play(
         "plan_top": plan_top,
         "crossover_top": crossover,
         "hand_rounds": hand_rounds,
+        "warp_frames": warp_frames,
         **summary,
     }
     if out_path is not None:
         from robosaber.formats.xror import write_xror
         from robosaber.synthetic.judge import judged_recording
 
-        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead, scorer, rescue, plan_top, crossover, hand_rounds]).encode()).hexdigest()[:20]
+        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead, scorer, rescue, plan_top, crossover, hand_rounds, warp_frames]).encode()).hexdigest()[:20]
         rec = judged_recording(
             res.motion, diff, game,
             map_hash=bm.hash, song_name=bm.song_name, mapper=bm.mapper,

@@ -120,6 +120,11 @@ class Selection:
       head and left hand are replaced by each candidate's (its right hand kept), the best is taken,
       then its right hand by each candidate's; ``hand_rounds`` such pairs of scorer calls. Unlike the
       crossover it looks at every candidate's hand, not only the ``crossover_top`` best pairs'.
+    * ``warp_frames`` > 0: last, while the pick still makes a mistake, its head and left hand and its
+      right hand are each replayed up to ``warp_frames`` frames faster or slower by the chunk's end
+      (:func:`_time_warp`; every pair of shifts in ``-warp_frames .. warp_frames``, one scorer call):
+      a cut a frame early or late (at 60 fps a note travels about 0.3 m a frame) is a timing slip
+      of a swing whose path is right.
     * ``plan_top`` > 0: two-chunk planning. The ``plan_top`` best candidates are each continued by
       ``plan_candidates`` samples of the next chunk (the model conditioned on that candidate's
       keyframes), and the candidate with the best reward plus best continuation reward is executed
@@ -134,6 +139,7 @@ class Selection:
     plan_candidates: int = 16
     crossover_top: int = 0
     hand_rounds: int = 0
+    warp_frames: int = 0
 
 
 #: Columns of the right controller in a 27-wide pose (head, left, right; 9 values each).
@@ -159,6 +165,28 @@ def _hand_swap(base: torch.Tensor, pool: torch.Tensor, cols: slice) -> torch.Ten
     cand = base[:, None].expand(base.shape[0], pool.shape[1], *base.shape[1:]).clone()
     cand[..., cols] = pool[..., cols]
     return cand
+
+
+def _time_warp(chosen: torch.Tensor, anchor: torch.Tensor, shifts: torch.Tensor) -> torch.Tensor:
+    """``(B, K, T, 27)``: ``chosen`` ``(B, T, 27)`` replayed faster or slower, the head and left hand by
+    ``shifts[k, 0]`` frames and the right hand by ``shifts[k, 1]`` by the chunk's end (a linear ramp
+    from 0 at ``anchor`` ``(B, 27)``, the frame before the chunk): frame ``t`` shows the motion at
+    ``t + 1 + s (t + 1) / T`` frames after the anchor, linearly interpolated, continued past the
+    chunk's end at its last frame's velocity."""
+    b, t_len, _ = chosen.shape
+    k = shifts.shape[0]
+    ext = max(1, int(shifts.abs().max().ceil()))
+    tail = chosen[:, -1:] + (chosen[:, -1:] - chosen[:, -2:-1]) * torch.arange(1, ext + 1, device=chosen.device, dtype=chosen.dtype)[None, :, None]
+    seq = torch.cat([anchor[:, None], chosen, tail], dim=1)  # (B, 1 + T + ext, 27): index = frames after the anchor
+    step = torch.arange(1, t_len + 1, device=chosen.device, dtype=chosen.dtype)
+    out = chosen[:, None].expand(b, k, t_len, 27).clone()
+    for side, cols in enumerate((HEAD_LEFT, RIGHT_HAND)):
+        u = (step[None, :] * (1 + shifts[:, side : side + 1].to(chosen) / t_len)).clamp(0, seq.shape[1] - 1)  # (K, T)
+        lo = u.floor().long().clamp(max=seq.shape[1] - 2)
+        w = (u - lo)[None, :, :, None]
+        part = seq[..., cols]
+        out[..., cols] = part[:, lo] * (1 - w) + part[:, lo + 1] * w
+    return out
 
 
 def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel: Selection) -> torch.Tensor:
@@ -243,6 +271,12 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         cand = _hand_swap(chosen, pool, HEAD_LEFT if step % 2 == 0 else RIGHT_HAND)
         sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
         adopt(cand, sc, need, offset + step * pool.shape[1])
+    if sel.warp_frames > 0 and bool((mistakes > 0).any()):
+        r = torch.arange(-sel.warp_frames, sel.warp_frames + 1, device=chosen.device)
+        shifts = torch.cartesian_prod(r, r)
+        cand = _time_warp(chosen, anchor, shifts)
+        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        adopt(cand, sc, mistakes > 0, offset + 2 * sel.hand_rounds * pool.shape[1])
     return chosen, hit, best, reward, mean, rescued
 
 

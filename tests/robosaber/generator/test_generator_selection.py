@@ -164,6 +164,24 @@ def test_hand_search_takes_each_hand_from_the_whole_pool(model):
     assert clean_sc.calls == len(clean.chosen)
 
 
+def test_time_warp_replays_each_hand_faster_or_slower_from_the_anchor(model):
+    from robosaber.generator.infer import RIGHT_HAND, _time_warp
+
+    # a hand moving one unit a frame: a shift of s frames by the chunk's end adds s (t + 1) / T
+    chosen = torch.arange(1, 17, dtype=torch.float32).view(1, 16, 1).expand(1, 16, 27).clone()
+    out = _time_warp(chosen, torch.zeros(1, 27), torch.tensor([[0, 0], [2, -2]]))
+    assert out.shape == (1, 2, 16, 27) and torch.equal(out[0, 0], chosen[0])
+    t = torch.arange(1, 17, dtype=torch.float32)
+    assert torch.allclose(out[0, 1, :, 0], t * (1 + 2 / 16))  # head and left hand: ahead, past the end at the last velocity
+    assert torch.allclose(out[0, 1, :, RIGHT_HAND.start], t * (1 - 2 / 16))  # right hand: behind
+    d = make_difficulty(duration_s=2.0)
+    sc, plain_sc = _HandsApart(), _HandsApart()
+    warped = play(model, d, n_candidates=8, seed=3, scorer=sc, selection=Selection(warp_frames=2))
+    plain = play(model, d, n_candidates=8, seed=3, scorer=plain_sc)
+    assert sc.calls == 2 * len(warped.chosen)  # one batch of 5 x 5 shift pairs a chunk with a mistake
+    assert warped.reward[0] >= plain.reward[0] - 1e-6
+
+
 def test_mistake_report_counts_rows_and_times():
     d = make_difficulty(duration_s=4.0)
     n = len(d.notes)
