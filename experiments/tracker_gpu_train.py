@@ -81,16 +81,27 @@ def main() -> None:
     ap.add_argument("--ref-lead-frames", type=int, default=None,
                     help="PD targets from the reference this many control frames ahead (the PD loop lags about one); "
                          "training default 0; with --seconds 0 it re-targets the evaluated policy, saved as --out/policy.pt")
+    ap.add_argument("--arm-ik-iters", type=int, default=None,
+                    help="online arm IK iterations per control step (EnvConfig.arm_ik_iters; 0 off); like --ref-lead-frames, "
+                         "with --seconds 0 it re-targets the evaluated policy")
+    ap.add_argument("--arm-ik-predict-s", type=float, default=None, help="EnvConfig.arm_ik_predict_s (s)")
+    ap.add_argument("--arm-ik-max-dev-rad", type=float, default=None, help="EnvConfig.arm_ik_max_dev_rad (rad)")
+    ap.add_argument("--head-ik", action=argparse.BooleanOptionalAction, default=None, help="EnvConfig.head_ik")
+    ap.add_argument("--arm-ik-residual", action=argparse.BooleanOptionalAction, default=None,
+                    help="EnvConfig.arm_ik_residual: keep the policy's residual on the re-solved joints")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
     t0 = time.time()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    env_set = {k: v for k, v in (("ref_lead_frames", a.ref_lead_frames), ("arm_ik_iters", a.arm_ik_iters),
+                                 ("arm_ik_predict_s", a.arm_ik_predict_s), ("arm_ik_max_dev_rad", a.arm_ik_max_dev_rad),
+                                 ("head_ik", a.head_ik), ("arm_ik_residual", a.arm_ik_residual)) if v is not None}
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
-                    policy=PolicyConfig(), env=EnvConfig(ref_lead_frames=a.ref_lead_frames or 0))
+                    policy=PolicyConfig(), env=EnvConfig(**env_set))
     report: dict = {"args": portable_args(vars(a))}
     if a.seconds > 0:
         motions = swing_motions(a.motions, duration_s=a.duration, seed=0) if a.motions else []
@@ -116,10 +127,10 @@ def main() -> None:
     else:
         src = out / "policy.pt" if (out / "policy.pt").exists() else a.init
         policy = ActorCritic.load(src, device=a.device).eval()
-        if a.ref_lead_frames is not None:  # the same weights acting on PD targets further ahead
-            policy.env_cfg = replace(policy.env_cfg or EnvConfig(), ref_lead_frames=a.ref_lead_frames)
+        if env_set:  # the same weights acting in a changed environment (PD targets further ahead, online arm IK)
+            policy.env_cfg = replace(policy.env_cfg or EnvConfig(), **env_set)
             policy.save(out / "policy.pt")
-            report["ref_lead_frames"] = a.ref_lead_frames
+            report["env_set"] = env_set
         report["evaluated"] = str(src)
     report["train_s"] = time.time() - t0
 

@@ -40,6 +40,7 @@ from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
+from robosaber.tracker.online_ik import OnlineArmIK, arm_targets
 from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
@@ -74,6 +75,23 @@ class EnvConfig:
     #: trailed the target by 33 ms on fast real play), so leading it by one cut the hand error by a
     #: fifth; 0 = the frame being tracked (the policies trained before this setting).
     ref_lead_frames: int = 0
+    #: Online arm IK (``robosaber.tracker.online_ik``): damped-least-squares iterations per control
+    #: step that re-solve the arm joints' PD targets (shoulder, elbow, wrist, hand of each side) on
+    #: the simulated pose, so the saber sites reach the lead frame's targets from where the drifted
+    #: body actually is; the policy's residual is added on top. 0 = off (the reference's angles).
+    arm_ik_iters: int = 0
+    #: With ``arm_ik_iters``: also re-solve the neck and head joints for the head target.
+    head_ik: bool = False
+    #: With ``arm_ik_iters``: seconds over which the simulated body is extrapolated at its current
+    #: velocity before the arm re-solve (the trunk keeps moving while the arm follows its target).
+    arm_ik_predict_s: float = 0.0
+    #: With ``arm_ik_iters``: largest departure (rad) of a re-solved arm joint from the reference angle.
+    arm_ik_max_dev_rad: float = float("inf")
+    #: With ``arm_ik_iters``: keep the policy's residual on the re-solved joints. A policy trained on
+    #: the reference's arm angles corrects those, not the re-solved ones: off, its residual acts on
+    #: the trunk and legs only (the shipped policy: hands 4.7 / 5.2 cm on 6 real chunks, against
+    #: 5.9 / 6.1 cm with it on).
+    arm_ik_residual: bool = True
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -315,6 +333,12 @@ class TrackingEnv:
         self._lo = torch.tensor(m0.jnt_range[1:, 0], device=self.device, dtype=torch.float32)
         self._hi = torch.tensor(m0.jnt_range[1:, 1], device=self.device, dtype=torch.float32)
         self._geo_t = torch.as_tensor(self.geo, device=self.device)
+        # one kinematic solver per body geometry (the IK depends on segment lengths, not masses)
+        self._arm_ik = ([OnlineArmIK(g, self.cfg.arm_ik_iters, self.cfg.head_ik, self.sim,
+                                    self.cfg.arm_ik_max_dev_rad) for g in geo_params]
+                        if self.cfg.arm_ik_iters > 0 else None)
+        self._arm_ik_ctrl = (torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
+                             if self._arm_ik is not None else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld
         z = lambda *s, dt=torch.float32: torch.zeros(*s, device=self.device, dtype=dt)  # noqa: E731
@@ -413,6 +437,11 @@ class TrackingEnv:
         nxt = self.frame + 1
         f = self._flat(self.motion_id, nxt + self.cfg.ref_lead_frames)
         ref = self.bank.ref_qpos[self._geo_t, f, 7:].float()
+        if self._arm_ik is not None:
+            ref = self._online_arm_targets(f, ref)
+            if not self.cfg.arm_ik_residual:
+                a = a.clone()
+                a[:, self._arm_ik_ctrl] = 0.0
         ctrl = torch.clamp(ref + self.cfg.action_scale * a, self._lo, self._hi)
         st = self.backend.state()
         prev = (st["xpos"].float().clone(), st["xmat"].float().clone(),
@@ -451,6 +480,20 @@ class TrackingEnv:
             info["terminal_obs"] = self.observe()
         self._after_step(terminated, truncated, fell & active, at_end & active)
         return self.observe(), reward, terminated, truncated, info
+
+    def _online_arm_targets(self, f: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+        """``ref`` ``(W, 69)`` (rad, the reference hinges of flat frame ``f`` ``(W,)``, the lead
+        frame) with the arm joints re-solved on each world's current simulated pose for the world
+        targets (metres, z up) of that same frame; see :mod:`robosaber.tracker.online_ik`."""
+        # CPU numpy path: C MuJoCo kinematics per world, about 0.5 ms per world and step with 3 iterations
+        q_sim = self.backend.state()["qpos"].detach().cpu().double().numpy()
+        q_ref = self.bank.ref_qpos[self._geo_t, f].detach().cpu().double().numpy()
+        pos = self.bank.pos[f].detach().cpu().double().numpy()
+        rot = self.bank.mat[f].detach().cpu().double().numpy()
+        qvel = self.backend.state()["qvel"].detach().cpu().double().numpy()
+        out = arm_targets(self._arm_ik, self.geo, q_sim, q_ref, pos, rot, ref.detach().cpu().double().numpy(),
+                          qvel, self.cfg.arm_ik_predict_s)
+        return torch.as_tensor(out, device=self.device, dtype=torch.float32)
 
     def _after_step(self, terminated, truncated, fell, at_end) -> None:
         if self.mode == "train":
