@@ -27,7 +27,8 @@ from pipeline.richtext import esc
 
 #: Candidate selection of ``robosaber play`` (issue 18: measured in models/generator/MODEL_CARD.md).
 DEFAULT_SCORER = "player"
-DEFAULT_RESCUE = 2
+DEFAULT_RESCUE = 3
+DEFAULT_HAND_ROUNDS = 2
 #: The model shipped with the repository.
 SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "generator"
 WEIGHTS_NAME = "generator.pt"
@@ -190,7 +191,7 @@ def play(
     rescue: int = typer.Option(DEFAULT_RESCUE, "--rescue", help="rescue rounds: redraw while the best candidate makes a mistake"),
     plan_top: int = typer.Option(0, "--plan-top", help="two-chunk planning over this many best candidates (0: off)"),
     crossover: int = typer.Option(0, "--crossover", help="recombine the hands of this many best candidates while the pick makes a mistake (0: off)"),
-    hand_rounds: int = typer.Option(0, "--hand-rounds", help="per-hand search over every drawn candidate while the pick makes a mistake (rounds; 0: off)"),
+    hand_rounds: int = typer.Option(DEFAULT_HAND_ROUNDS, "--hand-rounds", help="per-hand search over every drawn candidate while the pick makes a mistake (rounds; 0: off)"),
     warp_frames: int = typer.Option(0, "--warp-frames", help="replay each hand of the pick up to this many frames faster or slower while it makes a mistake (0: off)"),
 ) -> None:
     """Play a whole map with the kinematic generator; print TorchSaber and game-rule scores."""
