@@ -208,7 +208,8 @@ def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel:
 
 
 def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: Selection, next_z=None, hist=None):
-    """One chunk step: draw, score and pick per rollout, with planning and rescue draws (:class:`Selection`).
+    """One chunk step: draw, score and pick per rollout, with planning, rescue draws, the crossover,
+    the hand search and the time warp (:class:`Selection`).
 
     ``next_z(history)`` gives the logits of the next chunk (for planning). Returns the chosen frames
     ``(B, T, 27)``, the notes they hit ``(B, M)``, the chosen index, its reward, the mean reward of
@@ -216,8 +217,13 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
     """
     b = z.shape[0]
     rows = torch.arange(b, device=z.device)
+
+    def score(cand: torch.Tensor):
+        """The scorer's verdict on candidates ``cand`` ``(B, K, T, 27)`` of this chunk."""
+        return scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+
     frames = _draw(model, z, anchor, gens, n, argmax)
-    sc = scorer(CandidateBatch(frames=frames, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+    sc = score(frames)
     if sel.plan_top > 0 and not argmax and next_z is not None:
         best = _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel)
     else:
@@ -251,14 +257,14 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
             fresh = _reach(fresh, [gens[i] for i in idx], sel.reach_m)
         cand = chosen[:, None].expand(b, n, *chosen.shape[1:]).clone()  # others: their pick, again
         cand[idx] = fresh
-        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        sc = score(cand)
         adopt(cand, sc, need, n * (r + 1))
         rescued[need.cpu().numpy()] += 1
         pool_frames.append(cand)
         pool_reward.append(sc.reward)
     if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
         pairs = _crossover(torch.cat(pool_frames, dim=1), torch.cat(pool_reward, dim=1), sel.crossover_top)
-        xs = scorer(CandidateBatch(frames=pairs, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
+        xs = score(pairs)
         # a pair's index counts on after every candidate the rescue rounds could draw
         adopt(pairs, xs, mistakes > 0, n * (sel.rescue_rounds + 1))
     pool = torch.cat(pool_frames, dim=1)
@@ -269,14 +275,12 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         if not bool(need.any()):
             break
         cand = _hand_swap(chosen, pool, HEAD_LEFT if step % 2 == 0 else RIGHT_HAND)
-        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-        adopt(cand, sc, need, offset + step * pool.shape[1])
+        adopt(cand, score(cand), need, offset + step * pool.shape[1])
     if sel.warp_frames > 0 and bool((mistakes > 0).any()):
-        r = torch.arange(-sel.warp_frames, sel.warp_frames + 1, device=chosen.device)
-        shifts = torch.cartesian_prod(r, r)
+        span = torch.arange(-sel.warp_frames, sel.warp_frames + 1, device=chosen.device)
+        shifts = torch.cartesian_prod(span, span)
         cand = _time_warp(chosen, anchor, shifts)
-        sc = scorer(CandidateBatch(frames=cand, context=context, t0_s=t0, fps=model.cfg.fps, dead=dead))
-        adopt(cand, sc, mistakes > 0, offset + 2 * sel.hand_rounds * pool.shape[1])
+        adopt(cand, score(cand), mistakes > 0, offset + 2 * sel.hand_rounds * pool.shape[1])
     return chosen, hit, best, reward, mean, rescued
 
 

@@ -18,27 +18,16 @@ import mujoco
 import numpy as np
 
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
+from robosaber.tracker.retarget import DAMPING, W_TRACK_POS, W_TRACK_ROT, rotation_error
 
 #: Bodies whose three hinges (x, y, z) form each arm chain re-solved here (the thorax/clavicle is
 #: left to the reference: it sits between chest and shoulder and only adds redundancy).
 ARM_BODIES: tuple[str, ...] = ("Shoulder", "Elbow", "Wrist", "Hand")
 #: Neck and head hinges, for the optional head re-solve (the head site's position and orientation).
 HEAD_BODIES: tuple[str, ...] = ("Neck", "Head")
-#: Residual weights: position rows in metres, rotation rows in radians (the retargeter's weights).
-W_POS = 1.0
-W_ROT = 0.3
-#: Levenberg-Marquardt damping of the normal equations (rad^-2 scale): keeps the few steps small
-#: near singular arm poses (a straight elbow), where an undamped step would swing the arm around.
-DAMPING = 1e-3
-
-
-def _rot_err(r_target: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
-    """World-frame rotation vector (rad) taking rotation matrix ``r_cur`` to ``r_target``."""
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, (r_target @ r_cur.T).reshape(-1))
-    v = np.empty(3)
-    mujoco.mju_quat2Vel(v, q, 1.0)
-    return v
+# Residual weights (position rows in metres, rotation rows in radians) and the Levenberg-Marquardt
+# damping are the retargeter's (W_TRACK_POS, W_TRACK_ROT, DAMPING): the damping keeps the few steps
+# small near singular arm poses (a straight elbow), where an undamped step would swing the arm around.
 
 
 class OnlineArmIK:
@@ -106,9 +95,9 @@ class OnlineArmIK:
                 # The chains share no joint, and each site depends on its own chain only (the
                 # trunk is fixed here), so each is one small independent least-squares problem.
                 mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-                J = np.concatenate([W_POS * jacp[:, dadr], W_ROT * jacr[:, dadr]])
-                e = np.concatenate([W_POS * (pos[point] - d.site_xpos[sid]),
-                                    W_ROT * _rot_err(rot[point], d.site_xmat[sid].reshape(3, 3))])
+                J = np.concatenate([W_TRACK_POS * jacp[:, dadr], W_TRACK_ROT * jacr[:, dadr]])
+                e = np.concatenate([W_TRACK_POS * (pos[point] - d.site_xpos[sid]),
+                                    W_TRACK_ROT * rotation_error(rot[point], d.site_xmat[sid].reshape(3, 3))])
                 A = J.T @ J
                 A.flat[:: A.shape[0] + 1] += DAMPING
                 # hinges only: the qpos step equals the dof step

@@ -47,7 +47,7 @@ class RetargetResult:
     fps: float
 
 
-def _rot_err(r_target: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
+def rotation_error(r_target: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
     """World-frame rotation vector taking ``r_cur`` to ``r_target``."""
     q = np.empty(4)
     mujoco.mju_mat2Quat(q, (r_target @ r_cur.T).reshape(-1))
@@ -113,7 +113,7 @@ class Retargeter:
                 mujoco.mj_jacSite(m, d, jacp, jacr, sid)
                 rows += [W_TRACK_POS * jacp.copy(), W_TRACK_ROT * jacr.copy()]
                 errs += [W_TRACK_POS * (pos[k] - d.site_xpos[sid]),
-                         W_TRACK_ROT * _rot_err(rot[k], d.site_xmat[sid].reshape(3, 3))]
+                         W_TRACK_ROT * rotation_error(rot[k], d.site_xmat[sid].reshape(3, 3))]
             mujoco.mj_jacBody(m, d, jacp, jacr, self._pelvis)
             e = pelvis_t - d.xpos[self._pelvis]
             rows += [W_PELVIS_XY * jacp[:2].copy(), W_PELVIS_Z * jacp[2:3].copy()]
@@ -125,11 +125,11 @@ class Retargeter:
                 target[2] = self._foot_z
                 rows += [W_FOOT_POS * jacp.copy(), W_FOOT_ROT * jacr.copy()]
                 errs += [W_FOOT_POS * (target - d.xpos[b]),
-                         W_FOOT_ROT * _rot_err(yaw, d.xmat[b].reshape(3, 3))]
+                         W_FOOT_ROT * rotation_error(yaw, d.xmat[b].reshape(3, 3))]
             chest_r = d.xmat[self._chest].reshape(3, 3)
             mujoco.mj_jacBody(m, d, jacp, jacr, self._chest)
             rows.append(W_CHEST_ROT * jacr.copy())
-            errs.append(W_CHEST_ROT * _rot_err(yaw, chest_r))
+            errs.append(W_CHEST_ROT * rotation_error(yaw, chest_r))
             for eb, rel in self._elbows:
                 # relative Jacobian (elbow minus the chest-fixed point under it): this prior bends
                 # the arm only and never turns the trunk
@@ -204,7 +204,7 @@ class Retargeter:
                 if e2.sum() < err_p[i].sum():
                     q, sp, sr, err_p[i] = q2, sp2, sr2, e2
             qpos[i] = q
-            err_r[i] = [np.linalg.norm(_rot_err(rot[i, k], sr[k])) for k in range(3)]
+            err_r[i] = [np.linalg.norm(rotation_error(rot[i, k], sr[k])) for k in range(3)]
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
             mujoco.mj_differentiatePos(self.model, qvel[i], 1.0 / motion.fps, qpos[i - 1], qpos[i])
