@@ -49,6 +49,7 @@ def track(
     out_file: Optional[Path] = typer.Option(None, "--out", help="write the physical 3p motion as XROR"),
     video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.mp4 or .gif)"),
     video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
+    arm_ik: bool = typer.Option(False, "--arm-ik", help="re-solve the arms' PD targets on the simulated body each step (closer hands, more resets; see the tracker's model card)"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
     from robosaber.errors import InputError
@@ -77,7 +78,14 @@ def track(
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = backend_for(device)
     try:  # a --model file that is not weights only is refused here, before any tracking
-        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device)
+        env = None
+        if arm_ik:
+            from robosaber.tracker.env import EnvConfig, with_online_arm_ik
+            from robosaber.tracker.policy import ActorCritic
+
+            env = with_online_arm_ik((ActorCritic.load(policy).env_cfg if policy else None) or EnvConfig())
+        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device,
+                        env=env)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2) from None
@@ -87,6 +95,7 @@ def track(
     result = {
         "recording": recording,
         "policy": str(policy) if policy else "ik_baseline",
+        "arm_ik": arm_ik,
         "hand_mass_scale": hand_mass_scale,
         "backend": backend,
         "seconds": len(pe) / res.fps,

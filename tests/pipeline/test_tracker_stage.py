@@ -124,7 +124,12 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
     rid = _json(lake, "SELECT recording_id FROM replay_links WHERE usable LIMIT 1")[0]["recording_id"]
     res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json")
     assert res.exit_code == 0, res.output
-    assert json.loads(res.output.strip().splitlines()[-1])["recording"] == rid
+    got = json.loads(res.output.strip().splitlines()[-1])
+    assert got["recording"] == rid and got["arm_ik"] is False
+    res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json", "--arm-ik")
+    assert res.exit_code == 0, res.output
+    armed = json.loads(res.output.strip().splitlines()[-1])
+    assert armed["arm_ik"] is True and armed["mean_hand_error_m"] != got["mean_hand_error_m"]
     res = runner.invoke(app, ["--lake", str(lake), "track", "no-such-recording"])
     assert res.exit_code == 2 and "no-such-recording" in res.output
 

@@ -55,3 +55,11 @@ def test_dropping_the_residual_on_resolved_joints_ignores_the_policys_arm_action
         q1 = envs[1].step(noisy)[4]["qpos"]
         q2 = envs[2].step(legs)[4]["qpos"]
     assert torch.allclose(q0, q1) and not torch.allclose(q0, q2)
+
+
+def test_with_online_arm_ik_sets_the_measured_settings_and_keeps_the_rest():
+    from robosaber.tracker.env import with_online_arm_ik
+
+    cfg = with_online_arm_ik(EnvConfig(ref_lead_frames=1, action_scale=0.4))
+    assert cfg.arm_ik_iters == 3 and cfg.arm_ik_max_dev_rad == 0.3 and not cfg.arm_ik_residual
+    assert cfg.arm_ik_predict_s == 2 / 30 and cfg.ref_lead_frames == 1 and cfg.action_scale == 0.4
