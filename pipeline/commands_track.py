@@ -78,13 +78,15 @@ def track(
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = backend_for(device)
     try:  # a --model file that is not weights only is refused here, before any tracking
-        env = None
+        env, acting = None, policy
         if arm_ik:
             from robosaber.tracker.env import EnvConfig, with_online_arm_ik
             from robosaber.tracker.policy import ActorCritic
 
-            env = with_online_arm_ik((ActorCritic.load(policy).env_cfg if policy else None) or EnvConfig())
-        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device,
+            # loaded here once for its environment, and tracked with as loaded (not read again)
+            acting = ActorCritic.load(policy, device=device).eval() if policy else None
+            env = with_online_arm_ik((acting.env_cfg if acting is not None else None) or EnvConfig())
+        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=acting, backend=backend, device=device,
                         env=env)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")

@@ -262,15 +262,17 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         rescued[need.cpu().numpy()] += 1
         pool_frames.append(cand)
         pool_reward.append(sc.reward)
-    if sel.crossover_top >= 2 and n >= 2 and bool((mistakes > 0).any()):
-        pairs = _crossover(torch.cat(pool_frames, dim=1), torch.cat(pool_reward, dim=1), sel.crossover_top)
+    searching = n >= 2 and (sel.crossover_top >= 2 or sel.hand_rounds > 0) and bool((mistakes > 0).any())
+    # the pool is joined only for a search (not on every chunk), and once for both searches
+    pool = torch.cat(pool_frames, dim=1) if searching else frames
+    if sel.crossover_top >= 2 and searching:
+        pairs = _crossover(pool, torch.cat(pool_reward, dim=1), sel.crossover_top)
         xs = score(pairs)
         # a pair's index counts on after every candidate the rescue rounds could draw
         adopt(pairs, xs, mistakes > 0, n * (sel.rescue_rounds + 1))
-    pool = torch.cat(pool_frames, dim=1)
     # indices count on after the rescue draws and the crossover's pairs
     offset = n * (sel.rescue_rounds + 1) + (min(sel.crossover_top, pool.shape[1]) ** 2 if sel.crossover_top >= 2 else 0)
-    for step in range(2 * sel.hand_rounds if n >= 2 else 0):
+    for step in range(2 * sel.hand_rounds if searching else 0):
         need = mistakes > 0
         if not bool(need.any()):
             break

@@ -493,11 +493,12 @@ class TrackingEnv:
         frame) with the arm joints re-solved on each world's current simulated pose for the world
         targets (metres, z up) of that same frame; see :mod:`robosaber.tracker.online_ik`."""
         # CPU numpy path: C MuJoCo kinematics per world, about 0.5 ms per world and step with 3 iterations
-        q_sim = self.backend.state()["qpos"].detach().cpu().double().numpy()
+        st = self.backend.state()
+        q_sim = st["qpos"].detach().cpu().double().numpy()
+        qvel = st["qvel"].detach().cpu().double().numpy()
         q_ref = self.bank.ref_qpos[self._geo_t, f].detach().cpu().double().numpy()
         pos = self.bank.pos[f].detach().cpu().double().numpy()
         rot = self.bank.mat[f].detach().cpu().double().numpy()
-        qvel = self.backend.state()["qvel"].detach().cpu().double().numpy()
         out = arm_targets(self._arm_ik, self.geo, q_sim, q_ref, pos, rot, ref.detach().cpu().double().numpy(),
                           qvel, self.cfg.arm_ik_predict_s)
         return torch.as_tensor(out, device=self.device, dtype=torch.float32)

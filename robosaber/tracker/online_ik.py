@@ -61,11 +61,9 @@ class OnlineArmIK:
         self._lo = np.concatenate([[-np.inf] * 7, m.jnt_range[1:, 0]])
         self._hi = np.concatenate([[np.inf] * 7, m.jnt_range[1:, 1]])
         self._jacp, self._jacr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
-
-    @property
-    def ctrl_index(self) -> np.ndarray:
-        """Actuator indices of every re-solved joint (for masking the policy's residual on them)."""
-        return np.concatenate([q for _, _, q, _ in self.chains]) - 7
+        #: Actuator indices of every re-solved joint (for masking the policy's residual on them);
+        #: fixed by the chains, so built once rather than on every world's step.
+        self.ctrl_index: np.ndarray = np.concatenate([q for _, _, q, _ in self.chains]) - 7
 
     def solve(self, q_sim: np.ndarray, q_ref: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Arm angles for one world.
