@@ -99,9 +99,10 @@ class EnvConfig:
 
 def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
     """``cfg`` with online arm IK as measured in models/tracker/MODEL_CARD.md: 3 iterations, the
-    body extrapolated two control frames (0.0667 s at 30 Hz), arm joints within 0.3 rad of the
-    reference, the policy's residual on the trunk and legs only (it was trained without it)."""
-    return replace(cfg, arm_ik_iters=3, arm_ik_predict_s=2 / 30, arm_ik_max_dev_rad=0.3, arm_ik_residual=False)
+    body extrapolated 0.0667 s (about two control frames at 30 Hz; the value of the measurement),
+    arm joints within 0.3 rad of the reference, the policy's residual on the trunk and legs only (it
+    was trained without it)."""
+    return replace(cfg, arm_ik_iters=3, arm_ik_predict_s=0.0667, arm_ik_max_dev_rad=0.3, arm_ik_residual=False)
 
 
 def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:

@@ -62,4 +62,4 @@ def test_with_online_arm_ik_sets_the_measured_settings_and_keeps_the_rest():
 
     cfg = with_online_arm_ik(EnvConfig(ref_lead_frames=1, action_scale=0.4))
     assert cfg.arm_ik_iters == 3 and cfg.arm_ik_max_dev_rad == 0.3 and not cfg.arm_ik_residual
-    assert cfg.arm_ik_predict_s == 2 / 30 and cfg.ref_lead_frames == 1 and cfg.action_scale == 0.4
+    assert cfg.arm_ik_predict_s == 0.0667 and cfg.ref_lead_frames == 1 and cfg.action_scale == 0.4
