@@ -177,6 +177,50 @@ def train_cmd(a) -> None:
               "mean": {k: float(np.mean([r[k] for r in rows])) for k in rows[0] if k not in ("difficulty", "notes")} if rows else {}}
     (out / "eval.json").write_text(json.dumps(report, indent=1))
     print(json.dumps(report["mean"], indent=1))
+    if a.eval_maps:
+        seeds = [int(v) for v in a.eval_seeds.split(",")]
+        report["maps"] = eval_maps(model, a.eval_maps.split(","), seeds, a.eval_candidates, a.eval_rescue,
+                                   a.eval_hand_rounds, a.lookahead, a.device)
+        (out / "eval.json").write_text(json.dumps(report, indent=1))
+
+
+def eval_maps(model, maps: list[str], seeds: list[int], candidates: int, rescue: int, hand_rounds: int,
+              lookahead_s: float, device: str) -> list[dict]:
+    """Play the hardest Standard difficulty of each map folder as ``robosaber play`` does (the
+    player scorer, ``rescue`` draws and ``hand_rounds`` of hand search) with every seed; one row per
+    play: misses, bad cuts, whether and when the energy bar ran out (the game rules), the game score
+    as a fraction of the maximum, r_TS and the wall time."""
+    from dataclasses import replace
+
+    from robosaber.formats.maps import read_map
+    from robosaber.generator.infer import Selection, play
+    from robosaber.generator.ts_scorer import PlayerScorer
+    from robosaber.torchsaber import TorchSaberConfig, score_motion
+    from robosaber.torchsaber import score as judged
+
+    rows = []
+    sel = Selection(rescue_rounds=rescue, hand_rounds=hand_rounds)
+    for folder in maps:
+        bm = read_map(folder)
+        d = max((x for x in bm.difficulties if x.characteristic == "Standard"), key=lambda x: x.rank)
+        for seed in seeds:
+            t1 = time.time()
+            r = play(model, d, lookahead_s=lookahead_s, n_candidates=candidates, seed=seed, device=device,
+                     scorer=PlayerScorer.from_generator_config(model.cfg), selection=sel)
+            wall = time.time() - t1
+            h = model.cfg.player_height_m
+            ts = score_motion(r.motion, d, replace(TorchSaberConfig.torchsaber(), player_height=h)).to_numpy()
+            g = score_motion(r.motion, d, replace(TorchSaberConfig.game(), player_height=h)).to_numpy()
+            outcome = np.asarray(g["outcome"])[0]
+            fail_t = float(np.asarray(g["fail_time"]).ravel()[0])
+            rows.append({"map": Path(folder).parent.name if Path(folder).name == "map" else Path(folder).name,
+                         "difficulty": d.difficulty, "notes": int(len(d.notes)), "seed": seed, "wall_s": wall,
+                         "ts": float(np.asarray(ts["r_ts"])[0]), "misses": int(judged.missed(outcome).sum()),
+                         "bad_cuts": int((outcome == 2).sum()), "failed": bool(np.isfinite(fail_t)),
+                         "failed_at_s": fail_t if np.isfinite(fail_t) else None,
+                         "score_fraction": float(np.asarray(g["score"])[0]) / max(int(g["max_score"] or 0), 1)})
+            print(json.dumps(rows[-1]), flush=True)
+    return rows
 
 
 def merge(out: str, parts: list[str]) -> None:
@@ -256,6 +300,10 @@ def main() -> None:
     t.add_argument("--eval-difficulties", type=int, default=8)
     t.add_argument("--eval-candidates", type=int, default=64)
     t.add_argument("--lookahead", type=float, default=2.0)
+    t.add_argument("--eval-maps", default=None, help="comma-separated map folders: their hardest Standard difficulty played after training")
+    t.add_argument("--eval-seeds", default="0", help="comma-separated seeds for --eval-maps")
+    t.add_argument("--eval-rescue", type=int, default=3, help="rescue draws for --eval-maps (robosaber play's default)")
+    t.add_argument("--eval-hand-rounds", type=int, default=2, help="hand-search rounds for --eval-maps (robosaber play's default)")
     m = sub.add_parser("merge", help="concatenate corpora")
     m.add_argument("--out", required=True)
     m.add_argument("parts", nargs="+")
