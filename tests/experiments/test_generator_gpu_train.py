@@ -8,7 +8,8 @@ import pickle
 
 import torch
 
-from experiments.generator_gpu_train import merge, ship
+from experiments.generator_gpu_train import eval_maps, merge, ship
+from robosaber.formats.mapgen import generate_map, write_map_folder
 from robosaber.generator import Generator, load_generator, tiny
 
 
@@ -44,3 +45,15 @@ def test_ship_writes_loadable_weights_and_names_what_it_fine_tuned(tmp_path):
     loaded = load_generator(dest / "generator.pt")
     for k, v in model.state_dict().items():
         assert torch.equal(loaded.state_dict()[k], v)
+
+
+def test_eval_maps_plays_the_hardest_difficulty_of_each_map_with_every_seed(tmp_path):
+    folder = write_map_folder(generate_map(3, difficulties=("Normal", "Expert"), duration_s=6.0), tmp_path / "short" / "map")
+    torch.manual_seed(0)
+    rows = eval_maps(Generator(tiny()).eval(), [str(folder)], [0, 1], candidates=4, rescue=1, hand_rounds=1,
+                     lookahead_s=2.0, device="cpu")
+    assert [(r["map"], r["difficulty"], r["seed"]) for r in rows] == [("short", "Expert", 0), ("short", "Expert", 1)]
+    for r in rows:
+        assert r["notes"] > 0 and 0 <= r["misses"] + r["bad_cuts"] <= r["notes"]
+        assert r["failed"] == (r["failed_at_s"] is not None) and 0.0 <= r["score_fraction"] <= 1.0
+        assert 0.0 <= r["ts"] <= 1.0 and r["wall_s"] > 0
