@@ -211,12 +211,19 @@ def note_rotations(
 
 def note_axes(rot: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """TorchSaber-frame axes of Unity note rotations ``rot`` (..., 4): forward (local +z, away from
-    the player), lateral (local +x) and the good-cut motion direction (local -y)."""
-    def ts(v: torch.Tensor) -> torch.Tensor:  # Unity vector -> TorchSaber (z, -x, y)
-        return torch.stack([v[..., 2], -v[..., 0], v[..., 1]], -1)
+    the player), lateral (local +x) and the good-cut motion direction (local -y).
 
-    e = torch.eye(3, dtype=rot.dtype, device=rot.device)
-    fwd = ts(_rotate(rot, e[2].expand(*rot.shape[:-1], 3)))
-    lat = ts(_rotate(rot, e[0].expand(*rot.shape[:-1], 3)))
-    cut = -ts(_rotate(rot, e[1].expand(*rot.shape[:-1], 3)))
-    return fwd, lat, cut
+    The columns of the rotation matrix of the unit quaternion, written out (rotating the three unit
+    vectors with cross products cost most of a generator chunk's scoring on the CPU)."""
+    x, y, z, w = rot.unbind(-1)
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
+    col_x = (1 - 2 * (yy + zz), 2 * (xy + wz), 2 * (xz - wy))  # R e_x (Unity)
+    col_y = (2 * (xy - wz), 1 - 2 * (xx + zz), 2 * (yz + wx))  # R e_y
+    col_z = (2 * (xz + wy), 2 * (yz - wx), 1 - 2 * (xx + yy))  # R e_z
+
+    def ts(v: tuple[torch.Tensor, torch.Tensor, torch.Tensor], sign: float = 1.0) -> torch.Tensor:
+        # Unity vector -> TorchSaber (z, -x, y)
+        return torch.stack([sign * v[2], -sign * v[0], sign * v[1]], -1)
+
+    return ts(col_z), ts(col_x), ts(col_y, -1.0)

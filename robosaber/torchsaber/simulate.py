@@ -172,6 +172,7 @@ def simulate(
     dead: torch.Tensor | None = None,
     backend: str = "warp",
     frame_times: torch.Tensor | None = None,
+    approach_head: torch.Tensor | None = None,
 ) -> SimResult:
     """Simulate B trajectories against ``objects`` and score them (see the module docstring).
 
@@ -182,7 +183,12 @@ def simulate(
     swing windows stay counted in frames. ``dead``: (N,) or (B, N) bool, notes already cut earlier
     (never cut again, not counted as opportunities). ``config`` defaults to the one the objects were
     prepared with; geometry fields are baked into the objects, so pass a config that differs only in
-    rule or window fields. ``backend``: ``"warp"`` (kernels) or ``"reference"`` (the plain torch
+    rule or window fields. ``approach_head`` (H, 3) or (B, H, 3): head positions (m, TorchSaber
+    frame) of the ``H`` uniform frames just before frame 0, used only by the game's note-turn
+    recurrence (``look_at_head`` with ``note_turn``), which needs each note's whole approach: a
+    window of a longer motion (one chunk after the frames already played) then turns its notes as
+    the whole motion does; without it, a note whose jump began before frame 0 takes the plain turn.
+    ``backend``: ``"warp"`` (kernels) or ``"reference"`` (the plain torch
     implementation, for tests and benchmarks). Warp kernels on CPU tensors need Warp's CPU compiler;
     a Warp build without it (some CUDA-only installs) runs the reference tests there instead, with
     one warning, rather than failing mid-run.
@@ -194,7 +200,7 @@ def simulate(
     fr = _frames(pos, quat, t0, frame_times, objects, cfg)
     dead_t = _dead_mask(dead, fr.B, objects.n_notes, objects.device)
     vel, speed = _cut_kinematics(fr, cfg, tests.smoothed_speed)
-    turn = _note_turn(fr, objects, cfg)
+    turn = _note_turn(fr, objects, cfg, approach_head)
     hits = _collisions(fr, vel, speed, objects, dead_t, turn, cfg, tests)
     notes = _decide_notes(hits, fr, objects, dead_t, cfg)
     family = RULE_FAMILIES[cfg.rules]
@@ -304,16 +310,47 @@ def _windows(obj_time: torch.Tensor, fr: _Frames, cfg: TorchSaberConfig) -> tupl
     return window_start_times(obj_time, fr.times, cfg)
 
 
-def _note_turn(fr: _Frames, objects: SimObjects, cfg: TorchSaberConfig) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+def _note_turn(
+    fr: _Frames, objects: SimObjects, cfg: TorchSaberConfig, approach_head: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
     """The notes' own axes over their approach from the game's rotation recurrence (``look_at_head``
     with ``note_turn``): ``(axes (B, N, S, 9), k0 (B, N), n (B, N))``, see :func:`robosaber.
-    torchsaber.kernels.launch_object_hits`; ``None`` without it."""
+    torchsaber.kernels.launch_object_hits`; ``None`` without it. With ``approach_head`` (see
+    :func:`simulate`) the recurrence runs over those frames and then ``fr``'s; ``k0`` counts from
+    ``fr``'s frame 0 (negative: the jump began in the approach frames)."""
     if not (cfg.look_at_head and cfg.note_turn and objects.n_notes):
         return None
     note_abs = torch.as_tensor(objects.note_time, dtype=torch.float64, device=objects.device)
     impl = "warp" if _warp_runs_on(objects.device) else "torch"
-    rot, k0, n = NT.note_rotations(fr.pos[:, :, 0], fr.times, objects.note_f, note_abs, cfg, impl=impl)
+    head, times, h = fr.pos[:, :, 0], fr.times, 0
+    if approach_head is not None and approach_head.shape[-2] > 0:
+        if not fr.uniform:
+            raise ValueError("approach_head needs uniform frames (t0, not frame_times)")
+        ah = approach_head.to(device=head.device, dtype=head.dtype)
+        ah = (ah if ah.dim() == 3 else ah[None]).expand(fr.B, -1, 3)
+        h = int(ah.shape[1])
+        back = torch.arange(-h, 0, device=head.device, dtype=torch.float64) / cfg.fps  # (H,) s before frame 0
+        t_back = (fr.times_abs[:, :1] + back[None] - objects.t_ref).to(torch.float32)
+        head, times = torch.cat([ah, head], dim=1), torch.cat([t_back, times], dim=1).contiguous()
+    rot, k0, n = NT.note_rotations(head.contiguous(), times, objects.note_f, note_abs, cfg, impl=impl)
+    if h:
+        rot, k0, n = _turn_from_frame0(rot, k0.long() - h, n.long())
     return torch.cat(NT.note_axes(rot), dim=-1).contiguous(), k0, n
+
+
+def _turn_from_frame0(rot: torch.Tensor, k0: torch.Tensor, n: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The recurrence ``(rot (B, N, S, 4), k0 (B, N), n (B, N))`` from frame 0 on only: the steps
+    on approach frames (``k0 < 0``) are never looked up (the collision tests and swing ratings read
+    frames >= 0), and turning them into axes was most of a chunk's cost. Same lookups as before:
+    frame ``k`` >= 0 reads step ``min(k - k0, n - 1)``."""
+    skip = torch.where(n > 0, (-k0).clamp(min=0), 0)
+    skip = torch.minimum(skip, (n - 1).clamp(min=0))  # a jump over before frame 0 keeps its last step
+    n_new = torch.where(n > 0, n - skip, 0)
+    s_new = max(int(n_new.max()), 1) if n_new.numel() else 1
+    j = torch.arange(s_new, device=rot.device).view(1, 1, s_new)
+    idx = torch.minimum(skip[..., None] + j, (n[..., None] - 1).clamp(min=0)).clamp(max=rot.shape[2] - 1)
+    out = torch.gather(rot, 2, idx[..., None].expand(*idx.shape, 4))
+    return out.contiguous(), (k0 + skip).to(torch.int32).contiguous(), n_new.to(torch.int32).contiguous()
 
 
 @dataclass(frozen=True)

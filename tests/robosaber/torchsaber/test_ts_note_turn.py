@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import math
 
 import torch
@@ -115,3 +116,46 @@ def test_without_warps_cpu_compiler_the_torch_reference_runs_with_one_warning(he
     assert torch.equal(a.codes, b.codes)
     assert torch.equal(a.outcome, b.outcome)
     torch.testing.assert_close(a.swing, b.swing)
+
+
+def test_note_axes_match_rotating_the_unit_vectors():
+    q = torch.randn(40, 3, 4, generator=torch.Generator().manual_seed(3))
+    q = q / q.norm(dim=-1, keepdim=True)
+    e = torch.eye(3)
+
+    def ts(v):  # Unity -> TorchSaber (z, -x, y)
+        return torch.stack([v[..., 2], -v[..., 0], v[..., 1]], -1)
+
+    fwd, lat, cut = NT.note_axes(q)
+    torch.testing.assert_close(fwd, ts(NT._rotate(q, e[2].expand(40, 3, 3))), atol=1e-6, rtol=0)
+    torch.testing.assert_close(lat, ts(NT._rotate(q, e[0].expand(40, 3, 3))), atol=1e-6, rtol=0)
+    torch.testing.assert_close(cut, -ts(NT._rotate(q, e[1].expand(40, 3, 3))), atol=1e-6, rtol=0)
+
+
+def test_a_window_with_its_approach_turns_notes_as_the_whole_motion(helpers):
+    """A window of a motion, given the head of the frames before it (``approach_head``), turns every
+    note hit inside it as the whole motion does; without them, notes whose jump began earlier fall
+    back to the plain turn."""
+    from robosaber.torchsaber import placement as P
+    S = importlib.import_module("robosaber.torchsaber.simulate")  # the package exports the function under this name
+
+    cfg = TorchSaberConfig.game(player_height=1.7)
+    diff = helpers.random_difficulty(11, n_notes=40, t_max=6.0)
+    objs = prepare_objects(diff, cfg)
+    pos, quat = helpers.random_motion(11, B=2, F=420)
+    t0 = torch.tensor([-1.0, -0.5], dtype=torch.float64)
+    whole = S._note_turn(S._frames(pos, quat, t0, None, objs, cfg), objs, cfg)
+    f0, width = 200, 40
+    win = S._frames(pos[:, f0:f0 + width], quat[:, f0:f0 + width], t0 + f0 / cfg.fps, None, objs, cfg)
+    with_approach = S._note_turn(win, objs, cfg, approach_head=pos[:, :f0, 0])
+    alone = S._note_turn(win, objs, cfg)
+    k = torch.arange(width).view(1, 1, width).expand(2, objs.n_notes, width)
+    a, b = P.turned_axes(whole, k + f0), P.turned_axes(with_approach, k)
+    hit = torch.searchsorted(win.times.double().contiguous(), objs.note_f[:, K.F_TIME].double().view(1, -1).expand(2, -1).contiguous())
+    inside = (whole[2] > 0) & (whole[1] < f0) & (hit > 0) & (hit < width - 1)  # jump began before the window, hit inside
+    assert int(inside.sum()) >= 3
+    for x, y in zip(a[:3], b[:3]):
+        torch.testing.assert_close(x[inside], y[inside], atol=1e-5, rtol=0)
+    assert bool(b[3][inside].all()) and not bool(alone[2][inside].any())
+    out = simulate(pos[:, f0:f0 + width], quat[:, f0:f0 + width], t0 + f0 / cfg.fps, objs, cfg, approach_head=pos[:, :f0, 0])
+    assert out.outcome.shape == (2, objs.n_notes)
