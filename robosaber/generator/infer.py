@@ -300,14 +300,15 @@ def play_many(
     start_s: float = 0.0,
     end_s: float | Sequence[float] | None = None,
     start_pose: np.ndarray | None = None,
-    context_frames: int = 24,
+    context_frames: int = 90,
     selection: Selection | None = None,
 ) -> list[PlayResult]:
     """Play ``difficulties[b]`` with seed ``seeds[b]`` for every ``b``, batched; see :func:`play`.
 
     ``end_s`` defaults to each map's last object end plus ``TAIL_S``; ``start_pose`` ``(27,)`` is the
     world pose held at ``start_s`` (default :func:`rest_pose`); ``context_frames`` executed frames are
-    passed to the scorer (for swing angles before a cut). ``device`` defaults to the model's; a
+    passed to the scorer (the last one is the anchor; the game-rule scorer turns notes over their
+    approach with the head in them: 90 frames cover a half jump of 1.5 s). ``device`` defaults to the model's; a
     different one moves the model there (in place). ``scorer`` defaults to :class:`ProximityScorer`.
     ``selection`` (:class:`Selection`) adds two-chunk planning and rescue draws to the paper's
     best-of-N; the default is the paper's loop.

@@ -164,7 +164,9 @@ class PlayerScorer:
             gwin = self.game_objects[i].window(t_first, t_last)
             gsl = gwin.note_slice
             gdead = batch.dead[i, gsl]
-            g = simulate(pos[i], quat[i], t_first, gwin, self.game, dead=gdead[None].expand(n, -1), backend=self.backend)
+            # the executed frames before the anchor: the game turns each note over its whole approach
+            g = simulate(pos[i], quat[i], t_first, gwin, self.game, dead=gdead[None].expand(n, -1), backend=self.backend,
+                         approach_head=batch.context[i, :-1, 0:3].float())
             due = torch.as_tensor(gwin.note_time <= t_last - self.due_margin / batch.fps, device=dev) & ~gdead
             missed = (due[None] & (g.outcome != ts_score.GOOD)).sum(-1).float()
             bad = (g.outcome == ts_score.BAD).sum(-1).float()

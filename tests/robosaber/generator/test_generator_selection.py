@@ -3,6 +3,8 @@ two-chunk planning, the per-row mistake report, and the scripted-play training s
 
 from __future__ import annotations
 
+import tempfile
+
 import numpy as np
 import pytest
 import torch
@@ -228,3 +230,39 @@ def test_interleave_mixes_two_streams_in_proportion():
     got = list(interleave(["a"] * 2, 2, ["b"] * 6, 6))
     assert sorted(got) == ["a"] * 2 + ["b"] * 6 and got.index("a") < 2 and got[4:].count("a") == 1
     assert list(interleave([], 0, [1, 2], 2)) == [1, 2]
+
+
+def test_player_scorer_chunk_by_chunk_agrees_with_the_whole_motion():
+    """A scripted player's play fed to the game-rule scorer one chunk at a time, the frames before
+    each chunk as its context (as the inference loop does), cuts the same notes well as the whole
+    motion under the same rules and counts no mistake it does not make: the notes' turn over their
+    approach needs those frames (with the anchor frame alone, this play counts 2 mistakes)."""
+    from robosaber.formats.mapgen import generate_map, write_map_folder
+    from robosaber.formats.maps import read_map
+    from robosaber.players.player import play as scripted_play
+    from robosaber.players.skill import Skill
+    from robosaber.torchsaber import score as ts_score
+    from robosaber.torchsaber import score_motion
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = read_map(write_map_folder(generate_map(0, difficulties=("ExpertPlus",), duration_s=16.0), tmp)).difficulties[0]
+    height = 1.75
+    motion = scripted_play(d, Skill.intermediate(height_m=height), 0)
+    cfg = tiny().replace(player_height_m=height)
+    sc = PlayerScorer.from_generator_config(cfg)
+    sc.prepare([d], torch.device("cpu"))
+    whole = score_motion(motion, d, sc.game)
+    pose = torch.as_tensor(motion.to_pose27(), dtype=torch.float32)
+    t_len, ctx_len = cfg.chunk_frames, 90
+    dead = torch.zeros(1, len(d.notes), dtype=torch.bool)
+    mistakes = 0.0
+    for f in range(1, len(pose) - t_len, t_len):
+        batch = CandidateBatch(frames=pose[None, None, f:f + t_len], context=pose[None, max(0, f - ctx_len):f],
+                               t0_s=torch.tensor([motion.t0 + f / motion.fps], dtype=torch.float64), fps=motion.fps, dead=dead)
+        out = sc(batch)
+        mistakes += float(out.mistakes[0, 0])
+        dead = dead | out.hit[:, 0]
+    good_whole = np.asarray(whole.outcome[0]) == ts_score.GOOD
+    assert good_whole.sum() > 0.9 * len(d.notes)
+    assert bool(dead[0].numpy()[good_whole].all()), "every note the whole motion cuts well, the chunks cut"
+    assert mistakes == int((~good_whole).sum())
