@@ -244,6 +244,7 @@ def main() -> None:
     ap.add_argument("--crossover", type=int, default=0, help="hand-by-hand recombination of the N best (Selection.crossover_top)")
     ap.add_argument("--hand-rounds", type=int, default=0, help="per-hand search rounds over every drawn candidate (Selection.hand_rounds)")
     ap.add_argument("--warp-frames", type=int, default=0, help="per-hand time warp of the pick by up to N frames (Selection.warp_frames)")
+    ap.add_argument("--aim-rounds", type=int, default=0, help="reach for uncut notes, one per round (Selection.aim_rounds)")
     ap.add_argument("--plan-top", type=int, default=0, help="two-chunk planning over this many candidates")
     ap.add_argument("--hardest", type=int, default=0, help="only the N hardest Standard difficulties per map (0: all)")
     ap.add_argument("--candidates", type=int, nargs="+", default=[64], help="candidate counts to compare")
@@ -283,7 +284,7 @@ def main() -> None:
     from robosaber.generator.infer import Selection
 
     sel = Selection(rescue_rounds=args.rescue, plan_top=args.plan_top, crossover_top=args.crossover, hand_rounds=args.hand_rounds,
-                    warp_frames=args.warp_frames)
+                    warp_frames=args.warp_frames, aim_rounds=args.aim_rounds)
     rows = []
     t_all = time.perf_counter()
     for name, d in diffs:

@@ -24,7 +24,7 @@ from robosaber.game.objects import Difficulty
 from robosaber.generator.features import game_features, rest_pose
 from robosaber.generator.keyframes import expand, matrix_to_quat, sixd_to_matrix, subsample
 from robosaber.generator.model import GameBatch, Generator
-from robosaber.generator.scorer import CandidateBatch, ProximityScorer, Scorer
+from robosaber.generator.scorer import CandidateBatch, ProximityScorer, Scorer, blade
 from robosaber.motion.types import Motion3p
 
 #: Seconds played after the last object of a map.
@@ -37,7 +37,7 @@ class PlayResult:
 
     motion: Motion3p
     chunk_t0_s: np.ndarray  # song time of each chunk's first frame (s)
-    chosen: np.ndarray  # index of the executed candidate (first draw, rescue draws, crossover pairs, hand search)
+    chosen: np.ndarray  # index of the executed candidate (first draw, rescue draws, crossover pairs, hand search, time warp, aim)
     reward: np.ndarray  # its reward
     reward_mean: np.ndarray  # mean reward over the candidates
     notes_hit: np.ndarray  # notes the executed candidate cut in this chunk
@@ -130,6 +130,12 @@ class Selection:
       keyframes), and the candidate with the best reward plus best continuation reward is executed
       (only its own chunk: receding horizon). A chunk alone cannot see that notes just after it are
       out of reach from where it leaves the hands.
+    * ``aim_rounds`` > 0: last, while the pick still leaves a note of the chunk uncut (and the
+      scorer gives note targets, :func:`_aim`), the hand of that note's colour is moved toward it
+      around its hit time (the blade translated by the gap from the blade to the note's centre at
+      that frame, times a few scales, with a raised-cosine ramp of a few widths; its rotation
+      kept), and the best candidate is kept when it beats the pick; the earliest uncut note first,
+      one note per round. A player who sees the saber will pass beside a note reaches for it.
     """
 
     rescue_rounds: int = 0
@@ -140,6 +146,7 @@ class Selection:
     crossover_top: int = 0
     hand_rounds: int = 0
     warp_frames: int = 0
+    aim_rounds: int = 0
 
 
 #: Columns of the right controller in a 27-wide pose (head, left, right; 9 values each).
@@ -187,6 +194,65 @@ def _time_warp(chosen: torch.Tensor, anchor: torch.Tensor, shifts: torch.Tensor)
         part = seq[..., cols]
         out[..., cols] = part[:, lo] * (1 - w) + part[:, lo + 1] * w
     return out
+
+
+#: :func:`_aim`'s scales of the blade-to-note gap and ramp half-widths (frames).
+AIM_SCALES = (0.6, 1.0, 1.4)
+AIM_WIDTHS = (6, 10, 15)
+#: Hand speed (m/s) no aimed candidate may exceed (unless the pick itself does): a real player's
+#: controllers in King for a Day Expert+'s fastest stream stay under it on 99.9 % of frames
+#: (10.3 m/s at the 99th percentile, 13.1 m/s at most); the shipped model's own motion peaks at 9.8.
+AIM_MAX_HAND_SPEED = 11.0
+
+
+def _hand_speed(frames: torch.Tensor, anchor: torch.Tensor, fps: float) -> torch.Tensor:
+    """Peak speed (m/s) of either hand over candidates ``(B, K, T, 27)`` from ``anchor`` ``(B, 27)``: ``(B, K)``."""
+    seq = torch.cat([anchor[:, None, None].expand(-1, frames.shape[1], 1, 27), frames], dim=2)
+    hands = seq.unflatten(-1, (3, 9))[..., 1:3, 0:3]  # (B, K, 1 + T, 2, 3)
+    return (hands.diff(dim=2).norm(dim=-1) * fps).amax(dim=(-1, -2))
+
+
+def _aim(chosen: torch.Tensor, hit: torch.Tensor, dead: torch.Tensor, t0: torch.Tensor, fps: float,
+         targets: list, saber_length_m: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """Candidates ``(B, K, T, 27)`` that move a hand of ``chosen`` ``(B, T, 27)`` toward the earliest
+    note due in the chunk that neither it (``hit`` ``(B, M)``) nor earlier chunks (``dead``) cut,
+    and whether a rollout has such a note ``(B,)`` (the others get ``chosen`` again).
+
+    ``targets[b]`` = (song times (s), colours, y, z (m, TorchSaber frame, at the hit)) of rollout
+    ``b``'s notes. At the note's frame the gap in the (y, z) plane from the saber's blade (hilt to
+    tip, ``saber_length_m``) to the note's centre is added to that hand's position, times each of
+    :data:`AIM_SCALES`, ramped in and out by a raised cosine of each half-width of
+    :data:`AIM_WIDTHS` frames (cut off at the chunk's edges); rotations are kept. The loop keeps
+    only candidates within :data:`AIM_MAX_HAND_SPEED`."""
+    b_n, t_len, _ = chosen.shape
+    k = len(AIM_SCALES) * len(AIM_WIDTHS)
+    cand = chosen[:, None].expand(b_n, k, t_len, 27).clone()
+    found = torch.zeros(b_n, dtype=torch.bool, device=chosen.device)
+    hilt, tip = blade(chosen, saber_length_m)  # (B, T, 2, 3)
+    frames = torch.arange(t_len, device=chosen.device, dtype=chosen.dtype)
+    for b in range(b_n):
+        times, colour, ty, tz = targets[b]
+        start = float(t0[b])
+        free = ~(hit[b, : len(times)] | dead[b, : len(times)]).cpu().numpy()
+        due = np.nonzero(free & (times >= start - 0.5 / fps) & (times < start + (t_len - 0.5) / fps))[0]
+        if not len(due):
+            continue
+        j = int(due[0])
+        c = int(colour[j])
+        f = int(np.clip(round((float(times[j]) - start) * fps), 0, t_len - 1))
+        a, e = hilt[b, f, c, 1:3], tip[b, f, c, 1:3]
+        goal = torch.tensor([float(ty[j]), float(tz[j])], device=chosen.device, dtype=chosen.dtype)
+        u = ((goal - a) @ (e - a) / (e - a).square().sum().clamp_min(1e-9)).clamp(0.0, 1.0)
+        gap = goal - (a + u * (e - a))  # (2,) m
+        col = 9 * (c + 1)
+        i = 0
+        for width in AIM_WIDTHS:
+            ramp = 0.5 * (1 + torch.cos(math.pi * ((frames - f) / width).clamp(-1.0, 1.0)))  # (T,)
+            for scale in AIM_SCALES:
+                cand[b, i, :, col + 1 : col + 3] += scale * ramp[:, None] * gap[None]
+                i += 1
+        found[b] = True
+    return cand, found
 
 
 def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel: Selection) -> torch.Tensor:
@@ -283,6 +349,18 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         shifts = torch.cartesian_prod(span, span)
         cand = _time_warp(chosen, anchor, shifts)
         adopt(cand, score(cand), mistakes > 0, offset + 2 * sel.hand_rounds * pool.shape[1])
+    targets = getattr(scorer, "note_targets", None)
+    aim_offset = offset + 2 * sel.hand_rounds * pool.shape[1] + ((2 * sel.warp_frames + 1) ** 2 if sel.warp_frames > 0 else 0)
+    for r in range(sel.aim_rounds if targets is not None else 0):
+        if not bool((mistakes > 0).any()):
+            break
+        cand, found = _aim(chosen, hit, dead, t0, model.cfg.fps, targets(), scorer.saber_length_m)
+        if not bool(found.any()):
+            break
+        # a reach faster than a player's hands is no candidate: it falls back to the pick
+        limit = _hand_speed(chosen[:, None], anchor, model.cfg.fps).clamp_min(AIM_MAX_HAND_SPEED)  # (B, 1)
+        cand = torch.where((_hand_speed(cand, anchor, model.cfg.fps) <= limit)[..., None, None], cand, chosen[:, None])
+        adopt(cand, score(cand), (mistakes > 0) & found, aim_offset + r * cand.shape[1])
     return chosen, hit, best, reward, mean, rescued
 
 

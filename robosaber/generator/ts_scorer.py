@@ -149,6 +149,21 @@ class PlayerScorer:
         self.ts, self.game = replace(self.ts, device=str(device)), replace(self.game, device=str(device))
         self.ts_objects = [prepare_objects(d, self.ts) for d in difficulties]
         self.game_objects = [prepare_objects(d, self.game) for d in difficulties]
+        self._targets = [
+            (o.note_time, o.note_colour, o.note_f[:, K.F_Y].cpu().numpy(), o.note_f[:, K.F_Z].cpu().numpy())
+            for o in self.game_objects
+        ]
+
+    @property
+    def saber_length_m(self) -> float:
+        """The game rules' blade length (m)."""
+        return float(self.game.saber_length)
+
+    def note_targets(self) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]]:
+        """Per rollout, its notes (``difficulty.notes`` order): song times (s), colours and the
+        centre's y, z at the hit (m, TorchSaber frame), for :attr:`~robosaber.generator.infer.
+        Selection.aim_rounds`."""
+        return self._targets
 
     def __call__(self, batch: CandidateBatch) -> CandidateScores:
         b, n = batch.frames.shape[:2]

@@ -266,3 +266,49 @@ def test_player_scorer_chunk_by_chunk_agrees_with_the_whole_motion():
     assert good_whole.sum() > 0.9 * len(d.notes)
     assert bool(dead[0].numpy()[good_whole].all()), "every note the whole motion cuts well, the chunks cut"
     assert mistakes == int((~good_whole).sum())
+
+
+def test_aim_moves_the_notes_hand_onto_it_around_its_hit_time():
+    from robosaber.generator.infer import AIM_SCALES, AIM_WIDTHS, _aim, _hand_speed
+
+    chosen = _sweep(1.6, 0.8)[None].float()  # (1, 16, 27): the right blade along +x at y = -0.3, moving down
+    f, fps, t0 = 8, 60.0, 0.5
+    goal_y, goal_z = -0.3 + 0.25, float(chosen[0, f, 18 + 2])  # 0.25 m beside the blade at the note's frame
+    targets = [(np.array([t0 + f / fps]), np.array([1]), np.array([goal_y]), np.array([goal_z]))]
+    none = torch.zeros(1, 1, dtype=torch.bool)
+    cand, found = _aim(chosen, none, none, torch.tensor([t0], dtype=torch.float64), fps, targets, 1.0)
+    assert bool(found[0]) and cand.shape == (1, len(AIM_SCALES) * len(AIM_WIDTHS), 16, 27)
+    one = AIM_SCALES.index(1.0)
+    torch.testing.assert_close(cand[0, one, f, 19], torch.tensor(goal_y), atol=1e-5, rtol=0)  # right hand's y on the note
+    torch.testing.assert_close(cand[0, one, f, 20], chosen[0, f, 20])  # already at the note's height
+    torch.testing.assert_close(cand[0, :, :, :18], chosen[0, None, :, :18].expand_as(cand[0, :, :, :18]))  # head, left hand
+    torch.testing.assert_close(cand[0, :, :, 21:], chosen[0, None, :, 21:].expand_as(cand[0, :, :, 21:]))  # rotations
+    w = AIM_WIDTHS[0]
+    assert torch.equal(cand[0, one, f + w:], chosen[0, f + w:]) and torch.equal(cand[0, one, : f - w + 1], chosen[0, : f - w + 1])
+    # a note already cut is no target
+    cand, found = _aim(chosen, torch.ones(1, 1, dtype=torch.bool), none, torch.tensor([t0], dtype=torch.float64), fps, targets, 1.0)
+    assert not bool(found[0]) and torch.equal(cand[0, 0], chosen[0])
+    # hand speed: 0.1 m a frame at 60 fps
+    moving = chosen.clone()
+    moving[0, :, 9] = torch.arange(16) * 0.1
+    speed = _hand_speed(moving[:, None], moving[:, 0], fps)
+    torch.testing.assert_close(speed, torch.tensor([[6.0]]), atol=1e-4, rtol=0)
+
+
+def test_aim_rounds_make_a_pick_that_passes_beside_a_note_cut_it(monkeypatch):
+    import robosaber.generator.infer as infer
+
+    d = _one_note_map()
+    sc = PlayerScorer.from_generator_config(tiny(), backend="reference")
+    sc.prepare([d], torch.device("cpu"))
+    times, _, ty, tz = sc.note_targets()[0]
+    beside = _sweep(float(tz[0]) + 0.45, float(tz[0]) - 0.45).float()
+    beside[:, 19] = float(ty[0]) - 0.7  # the right hand 0.7 m to the side of the note
+    monkeypatch.setattr(infer, "_draw", lambda model, z, anchor, gens, n, argmax, temperature=1.0: beside.expand(z.shape[0], n, 16, 27).clone())
+    model = Generator(tiny()).eval()
+    args = (model, sc, torch.zeros(1, 1), beside[None, 0], beside[None, :1], torch.zeros(1, 1, dtype=torch.bool),
+            torch.tensor([0.5], dtype=torch.float64), [torch.Generator().manual_seed(0)], 4, False)
+    plain = infer._select(*args, Selection())
+    aimed = infer._select(*args, Selection(aim_rounds=1))
+    assert not bool(plain[1][0, 0]) and bool(aimed[1][0, 0]), "the aimed pick cuts the note the samples pass beside"
+    assert float(infer._hand_speed(aimed[0][:, None], beside[None, 0], 60.0)) <= infer.AIM_MAX_HAND_SPEED
