@@ -29,6 +29,7 @@ from pipeline.richtext import esc
 DEFAULT_SCORER = "player"
 DEFAULT_RESCUE = 3
 DEFAULT_HAND_ROUNDS = 2
+DEFAULT_AIM_ROUNDS = 2
 #: The model shipped with the repository.
 SHIPPED_MODEL = Path(__file__).resolve().parents[1] / "models" / "generator"
 WEIGHTS_NAME = "generator.pt"
@@ -193,6 +194,7 @@ def play(
     crossover: int = typer.Option(0, "--crossover", help="recombine the hands of this many best candidates while the pick makes a mistake (0: off)"),
     hand_rounds: int = typer.Option(DEFAULT_HAND_ROUNDS, "--hand-rounds", help="per-hand search over every drawn candidate while the pick makes a mistake (rounds; 0: off)"),
     warp_frames: int = typer.Option(0, "--warp-frames", help="replay each hand of the pick up to this many frames faster or slower while it makes a mistake (0: off)"),
+    aim_rounds: int = typer.Option(DEFAULT_AIM_ROUNDS, "--aim-rounds", help="reach for notes the pick leaves uncut, one note per round, within a player's hand speed (0: off)"),
 ) -> None:
     """Play a whole map with the kinematic generator; print TorchSaber and game-rule scores."""
     from rich.table import Table
@@ -205,8 +207,8 @@ def play(
     if scorer not in ("player", "torchsaber", "proximity"):
         console.print(f"[red]error:[/red] --scorer must be player, torchsaber or proximity, not {esc(repr(scorer))}")
         raise typer.Exit(2)
-    if min(rescue, plan_top, hand_rounds, warp_frames) < 0 or crossover < 0 or crossover == 1:
-        console.print("[red]error:[/red] --rescue, --plan-top, --hand-rounds and --warp-frames must be >= 0, --crossover 0 (off) or >= 2")
+    if min(rescue, plan_top, hand_rounds, warp_frames, aim_rounds) < 0 or crossover < 0 or crossover == 1:
+        console.print("[red]error:[/red] --rescue, --plan-top, --hand-rounds, --warp-frames and --aim-rounds must be >= 0, --crossover 0 (off) or >= 2")
         raise typer.Exit(2)
     if candidates < 1:
         console.print("[red]error:[/red] --candidates must be >= 1")
@@ -233,7 +235,7 @@ def play(
     summary, res, game = play_map(
         model, diff, lookahead_s=lookahead, n_candidates=candidates, seed=seed, argmax=argmax, device=device, scorer=scorer,
         selection=Selection(rescue_rounds=rescue, plan_top=plan_top, crossover_top=crossover, hand_rounds=hand_rounds,
-                            warp_frames=warp_frames),
+                            warp_frames=warp_frames, aim_rounds=aim_rounds),
     )
     summary = {
         "map": bm.song_name,
@@ -247,13 +249,14 @@ def play(
         "crossover_top": crossover,
         "hand_rounds": hand_rounds,
         "warp_frames": warp_frames,
+        "aim_rounds": aim_rounds,
         **summary,
     }
     if out_path is not None:
         from robosaber.formats.xror import write_xror
         from robosaber.synthetic.judge import judged_recording
 
-        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead, scorer, rescue, plan_top, crossover, hand_rounds, warp_frames]).encode()).hexdigest()[:20]
+        rid = hashlib.sha1(json.dumps([version, bm.hash, diff.difficulty, seed, candidates, argmax, lookahead, scorer, rescue, plan_top, crossover, hand_rounds, warp_frames, aim_rounds]).encode()).hexdigest()[:20]
         rec = judged_recording(
             res.motion, diff, game,
             map_hash=bm.hash, song_name=bm.song_name, mapper=bm.mapper,

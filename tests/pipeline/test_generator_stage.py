@@ -135,12 +135,13 @@ def test_play_json_prints_scores_and_writes_a_judged_xror(lake, short_map, tmp_p
     model_dir = next((lake / "models" / "generator").iterdir())
     out = tmp_path / "play.xror"
     res = _invoke("play", str(short_map), "--model", str(model_dir), "--candidates", "4", "--seed", "3", "--crossover", "3",
-                  "--hand-rounds", "1", "--warp-frames", "1", "--json", "--out", str(out))
+                  "--hand-rounds", "1", "--warp-frames", "1", "--aim-rounds", "1", "--json", "--out", str(out))
     assert res.exit_code == 0, res.output
     got = json.loads(res.output.strip().splitlines()[-1])
     for key in ("ts_score", "simulated_score", "good", "bad", "miss", "bombs_hit", "wall_time_s", "model_version"):
         assert key in got, key
     assert got["difficulty"] == "Normal" and got["candidates"] == 4 and got["crossover_top"] == 3 and got["hand_rounds"] == 1 and got["warp_frames"] == 1
+    assert got["aim_rounds"] == 1
     assert got["good"] + got["bad"] + got["miss"] == got["n_notes"]
     rows = got["mistakes"]["rows"]  # where the misses happen, per row and time
     assert sum(r["notes"] for r in rows.values()) == got["n_notes"] and sum(r["miss"] for r in rows.values()) == got["miss"]
@@ -171,6 +172,8 @@ def test_play_refuses_a_missing_model_and_a_missing_map(short_map, tmp_path):
     assert res.exit_code == 2 and "--crossover" in res.output
     res = _invoke("play", str(short_map), "--hand-rounds", "-1")
     assert res.exit_code == 2 and "--hand-rounds" in res.output
+    res = _invoke("play", str(short_map), "--aim-rounds", "-1")
+    assert res.exit_code == 2 and "--aim-rounds" in res.output
 
 
 def test_a_model_that_ignores_the_map_is_not_shipped(lake):
