@@ -180,14 +180,14 @@ def train_cmd(a) -> None:
     if a.eval_maps:
         seeds = [int(v) for v in a.eval_seeds.split(",")]
         report["maps"] = eval_maps(model, a.eval_maps.split(","), seeds, a.eval_candidates, a.eval_rescue,
-                                   a.eval_hand_rounds, a.lookahead, a.device)
+                                   a.eval_hand_rounds, a.lookahead, a.device, a.eval_aim_rounds)
         (out / "eval.json").write_text(json.dumps(report, indent=1))
 
 
 def eval_maps(model, maps: list[str], seeds: list[int], candidates: int, rescue: int, hand_rounds: int,
-              lookahead_s: float, device: str) -> list[dict]:
+              lookahead_s: float, device: str, aim_rounds: int = 2) -> list[dict]:
     """Play the hardest Standard difficulty of each map folder as ``robosaber play`` does (the
-    player scorer, ``rescue`` draws and ``hand_rounds`` of hand search) with every seed; one row per
+    player scorer, ``rescue`` draws, ``hand_rounds`` of hand search and ``aim_rounds``) with every seed; one row per
     play: misses, bad cuts, whether and when the energy bar ran out (the game rules), the game score
     as a fraction of the maximum, r_TS and the wall time."""
     from dataclasses import replace
@@ -199,7 +199,7 @@ def eval_maps(model, maps: list[str], seeds: list[int], candidates: int, rescue:
     from robosaber.torchsaber import score as judged
 
     rows = []
-    sel = Selection(rescue_rounds=rescue, hand_rounds=hand_rounds)
+    sel = Selection(rescue_rounds=rescue, hand_rounds=hand_rounds, aim_rounds=aim_rounds)
     for folder in maps:
         bm = read_map(folder)
         d = max((x for x in bm.difficulties if x.characteristic == "Standard"), key=lambda x: x.rank)
@@ -304,6 +304,7 @@ def main() -> None:
     t.add_argument("--eval-seeds", default="0", help="comma-separated seeds for --eval-maps")
     t.add_argument("--eval-rescue", type=int, default=3, help="rescue draws for --eval-maps (robosaber play's default)")
     t.add_argument("--eval-hand-rounds", type=int, default=2, help="hand-search rounds for --eval-maps (robosaber play's default)")
+    t.add_argument("--eval-aim-rounds", type=int, default=2, help="aim rounds for --eval-maps (robosaber play's default)")
     m = sub.add_parser("merge", help="concatenate corpora")
     m.add_argument("--out", required=True)
     m.add_argument("parts", nargs="+")
