@@ -189,7 +189,8 @@ def eval_maps(model, maps: list[str], seeds: list[int], candidates: int, rescue:
     """Play the hardest Standard difficulty of each map folder as ``robosaber play`` does (the
     player scorer, ``rescue`` draws, ``hand_rounds`` of hand search and ``aim_rounds``) with every seed; one row per
     play: misses, bad cuts, whether and when the energy bar ran out (the game rules), the game score
-    as a fraction of the maximum, r_TS and the wall time."""
+    as a fraction of the maximum, r_TS and the wall time. (Not ``pipeline.commands_generator.play_map``:
+    the pipeline's CLI module needs typer and rich, which a bare GPU machine lacks.)"""
     from dataclasses import replace
 
     from robosaber.formats.maps import read_map
