@@ -136,6 +136,7 @@ class PlayerScorer:
         self.prep_s, self.prep_slack = prep_s, prep_slack_m
         self.ts_objects: list[SimObjects] = []
         self.game_objects: list[SimObjects] = []
+        self._targets: list[tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] = []
 
     @classmethod
     def from_generator_config(cls, cfg: GeneratorConfig, backend: str = "warp", **weights: float) -> PlayerScorer:
