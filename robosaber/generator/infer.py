@@ -24,7 +24,7 @@ from robosaber.game.objects import Difficulty
 from robosaber.generator.features import game_features, rest_pose
 from robosaber.generator.keyframes import expand, matrix_to_quat, sixd_to_matrix, subsample
 from robosaber.generator.model import GameBatch, Generator
-from robosaber.generator.scorer import CandidateBatch, ProximityScorer, Scorer, blade
+from robosaber.generator.scorer import CandidateBatch, ProximityScorer, Scorer, blade, closest_on_segment
 from robosaber.motion.types import Motion3p
 
 #: Seconds played after the last object of a map.
@@ -240,10 +240,8 @@ def _aim(chosen: torch.Tensor, hit: torch.Tensor, dead: torch.Tensor, t0: torch.
         j = int(due[0])
         c = int(colour[j])
         f = int(np.clip(round((float(times[j]) - start) * fps), 0, t_len - 1))
-        a, e = hilt[b, f, c, 1:3], tip[b, f, c, 1:3]
         goal = torch.tensor([float(ty[j]), float(tz[j])], device=chosen.device, dtype=chosen.dtype)
-        u = ((goal - a) @ (e - a) / (e - a).square().sum().clamp_min(1e-9)).clamp(0.0, 1.0)
-        gap = goal - (a + u * (e - a))  # (2,) m
+        gap = goal - closest_on_segment(goal, hilt[b, f, c, 1:3], tip[b, f, c, 1:3])  # (2,) m, in (y, z)
         col = 9 * (c + 1)
         i = 0
         for width in AIM_WIDTHS:

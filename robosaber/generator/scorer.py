@@ -96,11 +96,15 @@ def blade(frames: torch.Tensor, saber_length_m: float) -> tuple[torch.Tensor, to
     return hilt, hilt + saber_length_m * axis
 
 
-def _segment_distance(point: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+def closest_on_segment(point: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """The point of each segment ``a``-``b`` nearest to ``point`` (broadcast over leading dimensions)."""
     ab = b - a
     t = ((point - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)
-    closest = a + t.clamp(0, 1)[..., None] * ab
-    return torch.linalg.vector_norm(point - closest, dim=-1)
+    return a + t.clamp(0, 1)[..., None] * ab
+
+
+def _segment_distance(point: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    return torch.linalg.vector_norm(point - closest_on_segment(point, a, b), dim=-1)
 
 
 class ProximityScorer:
