@@ -273,7 +273,7 @@ def _plan(model, scorer, frames, sc, next_z, hist, context, dead, t0, gens, sel:
 
 def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: Selection, next_z=None, hist=None):
     """One chunk step: draw, score and pick per rollout, with planning, rescue draws, the crossover,
-    the hand search and the time warp (:class:`Selection`).
+    the hand search, the time warp and the aim (:class:`Selection`).
 
     ``next_z(history)`` gives the logits of the next chunk (for planning). Returns the chosen frames
     ``(B, T, 27)``, the notes they hit ``(B, M)``, the chosen index, its reward, the mean reward of
@@ -342,13 +342,14 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
             break
         cand = _hand_swap(chosen, pool, HEAD_LEFT if step % 2 == 0 else RIGHT_HAND)
         adopt(cand, score(cand), need, offset + step * pool.shape[1])
+    offset += 2 * sel.hand_rounds * pool.shape[1]  # then the time warp's shifts, then the aim's
     if sel.warp_frames > 0 and bool((mistakes > 0).any()):
         span = torch.arange(-sel.warp_frames, sel.warp_frames + 1, device=chosen.device)
         shifts = torch.cartesian_prod(span, span)
         cand = _time_warp(chosen, anchor, shifts)
-        adopt(cand, score(cand), mistakes > 0, offset + 2 * sel.hand_rounds * pool.shape[1])
+        adopt(cand, score(cand), mistakes > 0, offset)
+    offset += (2 * sel.warp_frames + 1) ** 2 if sel.warp_frames > 0 else 0
     targets = getattr(scorer, "note_targets", None)
-    aim_offset = offset + 2 * sel.hand_rounds * pool.shape[1] + ((2 * sel.warp_frames + 1) ** 2 if sel.warp_frames > 0 else 0)
     for r in range(sel.aim_rounds if targets is not None else 0):
         if not bool((mistakes > 0).any()):
             break
@@ -358,7 +359,7 @@ def _select(model, scorer, z, anchor, context, dead, t0, gens, n, argmax, sel: S
         # a reach faster than a player's hands is no candidate: it falls back to the pick
         limit = _hand_speed(chosen[:, None], anchor, model.cfg.fps).clamp_min(AIM_MAX_HAND_SPEED)  # (B, 1)
         cand = torch.where((_hand_speed(cand, anchor, model.cfg.fps) <= limit)[..., None, None], cand, chosen[:, None])
-        adopt(cand, score(cand), (mistakes > 0) & found, aim_offset + r * cand.shape[1])
+        adopt(cand, score(cand), (mistakes > 0) & found, offset + r * cand.shape[1])
     return chosen, hit, best, reward, mean, rescued
 
 
