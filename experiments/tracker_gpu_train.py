@@ -89,6 +89,9 @@ def main() -> None:
     ap.add_argument("--head-ik", action=argparse.BooleanOptionalAction, default=None, help="EnvConfig.head_ik")
     ap.add_argument("--arm-ik-residual", action=argparse.BooleanOptionalAction, default=None,
                     help="EnvConfig.arm_ik_residual: keep the policy's residual on the re-solved joints")
+    ap.add_argument("--term-dist-m", type=float, default=None,
+                    help="EnvConfig.term_dist_m: a training episode ends when a tracked point is this far off (m); "
+                         "larger lets the policy learn to recover from what tracking would otherwise reset")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -97,7 +100,8 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     env_set = {k: v for k, v in (("ref_lead_frames", a.ref_lead_frames), ("arm_ik_iters", a.arm_ik_iters),
                                  ("arm_ik_predict_s", a.arm_ik_predict_s), ("arm_ik_max_dev_rad", a.arm_ik_max_dev_rad),
-                                 ("head_ik", a.head_ik), ("arm_ik_residual", a.arm_ik_residual)) if v is not None}
+                                 ("head_ik", a.head_ik), ("arm_ik_residual", a.arm_ik_residual),
+                                 ("term_dist_m", a.term_dist_m)) if v is not None}
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),

@@ -33,6 +33,11 @@ W_ELBOW = 0.05  # elbows hang down beside the body unless the hands need otherwi
 DAMPING = 1e-3  # Levenberg-Marquardt damping (also pulls toward the warm start)
 #: A frame whose worst tracked point stays farther than this (m) is solved again from the standing pose.
 RESTART_ERR_M = 0.05
+#: A restart that changes some hinge by more than this (rad) between two frames is a switch to
+#: another IK branch: the new branch is continued backward over up to ``SWITCH_WINDOW_S`` seconds
+#: and the switch moved to the frame where the two branches are closest (see ``_move_switch``).
+SWITCH_JUMP_RAD = 0.5
+SWITCH_WINDOW_S = 3.0
 
 
 @dataclass
@@ -169,6 +174,39 @@ class Retargeter:
             q[self.model.jnt_qposadr[jz]] = -0.6 * sgn
         return q
 
+    def _move_switch(self, pos: np.ndarray, rot: np.ndarray, qpos: np.ndarray, err_p: np.ndarray,
+                     err_r: np.ndarray, i: int, q_new: np.ndarray, iters: int, window: int) -> None:
+        """Move a branch switch at frame ``i`` (``q_new``, the restart's pose) to where it costs least.
+
+        Why: a restart lands on another IK branch (a three-hinge shoulder or wrist wound the other
+        way), and the PD targets then jump by up to 3.4 rad in one control frame; the arm swings
+        through at 100 rad/s and its momentum throws the simulated body (on a fast real Expert+
+        replay, the policy tracking such a reference fell 28 times in 12 minutes with resets only
+        on falls). The new branch usually also fits the frames before ``i``: it is solved backward,
+        warm-started frame to frame, while it stays within ``RESTART_ERR_M``, over at most
+        ``window`` frames, and frames ``k..i-1`` take it, where ``k`` minimises the largest hinge
+        change between frame ``k - 1`` (old branch) and ``k`` (new branch). ``qpos``, ``err_p`` and
+        ``err_r`` (frames before ``i``) are updated in place."""
+        best_k = i
+        best_jump = float(np.abs(q_new[7:] - qpos[i - 1, 7:]).max())
+        if best_jump < SWITCH_JUMP_RAD:
+            return
+        back: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        qb = q_new
+        for k in range(i - 1, max(-1, i - 1 - window), -1):
+            qb = self.solve_frame(pos[k], rot[k], qb, iters=iters)
+            sp, sr = self.site_poses(qb)
+            e = np.linalg.norm(sp - pos[k], axis=-1)
+            if e.max() > RESTART_ERR_M:
+                break
+            back[k] = (qb.copy(), e, sr)
+            jump = float(np.abs(qb[7:] - qpos[k - 1, 7:]).max()) if k > 0 else 0.0
+            if jump < best_jump:
+                best_k, best_jump = k, jump
+        for k in range(best_k, i):
+            qpos[k], err_p[k], sr = back[k]
+            err_r[k] = [np.linalg.norm(rotation_error(rot[k, j], sr[j])) for j in range(3)]
+
     def site_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tracked-site positions ``(3, 3)`` and rotation matrices ``(3, 3, 3)`` of pose ``q``."""
         self.data.qpos[:] = q
@@ -177,9 +215,12 @@ class Retargeter:
         return self.data.site_xpos[s].copy(), self.data.site_xmat[s].reshape(-1, 3, 3).copy()
 
     def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
-              q_init: np.ndarray | None = None, restart_iters: int = 40) -> RetargetResult:
+              q_init: np.ndarray | None = None, restart_iters: int = 40,
+              switch_window_s: float | None = None) -> RetargetResult:
         """Retarget every frame of ``motion`` (warm-started frame to frame; a frame left farther than
-        ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations)."""
+        ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations,
+        and a restart that jumps to another IK branch has its switch moved back by up to
+        ``switch_window_s`` seconds, default ``SWITCH_WINDOW_S``; 0 keeps the jump where it is)."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")
         if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
@@ -190,6 +231,8 @@ class Retargeter:
         qpos = np.empty((n, self.model.nq))
         q = self.standing_pose(pos[0], rot[0]) if q_init is None else q_init.copy()
         err_p, err_r = np.empty((n, 3)), np.empty((n, 3))
+        window = SWITCH_WINDOW_S if switch_window_s is None else switch_window_s
+        switch_frames = int(round(window * motion.fps))
         for i in range(n):
             q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters)
             sp, sr = self.site_poses(q)
@@ -203,6 +246,8 @@ class Retargeter:
                 e2 = np.linalg.norm(sp2 - pos[i], axis=-1)
                 if e2.sum() < err_p[i].sum():
                     q, sp, sr, err_p[i] = q2, sp2, sr2, e2
+                    if i > 0 and switch_frames > 0:
+                        self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
             qpos[i] = q
             err_r[i] = [np.linalg.norm(rotation_error(rot[i, k], sr[k])) for k in range(3)]
         qvel = np.zeros((n, self.model.nv))

@@ -60,3 +60,24 @@ def test_restart_escapes_limit_bound_minima(monkeypatch):
     without = Retargeter().solve(motion).err_pos
     assert np.percentile(without, 95) > 0.1
     assert np.percentile(with_restart, 95) < 0.04 and with_restart.mean() < 0.01
+
+
+def test_branch_switch_moved_to_the_closest_frame():
+    """A restart that lands on another IK branch is a joint-space jump the PD loop would swing the
+    arm through; continuing the new branch backward moves the switch to where the branches are
+    closest: smaller jumps, the targets still reached."""
+    from robosaber.tracker.data import player_motions
+
+    motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)  # the expert play (restarts)
+    moved = Retargeter().solve(motion)
+    kept = Retargeter().solve(motion, switch_window_s=0.0)
+    jump = lambda r: np.abs(np.diff(r.qpos[:, 7:], axis=0)).max(axis=1)  # noqa: E731
+    assert jump(kept).max() > 1.0  # the restart's branch switch, as it was
+    assert jump(moved).max() < jump(kept).max()
+    assert (jump(moved) > 1.0).sum() < (jump(kept) > 1.0).sum()
+    assert np.percentile(moved.err_pos, 95) < 0.04 and moved.err_pos.mean() < 0.01
+    # the errors reported are those of the poses returned
+    rt = Retargeter()
+    for f in range(0, len(motion), 7):
+        sp, _ = rt.site_poses(moved.qpos[f])
+        np.testing.assert_allclose(np.linalg.norm(sp - motion.pos[f], axis=-1), moved.err_pos[f], atol=1e-9)
