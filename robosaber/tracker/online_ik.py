@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
-from robosaber.tracker.retarget import DAMPING, W_TRACK_POS, W_TRACK_ROT, rotation_error
+from robosaber.tracker.retarget import DAMPING, W_TRACK_POS, W_TRACK_ROT, blade_roll_projection, rotation_error
 
 #: Bodies whose three hinges (x, y, z) form each arm chain re-solved here (the thorax/clavicle is
 #: left to the reference: it sits between chest and shoulder and only adds redundancy).
@@ -93,9 +93,12 @@ class OnlineArmIK:
                 # The chains share no joint, and each site depends on its own chain only (the
                 # trunk is fixed here), so each is one small independent least-squares problem.
                 mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-                J = np.concatenate([W_TRACK_POS * jacp[:, dadr], W_TRACK_ROT * jacr[:, dadr]])
+                r_cur = d.site_xmat[sid].reshape(3, 3)
+                # as in the retargeter: a saber's roll about its blade is the IK's choice
+                proj = blade_roll_projection(r_cur) if point > 0 else np.eye(3)
+                J = np.concatenate([W_TRACK_POS * jacp[:, dadr], W_TRACK_ROT * (proj @ jacr[:, dadr])])
                 e = np.concatenate([W_TRACK_POS * (pos[point] - d.site_xpos[sid]),
-                                    W_TRACK_ROT * rotation_error(rot[point], d.site_xmat[sid].reshape(3, 3))])
+                                    W_TRACK_ROT * (proj @ rotation_error(rot[point], r_cur))])
                 A = J.T @ J
                 A.flat[:: A.shape[0] + 1] += DAMPING
                 # hinges only: the qpos step equals the dof step

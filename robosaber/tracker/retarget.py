@@ -1,7 +1,8 @@
 """Kinematic retargeting: full-body humanoid poses from 3p frames by damped least-squares IK.
 
 Targets per frame (TorchSaber frame, metres): the ``head_track`` site reaches the HMD pose and the
-two saber sites reach the controller poses (position and orientation); soft priors keep the pelvis
+two saber sites reach the controller poses (position and orientation; a saber's roll about its own
+blade is left to the IK, ``W_BLADE_ROLL``); soft priors keep the pelvis
 under the head, the elbows low beside the body, both feet flat on the floor at a hip-wide stance under the pelvis, and the pose close
 to the previous frame's solution (sequences are solved warm-started, frame after frame). Joint
 limits are enforced by clipping after every iteration.
@@ -37,13 +38,20 @@ RESTART_ERR_M = 0.05
 #: another IK branch: the new branch is continued backward over up to ``SWITCH_WINDOW_S`` seconds
 #: and the switch moved to the frame where the two branches are closest (see ``_move_switch``).
 SWITCH_JUMP_RAD = 0.5
+#: Weight of a saber's roll about its own blade relative to the rest of its rotation error. The
+#: game sees the blade as a segment: its roll changes no cut, but a scripted player's roll is not a
+#: wrist's (followed, the IK held the hand hinges at their +-30 degree limits in 60 % of the frames of
+#: an Expert+ play and its solution jumped between wrist configurations, 939 times by more than
+#: 0.5 rad in 5164 frames). 0: the IK picks the roll, the blade's direction is still tracked.
+W_BLADE_ROLL = 0.0
 SWITCH_WINDOW_S = 3.0
 
 
 @dataclass
 class RetargetResult:
     """``qpos`` ``(N, nq)`` and ``qvel`` ``(N, nv)`` (finite differences at ``fps``); ``err_pos``
-    ``(N, 3)`` metres and ``err_rot`` ``(N, 3)`` radians: remaining error of head, left, right."""
+    ``(N, 3)`` metres and ``err_rot`` ``(N, 3)`` radians: remaining error of head, left, right
+    (for the sabers, of the rotation the IK tracks: see :func:`tracked_rotation_error`)."""
 
     qpos: np.ndarray
     qvel: np.ndarray
@@ -59,6 +67,22 @@ def rotation_error(r_target: np.ndarray, r_cur: np.ndarray) -> np.ndarray:
     v = np.empty(3)
     mujoco.mju_quat2Vel(v, q, 1.0)
     return v
+
+
+def blade_roll_projection(r_saber: np.ndarray) -> np.ndarray:
+    """``(3, 3)`` weighting of a saber site's world-frame rotation residual (and its Jacobian rows):
+    the component about the blade (the site's x axis, column 0 of ``r_saber``) scaled by
+    ``W_BLADE_ROLL``, the rest kept."""
+    b = r_saber[:, 0]
+    return np.eye(3) - (1.0 - W_BLADE_ROLL) * np.outer(b, b)
+
+
+def tracked_rotation_error(point: int, r_target: np.ndarray, r_cur: np.ndarray) -> float:
+    """Angle (rad) of the rotation residual the IK minimises for tracked point ``point`` (0 head,
+    1 left saber, 2 right saber): the whole rotation for the head, for a saber without the part
+    about its blade that ``W_BLADE_ROLL`` discounts."""
+    e = rotation_error(r_target, r_cur)
+    return float(np.linalg.norm(blade_roll_projection(r_cur) @ e if point > 0 else e))
 
 
 def _heading(r_head: np.ndarray) -> np.ndarray:
@@ -116,9 +140,10 @@ class Retargeter:
             rows, errs = [], []
             for k, sid in enumerate(self.ids["track_sites"]):
                 mujoco.mj_jacSite(m, d, jacp, jacr, sid)
-                rows += [W_TRACK_POS * jacp.copy(), W_TRACK_ROT * jacr.copy()]
-                errs += [W_TRACK_POS * (pos[k] - d.site_xpos[sid]),
-                         W_TRACK_ROT * rotation_error(rot[k], d.site_xmat[sid].reshape(3, 3))]
+                r_cur = d.site_xmat[sid].reshape(3, 3)
+                proj = blade_roll_projection(r_cur) if k > 0 else np.eye(3)
+                rows += [W_TRACK_POS * jacp.copy(), W_TRACK_ROT * (proj @ jacr)]
+                errs += [W_TRACK_POS * (pos[k] - d.site_xpos[sid]), W_TRACK_ROT * (proj @ rotation_error(rot[k], r_cur))]
             mujoco.mj_jacBody(m, d, jacp, jacr, self._pelvis)
             e = pelvis_t - d.xpos[self._pelvis]
             rows += [W_PELVIS_XY * jacp[:2].copy(), W_PELVIS_Z * jacp[2:3].copy()]
@@ -205,7 +230,7 @@ class Retargeter:
                 best_k, best_jump = k, jump
         for k in range(best_k, i):
             qpos[k], err_p[k], sr = back[k]
-            err_r[k] = [np.linalg.norm(rotation_error(rot[k, j], sr[j])) for j in range(3)]
+            err_r[k] = [tracked_rotation_error(j, rot[k, j], sr[j]) for j in range(3)]
 
     def site_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tracked-site positions ``(3, 3)`` and rotation matrices ``(3, 3, 3)`` of pose ``q``."""
@@ -249,7 +274,7 @@ class Retargeter:
                     if i > 0 and switch_frames > 0:
                         self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
             qpos[i] = q
-            err_r[i] = [np.linalg.norm(rotation_error(rot[i, k], sr[k])) for k in range(3)]
+            err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
             mujoco.mj_differentiatePos(self.model, qvel[i], 1.0 / motion.fps, qpos[i - 1], qpos[i])

@@ -81,3 +81,33 @@ def test_branch_switch_moved_to_the_closest_frame():
     for f in range(0, len(motion), 7):
         sp, _ = rt.site_poses(moved.qpos[f])
         np.testing.assert_allclose(np.linalg.norm(sp - motion.pos[f], axis=-1), moved.err_pos[f], atol=1e-9)
+
+
+def test_saber_roll_about_the_blade_is_left_to_the_ik(monkeypatch):
+    """The game sees a blade as a segment, so the IK tracks where the blade points, not its roll:
+    controllers turned about their blades give the same hands and blades (and the followed roll
+    comes back with ``W_BLADE_ROLL = 1``)."""
+    import robosaber.tracker.retarget as R
+    from robosaber.motion.types import matrix_to_quat, quat_to_matrix
+
+    motion = resample(swing_motion(1.5, seed=4), 30.0)
+    rm = quat_to_matrix(motion.quat)
+    c, s = np.cos(1.0), np.sin(1.0)
+    roll = np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])  # 1 rad about the site's x (blade)
+    rm[:, 1:] = rm[:, 1:] @ roll
+    rolled = Motion3p(pos=motion.pos, quat=matrix_to_quat(rm), t0=motion.t0, fps=motion.fps)
+    rt = Retargeter()
+    a, b = rt.solve(motion), rt.solve(rolled)
+    assert np.mean(b.err_pos) < 0.01 and np.max(b.err_rot[1:, 1:]) < 0.15
+    for f in range(0, len(motion), 5):
+        pa, ma = rt.site_poses(a.qpos[f])
+        pb, mb = rt.site_poses(b.qpos[f])
+        np.testing.assert_allclose(pa, pb, atol=0.02)
+        for k in (1, 2):  # the blades point the same way
+            assert np.dot(ma[k][:, 0], mb[k][:, 0]) > np.cos(0.1)
+    monkeypatch.setattr(R, "W_BLADE_ROLL", 1.0)
+    followed, unrolled = Retargeter().solve(rolled), Retargeter().solve(motion)
+    _, sm = rt.site_poses(followed.qpos[len(motion) // 2])
+    _, sa = rt.site_poses(unrolled.qpos[len(motion) // 2])
+    # the roll followed: the thumb axis turned about the blade by about the 1 rad asked for
+    assert np.dot(sm[1][:, 2], sa[1][:, 2]) < np.cos(0.5)
