@@ -67,7 +67,12 @@ def build_agents(cfg: PopulationConfig) -> tuple[list[Agent], list[str]]:
             definition: dict[str, Any] = {"motion": motion, "lookahead_s": la, "physics": physics,
                                           "hand_mass_scale": hand_mass, "scoring": ["torchsaber", "game"]}
             if physics:
-                definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion"}
+                from robosaber.tracker.retarget import REFERENCE_VERSION
+
+                definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion",
+                                         "reference": REFERENCE_VERSION}
+                if cfg.tracker_arm_ik:  # absent when off, so the default agents keep their ids
+                    definition["tracker"]["arm_ik"] = True
                 version += f"+tracker:{pol_version}"
             text = json.dumps(definition, sort_keys=True)
             if gen is not None:

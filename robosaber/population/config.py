@@ -44,6 +44,10 @@ class PopulationConfig(BaseModel):
     generator_model: str | None = None
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
+    #: Physics agents re-solve their arms' PD targets on the simulated body at every control step
+    #: (``robosaber.tracker.env.with_online_arm_ik``; closer hands, see the tracker's model card).
+    #: Part of the agent's identity: the agent ids change with it.
+    tracker_arm_ik: bool = False
     #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
     #: eq. 8 reward (the paper's loop, as ``robosaber play``) or the cheaper proximity scorer.
     n_candidates: int = 64

@@ -22,6 +22,11 @@ from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
 
+#: Version of the reference this module makes from a 3p motion; physics agents carry it in their
+#: definition (``robosaber.population.agents``), so a changed reference is a new agent whose old
+#: results an incremental run does not reuse. 2: branch switches moved, saber roll left to the IK.
+REFERENCE_VERSION = 2
+
 #: Weights of the IK residuals (position rows are metres, rotation rows radians).
 W_TRACK_POS = 1.0
 W_TRACK_ROT = 0.3

@@ -83,3 +83,19 @@ def test_batch_order_puts_hand_mass_variants_of_one_motion_together():
         assert light.definition["lookahead_s"] == heavy.definition["lookahead_s"]
         assert light.definition["motion"] == heavy.definition["motion"]
         assert (light.definition["hand_mass_scale"], heavy.definition["hand_mass_scale"]) == (1.0, 20.0)
+
+
+def test_online_arm_ik_and_the_reference_version_are_part_of_a_physics_agent():
+    """Physics agents with online arm IK are other agents (other ids), and the IK reference's version
+    is in every physics definition, so a changed reference never reuses old results."""
+    from robosaber.tracker.retarget import REFERENCE_VERSION
+
+    cfg = PopulationConfig(variants=["kinematic", "physics"], lookaheads=[1.0], generator_model=None)
+    plain, skipped = build_agents(cfg)
+    if skipped:
+        pytest.skip(skipped[0])
+    ik, _ = build_agents(cfg.model_copy(update={"tracker_arm_ik": True}))
+    assert plain[0].agent_id == ik[0].agent_id  # kinematic: unchanged
+    assert plain[1].agent_id != ik[1].agent_id
+    assert ik[1].definition["tracker"]["arm_ik"] is True and "arm_ik" not in plain[1].definition["tracker"]
+    assert json.loads(plain[1].definition_json)["tracker"]["reference"] == REFERENCE_VERSION

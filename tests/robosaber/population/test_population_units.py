@@ -44,6 +44,31 @@ def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
 
 
 @needs_policy
+def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
+    """``tracker_arm_ik`` agents are tracked in their own group with the online arm IK on top of the
+    policy's saved environment; the plain agents of the same batch without it."""
+    import robosaber.tracker.track as T
+    from robosaber.players.maps import alternating_map
+
+    seen = []
+    real_track = T.track
+
+    def spy(motions, body_params=None, policy=None, backend="mujoco", device="cpu", sim=None, reset_dist_m=0.5, env=None):
+        seen.append(None if env is None else env.arm_ik_iters)
+        return real_track(motions, body_params, policy, backend, device, sim, reset_dist_m, env)
+
+    monkeypatch.setattr(T, "track", spy)
+    cfg = PopulationConfig(variants=["physics"], lookaheads=[1.0], generator_model=None)
+    plain = build_agents(cfg)[0][0]
+    ik = build_agents(cfg.model_copy(update={"tracker_arm_ik": True}))[0][0]
+    diff = alternating_map(1.0, 2.0, seed=0)
+    motion, _ = kinematic_motion(plain.definition, diff, 0, "cpu")
+    got = track_motions([plain.definition, ik.definition], [motion, motion], "cpu")
+    assert sorted(seen, key=lambda x: x or 0) == [None, 3]
+    assert all(g.unstable == 0 and g.mean_hand_error_m < 0.3 for g in got)
+
+
+@needs_policy
 def test_batched_units_match_single_units_and_isolate_errors(tmp_path):
     """play_units tracks a batch's physics units together; each result equals the unit played alone
     (C MuJoCo worlds are independent), and a bad unit only fails itself."""
