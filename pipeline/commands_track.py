@@ -49,7 +49,7 @@ def track(
     out_file: Optional[Path] = typer.Option(None, "--out", help="write the physical 3p motion as XROR"),
     video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.mp4 or .gif)"),
     video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
-    arm_ik: bool = typer.Option(False, "--arm-ik", help="re-solve the arms' PD targets on the simulated body each step (closer hands, more resets; see the tracker's model card)"),
+    arm_ik: bool = typer.Option(True, "--arm-ik/--no-arm-ik", help="re-solve the arms' PD targets on the simulated body each step (closer hands; see the tracker's model card)"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
     from robosaber.errors import InputError

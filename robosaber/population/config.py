@@ -45,9 +45,10 @@ class PopulationConfig(BaseModel):
     #: Physics tracking policy (``policy.pt``), relative to the project root; used when it exists.
     tracker_policy: str | None = "models/tracker/policy.pt"
     #: Physics agents re-solve their arms' PD targets on the simulated body at every control step
-    #: (``robosaber.tracker.env.with_online_arm_ik``; closer hands, see the tracker's model card).
-    #: Part of the agent's identity: the agent ids change with it.
-    tracker_arm_ik: bool = False
+    #: (``robosaber.tracker.env.with_online_arm_ik``): on real maps their hands were 0.05-0.08 m off
+    #: the kinematic play against 0.10-0.12 m without, and they scored higher (the tracker's model
+    #: card). Part of the agent's identity: the agent ids change with it.
+    tracker_arm_ik: bool = True
     #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
     #: eq. 8 reward (the paper's loop, as ``robosaber play``) or the cheaper proximity scorer.
     n_candidates: int = 64

@@ -91,10 +91,11 @@ def test_online_arm_ik_and_the_reference_version_are_part_of_a_physics_agent():
     from robosaber.tracker.retarget import REFERENCE_VERSION
 
     cfg = PopulationConfig(variants=["kinematic", "physics"], lookaheads=[1.0], generator_model=None)
-    plain, skipped = build_agents(cfg)
+    assert cfg.tracker_arm_ik  # the default
+    ik, skipped = build_agents(cfg)
     if skipped:
         pytest.skip(skipped[0])
-    ik, _ = build_agents(cfg.model_copy(update={"tracker_arm_ik": True}))
+    plain, _ = build_agents(cfg.model_copy(update={"tracker_arm_ik": False}))
     assert plain[0].agent_id == ik[0].agent_id  # kinematic: unchanged
     assert plain[1].agent_id != ik[1].agent_id
     assert ik[1].definition["tracker"]["arm_ik"] is True and "arm_ik" not in plain[1].definition["tracker"]

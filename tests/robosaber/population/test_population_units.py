@@ -59,8 +59,8 @@ def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
 
     monkeypatch.setattr(T, "track", spy)
     cfg = PopulationConfig(variants=["physics"], lookaheads=[1.0], generator_model=None)
-    plain = build_agents(cfg)[0][0]
-    ik = build_agents(cfg.model_copy(update={"tracker_arm_ik": True}))[0][0]
+    plain = build_agents(cfg.model_copy(update={"tracker_arm_ik": False}))[0][0]
+    ik = build_agents(cfg)[0][0]
     diff = alternating_map(1.0, 2.0, seed=0)
     motion, _ = kinematic_motion(plain.definition, diff, 0, "cpu")
     got = track_motions([plain.definition, ik.definition], [motion, motion], "cpu")
