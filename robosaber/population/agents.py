@@ -71,7 +71,7 @@ def build_agents(cfg: PopulationConfig) -> tuple[list[Agent], list[str]]:
 
                 definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion",
                                          "reference": REFERENCE_VERSION}
-                if cfg.tracker_arm_ik:  # absent when off, so the default agents keep their ids
+                if cfg.tracker_arm_ik:  # recorded only when on
                     definition["tracker"]["arm_ik"] = True
                 version += f"+tracker:{pol_version}"
             text = json.dumps(definition, sort_keys=True)

@@ -43,13 +43,13 @@ RESTART_ERR_M = 0.05
 #: another IK branch: the new branch is continued backward over up to ``SWITCH_WINDOW_S`` seconds
 #: and the switch moved to the frame where the two branches are closest (see ``_move_switch``).
 SWITCH_JUMP_RAD = 0.5
+SWITCH_WINDOW_S = 3.0
 #: Weight of a saber's roll about its own blade relative to the rest of its rotation error. The
 #: game sees the blade as a segment: its roll changes no cut, but a scripted player's roll is not a
 #: wrist's (followed, the IK held the hand hinges at their +-30 degree limits in 60 % of the frames of
 #: an Expert+ play and its solution jumped between wrist configurations, 939 times by more than
 #: 0.5 rad in 5164 frames). 0: the IK picks the roll, the blade's direction is still tracked.
 W_BLADE_ROLL = 0.0
-SWITCH_WINDOW_S = 3.0
 
 
 @dataclass
@@ -210,9 +210,9 @@ class Retargeter:
 
         Why: a restart lands on another IK branch (a three-hinge shoulder or wrist wound the other
         way), and the PD targets then jump by up to 3.4 rad in one control frame; the arm swings
-        through at 100 rad/s and its momentum throws the simulated body (on a fast real Expert+
-        replay, the policy tracking such a reference fell 28 times in 12 minutes with resets only
-        on falls). The new branch usually also fits the frames before ``i``: it is solved backward,
+        through at 100 rad/s and its momentum throws the simulated body (on three held-out real
+        replays, 12 minutes, the policy tracking such a reference fell 28 times with resets only on
+        falls). The new branch usually also fits the frames before ``i``: it is solved backward,
         warm-started frame to frame, while it stays within ``RESTART_ERR_M``, over at most
         ``window`` frames, and frames ``k..i-1`` take it, where ``k`` minimises the largest hinge
         change between frame ``k - 1`` (old branch) and ``k`` (new branch). ``qpos``, ``err_p`` and
