@@ -78,16 +78,8 @@ def track(
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = backend_for(device)
     try:  # a --model file that is not weights only is refused here, before any tracking
-        env, acting = None, policy
-        if arm_ik:
-            from robosaber.tracker.env import EnvConfig, with_online_arm_ik
-            from robosaber.tracker.policy import ActorCritic
-
-            # loaded here once for its environment, and tracked with as loaded (not read again)
-            acting = ActorCritic.load(policy, device=device).eval() if policy else None
-            env = with_online_arm_ik((acting.env_cfg if acting is not None else None) or EnvConfig())
-        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=acting, backend=backend, device=device,
-                        env=env)
+        res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device,
+                        arm_ik=arm_ik)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2) from None

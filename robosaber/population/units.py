@@ -152,8 +152,6 @@ def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], 
     MuJoCo Warp)."""
     from robosaber.motion.resample import resample_motion
     from robosaber.tracker.backends import backend_for
-    from robosaber.tracker.env import EnvConfig, with_online_arm_ik
-    from robosaber.tracker.policy import ActorCritic
     from robosaber.tracker.track import track
 
     out: list[Tracked | None] = [None] * len(motions)
@@ -161,12 +159,8 @@ def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], 
     for i, d in enumerate(definitions):
         by_policy.setdefault((d["tracker"]["path"], bool(d["tracker"].get("arm_ik", False))), []).append(i)
     for (policy, arm_ik), idx in by_policy.items():
-        acting, env = policy, None
-        if arm_ik:  # loaded once for the environment it was saved with, then online arm IK on top
-            acting = ActorCritic.load(policy, device=device).eval()
-            env = with_online_arm_ik(acting.env_cfg or EnvConfig())
         res = track([motions[i] for i in idx], [body_for(definitions[i], motions[i], height_bin_m) for i in idx],
-                    policy=acting, backend=backend_for(device), device=device, env=env)
+                    policy=policy, backend=backend_for(device), device=device, arm_ik=arm_ik)
         for k, i in enumerate(idx):
             falls_at = res.fall_frames[k] if res.fall_frames is not None else []
             err = res.pos_err[k]

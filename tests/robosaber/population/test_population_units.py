@@ -53,9 +53,10 @@ def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
     seen = []
     real_track = T.track
 
-    def spy(motions, body_params=None, policy=None, backend="mujoco", device="cpu", sim=None, reset_dist_m=0.5, env=None):
-        seen.append(None if env is None else env.arm_ik_iters)
-        return real_track(motions, body_params, policy, backend, device, sim, reset_dist_m, env)
+    def spy(motions, body_params=None, policy=None, backend="mujoco", device="cpu", sim=None, reset_dist_m=0.5, env=None,
+            arm_ik=False):
+        seen.append(arm_ik)
+        return real_track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik)
 
     monkeypatch.setattr(T, "track", spy)
     cfg = PopulationConfig(variants=["physics"], lookaheads=[1.0], generator_model=None)
@@ -64,7 +65,7 @@ def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
     diff = alternating_map(1.0, 2.0, seed=0)
     motion, _ = kinematic_motion(plain.definition, diff, 0, "cpu")
     got = track_motions([plain.definition, ik.definition], [motion, motion], "cpu")
-    assert sorted(seen, key=lambda x: x or 0) == [None, 3]
+    assert sorted(seen) == [False, True]
     assert all(g.unstable == 0 and g.mean_hand_error_m < 0.3 for g in got)
 
 

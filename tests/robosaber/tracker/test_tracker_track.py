@@ -83,3 +83,28 @@ def test_leading_the_reference_by_a_frame_cuts_the_lag_of_fast_swings():
     lag = [evaluate(track(ms, policy=None, env=EnvConfig(ref_lead_frames=k))) for k in (0, 1)]
     hands = [(m.pos_mean_m["left"] + m.pos_mean_m["right"]) / 2 for m in lag]
     assert hands[1] < 0.9 * hands[0]
+
+
+def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
+    """``track(..., arm_ik=True)`` runs the environment saved with the policy with the online arm IK
+    on top (``with_online_arm_ik``), whatever else it holds; without it, that environment as is."""
+    import robosaber.tracker.track as T
+    from robosaber.tracker.env import EnvConfig, with_online_arm_ik
+    from robosaber.tracker.policy import IKBaseline
+
+    seen = []
+    real_env = T.TrackingEnv
+
+    def spy(*args, cfg=None, **kw):
+        seen.append(cfg)
+        return real_env(*args, cfg=cfg, **kw)
+
+    monkeypatch.setattr(T, "TrackingEnv", spy)
+    pol = IKBaseline()
+    pol.env_cfg = EnvConfig(ref_lead_frames=1)
+    motion = swing_motion(0.5, seed=2)
+    track(motion, policy=pol)
+    track(motion, policy=pol, arm_ik=True)
+    plain, armed = seen
+    assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1
+    assert armed == with_online_arm_ik(plain) and armed.arm_ik_iters == 3
