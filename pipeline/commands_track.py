@@ -50,6 +50,7 @@ def track(
     video: Optional[Path] = typer.Option(None, "--video", help="write a short rendered clip of the body (.mp4 or .gif)"),
     video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
     arm_ik: bool = typer.Option(True, "--arm-ik/--no-arm-ik", help="re-solve the arms' PD targets on the simulated body each step (closer hands; see the tracker's model card)"),
+    balance: bool = typer.Option(True, "--balance/--no-balance", help="ankle and hip feedback on the centre of mass (fewer falls; see the tracker's model card)"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
     from robosaber.errors import InputError
@@ -79,7 +80,7 @@ def track(
     backend = backend_for(device)
     try:  # a --model file that is not weights only is refused here, before any tracking
         res = run_track(motion, BodyParams(hand_mass_scale=hand_mass_scale), policy=policy, backend=backend, device=device,
-                        arm_ik=arm_ik)
+                        arm_ik=arm_ik, balance=balance)
     except InputError as exc:
         console.print(f"[red]error:[/red] {esc(exc)}")
         raise typer.Exit(2) from None
@@ -90,6 +91,7 @@ def track(
         "recording": recording,
         "policy": str(policy) if policy else "ik_baseline",
         "arm_ik": arm_ik,
+        "balance": balance,
         "hand_mass_scale": hand_mass_scale,
         "backend": backend,
         "seconds": len(pe) / res.fps,

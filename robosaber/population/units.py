@@ -148,19 +148,20 @@ class Tracked:
 def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], device: str,
                   height_bin_m: float | None = None) -> list[Tracked]:
     """The motions as the physics policy tracks them (:class:`Tracked`, in input order). Units
-    sharing a policy and its online-arm-IK setting are tracked in one ``track`` call (one batch of worlds per body geometry on
+    sharing a policy and its online-arm-IK and balance settings are tracked in one ``track`` call (one batch of worlds per body geometry on
     MuJoCo Warp)."""
     from robosaber.motion.resample import resample_motion
     from robosaber.tracker.backends import backend_for
     from robosaber.tracker.track import track
 
     out: list[Tracked | None] = [None] * len(motions)
-    by_policy: dict[tuple[str, bool], list[int]] = {}
+    by_policy: dict[tuple[str, bool, bool], list[int]] = {}
     for i, d in enumerate(definitions):
-        by_policy.setdefault((d["tracker"]["path"], bool(d["tracker"].get("arm_ik", False))), []).append(i)
-    for (policy, arm_ik), idx in by_policy.items():
+        t = d["tracker"]
+        by_policy.setdefault((t["path"], bool(t.get("arm_ik", False)), bool(t.get("balance", False))), []).append(i)
+    for (policy, arm_ik, balance), idx in by_policy.items():
         res = track([motions[i] for i in idx], [body_for(definitions[i], motions[i], height_bin_m) for i in idx],
-                    policy=policy, backend=backend_for(device), device=device, arm_ik=arm_ik)
+                    policy=policy, backend=backend_for(device), device=device, arm_ik=arm_ik, balance=balance)
         for k, i in enumerate(idx):
             falls_at = res.fall_frames[k] if res.fall_frames is not None else []
             err = res.pos_err[k]

@@ -39,6 +39,7 @@ import torch
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
+from robosaber.tracker.balance import BalanceFeedback
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
 from robosaber.tracker.online_ik import OnlineArmIK, arm_targets
 from robosaber.tracker.retarget import reference_poses, resample
@@ -92,6 +93,13 @@ class EnvConfig:
     #: the trunk and legs only (the shipped policy: hands 4.7 / 5.2 cm on 6 real chunks, against
     #: 5.9 / 6.1 cm with it on).
     arm_ik_residual: bool = True
+    #: Balance feedback (``robosaber.tracker.balance``): rad of ankle PD target per metre of the
+    #: centre of mass's departure from above the feet; 0 = off (the policies were trained without).
+    balance_gain: float = 0.0
+    #: With ``balance_gain``: seconds of the centre of mass's velocity added to its position.
+    balance_lead_s: float = 0.3
+    #: With ``balance_gain``: largest offset (rad) per hinge.
+    balance_max_rad: float = 0.3
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -103,6 +111,12 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
     arm joints within 0.3 rad of the reference, the policy's residual on the trunk and legs only (it
     was trained without it)."""
     return replace(cfg, arm_ik_iters=3, arm_ik_predict_s=0.0667, arm_ik_max_dev_rad=0.3, arm_ik_residual=False)
+
+
+def with_balance(cfg: EnvConfig) -> EnvConfig:
+    """``cfg`` with the balance feedback as measured in models/tracker/MODEL_CARD.md: 1 rad per
+    metre, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad."""
+    return replace(cfg, balance_gain=1.0, balance_lead_s=0.3, balance_max_rad=0.3)
 
 
 def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:
@@ -347,6 +361,9 @@ class TrackingEnv:
                         if self.cfg.arm_ik_iters > 0 else None)
         self._arm_ik_ctrl = (torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
                              if self._arm_ik is not None else None)
+        self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
+                                         self.cfg.balance_max_rad, self.sim.control_hz, self.device)
+                         if self.cfg.balance_gain > 0 else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld
         z = lambda *s, dt=torch.float32: torch.zeros(*s, device=self.device, dtype=dt)  # noqa: E731
@@ -383,6 +400,8 @@ class TrackingEnv:
         self._prev_xmat[worlds] = st["xmat"][worlds].float()
         self._prev_spos[worlds] = st["site_pos"][worlds].float()
         self._prev_smat[worlds] = st["site_mat"][worlds].float()
+        if self._balance is not None:
+            self._balance.reset(worlds, st["xpos"].float(), st["xmat"].float())
 
     def _reset_random(self, worlds: torch.Tensor) -> None:
         n = len(worlds)
@@ -450,8 +469,11 @@ class TrackingEnv:
             if not self.cfg.arm_ik_residual:
                 a = a.clone()
                 a[:, self._arm_ik_ctrl] = 0.0
-        ctrl = torch.clamp(ref + self.cfg.action_scale * a, self._lo, self._hi)
+        ctrl = ref + self.cfg.action_scale * a
         st = self.backend.state()
+        if self._balance is not None:
+            ctrl = ctrl + self._balance.offsets(st["xpos"].float(), st["xmat"].float())
+        ctrl = torch.clamp(ctrl, self._lo, self._hi)
         prev = (st["xpos"].float().clone(), st["xmat"].float().clone(),
                 st["site_pos"].float().clone(), st["site_mat"].float().clone())
         self.backend.step(ctrl)

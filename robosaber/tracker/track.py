@@ -17,7 +17,7 @@ import torch
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, matrix_to_quat
 from robosaber.tracker.body import BodyParams, SimConfig
-from robosaber.tracker.env import EnvConfig, TrackingEnv, with_online_arm_ik
+from robosaber.tracker.env import EnvConfig, TrackingEnv, with_balance, with_online_arm_ik
 from robosaber.tracker.policy import ActorCritic, IKBaseline
 
 
@@ -69,7 +69,7 @@ def _load_policy(policy, device):
 def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
           device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5,
-          env: EnvConfig | None = None, arm_ik: bool = False) -> TrackResult:
+          env: EnvConfig | None = None, arm_ik: bool = False, balance: bool = False) -> TrackResult:
     """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
     with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
@@ -77,13 +77,14 @@ def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_p
     the environment settings (default: those saved with the policy, else ``EnvConfig()``); the
     reset distance and episode length are always ``reset_dist_m`` and unbounded. ``arm_ik``: online
     arm IK on top of those settings (:func:`robosaber.tracker.env.with_online_arm_ik`; the default
-    of ``robosaber track`` and of the playtest's physics agents)."""
+    of ``robosaber track`` and of the playtest's physics agents). ``balance``: the ankle/hip balance
+    feedback on top of them (:func:`robosaber.tracker.env.with_balance`; also their default)."""
     # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
     # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
     from robosaber.run_support import torch_threads
 
     with torch_threads(1 if device == "cpu" else None):
-        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik)
+        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik, balance)
 
 
 def _as_motions(motions) -> list[Motion3p]:
@@ -99,7 +100,8 @@ def _as_motions(motions) -> list[Motion3p]:
     return list(motions)
 
 
-def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None, arm_ik=False) -> TrackResult:
+def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None, arm_ik=False,
+           balance=False) -> TrackResult:
     ms = _as_motions(motions)
     if not ms:
         raise InputError("track", "no motions given")
@@ -109,6 +111,8 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env
     base = env_cfg or getattr(pol, "env_cfg", None) or EnvConfig()
     if arm_ik:
         base = with_online_arm_ik(base)
+    if balance:
+        base = with_balance(base)
     run_cfg = replace(base, term_dist_m=reset_dist_m, max_episode_steps=10 ** 9)
     groups: dict = {}
     for i, p in enumerate(params):

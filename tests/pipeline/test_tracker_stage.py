@@ -125,11 +125,15 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
     res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json")
     assert res.exit_code == 0, res.output
     got = json.loads(res.output.strip().splitlines()[-1])
-    assert got["recording"] == rid and got["arm_ik"] is True  # the default
+    assert got["recording"] == rid and got["arm_ik"] is True and got["balance"] is True  # the defaults
     res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json", "--no-arm-ik")
     assert res.exit_code == 0, res.output
     plain = json.loads(res.output.strip().splitlines()[-1])
     assert plain["arm_ik"] is False and plain["mean_hand_error_m"] != got["mean_hand_error_m"]
+    res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json", "--no-balance")
+    assert res.exit_code == 0, res.output
+    unbalanced = json.loads(res.output.strip().splitlines()[-1])
+    assert unbalanced["balance"] is False and unbalanced["mean_head_error_m"] != got["mean_head_error_m"]
     res = runner.invoke(app, ["--lake", str(lake), "track", "no-such-recording"])
     assert res.exit_code == 2 and "no-such-recording" in res.output
 

@@ -44,9 +44,10 @@ def test_physics_unit_tracks_the_motion_with_the_shipped_policy():
 
 
 @needs_policy
-def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
-    """``tracker_arm_ik`` agents are tracked in their own group with the online arm IK on top of the
-    policy's saved environment; the plain agents of the same batch without it."""
+def test_arm_ik_and_balance_agents_track_with_them(monkeypatch):
+    """``tracker_arm_ik`` and ``tracker_balance`` agents are tracked in their own group with the
+    online arm IK and the balance feedback on top of the policy's saved environment; the plain
+    agents of the same batch without them."""
     import robosaber.tracker.track as T
     from robosaber.players.maps import alternating_map
 
@@ -54,18 +55,18 @@ def test_arm_ik_agents_track_with_the_online_arm_ik(monkeypatch):
     real_track = T.track
 
     def spy(motions, body_params=None, policy=None, backend="mujoco", device="cpu", sim=None, reset_dist_m=0.5, env=None,
-            arm_ik=False):
-        seen.append(arm_ik)
-        return real_track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik)
+            arm_ik=False, balance=False):
+        seen.append((arm_ik, balance))
+        return real_track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik, balance)
 
     monkeypatch.setattr(T, "track", spy)
     cfg = PopulationConfig(variants=["physics"], lookaheads=[1.0], generator_model=None)
-    plain = build_agents(cfg.model_copy(update={"tracker_arm_ik": False}))[0][0]
+    plain = build_agents(cfg.model_copy(update={"tracker_arm_ik": False, "tracker_balance": False}))[0][0]
     ik = build_agents(cfg)[0][0]
     diff = alternating_map(1.0, 2.0, seed=0)
     motion, _ = kinematic_motion(plain.definition, diff, 0, "cpu")
     got = track_motions([plain.definition, ik.definition], [motion, motion], "cpu")
-    assert sorted(seen) == [False, True]
+    assert sorted(seen) == [(False, False), (True, True)]
     assert all(g.unstable == 0 and g.mean_hand_error_m < 0.3 for g in got)
 
 

@@ -89,7 +89,7 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     """``track(..., arm_ik=True)`` runs the environment saved with the policy with the online arm IK
     on top (``with_online_arm_ik``), whatever else it holds; without it, that environment as is."""
     import robosaber.tracker.track as T
-    from robosaber.tracker.env import EnvConfig, with_online_arm_ik
+    from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
     from robosaber.tracker.policy import IKBaseline
 
     seen = []
@@ -105,6 +105,8 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     motion = swing_motion(0.5, seed=2)
     track(motion, policy=pol)
     track(motion, policy=pol, arm_ik=True)
-    plain, armed = seen
-    assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1
+    track(motion, policy=pol, arm_ik=True, balance=True)
+    plain, armed, balanced = seen
+    assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1 and plain.balance_gain == 0
     assert armed == with_online_arm_ik(plain) and armed.arm_ik_iters == 3
+    assert balanced == with_balance(armed) and balanced.balance_gain == 1.0

@@ -1,0 +1,98 @@
+"""Balance feedback on the legs' PD targets: an ankle (and hip) strategy under the tracking policy.
+
+Why it exists: the tracking policy keeps its balance through the residuals it learned on the IK
+reference, whose feet slide along with the pelvis; on fast real play the simulated body, whose feet
+stay where friction holds them, drifts until its centre of mass (COM) leaves the feet and it falls
+(the shipped policy: 18 falls in 11.9 minutes of held-out replays with resets only on falls). A
+human standing on the spot answers such a drift with the ankles first. This module does the same
+with joint torques only (no force on the root, nothing that is not physics): each control step the
+PD targets of both ankles' pitch hinges get an offset proportional to how far the COM, extrapolated
+``lead_s`` ahead at its velocity (a capture point), is ahead of or behind the point above the feet
+where the standing pose holds it; the lateral error turns both ankles' roll hinges, and the hips'
+roll hinges the other way, so the legs shift the pelvis sideways as a parallelogram. Offsets are
+clipped to ``max_rad``.
+
+Frames: world, metres, z up; "ahead" is the pelvis heading (its x axis on the floor). No library
+offers a balance controller for a MuJoCo humanoid driven by a learned residual policy, hence this.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import torch
+
+from robosaber.tracker.body import BODY_NAMES
+
+
+def _actuator(m: mujoco.MjModel, name: str) -> int:
+    return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, name)
+
+
+def _body(m: mujoco.MjModel, name: str) -> int:
+    return mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, name)
+
+
+def standing_com_offset(m: mujoco.MjModel) -> float:
+    """Metres the whole-body COM lies ahead of the ankles' midpoint in the model's standing pose."""
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    pelvis = _body(m, "Pelvis")
+    mid = 0.5 * (d.xpos[_body(m, "L_Ankle")] + d.xpos[_body(m, "R_Ankle")])
+    ahead = d.xmat[pelvis].reshape(3, 3)[:, 0]
+    return float((d.subtree_com[pelvis] - mid) @ ahead)
+
+
+class BalanceFeedback:
+    """Per-world ankle/hip offsets ``(W, 69)`` (rad) for the PD targets, from the body state.
+
+    ``models``: one MuJoCo model per world (masses may differ: hand-mass variants), all of the same
+    body layout. ``gain``: rad of ankle target per metre of COM error; ``lead_s``: seconds of COM
+    velocity added to its position; ``max_rad``: largest offset per hinge; ``control_hz``: rate of
+    :meth:`offsets` calls (the COM velocity is a finite difference over one control step)."""
+
+    def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
+                 control_hz: float, device: torch.device):
+        m0 = models[0]
+        bodies = [_body(m0, n) for n in BODY_NAMES]
+        f32 = dict(device=device, dtype=torch.float32)
+        self.mass = torch.tensor(np.stack([m.body_mass[bodies] for m in models]), **f32)
+        self.ipos = torch.tensor(np.stack([m.body_ipos[bodies] for m in models]), **f32)
+        self.rest = torch.tensor([standing_com_offset(m) for m in models], **f32)
+        self.ankles = [BODY_NAMES.index("L_Ankle"), BODY_NAMES.index("R_Ankle")]
+        self.pitch = [_actuator(m0, f"{s}_Ankle_y") for s in ("L", "R")]
+        self.roll = [_actuator(m0, f"{s}_Ankle_x") for s in ("L", "R")]
+        self.hip_roll = [_actuator(m0, f"{s}_Hip_x") for s in ("L", "R")]
+        self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
+        self.dt = 1.0 / float(control_hz)
+        self.nu = m0.nu
+        self.prev_com = torch.zeros(len(models), 3, **f32)
+
+    def com(self, xpos: torch.Tensor, xmat: torch.Tensor) -> torch.Tensor:
+        """Whole-body COM ``(W, 3)`` from body origins ``(W, 24, 3)`` and rotations ``(W, 24, 3, 3)``."""
+        centres = xpos + torch.einsum("wbij,wbj->wbi", xmat, self.ipos)
+        return (self.mass[..., None] * centres).sum(1) / self.mass.sum(1, keepdim=True)
+
+    def reset(self, worlds: torch.Tensor, xpos: torch.Tensor, xmat: torch.Tensor) -> None:
+        """Forget the COM velocity of ``worlds`` (their state was just set)."""
+        self.prev_com[worlds] = self.com(xpos, xmat)[worlds]
+
+    def offsets(self, xpos: torch.Tensor, xmat: torch.Tensor) -> torch.Tensor:
+        """Target offsets ``(W, nu)`` for the current state; call once per control step."""
+        com = self.com(xpos, xmat)
+        vel = (com - self.prev_com) / self.dt
+        self.prev_com = com
+        ahead = xmat[:, 0, :, 0].clone()
+        ahead[:, 2] = 0.0
+        ahead = ahead / ahead.norm(dim=-1, keepdim=True).clamp(min=1e-6)
+        left = torch.stack([-ahead[:, 1], ahead[:, 0], torch.zeros_like(ahead[:, 0])], -1)
+        mid = 0.5 * (xpos[:, self.ankles[0]] + xpos[:, self.ankles[1]])
+        err = com + self.lead_s * vel - mid
+        # +pitch leans the shank back over a planted foot, +roll (hips the other way) moves it left
+        pitch = (self.gain * ((err * ahead).sum(-1) - self.rest)).clamp(-self.max_rad, self.max_rad)
+        roll = (-self.gain * (err * left).sum(-1)).clamp(-self.max_rad, self.max_rad)
+        out = torch.zeros(xpos.shape[0], self.nu, device=xpos.device)
+        out[:, self.pitch] = pitch[:, None]
+        out[:, self.roll] = roll[:, None]
+        out[:, self.hip_roll] = -roll[:, None]
+        return out

@@ -1,0 +1,95 @@
+"""Balance feedback: its centre of mass against MuJoCo's, its rest point, and a push it must catch."""
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from robosaber.tracker.backends import MuJoCoBackend
+from robosaber.tracker.balance import BalanceFeedback, standing_com_offset
+from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
+from robosaber.tracker.env import EnvConfig, TrackingEnv, with_balance
+from robosaber.tracker.motions import swing_motion
+
+CPU = torch.device("cpu")
+
+
+def _state(m: mujoco.MjModel, d: mujoco.MjData):
+    from robosaber.tracker.body import ids
+
+    b = ids(m)["bodies"]
+    return (torch.tensor(d.xpos[b][None], dtype=torch.float32),
+            torch.tensor(d.xmat[b].reshape(1, -1, 3, 3), dtype=torch.float32))
+
+
+def test_centre_of_mass_matches_mujoco_for_a_bent_heavy_handed_body():
+    params = BodyParams(hand_mass_scale=20.0)
+    m = build_model(params.with_(hand_mass_scale=1.0), SimConfig())
+    set_hand_mass_scale(m, params.with_(hand_mass_scale=1.0), 20.0)
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(0)
+    d.qpos[7:] = np.clip(rng.normal(0, 0.4, m.nq - 7), m.jnt_range[1:, 0], m.jnt_range[1:, 1])
+    d.qpos[3:7] = [np.cos(0.4), 0.0, 0.0, np.sin(0.4)]
+    mujoco.mj_forward(m, d)
+    bal = BalanceFeedback([m], 1.0, 0.3, 0.3, 30.0, CPU)
+    com = bal.com(*_state(m, d))[0].numpy()
+    # the obvious sum over MuJoCo's body centres (its subtree_com would keep the unscaled subtree mass)
+    want = (m.body_mass[:, None] * d.xipos).sum(0) / m.body_mass.sum()
+    np.testing.assert_allclose(com, want, atol=1e-5)
+    plain = build_model(BodyParams(), SimConfig())
+    dp = mujoco.MjData(plain)
+    dp.qpos[:] = d.qpos
+    mujoco.mj_forward(plain, dp)
+    np.testing.assert_allclose(BalanceFeedback([plain], 1.0, 0.3, 0.3, 30.0, CPU).com(*_state(plain, dp))[0].numpy(),
+                               dp.subtree_com[1], atol=1e-5)
+
+
+def test_standing_still_needs_no_offset():
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    assert 0.0 < standing_com_offset(m) < 0.08  # the COM rests a few cm ahead of the ankles
+    bal = BalanceFeedback([m], 1.0, 0.3, 0.3, 30.0, CPU)
+    xpos, xmat = _state(m, d)
+    bal.reset(torch.tensor([0]), xpos, xmat)
+    assert bal.offsets(xpos, xmat).abs().max() < 1e-3  # the left and right hips differ by 0.13 kg
+
+
+def _pushed(gain: float, vy: float) -> float:
+    """Lowest head height (m) in 3 s of a standing body PD-held at its rest pose after a sideways
+    shove (the whole body moving at ``vy`` m/s), with the balance feedback at ``gain``."""
+    sim = SimConfig()
+    m = build_model(BodyParams(), sim)
+    be = MuJoCoBackend([m], sim.substeps)
+    q0 = torch.tensor(be.datas[0].qpos.copy())[None]
+    v = torch.zeros(1, m.nv, dtype=torch.float64)
+    v[0, 1] = vy
+    be.set_state(torch.tensor([0]), q0, v)
+    rest = torch.tensor([[q0[0, m.jnt_qposadr[m.actuator_trnid[i, 0]]] for i in range(m.nu)]], dtype=torch.float32)
+    bal = BalanceFeedback([m], gain, 0.3, 0.3, sim.control_hz, CPU)
+    st = be.state()
+    bal.reset(torch.tensor([0]), st["xpos"].float(), st["xmat"].float())
+    low = np.inf
+    for _ in range(90):
+        st = be.state()
+        be.step(rest + bal.offsets(st["xpos"].float(), st["xmat"].float()))
+        low = min(low, float(be.state()["site_pos"][0, 0, 2]))
+    return low
+
+
+@pytest.mark.parametrize("vy", [0.6, -0.6])
+def test_a_sideways_shove_that_topples_the_plain_body_is_caught(vy):
+    assert _pushed(0.0, vy) < 0.5  # on the floor
+    assert _pushed(1.0, vy) > 1.4  # still standing
+
+
+def test_env_applies_it_only_when_configured():
+    motion = swing_motion(0.5, seed=1)
+    assert EnvConfig().balance_gain == 0.0
+    off = TrackingEnv([motion], 1, mode="track")
+    on = TrackingEnv([motion], 1, mode="track", cfg=with_balance(EnvConfig()))
+    assert off._balance is None and on._balance is not None
+    for env in (off, on):
+        for _ in range(5):
+            env.step(torch.zeros(1, 69))
+    assert not torch.allclose(off.backend.state()["qpos"], on.backend.state()["qpos"])
