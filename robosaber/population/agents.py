@@ -73,8 +73,10 @@ def build_agents(cfg: PopulationConfig) -> tuple[list[Agent], list[str]]:
                                          "reference": REFERENCE_VERSION}
                 if cfg.tracker_arm_ik:  # recorded only when on
                     definition["tracker"]["arm_ik"] = True
-                if cfg.tracker_balance:  # recorded only when on
-                    definition["tracker"]["balance"] = True
+                if cfg.tracker_balance:  # recorded only when on, with its settings (they name the agent)
+                    from robosaber.tracker.env import BALANCE_SETTINGS
+
+                    definition["tracker"]["balance"] = dict(BALANCE_SETTINGS)
                 version += f"+tracker:{pol_version}"
             text = json.dumps(definition, sort_keys=True)
             if gen is not None:

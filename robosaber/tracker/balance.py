@@ -8,7 +8,8 @@ human standing on the spot answers such a drift with the ankles first. This modu
 with joint torques only (no force on the root, nothing that is not physics): each control step the
 PD targets of both ankles' pitch hinges get an offset proportional to how far the COM, extrapolated
 ``lead_s`` ahead at its velocity (a capture point), is ahead of or behind the point above the feet
-where the standing pose holds it; the lateral error turns both ankles' roll hinges, and the hips'
+where the standing pose holds it, beyond a dead band (inside it the policy alone balances, as it was
+trained to); the lateral error turns both ankles' roll hinges, and the hips'
 roll hinges the other way, so the legs shift the pelvis sideways as a parallelogram. Offsets are
 clipped to ``max_rad``.
 
@@ -49,10 +50,11 @@ class BalanceFeedback:
     ``models``: one MuJoCo model per world (masses may differ: hand-mass variants), all of the same
     body layout. ``gain``: rad of ankle target per metre of COM error; ``lead_s``: seconds of COM
     velocity added to its position; ``max_rad``: largest offset per hinge; ``control_hz``: rate of
-    :meth:`offsets` calls (the COM velocity is a finite difference over one control step)."""
+    :meth:`offsets` calls (the COM velocity is a finite difference over one control step);
+    ``deadband_m``: COM error (per axis) that gets no offset."""
 
     def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
-                 control_hz: float, device: torch.device):
+                 control_hz: float, device: torch.device, deadband_m: float = 0.0):
         m0 = models[0]
         bodies = [_body(m0, n) for n in BODY_NAMES]
         f32 = dict(device=device, dtype=torch.float32)
@@ -64,6 +66,7 @@ class BalanceFeedback:
         self.roll = [_actuator(m0, f"{s}_Ankle_x") for s in ("L", "R")]
         self.hip_roll = [_actuator(m0, f"{s}_Hip_x") for s in ("L", "R")]
         self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
+        self.deadband_m = float(deadband_m)
         self.dt = 1.0 / float(control_hz)
         self.nu = m0.nu
         self.prev_com = torch.zeros(len(models), 3, **f32)
@@ -77,6 +80,9 @@ class BalanceFeedback:
         """Forget the COM velocity of ``worlds`` (their state was just set)."""
         self.prev_com[worlds] = self.com(xpos, xmat)[worlds]
 
+    def _dead(self, e: torch.Tensor) -> torch.Tensor:
+        return torch.sign(e) * (e.abs() - self.deadband_m).clamp(min=0.0)
+
     def offsets(self, xpos: torch.Tensor, xmat: torch.Tensor) -> torch.Tensor:
         """Target offsets ``(W, nu)`` for the current state; call once per control step."""
         com = self.com(xpos, xmat)
@@ -89,8 +95,9 @@ class BalanceFeedback:
         mid = 0.5 * (xpos[:, self.ankles[0]] + xpos[:, self.ankles[1]])
         err = com + self.lead_s * vel - mid
         # +pitch leans the shank back over a planted foot, +roll (hips the other way) moves it left
-        pitch = (self.gain * ((err * ahead).sum(-1) - self.rest)).clamp(-self.max_rad, self.max_rad)
-        roll = (-self.gain * (err * left).sum(-1)).clamp(-self.max_rad, self.max_rad)
+        fwd, side = self._dead((err * ahead).sum(-1) - self.rest), self._dead((err * left).sum(-1))
+        pitch = (self.gain * fwd).clamp(-self.max_rad, self.max_rad)
+        roll = (-self.gain * side).clamp(-self.max_rad, self.max_rad)
         out = torch.zeros(xpos.shape[0], self.nu, device=xpos.device)
         out[:, self.pitch] = pitch[:, None]
         out[:, self.roll] = roll[:, None]

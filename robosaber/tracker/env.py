@@ -3,7 +3,8 @@
 Each of ``W`` worlds plays a 3p motion resampled to the control rate (30 Hz by default). At control
 frame ``f`` the policy sees its body state and the targets of frame ``f + 1``, outputs 69 actions in
 [-1, 1], and the PD targets become ``q_ref(f + 1 + lead) + action_scale * a`` (clipped to the
-joint ranges; ``lead``: ``EnvConfig.ref_lead_frames``), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
+joint ranges; ``lead``: ``EnvConfig.ref_lead_frames``; with ``balance_gain``, plus the ankle and hip
+offsets of ``robosaber.tracker.balance``), where ``q_ref`` is the IK-retargeted pose of the 3p frame (``robosaber.tracker.retarget``):
 a residual on the kinematic retarget, so a zero action is the no-learning baseline and learning
 starts from a body that already stands and reaches.
 
@@ -100,6 +101,8 @@ class EnvConfig:
     balance_lead_s: float = 0.3
     #: With ``balance_gain``: largest offset (rad) per hinge.
     balance_max_rad: float = 0.3
+    #: With ``balance_gain``: centre-of-mass error (m, per axis) left to the policy alone.
+    balance_deadband_m: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -113,10 +116,14 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
     return replace(cfg, arm_ik_iters=3, arm_ik_predict_s=0.0667, arm_ik_max_dev_rad=0.3, arm_ik_residual=False)
 
 
+#: The balance feedback's settings as measured in models/tracker/MODEL_CARD.md: 2 rad per metre beyond
+#: a 5 cm dead band, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad.
+BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3}
+
+
 def with_balance(cfg: EnvConfig) -> EnvConfig:
-    """``cfg`` with the balance feedback as measured in models/tracker/MODEL_CARD.md: 1 rad per
-    metre, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad."""
-    return replace(cfg, balance_gain=1.0, balance_lead_s=0.3, balance_max_rad=0.3)
+    """``cfg`` with the balance feedback on at :data:`BALANCE_SETTINGS`."""
+    return replace(cfg, **BALANCE_SETTINGS)
 
 
 def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:
@@ -362,7 +369,8 @@ class TrackingEnv:
         self._arm_ik_ctrl = (torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
                              if self._arm_ik is not None else None)
         self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
-                                         self.cfg.balance_max_rad, self.sim.control_hz, self.device)
+                                         self.cfg.balance_max_rad, self.sim.control_hz, self.device,
+                                         self.cfg.balance_deadband_m)
                          if self.cfg.balance_gain > 0 else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld

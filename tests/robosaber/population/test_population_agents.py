@@ -102,5 +102,7 @@ def test_online_arm_ik_and_the_reference_version_are_part_of_a_physics_agent():
     assert cfg.tracker_balance  # the default, also part of the identity
     unbalanced, _ = build_agents(cfg.model_copy(update={"tracker_balance": False}))
     assert unbalanced[1].agent_id not in (ik[1].agent_id, plain[1].agent_id)
-    assert ik[1].definition["tracker"]["balance"] is True and "balance" not in unbalanced[1].definition["tracker"]
+    from robosaber.tracker.env import BALANCE_SETTINGS
+
+    assert ik[1].definition["tracker"]["balance"] == BALANCE_SETTINGS and "balance" not in unbalanced[1].definition["tracker"]
     assert json.loads(plain[1].definition_json)["tracker"]["reference"] == REFERENCE_VERSION

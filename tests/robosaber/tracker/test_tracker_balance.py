@@ -1,5 +1,7 @@
 """Balance feedback: its centre of mass against MuJoCo's, its rest point, and a push it must catch."""
 
+from dataclasses import replace
+
 import mujoco
 import numpy as np
 import pytest
@@ -7,7 +9,7 @@ import torch
 
 from robosaber.tracker.backends import MuJoCoBackend
 from robosaber.tracker.balance import BalanceFeedback, standing_com_offset
-from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
+from robosaber.tracker.body import BODY_NAMES, BodyParams, SimConfig, build_model, set_hand_mass_scale
 from robosaber.tracker.env import EnvConfig, TrackingEnv, with_balance
 from robosaber.tracker.motions import swing_motion
 
@@ -87,9 +89,37 @@ def test_env_applies_it_only_when_configured():
     motion = swing_motion(0.5, seed=1)
     assert EnvConfig().balance_gain == 0.0
     off = TrackingEnv([motion], 1, mode="track")
-    on = TrackingEnv([motion], 1, mode="track", cfg=with_balance(EnvConfig()))
-    assert off._balance is None and on._balance is not None
+    default = TrackingEnv([motion], 1, mode="track", cfg=with_balance(EnvConfig()))
+    assert off._balance is None and (default._balance.gain, default._balance.deadband_m) == (2.0, 0.05)
+    # no dead band, so five steps of a swing already move the body
+    on = TrackingEnv([motion], 1, mode="track", cfg=replace(with_balance(EnvConfig()), balance_deadband_m=0.0))
     for env in (off, on):
         for _ in range(5):
             env.step(torch.zeros(1, 69))
     assert not torch.allclose(off.backend.state()["qpos"], on.backend.state()["qpos"])
+
+
+def test_offsets_follow_the_error_beyond_the_dead_band():
+    """Feet moved back by 5 cm put the COM 5 cm ahead of its rest point (less the 1.6 mm the feet's
+    own mass takes along): the ankles' pitch targets get gain * (that - dead band), the roll targets
+    nothing; moved right, the roll targets (and the hips' the other way) take it; errors inside the
+    dead band get nothing."""
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    xpos, xmat = _state(m, d)
+    bal = BalanceFeedback([m], 2.0, 0.3, 1.0, 30.0, CPU, deadband_m=0.03)
+    ankles = [BODY_NAMES.index("L_Ankle"), BODY_NAMES.index("R_Ankle")]
+    feet = 2 * (1.20 + 0.25) / float(bal.mass.sum())  # ankle and toe bodies move with the ankles
+    for shift, pitch, roll in (((-0.05, 0.0), 0.04, 0.0), ((-0.02, 0.0), 0.0, 0.0), ((0.0, -0.05), 0.0, -0.04)):
+        moved = xpos.clone()
+        for b in ankles + [a + 1 for a in ankles]:  # each toe follows its ankle in BODY_NAMES
+            moved[0, b, 0] += shift[0]
+            moved[0, b, 1] += shift[1]
+        bal.reset(torch.tensor([0]), moved, xmat)  # at rest: no COM velocity
+        off = bal.offsets(moved, xmat)[0]
+        pitch, roll = (pitch - 2.0 * feet * 0.05 if pitch else 0.0), (roll + 2.0 * feet * 0.05 if roll else 0.0)
+        assert off[bal.pitch].tolist() == pytest.approx([pitch] * 2, abs=1e-3)
+        assert off[bal.roll].tolist() == pytest.approx([roll] * 2, abs=1e-3)
+        assert off[bal.hip_roll].tolist() == pytest.approx([-roll] * 2, abs=1e-3)
+        assert int((off != 0).sum()) == (2 if pitch else 0) + (4 if roll else 0)

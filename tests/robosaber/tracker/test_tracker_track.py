@@ -109,4 +109,4 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     plain, armed, balanced = seen
     assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1 and plain.balance_gain == 0
     assert armed == with_online_arm_ik(plain) and armed.arm_ik_iters == 3
-    assert balanced == with_balance(armed) and balanced.balance_gain == 1.0
+    assert balanced == with_balance(armed) and balanced.balance_gain == 2.0 and balanced.balance_deadband_m == 0.05
