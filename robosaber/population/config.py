@@ -50,8 +50,9 @@ class PopulationConfig(BaseModel):
     #: card). Part of the agent's identity: the agent ids change with it.
     tracker_arm_ik: bool = True
     #: Physics agents add ankle and hip feedback on their centre of mass to the PD targets
-    #: (``robosaber.tracker.env.with_balance``): with resets only on falls, 15 falls in 11.9 minutes
-    #: of held-out real replays became 5 (the tracker's model card). Part of the agent's identity.
+    #: (``robosaber.tracker.env.with_balance``): on 11.9 minutes of held-out real replays, resets
+    #: 24 -> 14, and with resets only on falls, falls 18 -> 9 (the tracker's model card). Part of
+    #: the agent's identity, with its settings.
     tracker_balance: bool = True
     #: Candidates per chunk for the generator (paper: 64), and how they are ranked: TorchSaber's
     #: eq. 8 reward (the paper's loop, as ``robosaber play``) or the cheaper proximity scorer.

@@ -133,7 +133,8 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
     res = _invoke("--lake", str(lake), "track", rid, "--seconds", "1", "--json", "--no-balance")
     assert res.exit_code == 0, res.output
     unbalanced = json.loads(res.output.strip().splitlines()[-1])
-    assert unbalanced["balance"] is False and unbalanced["mean_head_error_m"] != got["mean_head_error_m"]
+    # a second of play stays inside the feedback's dead band (its effect: test_tracker_balance.py)
+    assert unbalanced["balance"] is False and unbalanced["falls"] == 0
     res = runner.invoke(app, ["--lake", str(lake), "track", "no-such-recording"])
     assert res.exit_code == 2 and "no-such-recording" in res.output
 
