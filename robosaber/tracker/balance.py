@@ -35,13 +35,18 @@ def _body(m: mujoco.MjModel, name: str) -> int:
 
 
 def standing_com_offset(m: mujoco.MjModel) -> float:
-    """Metres the whole-body COM lies ahead of the ankles' midpoint in the model's standing pose."""
+    """Metres the whole-body COM lies ahead of the ankles' midpoint in the model's standing pose.
+
+    The COM is the mass-weighted mean of the body centres, as :meth:`BalanceFeedback.com` takes
+    it: MuJoCo's ``subtree_com`` divides by ``body_subtreemass``, which a hand-mass rescale
+    (``set_hand_mass_scale``) leaves at the unscaled total."""
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     pelvis = _body(m, "Pelvis")
     mid = 0.5 * (d.xpos[_body(m, "L_Ankle")] + d.xpos[_body(m, "R_Ankle")])
     ahead = d.xmat[pelvis].reshape(3, 3)[:, 0]
-    return float((d.subtree_com[pelvis] - mid) @ ahead)
+    com = (m.body_mass[:, None] * d.xipos).sum(0) / m.body_mass.sum()
+    return float((com - mid) @ ahead)
 
 
 class BalanceFeedback:

@@ -46,8 +46,11 @@ def test_centre_of_mass_matches_mujoco_for_a_bent_heavy_handed_body():
                                dp.subtree_com[1], atol=1e-5)
 
 
-def test_standing_still_needs_no_offset():
-    m = build_model(BodyParams(), SimConfig())
+@pytest.mark.parametrize("hand_mass_scale", [1.0, 20.0])
+def test_standing_still_needs_no_offset(hand_mass_scale):
+    base = BodyParams()
+    m = build_model(base, SimConfig())
+    set_hand_mass_scale(m, base, hand_mass_scale)  # the per-world variant, as the environment makes it
     d = mujoco.MjData(m)
     mujoco.mj_forward(m, d)
     assert 0.0 < standing_com_offset(m) < 0.08  # the COM rests a few cm ahead of the ankles
