@@ -148,8 +148,8 @@ class Tracked:
 def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], device: str,
                   height_bin_m: float | None = None) -> list[Tracked]:
     """The motions as the physics policy tracks them (:class:`Tracked`, in input order). Units
-    sharing a policy and its online-arm-IK and balance settings are tracked in one ``track`` call (one batch of worlds per body geometry on
-    MuJoCo Warp)."""
+    sharing a policy and its online-arm-IK and balance settings are tracked in one ``track`` call
+    (one batch of worlds per body geometry on MuJoCo Warp)."""
     from robosaber.motion.resample import resample_motion
     from robosaber.tracker.backends import backend_for
     from robosaber.tracker.track import track

@@ -23,7 +23,7 @@ import mujoco
 import numpy as np
 import torch
 
-from robosaber.tracker.body import BODY_NAMES
+from robosaber.tracker.body import BODY_NAMES, ids
 
 
 def _actuator(m: mujoco.MjModel, name: str) -> int:
@@ -61,7 +61,7 @@ class BalanceFeedback:
     def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
                  control_hz: float, device: torch.device, deadband_m: float = 0.0):
         m0 = models[0]
-        bodies = [_body(m0, n) for n in BODY_NAMES]
+        bodies = ids(m0)["bodies"]
         f32 = dict(device=device, dtype=torch.float32)
         self.mass = torch.tensor(np.stack([m.body_mass[bodies] for m in models]), **f32)
         self.ipos = torch.tensor(np.stack([m.body_ipos[bodies] for m in models]), **f32)

@@ -479,11 +479,11 @@ class TrackingEnv:
                 a[:, self._arm_ik_ctrl] = 0.0
         ctrl = ref + self.cfg.action_scale * a
         st = self.backend.state()
+        xpos0, xmat0 = st["xpos"].float(), st["xmat"].float()
         if self._balance is not None:
-            ctrl = ctrl + self._balance.offsets(st["xpos"].float(), st["xmat"].float())
+            ctrl = ctrl + self._balance.offsets(xpos0, xmat0)
         ctrl = torch.clamp(ctrl, self._lo, self._hi)
-        prev = (st["xpos"].float().clone(), st["xmat"].float().clone(),
-                st["site_pos"].float().clone(), st["site_mat"].float().clone())
+        prev = (xpos0.clone(), xmat0.clone(), st["site_pos"].float().clone(), st["site_mat"].float().clone())
         self.backend.step(ctrl)
         self._prev_xpos, self._prev_xmat, self._prev_spos, self._prev_smat = prev
         self.frame = torch.where(active, nxt, self.frame)
