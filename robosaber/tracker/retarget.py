@@ -25,7 +25,8 @@ from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
 #: Version of the reference this module makes from a 3p motion; physics agents carry it in their
 #: definition (``robosaber.population.agents``), so a changed reference is a new agent whose old
 #: results an incremental run does not reuse. 2: branch switches moved, saber roll left to the IK.
-REFERENCE_VERSION = 2
+#: 3: hinge jumps that no moved switch softens are blended over 0.2 s (``blend_jumps``).
+REFERENCE_VERSION = 3
 
 #: Weights of the IK residuals (position rows are metres, rotation rows radians).
 W_TRACK_POS = 1.0
@@ -44,6 +45,10 @@ RESTART_ERR_M = 0.05
 #: and the switch moved to the frame where the two branches are closest (see ``_move_switch``).
 SWITCH_JUMP_RAD = 0.5
 SWITCH_WINDOW_S = 3.0
+#: A hinge change larger than this (rad) between two frames that no moved switch avoids is spread
+#: over ``BLEND_S`` seconds around it (see :func:`blend_jumps`).
+BLEND_JUMP_RAD = 1.0
+BLEND_S = 0.2
 #: Weight of a saber's roll about its own blade relative to the rest of its rotation error. The
 #: game sees the blade as a segment: its roll changes no cut, but a scripted player's roll is not a
 #: wrist's (followed, the IK held the hand hinges at their +-30 degree limits in 60 % of the frames of
@@ -246,11 +251,13 @@ class Retargeter:
 
     def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
               q_init: np.ndarray | None = None, restart_iters: int = 40,
-              switch_window_s: float | None = None) -> RetargetResult:
+              switch_window_s: float | None = None, blend_s: float | None = None) -> RetargetResult:
         """Retarget every frame of ``motion`` (warm-started frame to frame; a frame left farther than
         ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations,
         and a restart that jumps to another IK branch has its switch moved back by up to
-        ``switch_window_s`` seconds, default ``SWITCH_WINDOW_S``; 0 keeps the jump where it is)."""
+        ``switch_window_s`` seconds, default ``SWITCH_WINDOW_S``; 0 keeps the jump where it is).
+        Jumps left are spread over ``blend_s`` seconds (:func:`blend_jumps`; default ``BLEND_S``,
+        0 off); the errors returned are those of the blended poses."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")
         if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
@@ -280,12 +287,51 @@ class Retargeter:
                         self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
             qpos[i] = q
             err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
+        for i in blend_jumps(qpos, motion.fps, blend_s=blend_s):
+            sp, sr = self.site_poses(qpos[i])
+            err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
+            err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
             mujoco.mj_differentiatePos(self.model, qvel[i], 1.0 / motion.fps, qpos[i - 1], qpos[i])
         if n > 1:
             qvel[0] = qvel[1]
         return RetargetResult(qpos=qpos, qvel=qvel, err_pos=err_p, err_rot=err_r, fps=motion.fps)
+
+
+def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
+                blend_s: float | None = None) -> list[int]:
+    """Spread the hinge jumps left in a solved sequence ``qpos`` ``(N, nq)`` (in place): where some
+    hinge changes by more than ``jump_rad`` between two frames, the hinges of the ``blend_s``
+    seconds around it go linearly from the pose before the window to the one after it (the root is
+    left as solved); ``blend_s`` 0 changes nothing. Returns the changed frames.
+
+    Why: a branch switch that no moved switch could soften (the new branch fits no earlier frame,
+    e.g. a saber held behind the shoulder) still turned a shoulder by up to 2.2 rad in one control
+    frame on real replays; the simulated arm then swings through at 60 rad/s and its momentum
+    throws the body off its feet. Blended, the reference arm leaves its target for a fraction of a
+    second instead. Defaults: ``BLEND_JUMP_RAD``, ``BLEND_S``."""
+    jump_rad = BLEND_JUMP_RAD if jump_rad is None else jump_rad
+    blend_s = BLEND_S if blend_s is None else blend_s
+    if blend_s <= 0:
+        return []
+    half = max(1, int(round(blend_s * fps / 2)))
+    n = len(qpos)
+    changed: list[int] = []
+    i = 1
+    while i < n:
+        if np.abs(qpos[i, 7:] - qpos[i - 1, 7:]).max() <= jump_rad:
+            i += 1
+            continue
+        a, b = max(0, i - half - 1), min(n - 1, i + half)
+        # a window that would hold another jump grows until both its ends are calm
+        while b < n - 1 and np.abs(qpos[b + 1, 7:] - qpos[b, 7:]).max() > jump_rad:
+            b += 1
+        w = (np.arange(a + 1, b) - a) / (b - a)
+        qpos[a + 1:b, 7:] = (1.0 - w[:, None]) * qpos[a, 7:] + w[:, None] * qpos[b, 7:]
+        changed += list(range(a + 1, b))
+        i = b + 1
+    return changed
 
 
 def resample(motion: Motion3p, hz: float) -> Motion3p:

@@ -69,8 +69,8 @@ def test_branch_switch_moved_to_the_closest_frame():
     from robosaber.tracker.data import player_motions
 
     motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)  # the expert play (restarts)
-    moved = Retargeter().solve(motion)
-    kept = Retargeter().solve(motion, switch_window_s=0.0)
+    moved = Retargeter().solve(motion, blend_s=0.0)
+    kept = Retargeter().solve(motion, switch_window_s=0.0, blend_s=0.0)
     jump = lambda r: np.abs(np.diff(r.qpos[:, 7:], axis=0)).max(axis=1)  # noqa: E731
     assert jump(kept).max() > 1.0  # the restart's branch switch, as it was
     assert jump(moved).max() < jump(kept).max()
@@ -81,6 +81,41 @@ def test_branch_switch_moved_to_the_closest_frame():
     for f in range(0, len(motion), 7):
         sp, _ = rt.site_poses(moved.qpos[f])
         np.testing.assert_allclose(np.linalg.norm(sp - motion.pos[f], axis=-1), moved.err_pos[f], atol=1e-9)
+
+
+def test_blend_jumps_spreads_a_jump_and_leaves_calm_frames():
+    from robosaber.tracker.retarget import blend_jumps
+
+    q = np.zeros((30, 10))
+    q[15:, 8] = 1.6  # one hinge switches branch between frames 14 and 15
+    q[:, 9] = np.linspace(0.0, 0.5, 30)  # a calm hinge
+    before = q.copy()
+    changed = blend_jumps(q, 30.0, jump_rad=1.0, blend_s=0.2)
+    assert changed == [12, 13, 14, 15, 16, 17]  # 3 frames each side of the switch
+    assert np.abs(np.diff(q[:, 7:], axis=0)).max() < 1.6 / 6  # spread over 7 steps
+    np.testing.assert_allclose(q[:, 9], before[:, 9])  # a linear hinge stays as it was
+    np.testing.assert_array_equal(q[:12], before[:12])
+    np.testing.assert_array_equal(q[18:], before[18:])
+    np.testing.assert_array_equal(q[:, :7], before[:, :7])  # the root is never blended
+    assert blend_jumps(q, 30.0, jump_rad=1.0, blend_s=0.2) == []  # nothing left to blend
+    q2 = before.copy()
+    assert blend_jumps(q2, 30.0, jump_rad=1.0, blend_s=0.0) == [] and np.array_equal(q2, before)
+
+
+def test_blended_reference_has_no_branch_jump():
+    """The switches no moved switch softens (the expert play keeps some above 1 rad) are spread out;
+    the targets are still reached outside the short blends, and the errors reported are those of
+    the blended poses."""
+    from robosaber.tracker.data import player_motions
+
+    motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)
+    res = Retargeter().solve(motion)
+    assert np.abs(np.diff(res.qpos[:, 7:], axis=0)).max() <= 1.0
+    assert np.median(res.err_pos) < 0.005 and np.percentile(res.err_pos, 90) < 0.04
+    rt = Retargeter()
+    for f in range(len(motion)):
+        sp, _ = rt.site_poses(res.qpos[f])
+        np.testing.assert_allclose(np.linalg.norm(sp - motion.pos[f], axis=-1), res.err_pos[f], atol=1e-9)
 
 
 def test_saber_roll_about_the_blade_is_left_to_the_ik(monkeypatch):
