@@ -307,9 +307,9 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
     left as solved); ``blend_s`` 0 changes nothing. Returns the changed frames.
 
     Why: a branch switch that no moved switch could soften (the new branch fits no earlier frame,
-    e.g. a saber held behind the shoulder) still turned a shoulder by up to 2.2 rad in one control
-    frame on real replays; the simulated arm then swings through at 60 rad/s and its momentum
-    throws the body off its feet. Blended, the reference arm leaves its target for a fraction of a
+    e.g. a saber held behind the shoulder) still turned an arm hinge by 1.2-2.7 rad in one control
+    frame, dozens of times in three real replays; the simulated arm swings through and its momentum
+    throws the body off (sample1's one reset in its first minute). Blended, the reference arm leaves its target for a fraction of a
     second instead. Defaults: ``BLEND_JUMP_RAD``, ``BLEND_S``."""
     jump_rad = BLEND_JUMP_RAD if jump_rad is None else jump_rad
     blend_s = BLEND_S if blend_s is None else blend_s
