@@ -309,8 +309,9 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
     Why: a branch switch that no moved switch could soften (the new branch fits no earlier frame,
     e.g. a saber held behind the shoulder) still turned an arm hinge by 1.2-2.7 rad in one control
     frame, dozens of times in three real replays; the simulated arm swings through and its momentum
-    throws the body off (sample1's one reset in its first minute). Blended, the reference arm leaves its target for a fraction of a
-    second instead. Defaults: ``BLEND_JUMP_RAD``, ``BLEND_S``."""
+    throws the body off (sample1's one reset in its first minute). Blended, the reference arm
+    leaves its target for a fraction of a second instead. Defaults: ``BLEND_JUMP_RAD``,
+    ``BLEND_S``."""
     jump_rad = BLEND_JUMP_RAD if jump_rad is None else jump_rad
     blend_s = BLEND_S if blend_s is None else blend_s
     if blend_s <= 0:
@@ -324,7 +325,8 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
             i += 1
             continue
         a, b = max(0, i - half - 1), min(n - 1, i + half)
-        # a window that would hold another jump grows until both its ends are calm
+        # a window whose far end sits inside a run of jumps grows to the run's end, so one blend
+        # spans the whole run
         while b < n - 1 and np.abs(qpos[b + 1, 7:] - qpos[b, 7:]).max() > jump_rad:
             b += 1
         w = (np.arange(a + 1, b) - a) / (b - a)
