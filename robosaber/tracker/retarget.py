@@ -288,6 +288,7 @@ class Retargeter:
             qpos[i] = q
             err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
         for i in blend_jumps(qpos, motion.fps, blend_s=blend_s):
+            self._clip(qpos[i])
             sp, sr = self.site_poses(qpos[i])
             err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
             err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
@@ -302,9 +303,10 @@ class Retargeter:
 def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
                 blend_s: float | None = None) -> list[int]:
     """Spread the hinge jumps left in a solved sequence ``qpos`` ``(N, nq)`` (in place): where some
-    hinge changes by more than ``jump_rad`` between two frames, the hinges of the ``blend_s``
-    seconds around it go linearly from the pose before the window to the one after it (the root is
-    left as solved); ``blend_s`` 0 changes nothing. Returns the changed frames.
+    hinge changes by more than ``jump_rad`` between two frames, that change less the motion's own
+    pace is spread evenly over the ``blend_s`` seconds around it (the motion inside the window is
+    kept, the root left as solved); ``blend_s`` 0 changes nothing. Returns the changed frames (the
+    caller clips them to the joint limits).
 
     Why: a branch switch that no moved switch could soften (the new branch fits no earlier frame,
     e.g. a saber held behind the shoulder) still turned an arm hinge by 1.2-2.7 rad in one control
@@ -329,8 +331,16 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
         # spans the whole run
         while b < n - 1 and np.abs(qpos[b + 1, 7:] - qpos[b, 7:]).max() > jump_rad:
             b += 1
+        # the step across the window less the motion's own pace there (the mean step of the
+        # calm frames either side) is the branch offset; it is spread evenly over the window,
+        # the motion inside it kept
+        steps = np.diff(qpos[a:b + 1, 7:], axis=0)
+        calm = np.abs(steps).max(axis=1) <= jump_rad
+        pace = steps[calm].mean(axis=0) if calm.any() else np.zeros(steps.shape[1])
+        offset = steps[~calm].sum(axis=0) - pace * (~calm).sum()
         w = (np.arange(a + 1, b) - a) / (b - a)
-        qpos[a + 1:b, 7:] = (1.0 - w[:, None]) * qpos[a, 7:] + w[:, None] * qpos[b, 7:]
+        jumped = np.cumsum(np.where(calm[:, None], 0.0, steps - pace), axis=0)[:-1]
+        qpos[a + 1:b, 7:] += w[:, None] * offset - jumped
         changed += list(range(a + 1, b))
         i = b + 1
     return changed
