@@ -303,10 +303,11 @@ class Retargeter:
 def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
                 blend_s: float | None = None) -> list[int]:
     """Spread the hinge jumps left in a solved sequence ``qpos`` ``(N, nq)`` (in place): where some
-    hinge changes by more than ``jump_rad`` between two frames, that change less the motion's own
-    pace is spread evenly over the ``blend_s`` seconds around it (the motion inside the window is
-    kept, the root left as solved); ``blend_s`` 0 changes nothing. Returns the changed frames (the
-    caller clips them to the joint limits).
+    hinge changes by more than ``jump_rad`` between two frames, that frame's change of every hinge
+    (a restart re-solves the whole pose) less the hinge's own pace in the window is spread evenly
+    over the ``blend_s`` seconds around it (the motion inside the window is kept, the root left as
+    solved); ``blend_s`` 0 changes nothing. Returns the changed frames (the caller clips them to
+    the joint limits).
 
     Why: a branch switch that no moved switch could soften (the new branch fits no earlier frame,
     e.g. a saber held behind the shoulder) still turned an arm hinge by 1.2-2.7 rad in one control

@@ -102,6 +102,25 @@ def test_blend_jumps_spreads_a_jump_and_leaves_calm_frames():
     assert blend_jumps(q2, 30.0, jump_rad=1.0, blend_s=0.0) == [] and np.array_equal(q2, before)
 
 
+def test_blend_jumps_keeps_the_motion_inside_the_window():
+    from robosaber.tracker.retarget import blend_jumps
+
+    t = np.arange(30)
+    q = np.zeros((30, 10))
+    q[:, 8] = 0.05 * t + np.where(t >= 15, 1.6, 0.0)  # a swinging hinge that switches branch
+    q[:, 9] = 0.3 * np.sin(t / 3.0)  # another hinge, curved, no jump
+    before = q.copy()
+    changed = blend_jumps(q, 30.0, jump_rad=1.0, blend_s=0.2)
+    assert changed == [12, 13, 14, 15, 16, 17]
+    # the other hinges' step at the switch (a restart re-solves the whole pose) is smoothed too,
+    # by no more than their own motion
+    assert np.abs(q[:, 9] - before[:, 9]).max() < 0.01
+    np.testing.assert_allclose(q[[11, 18], 9], before[[11, 18], 9])
+    steps = np.diff(q[11:19, 8])
+    np.testing.assert_allclose(steps, 0.05 + 1.6 / 7)  # its pace kept, the jump spread evenly
+    np.testing.assert_allclose(q[[11, 18], 8], before[[11, 18], 8])
+
+
 def test_blended_reference_has_no_branch_jump():
     """The switches no moved switch softens (the expert play keeps some above 1 rad) are spread out;
     the targets are still reached outside the short blends, and the errors reported are those of
