@@ -338,10 +338,9 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
         steps = np.diff(qpos[a:b + 1, 7:], axis=0)
         calm = np.abs(steps).max(axis=1) <= jump_rad
         pace = steps[calm].mean(axis=0) if calm.any() else np.zeros(steps.shape[1])
-        offset = steps[~calm].sum(axis=0) - pace * (~calm).sum()
+        excess = np.where(calm[:, None], 0.0, steps - pace)
         w = (np.arange(a + 1, b) - a) / (b - a)
-        jumped = np.cumsum(np.where(calm[:, None], 0.0, steps - pace), axis=0)[:-1]
-        qpos[a + 1:b, 7:] += w[:, None] * offset - jumped
+        qpos[a + 1:b, 7:] += w[:, None] * excess.sum(axis=0) - np.cumsum(excess, axis=0)[:-1]
         changed += list(range(a + 1, b))
         i = b + 1
     return changed
