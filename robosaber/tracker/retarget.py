@@ -26,7 +26,8 @@ from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
 #: definition (``robosaber.population.agents``), so a changed reference is a new agent whose old
 #: results an incremental run does not reuse. 2: branch switches moved, saber roll left to the IK.
 #: 3: hinge jumps that no moved switch softens are blended over 0.2 s (``blend_jumps``).
-REFERENCE_VERSION = 3
+#: 4: trunk, leg, neck and head hinges count as jumps from 0.3 rad; blended frames pulled back to the targets.
+REFERENCE_VERSION = 4
 
 #: Weights of the IK residuals (position rows are metres, rotation rows radians).
 W_TRACK_POS = 1.0
@@ -49,6 +50,19 @@ SWITCH_WINDOW_S = 3.0
 #: over ``BLEND_S`` seconds around it (see :func:`blend_jumps`).
 BLEND_JUMP_RAD = 1.0
 BLEND_S = 0.2
+#: The same for the hinges of the trunk, legs, neck and head (the bodies named here): no player bends
+#: the spine or turns the head 0.3 rad in one 30 Hz control frame (9 rad/s), but the IK's restarts did,
+#: 6-24 times in each of three real replays, and most of those frames were followed by a reset within
+#: a second (the trunk's PD torque throws the body; sample1 at 130.6 s: Chest_y 0.95 and Spine_y 0.8
+#: rad in one frame, the head 0.5 m off 0.2 s later). Arm hinges legitimately turn faster.
+TRUNK_JUMP_RAD = 0.3
+TRUNK_BODIES: tuple[str, ...] = ("Torso", "Spine", "Chest", "Neck", "Head", "Hip", "Knee", "Ankle", "Toe")
+#: IK iterations that pull each blended frame back toward its targets. A blend moves the limb between
+#: two IK branches through poses that fit neither: sample1's left hand was 0.6 m off its target half
+#: way through one, and the tracker was reset there. Warm-started from the blended pose, two
+#: iterations find an in-between pose that reaches (frames with a hand > 0.2 m off in sample1's
+#: reference: 24 -> 5); a re-solve that snaps back to a branch (a new jump) is not taken.
+RESOLVE_BLENDED_ITERS = 2
 #: Weight of a saber's roll about its own blade relative to the rest of its rotation error. The
 #: game sees the blade as a segment: its roll changes no cut, but a scripted player's roll is not a
 #: wrist's (followed, the IK held the hand hinges at their +-30 degree limits in 60 % of the frames of
@@ -128,6 +142,7 @@ class Retargeter:
             self._elbows.append((bid(f"{name}_Elbow"), sh + np.array([-0.03, 0.06 * side, -0.24]) * self.params.scale))
         jr = m.jnt_range[1:]
         self._lo, self._hi = jr[:, 0], jr[:, 1]
+        self.jump_rad = jump_thresholds(m)
 
     def _clip(self, q: np.ndarray) -> None:
         q[7:] = np.clip(q[7:], self._lo, self._hi)
@@ -188,6 +203,19 @@ class Retargeter:
             mujoco.mj_integratePos(m, q, dq, 1.0)
             self._clip(q)
         return q
+
+    def _pull_blended(self, qpos: np.ndarray, i: int, pos: np.ndarray, rot: np.ndarray, iters: int) -> None:
+        """Blended frame ``i`` of ``qpos`` re-solved for its targets ``pos``/``rot`` from the blended
+        pose, kept only if it stays within :attr:`jump_rad` of both neighbours (frames are visited
+        in order, so ``i - 1`` is final and ``i + 1`` still blended)."""
+        if iters <= 0 or i == 0:
+            return
+        q = self.solve_frame(pos, rot, qpos[i], iters=iters)
+        if (np.abs(q[7:] - qpos[i - 1, 7:]) > self.jump_rad).any():
+            return
+        if i + 1 < len(qpos) and (np.abs(qpos[i + 1, 7:] - q[7:]) > self.jump_rad).any():
+            return
+        qpos[i] = q
 
     @property
     def _foot_z(self) -> float:
@@ -251,13 +279,16 @@ class Retargeter:
 
     def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
               q_init: np.ndarray | None = None, restart_iters: int = 40,
-              switch_window_s: float | None = None, blend_s: float | None = None) -> RetargetResult:
+              switch_window_s: float | None = None, blend_s: float | None = None,
+              resolve_iters: int = RESOLVE_BLENDED_ITERS) -> RetargetResult:
         """Retarget every frame of ``motion`` (warm-started frame to frame; a frame left farther than
         ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations,
         and a restart that jumps to another IK branch has its switch moved back by up to
         ``switch_window_s`` seconds, default ``SWITCH_WINDOW_S``; 0 keeps the jump where it is).
         Jumps left are spread over ``blend_s`` seconds (:func:`blend_jumps`; default ``BLEND_S``,
-        0 off); the errors returned are those of the blended poses."""
+        0 off), and each blended frame is pulled back toward its targets by ``resolve_iters`` IK
+        iterations where that brings back no jump (:meth:`_pull_blended`); the errors returned are
+        those of the final poses."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")
         if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
@@ -287,8 +318,9 @@ class Retargeter:
                         self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
             qpos[i] = q
             err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
-        for i in blend_jumps(qpos, motion.fps, blend_s=blend_s):
+        for i in blend_jumps(qpos, motion.fps, jump_rad=self.jump_rad, blend_s=blend_s):
             self._clip(qpos[i])
+            self._pull_blended(qpos, i, pos[i], rot[i], resolve_iters)
             sp, sr = self.site_poses(qpos[i])
             err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
             err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
@@ -300,10 +332,19 @@ class Retargeter:
         return RetargetResult(qpos=qpos, qvel=qvel, err_pos=err_p, err_rot=err_r, fps=motion.fps)
 
 
-def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
+def jump_thresholds(model: mujoco.MjModel) -> np.ndarray:
+    """Per hinge ``(njnt - 1,)`` (rad per control frame): ``TRUNK_JUMP_RAD`` for the hinges of
+    ``TRUNK_BODIES``, ``BLEND_JUMP_RAD`` for the arms'."""
+    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(1, model.njnt)]
+    trunk = [n.rsplit("_", 1)[0].removeprefix("L_").removeprefix("R_") in TRUNK_BODIES for n in names]
+    return np.where(trunk, TRUNK_JUMP_RAD, BLEND_JUMP_RAD)
+
+
+def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | np.ndarray | None = None,
                 blend_s: float | None = None) -> list[int]:
     """Spread the hinge jumps left in a solved sequence ``qpos`` ``(N, nq)`` (in place): where some
-    hinge changes by more than ``jump_rad`` between two frames, that frame's change of every hinge
+    hinge changes by more than ``jump_rad`` (rad; one for all hinges or one per hinge, as
+    :func:`jump_thresholds` gives) between two frames, that frame's change of every hinge
     (a restart re-solves the whole pose) less the hinge's own pace in the window is spread evenly
     over the ``blend_s`` seconds around it (the motion inside the window is kept, the root left as
     solved); ``blend_s`` 0 changes nothing. Returns the changed frames (the caller clips them to
@@ -324,19 +365,19 @@ def blend_jumps(qpos: np.ndarray, fps: float, jump_rad: float | None = None,
     changed: list[int] = []
     i = 1
     while i < n:
-        if np.abs(qpos[i, 7:] - qpos[i - 1, 7:]).max() <= jump_rad:
+        if (np.abs(qpos[i, 7:] - qpos[i - 1, 7:]) <= jump_rad).all():
             i += 1
             continue
         a, b = max(0, i - half - 1), min(n - 1, i + half)
         # a window whose far end sits inside a run of jumps grows to the run's end, so one blend
         # spans the whole run
-        while b < n - 1 and np.abs(qpos[b + 1, 7:] - qpos[b, 7:]).max() > jump_rad:
+        while b < n - 1 and (np.abs(qpos[b + 1, 7:] - qpos[b, 7:]) > jump_rad).any():
             b += 1
         # the step across the window less the motion's own pace there (the mean step of the
         # calm frames either side) is the branch offset; it is spread evenly over the window,
         # the motion inside it kept
         steps = np.diff(qpos[a:b + 1, 7:], axis=0)
-        calm = np.abs(steps).max(axis=1) <= jump_rad
+        calm = (np.abs(steps) <= jump_rad).all(axis=1)
         pace = steps[calm].mean(axis=0) if calm.any() else np.zeros(steps.shape[1])
         excess = np.where(calm[:, None], 0.0, steps - pace)
         w = (np.arange(a + 1, b) - a) / (b - a)

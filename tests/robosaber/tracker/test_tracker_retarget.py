@@ -121,6 +121,56 @@ def test_blend_jumps_keeps_the_motion_inside_the_window():
     np.testing.assert_allclose(q[[11, 18], 8], before[[11, 18], 8])
 
 
+def test_jump_thresholds_are_tighter_for_the_trunk_than_the_arms():
+    from robosaber.tracker.retarget import BLEND_JUMP_RAD, TRUNK_JUMP_RAD, jump_thresholds
+
+    rt = Retargeter()
+    thr = jump_thresholds(rt.model)
+    names = [mujoco.mj_id2name(rt.model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(1, rt.model.njnt)]
+    assert len(thr) == 69
+    for n, t in zip(names, thr):
+        trunk = any(b in n for b in ("Torso", "Spine", "Chest", "Neck", "Head", "Hip", "Knee", "Ankle", "Toe"))
+        assert t == (TRUNK_JUMP_RAD if trunk else BLEND_JUMP_RAD), n
+    assert TRUNK_JUMP_RAD < BLEND_JUMP_RAD
+
+
+def test_blend_jumps_takes_a_threshold_per_hinge():
+    from robosaber.tracker.retarget import blend_jumps
+
+    q = np.zeros((30, 10))
+    q[15:, 8] = 0.5  # a 0.5 rad step: a jump for a trunk hinge (0.3), not for an arm's (1.0)
+    assert blend_jumps(q.copy(), 30.0, jump_rad=1.0, blend_s=0.2) == []
+    thr = np.array([1.0, 0.3, 1.0])
+    changed = blend_jumps(q, 30.0, jump_rad=thr, blend_s=0.2)
+    assert changed == [12, 13, 14, 15, 16, 17]
+    assert np.abs(np.diff(q[:, 8])).max() < 0.3
+    q2 = np.zeros((30, 10))
+    q2[15:, 9] = 0.5  # the same step on a hinge whose threshold is 1 rad stays
+    assert blend_jumps(q2, 30.0, jump_rad=thr, blend_s=0.2) == []
+
+
+def test_blended_frames_are_pulled_back_to_their_targets_without_a_new_jump():
+    """A blend leaves a limb between two IK branches; the pull re-solves the blended frame toward
+    its targets, and is not taken where it would bring a jump back."""
+    rt = Retargeter()
+    q0 = rt.qpos0.copy()
+    elbow = mujoco.mj_name2id(rt.model, mujoco.mjtObj.mjOBJ_JOINT, "R_Elbow_z")
+    q1 = q0.copy()
+    q1[rt.model.jnt_qposadr[elbow]] -= 0.6  # the right elbow bent: the target frame
+    pos, mats = rt.site_poses(q1)
+    mid = 0.5 * (q0 + q1)
+    qpos = np.stack([q1, mid, q1])
+    before = np.linalg.norm(rt.site_poses(mid)[0] - pos, axis=-1)[2]
+    rt._pull_blended(qpos, 1, pos, mats, iters=2)
+    after = np.linalg.norm(rt.site_poses(qpos[1])[0] - pos, axis=-1)[2]
+    assert before > 0.05 and after < 0.5 * before
+    assert (np.abs(np.diff(qpos[:, 7:], axis=0)) <= rt.jump_rad).all()
+    rt.jump_rad = np.full_like(rt.jump_rad, 1e-6)  # now any change of the pose counts as a jump
+    qpos2 = np.stack([q1, mid, q1])
+    rt._pull_blended(qpos2, 1, pos, mats, iters=2)
+    np.testing.assert_array_equal(qpos2[1], mid)
+
+
 def test_blended_reference_has_no_branch_jump():
     """The switches no moved switch softens (the expert play keeps some above 1 rad) are spread out;
     the targets are still reached outside the short blends, and the errors reported are those of
@@ -128,8 +178,9 @@ def test_blended_reference_has_no_branch_jump():
     from robosaber.tracker.data import player_motions
 
     motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)
-    res = Retargeter().solve(motion)
-    assert np.abs(np.diff(res.qpos[:, 7:], axis=0)).max() <= 1.0
+    rt0 = Retargeter()
+    res = rt0.solve(motion)
+    assert (np.abs(np.diff(res.qpos[:, 7:], axis=0)) <= rt0.jump_rad).all()  # 0.3 rad trunk, 1 rad arms
     assert np.median(res.err_pos) < 0.005 and np.percentile(res.err_pos, 90) < 0.04
     rt = Retargeter()
     for f in range(len(motion)):
