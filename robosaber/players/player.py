@@ -33,7 +33,7 @@ from robosaber.players import geometry as geo
 from robosaber.players.avoid import bomb_pushes, head_obstacles
 from robosaber.players.head import HeadPlan, head_motion, plan_head_offsets
 from robosaber.players.limits import HEAD_MAX_ACCEL, HEAD_MAX_SPEED, limit_rotation, limit_track
-from robosaber.players.planner import HandPlan, plan_hand
+from robosaber.players.planner import HandPlan, plan_hand, shoulder
 from robosaber.players.reading import Reading, read_map
 from robosaber.players.rot import rotate
 from robosaber.players.skill import Skill
@@ -45,6 +45,17 @@ LEAD_OUT_S = 2.0
 BOMB_PASSES = 3
 #: Other-colour notes within this time (s) of one of the hand's own hits are not avoided.
 OWN_HIT_GUARD_S = 0.12
+#: Version of the motion :func:`play` makes from a map and a skill; scripted agents carry it in their
+#: definition (``robosaber.population.variants``), so a changed player is a new agent whose old results
+#: an incremental run does not reuse. 2: grips kept within ``MAX_REACH_FRAC`` of the shoulders.
+PLAYER_VERSION = 2
+#: The grip stays within this fraction of the neutral head height (m per m) of its shoulder (the
+#: planner's neutral shoulder moved with the torso's lean and duck). The planner keeps each swing's
+#: anchor within ``ARM_REACH_FRAC`` of it, but the swing's own travel, a bomb's push or a misread
+#: note's shifted aim still took the hand up to 1.2 m from the head: 2-4 % of the frames of an
+#: Expert+ play were out of a human arm's reach (0.42 x head height from the shoulder to the grip,
+#: a little more with the chest's twist), where the tracker's IK reference was left 0.4-0.7 m off.
+MAX_REACH_FRAC = 0.44
 
 
 @dataclass
@@ -186,6 +197,7 @@ def plan_play(
             if not np.any(push):
                 break
             p = p + push
+        p = within_reach(p, shoulder(device, head_h)[None, :] + torso(times), MAX_REACH_FRAC * head_h)
         p = limit_track(p, fps, skill.max_hand_speed, skill.max_hand_accel)
         q = limit_rotation(q, fps, skill.max_swing_rate_dps)
         pos[:, device] = p
@@ -197,6 +209,14 @@ def plan_play(
     quat[:, 0] = hq
     motion = Motion3p(pos=pos[k0 : k0 + n_keep], quat=quat[k0 : k0 + n_keep], t0=t0, fps=fps)
     return Performance(motion=motion, hands=(plans[0], plans[1]), head=head_plan, njs=njs, height_m=height, reading=reading)
+
+
+def within_reach(hand: np.ndarray, shoulder_pos: np.ndarray, reach_m: float) -> np.ndarray:
+    """Grip positions ``hand`` ``(N, 3)`` (m) moved radially onto the sphere of ``reach_m`` around
+    ``shoulder_pos`` ``(N, 3)`` where they lie beyond it; the others are returned unchanged."""
+    off = hand - shoulder_pos
+    dist = np.linalg.norm(off, axis=1, keepdims=True)
+    return shoulder_pos + off * np.minimum(1.0, reach_m / np.maximum(dist, 1e-9))
 
 
 def play(

@@ -73,8 +73,10 @@ def _skill_preset(name: str, lookahead_s: float):
 
 
 def _describe_scripted(cfg: "PopulationConfig", lookahead_s: float, model: Path | None) -> tuple[dict[str, Any], str]:
+    from robosaber.players.player import PLAYER_VERSION
+
     skill = _skill_preset(cfg.scripted_preset, lookahead_s)
-    return ({"source": "scripted", "preset": cfg.scripted_preset, "skill": skill.to_dict()},
+    return ({"source": "scripted", "preset": cfg.scripted_preset, "skill": skill.to_dict(), "player": PLAYER_VERSION},
             f"scripted:{cfg.scripted_preset}")
 
 

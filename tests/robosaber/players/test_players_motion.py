@@ -195,3 +195,33 @@ def test_other_frame_rates(fps):
     assert speeds(m.pos[:, 1:3].astype(np.float64), fps).max() <= EXACT.max_hand_speed + 1e-4
     rep = note_hit_report(m, d, EXACT.height_m)
     assert np.all(rep["distance"] < 0.1)
+
+
+def test_grips_stay_within_an_arms_reach_of_the_shoulders(monkeypatch):
+    """Crossed fast swings at the far lanes (the right hand's notes top left, the left hand's bottom
+    right) keep each grip within MAX_REACH_FRAC of the head height from its shoulder (the planner's
+    neutral shoulder moved by the torso's lean); without the clamp the expert's grips go beyond."""
+    import robosaber.players.player as player
+    from robosaber.players.planner import shoulder
+    from robosaber.players.player import MAX_REACH_FRAC, within_reach
+
+    rows = [r for i in range(24) for r in ((2.0 + 0.5 * i, 0, 2, 1, 2), (2.25 + 0.5 * i, 3, 0, 0, 3))]
+    d = difficulty_from_rows(rows)
+
+    def farthest(perf) -> float:
+        m = perf.motion
+        head_h = geo.head_height(perf.height_m)
+        t = m.t0 + np.arange(len(m)) / m.fps
+        return max(float(np.linalg.norm(m.pos[:, k] - shoulder(k, head_h)[None, :] - perf.head.offset(t), axis=-1).max())
+                   for k in (1, 2)) / head_h
+
+    assert farthest(plan_play(d, Skill.expert(), 4)) <= MAX_REACH_FRAC + 0.01  # the limiter may lag a little
+    monkeypatch.setattr(player, "MAX_REACH_FRAC", 10.0)
+    assert farthest(plan_play(d, Skill.expert(), 4)) > MAX_REACH_FRAC + 0.02
+    # the clamp itself: radial, only beyond the sphere
+    sh = np.zeros((3, 3))
+    hand = np.array([[0.3, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -0.6, 0.8]])
+    out = within_reach(hand, sh, 0.5)
+    np.testing.assert_allclose(out[0], hand[0])
+    np.testing.assert_allclose(out[1], [0.5, 0.0, 0.0])
+    np.testing.assert_allclose(out[2], [0.0, -0.3, 0.4])
