@@ -60,8 +60,9 @@ TRUNK_BODIES: tuple[str, ...] = ("Torso", "Spine", "Chest", "Neck", "Head", "Hip
 #: IK iterations that pull each blended frame back toward its targets. A blend moves the limb between
 #: two IK branches through poses that fit neither: sample1's left hand was 0.6 m off its target half
 #: way through one, and the tracker was reset there. Warm-started from the blended pose, two
-#: iterations find an in-between pose that reaches (frames with a hand > 0.2 m off in sample1's
-#: reference: 24 -> 5); a re-solve that snaps back to a branch (a new jump) is not taken.
+#: iterations find an in-between pose that reaches, its hinges kept within the jump thresholds of
+#: the neighbouring frames (frames with a hand > 0.2 m off: sample1's reference 24 -> 3, a scripted
+#: Expert+ play of Bang! 65 -> 17).
 RESOLVE_BLENDED_ITERS = 2
 #: Weight of a saber's roll about its own blade relative to the rest of its rotation error. The
 #: game sees the blade as a segment: its roll changes no cut, but a scripted player's roll is not a
@@ -206,15 +207,17 @@ class Retargeter:
 
     def _pull_blended(self, qpos: np.ndarray, i: int, pos: np.ndarray, rot: np.ndarray, iters: int) -> None:
         """Blended frame ``i`` of ``qpos`` re-solved for its targets ``pos``/``rot`` from the blended
-        pose, kept only if it stays within :attr:`jump_rad` of both neighbours (frames are visited
-        in order, so ``i - 1`` is final and ``i + 1`` still blended)."""
+        pose, each hinge then kept within :attr:`jump_rad` of both neighbours (frames are visited in
+        order, so ``i - 1`` is final and ``i + 1`` still blended, itself within those bounds of the
+        blended frame): the pull goes as far toward the targets as it can without a new jump."""
         if iters <= 0 or i == 0:
             return
         q = self.solve_frame(pos, rot, qpos[i], iters=iters)
-        if (np.abs(q[7:] - qpos[i - 1, 7:]) > self.jump_rad).any():
-            return
-        if i + 1 < len(qpos) and (np.abs(qpos[i + 1, 7:] - q[7:]) > self.jump_rad).any():
-            return
+        lo, hi = qpos[i - 1, 7:] - self.jump_rad, qpos[i - 1, 7:] + self.jump_rad
+        if i + 1 < len(qpos):
+            lo = np.maximum(lo, qpos[i + 1, 7:] - self.jump_rad)
+            hi = np.minimum(hi, qpos[i + 1, 7:] + self.jump_rad)
+        q[7:] = np.clip(q[7:], lo, hi)
         qpos[i] = q
 
     @property
@@ -287,7 +290,7 @@ class Retargeter:
         ``switch_window_s`` seconds, default ``SWITCH_WINDOW_S``; 0 keeps the jump where it is).
         Jumps left are spread over ``blend_s`` seconds (:func:`blend_jumps`; default ``BLEND_S``,
         0 off), and each blended frame is pulled back toward its targets by ``resolve_iters`` IK
-        iterations where that brings back no jump (:meth:`_pull_blended`); the errors returned are
+        iterations as far as that brings back no jump (:meth:`_pull_blended`); the errors returned are
         those of the final poses."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")

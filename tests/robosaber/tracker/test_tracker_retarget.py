@@ -165,10 +165,12 @@ def test_blended_frames_are_pulled_back_to_their_targets_without_a_new_jump():
     after = np.linalg.norm(rt.site_poses(qpos[1])[0] - pos, axis=-1)[2]
     assert before > 0.05 and after < 0.5 * before
     assert (np.abs(np.diff(qpos[:, 7:], axis=0)) <= rt.jump_rad).all()
-    rt.jump_rad = np.full_like(rt.jump_rad, 1e-6)  # now any change of the pose counts as a jump
+    rt.jump_rad = np.full_like(rt.jump_rad, 0.01)  # now a pull by more than 0.01 rad is a jump
     qpos2 = np.stack([q1, mid, q1])
     rt._pull_blended(qpos2, 1, pos, mats, iters=2)
-    np.testing.assert_array_equal(qpos2[1], mid)
+    assert np.abs(qpos2[1, 7:] - mid[7:]).max() > 0.0
+    assert (np.abs(np.diff(qpos2[:, 7:], axis=0)) <= 0.3 + 1e-12).all()  # mid is 0.3 from both ends
+    assert (np.abs(qpos2[1, 7:] - qpos2[0, 7:]) <= np.abs(mid[7:] - q1[7:]) + 0.01 + 1e-12).all()
 
 
 def test_blended_reference_has_no_branch_jump():
@@ -180,7 +182,7 @@ def test_blended_reference_has_no_branch_jump():
     motion = resample(player_motions(3, 8.0, seed=500)[2], 30.0)
     rt0 = Retargeter()
     res = rt0.solve(motion)
-    assert (np.abs(np.diff(res.qpos[:, 7:], axis=0)) <= rt0.jump_rad).all()  # 0.3 rad trunk, 1 rad arms
+    assert (np.abs(np.diff(res.qpos[:, 7:], axis=0)) <= rt0.jump_rad + 1e-9).all()  # 0.3 rad trunk, 1 rad arms
     assert np.median(res.err_pos) < 0.005 and np.percentile(res.err_pos, 90) < 0.04
     rt = Retargeter()
     for f in range(len(motion)):
