@@ -30,10 +30,10 @@ def test_physics_variants_are_skipped_without_a_policy_never_faked():
 
 def test_agent_ids_are_stable_and_content_addressed():
     """The ids hash the definition (no paths), so they are the same on every machine and release;
-    this one is the id of the demo's scripted 2 s agent since the scripted player reads the map (issue 16:
-    new skill fields, intermediate preset) -- a changed player is a new agent."""
+    this one is the id of the demo's scripted 2 s agent since the scripted player keeps its grips within
+    an arm's reach (PLAYER_VERSION 2) -- a changed player is a new agent."""
     agents, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[2.0], generator_model=None))
-    assert agents[0].agent_id == "scripted-kin-la2-946838e4"
+    assert agents[0].agent_id == "scripted-kin-la2-d07aa0ef"
     assert agents[0].row()["definition_json"] == agents[0].definition_json
     again, _ = build_agents(PopulationConfig(variants=["kinematic"], lookaheads=[2.0], generator_model=None))
     assert again[0].agent_id == agents[0].agent_id
