@@ -261,17 +261,22 @@ class Retargeter:
         qb = q_new
         for k in range(i - 1, max(-1, i - 1 - window), -1):
             qb = self.solve_frame(pos[k], rot[k], qb, iters=iters)
-            sp, sr = self.site_poses(qb)
-            e = np.linalg.norm(sp - pos[k], axis=-1)
-            if e.max() > RESTART_ERR_M:
+            e_p, e_r = self.frame_errors(qb, pos[k], rot[k])
+            if e_p.max() > RESTART_ERR_M:
                 break
-            back[k] = (qb.copy(), e, sr)
+            back[k] = (qb.copy(), e_p, e_r)
             jump = float(np.abs(qb[7:] - qpos[k - 1, 7:]).max()) if k > 0 else 0.0
             if jump < best_jump:
                 best_k, best_jump = k, jump
         for k in range(best_k, i):
-            qpos[k], err_p[k], sr = back[k]
-            err_r[k] = [tracked_rotation_error(j, rot[k, j], sr[j]) for j in range(3)]
+            qpos[k], err_p[k], err_r[k] = back[k]
+
+    def frame_errors(self, q: np.ndarray, pos: np.ndarray, rot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Position errors ``(3,)`` (m) and tracked rotation errors ``(3,)`` (rad) of pose ``q``
+        against one frame's targets ``pos`` ``(3, 3)`` and ``rot`` ``(3, 3, 3)`` (head, left, right)."""
+        sp, sr = self.site_poses(q)
+        e_r = np.array([tracked_rotation_error(k, rot[k], sr[k]) for k in range(3)])
+        return np.linalg.norm(sp - pos, axis=-1), e_r
 
     def site_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Tracked-site positions ``(3, 3)`` and rotation matrices ``(3, 3, 3)`` of pose ``q``."""
@@ -306,27 +311,22 @@ class Retargeter:
         switch_frames = int(round(window * motion.fps))
         for i in range(n):
             q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters)
-            sp, sr = self.site_poses(q)
-            err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
-            if err_p[i].max() > RESTART_ERR_M:
+            e_p, e_r = self.frame_errors(q, pos[i], rot[i])
+            if e_p.max() > RESTART_ERR_M:
                 # Warm starts can wind a three-hinge shoulder into a limit-bound local minimum (seen
                 # on fast expert swings: 0.25 m left with the target in reach); a fresh solve from
                 # the standing pose escapes it. Keep whichever fits better.
                 q2 = self.solve_frame(pos[i], rot[i], self.standing_pose(pos[i], rot[i]), iters=restart_iters)
-                sp2, sr2 = self.site_poses(q2)
-                e2 = np.linalg.norm(sp2 - pos[i], axis=-1)
-                if e2.sum() < err_p[i].sum():
-                    q, sp, sr, err_p[i] = q2, sp2, sr2, e2
+                e2_p, e2_r = self.frame_errors(q2, pos[i], rot[i])
+                if e2_p.sum() < e_p.sum():
+                    q, e_p, e_r = q2, e2_p, e2_r
                     if i > 0 and switch_frames > 0:
                         self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
-            qpos[i] = q
-            err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
+            qpos[i], err_p[i], err_r[i] = q, e_p, e_r
         for i in blend_jumps(qpos, motion.fps, jump_rad=self.jump_rad, blend_s=blend_s):
             self._clip(qpos[i])
             self._pull_blended(qpos, i, pos[i], rot[i], resolve_iters)
-            sp, sr = self.site_poses(qpos[i])
-            err_p[i] = np.linalg.norm(sp - pos[i], axis=-1)
-            err_r[i] = [tracked_rotation_error(k, rot[i, k], sr[k]) for k in range(3)]
+            err_p[i], err_r[i] = self.frame_errors(qpos[i], pos[i], rot[i])
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
             mujoco.mj_differentiatePos(self.model, qvel[i], 1.0 / motion.fps, qpos[i - 1], qpos[i])
