@@ -155,13 +155,17 @@ def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], 
     from robosaber.tracker.track import track
 
     out: list[Tracked | None] = [None] * len(motions)
-    by_policy: dict[tuple[str, bool, bool], list[int]] = {}
+    by_policy: dict[tuple[str, bool, str], list[int]] = {}
     for i, d in enumerate(definitions):
         t = d["tracker"]
-        by_policy.setdefault((t["path"], bool(t.get("arm_ik", False)), bool(t.get("balance", False))), []).append(i)
-    for (policy, arm_ik, balance), idx in by_policy.items():
+        # the balance settings the definition records (a dict; True in older definitions: the defaults)
+        bal = json.dumps(t.get("balance", False), sort_keys=True)
+        by_policy.setdefault((t["path"], bool(t.get("arm_ik", False)), bal), []).append(i)
+    for (policy, arm_ik, bal), idx in by_policy.items():
+        balance = json.loads(bal)
         res = track([motions[i] for i in idx], [body_for(definitions[i], motions[i], height_bin_m) for i in idx],
-                    policy=policy, backend=backend_for(device), device=device, arm_ik=arm_ik, balance=balance)
+                    policy=policy, backend=backend_for(device), device=device, arm_ik=arm_ik,
+                    balance=balance if isinstance(balance, dict) else bool(balance))
         for k, i in enumerate(idx):
             falls_at = res.fall_frames[k] if res.fall_frames is not None else []
             err = res.pos_err[k]

@@ -121,9 +121,14 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
 BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3}
 
 
-def with_balance(cfg: EnvConfig) -> EnvConfig:
-    """``cfg`` with the balance feedback on at :data:`BALANCE_SETTINGS`."""
-    return replace(cfg, **BALANCE_SETTINGS)
+def with_balance(cfg: EnvConfig, settings: dict | None = None) -> EnvConfig:
+    """``cfg`` with the balance feedback on: the ``balance_*`` fields of :class:`EnvConfig` named in
+    ``settings`` replaced (default :data:`BALANCE_SETTINGS`, all of them)."""
+    settings = dict(BALANCE_SETTINGS if settings is None else settings)
+    unknown = sorted(set(settings) - set(BALANCE_SETTINGS))
+    if unknown:
+        raise InputError("balance", f"unknown balance settings {unknown}; known: {sorted(BALANCE_SETTINGS)}")
+    return replace(cfg, **settings)
 
 
 def reset_velocity(qvel: torch.Tensor) -> torch.Tensor:

@@ -69,7 +69,7 @@ def _load_policy(policy, device):
 def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
           device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5,
-          env: EnvConfig | None = None, arm_ik: bool = False, balance: bool = False) -> TrackResult:
+          env: EnvConfig | None = None, arm_ik: bool = False, balance: bool | dict = False) -> TrackResult:
     """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
     with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
@@ -78,7 +78,8 @@ def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_p
     reset distance and episode length are always ``reset_dist_m`` and unbounded. ``arm_ik``: online
     arm IK on top of those settings (:func:`robosaber.tracker.env.with_online_arm_ik`; the default
     of ``robosaber track`` and of the playtest's physics agents). ``balance``: the ankle/hip balance
-    feedback on top of them (:func:`robosaber.tracker.env.with_balance`; also their default)."""
+    feedback on top of them (:func:`robosaber.tracker.env.with_balance`; also their default): ``True``
+    at its default settings, or a dict of them (what a physics agent's definition records)."""
     # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
     # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
     from robosaber.run_support import torch_threads
@@ -112,7 +113,7 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env
     if arm_ik:
         base = with_online_arm_ik(base)
     if balance:
-        base = with_balance(base)
+        base = with_balance(base, None if balance is True else balance)
     run_cfg = replace(base, term_dist_m=reset_dist_m, max_episode_steps=10 ** 9)
     groups: dict = {}
     for i, p in enumerate(params):

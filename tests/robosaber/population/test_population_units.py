@@ -66,8 +66,15 @@ def test_arm_ik_and_balance_agents_track_with_them(monkeypatch):
     diff = alternating_map(1.0, 2.0, seed=0)
     motion, _ = kinematic_motion(plain.definition, diff, 0, "cpu")
     got = track_motions([plain.definition, ik.definition], [motion, motion], "cpu")
-    assert sorted(seen) == [(False, False), (True, True)]
+    from robosaber.tracker.env import BALANCE_SETTINGS
+
+    assert seen == [(False, False), (True, BALANCE_SETTINGS)]
     assert all(g.unstable == 0 and g.mean_hand_error_m < 0.3 for g in got)
+    # the settings the definition records are the ones applied (not whatever the defaults are now)
+    seen.clear()
+    other = {**ik.definition, "tracker": {**ik.definition["tracker"], "balance": {**BALANCE_SETTINGS, "balance_gain": 1.0}}}
+    track_motions([other], [motion], "cpu")
+    assert seen == [(True, {**BALANCE_SETTINGS, "balance_gain": 1.0})]
 
 
 @needs_policy

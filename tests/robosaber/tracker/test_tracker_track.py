@@ -89,6 +89,7 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     """``track(..., arm_ik=True)`` runs the environment saved with the policy with the online arm IK
     on top (``with_online_arm_ik``), whatever else it holds; without it, that environment as is."""
     import robosaber.tracker.track as T
+    from robosaber.errors import InputError
     from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
     from robosaber.tracker.policy import IKBaseline
 
@@ -110,3 +111,7 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1 and plain.balance_gain == 0
     assert armed == with_online_arm_ik(plain) and armed.arm_ik_iters == 3
     assert balanced == with_balance(armed) and balanced.balance_gain == 2.0 and balanced.balance_deadband_m == 0.05
+    track(motion, policy=pol, balance={"balance_gain": 1.0, "balance_deadband_m": 0.0})
+    assert seen[-1].balance_gain == 1.0 and seen[-1].balance_deadband_m == 0.0 and seen[-1].balance_lead_s == 0.3
+    with pytest.raises(InputError, match="unknown balance settings"):
+        with_balance(EnvConfig(), {"balance_gian": 1.0})
