@@ -95,6 +95,8 @@ def main() -> None:
     ap.add_argument("--balance-gain", type=float, default=None,
                     help="EnvConfig.balance_gain: ankle/hip balance feedback (rad per m of centre-of-mass error; 0 off)")
     ap.add_argument("--balance-deadband-m", type=float, default=None, help="EnvConfig.balance_deadband_m (m)")
+    ap.add_argument("--balance-back-deadband-m", type=float, default=None, help="EnvConfig.balance_back_deadband_m (m)")
+    ap.add_argument("--balance-back-gain", type=float, default=None, help="EnvConfig.balance_back_gain (rad per m)")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -105,7 +107,9 @@ def main() -> None:
                                  ("arm_ik_predict_s", a.arm_ik_predict_s), ("arm_ik_max_dev_rad", a.arm_ik_max_dev_rad),
                                  ("head_ik", a.head_ik), ("arm_ik_residual", a.arm_ik_residual),
                                  ("term_dist_m", a.term_dist_m), ("balance_gain", a.balance_gain),
-                                 ("balance_deadband_m", a.balance_deadband_m)) if v is not None}
+                                 ("balance_deadband_m", a.balance_deadband_m),
+                                 ("balance_back_deadband_m", a.balance_back_deadband_m),
+                                 ("balance_back_gain", a.balance_back_gain)) if v is not None}
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),

@@ -9,7 +9,10 @@ with joint torques only (no force on the root, nothing that is not physics): eac
 PD targets of both ankles' pitch hinges get an offset proportional to how far the COM, extrapolated
 ``lead_s`` ahead at its velocity (a capture point), is ahead of or behind the point above the feet
 where the standing pose holds it, beyond a dead band (inside it the policy alone balances, as it was
-trained to); the lateral error turns both ankles' roll hinges, and the hips'
+trained to); behind that place the dead band and gain may differ (``back_deadband_m``,
+``back_gain``): the heels sit much closer behind the ankles than the toes ahead, and every fall left
+with the symmetric feedback was backward, the COM past the heels before the 5 cm dead band ended and
+the ankle offsets saturated. The lateral error turns both ankles' roll hinges, and the hips'
 roll hinges the other way, so the legs shift the pelvis sideways as a parallelogram. Offsets are
 clipped to ``max_rad``.
 
@@ -56,10 +59,12 @@ class BalanceFeedback:
     body layout. ``gain``: rad of ankle target per metre of COM error; ``lead_s``: seconds of COM
     velocity added to its position; ``max_rad``: largest offset per hinge; ``control_hz``: rate of
     :meth:`offsets` calls (the COM velocity is a finite difference over one control step);
-    ``deadband_m``: COM error (per axis) that gets no offset."""
+    ``deadband_m``: COM error (per axis) that gets no offset; ``back_deadband_m``, ``back_gain``: the
+    same two for a COM behind its standing place (``None``: as forward)."""
 
     def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
-                 control_hz: float, device: torch.device, deadband_m: float = 0.0):
+                 control_hz: float, device: torch.device, deadband_m: float = 0.0,
+                 back_deadband_m: float | None = None, back_gain: float | None = None):
         m0 = models[0]
         bodies = ids(m0)["bodies"]
         f32 = dict(device=device, dtype=torch.float32)
@@ -72,6 +77,8 @@ class BalanceFeedback:
         self.hip_roll = [_actuator(m0, f"{s}_Hip_x") for s in ("L", "R")]
         self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
         self.deadband_m = float(deadband_m)
+        self.back_deadband_m = self.deadband_m if back_deadband_m is None else float(back_deadband_m)
+        self.back_gain = self.gain if back_gain is None else float(back_gain)
         self.dt = 1.0 / float(control_hz)
         self.nu = m0.nu
         self.prev_com = torch.zeros(len(models), 3, **f32)
@@ -100,8 +107,11 @@ class BalanceFeedback:
         mid = 0.5 * (xpos[:, self.ankles[0]] + xpos[:, self.ankles[1]])
         err = com + self.lead_s * vel - mid
         # +pitch leans the shank back over a planted foot, +roll (hips the other way) moves it left
-        fwd, side = self._dead((err * ahead).sum(-1) - self.rest), self._dead((err * left).sum(-1))
-        pitch = (self.gain * fwd).clamp(-self.max_rad, self.max_rad)
+        e_fwd = (err * ahead).sum(-1) - self.rest
+        side = self._dead((err * left).sum(-1))
+        fwd = torch.where(e_fwd >= 0, self.gain * (e_fwd - self.deadband_m).clamp(min=0.0),
+                          self.back_gain * (e_fwd + self.back_deadband_m).clamp(max=0.0))
+        pitch = fwd.clamp(-self.max_rad, self.max_rad)
         roll = (-self.gain * side).clamp(-self.max_rad, self.max_rad)
         out = torch.zeros(xpos.shape[0], self.nu, device=xpos.device)
         out[:, self.pitch] = pitch[:, None]

@@ -103,6 +103,12 @@ class EnvConfig:
     balance_max_rad: float = 0.3
     #: With ``balance_gain``: centre-of-mass error (m, per axis) left to the policy alone.
     balance_deadband_m: float = 0.0
+    #: With ``balance_gain``: the dead band (m) and gain (rad per m) when the centre of mass is
+    #: *behind* its standing place; ``None``: the same as forward. The feet are not symmetric about
+    #: the ankles (heel 4.8 cm behind, toes 17 cm ahead; the standing COM 3.8 cm ahead), so a COM
+    #: 9 cm back is already past the heels, where no ankle torque brings it back.
+    balance_back_deadband_m: float | None = None
+    balance_back_gain: float | None = None
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -117,8 +123,10 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
 
 
 #: The balance feedback's settings as measured in models/tracker/MODEL_CARD.md: 2 rad per metre beyond
-#: a 5 cm dead band, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad.
-BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3}
+#: a 5 cm dead band, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad; behind its
+#: standing place no dead band and 4 rad per metre (the falls left were backward, past the heels).
+BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3,
+                    "balance_back_deadband_m": 0.0, "balance_back_gain": 4.0}
 
 
 def with_balance(cfg: EnvConfig, settings: dict | None = None) -> EnvConfig:
@@ -375,7 +383,8 @@ class TrackingEnv:
                              if self._arm_ik is not None else None)
         self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
                                          self.cfg.balance_max_rad, self.sim.control_hz, self.device,
-                                         self.cfg.balance_deadband_m)
+                                         self.cfg.balance_deadband_m, self.cfg.balance_back_deadband_m,
+                                         self.cfg.balance_back_gain)
                          if self.cfg.balance_gain > 0 else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld

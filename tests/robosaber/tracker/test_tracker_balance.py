@@ -126,3 +126,31 @@ def test_offsets_follow_the_error_beyond_the_dead_band():
         assert off[bal.roll].tolist() == pytest.approx([roll] * 2, abs=1e-3)
         assert off[bal.hip_roll].tolist() == pytest.approx([-roll] * 2, abs=1e-3)
         assert int((off != 0).sum()) == (2 if pitch else 0) + (4 if roll else 0)
+
+
+def test_a_centre_of_mass_behind_the_ankles_gets_its_own_dead_band_and_gain():
+    """Feet moved forward put the COM behind its rest point: with back_deadband_m 0 and back_gain
+    4 the pitch targets take 4 * the whole error (negative: the shanks lean forward), while the same
+    error ahead still waits out the forward dead band; without the back settings both sides are the
+    same."""
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    mujoco.mj_forward(m, d)
+    xpos, xmat = _state(m, d)
+    ankles = [BODY_NAMES.index("L_Ankle"), BODY_NAMES.index("R_Ankle")]
+
+    def pitch_for(bal, dx):
+        moved = xpos.clone()
+        for b in ankles + [a + 1 for a in ankles]:
+            moved[0, b, 0] += dx
+        bal.reset(torch.tensor([0]), moved, xmat)
+        return bal.offsets(moved, xmat)[0][bal.pitch].tolist()
+
+    asym = BalanceFeedback([m], 2.0, 0.3, 1.0, 30.0, CPU, deadband_m=0.05, back_deadband_m=0.0, back_gain=4.0)
+    sym = BalanceFeedback([m], 2.0, 0.3, 1.0, 30.0, CPU, deadband_m=0.05)
+    feet = 2 * (1.20 + 0.25) / float(asym.mass.sum())
+    err = -0.04 * (1 - feet)  # feet 4 cm forward: the COM that far behind, less what the feet carry
+    assert pitch_for(asym, 0.04) == pytest.approx([4.0 * err] * 2, abs=1e-3)
+    assert pitch_for(sym, 0.04) == pytest.approx([0.0, 0.0], abs=1e-9)  # inside the 5 cm dead band
+    assert pitch_for(asym, -0.04) == pytest.approx([0.0, 0.0], abs=1e-9)  # ahead: the forward dead band
+    assert pitch_for(asym, -0.08) == pytest.approx([2.0 * (0.08 * (1 - feet) - 0.05)] * 2, abs=1e-3)
