@@ -52,9 +52,9 @@ BLEND_JUMP_RAD = 1.0
 BLEND_S = 0.2
 #: The same for the hinges of the trunk, legs, neck and head (the bodies named here): no player bends
 #: the spine or turns the head 0.3 rad in one 30 Hz control frame (9 rad/s), but the IK's restarts did,
-#: 6-24 times in each of three real replays, and most of those frames were followed by a reset within
-#: a second (the trunk's PD torque throws the body; sample1 at 130.6 s: Chest_y 0.95 and Spine_y 0.8
-#: rad in one frame, the head 0.5 m off 0.2 s later). Arm hinges legitimately turn faster.
+#: 6-24 times in each of three real replays, and about half of the resets left on them came within a
+#: second after such a frame (the trunk's PD torque throws the body; sample1 at 130.6 s: Chest_y 0.95
+#: and Spine_y 0.8 rad in one frame, the head 0.5 m off 0.2 s later). Arm hinges legitimately turn faster.
 TRUNK_JUMP_RAD = 0.3
 TRUNK_BODIES: tuple[str, ...] = ("Torso", "Spine", "Chest", "Neck", "Head", "Hip", "Knee", "Ankle", "Toe")
 #: IK iterations that pull each blended frame back toward its targets. A blend moves the limb between
