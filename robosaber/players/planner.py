@@ -136,8 +136,10 @@ def swing_rate(t: np.ndarray, window_s: float = 1.0) -> np.ndarray:
     return (hi - lo - 1) / (2.0 * window_s)
 
 
-def _pull_within(anchor: np.ndarray, target: np.ndarray, limit: float) -> np.ndarray:
-    """Move anchors toward their targets until no target is further than ``limit`` (m)."""
+def pull_within(anchor: np.ndarray, target: np.ndarray, limit: float) -> np.ndarray:
+    """Move anchors ``(N, 3)`` toward their targets ``(N, 3)`` until no target is further than
+    ``limit`` (m): those beyond go radially onto the sphere of ``limit`` around their target, the
+    others are returned unchanged."""
     to = target - anchor
     dist = np.linalg.norm(to, axis=1, keepdims=True)
     excess = np.maximum(dist - limit, 0.0)
@@ -319,7 +321,7 @@ def _limit_travel(anchor: np.ndarray, g_centre: np.ndarray, allowed: np.ndarray)
         move = 0.5 * over[:, None] * step
         anchor[:-1] += move
         anchor[1:] -= move
-        anchor = _pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
+        anchor = pull_within(anchor, g_centre, MAX_NOTE_REACH_M)
     return anchor
 
 
@@ -345,11 +347,11 @@ def _anchors(
     across = q - along * g_dir
     anchor = sh + REACH_ALONG * along * g_dir + REACH_ACROSS * across
     anchor[:, 0] = HAND_FORWARD_M + sh[:, 0]
-    anchor = _pull_within(anchor, g_centre, MAX_NOTE_ON_BLADE_M)
+    anchor = pull_within(anchor, g_centre, MAX_NOTE_ON_BLADE_M)
     if len(anchor) > 1 and np.isfinite(max_hand_speed):
         allowed = TRAVEL_SPEED_FRACTION * max_hand_speed * np.maximum(g_t0[1:] - g_t1[:-1], 1e-3)
         anchor = _limit_travel(anchor, g_centre, allowed)
-    return _pull_within(anchor, sh, ARM_REACH_FRAC * head_h)
+    return pull_within(anchor, sh, ARM_REACH_FRAC * head_h)
 
 
 def _blade_frames(aim: np.ndarray, anchor: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

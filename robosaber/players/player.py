@@ -33,7 +33,7 @@ from robosaber.players import geometry as geo
 from robosaber.players.avoid import bomb_pushes, head_obstacles
 from robosaber.players.head import HeadPlan, head_motion, plan_head_offsets
 from robosaber.players.limits import HEAD_MAX_ACCEL, HEAD_MAX_SPEED, limit_rotation, limit_track
-from robosaber.players.planner import HandPlan, plan_hand, shoulder
+from robosaber.players.planner import HandPlan, plan_hand, pull_within, shoulder
 from robosaber.players.reading import Reading, read_map
 from robosaber.players.rot import rotate
 from robosaber.players.skill import Skill
@@ -197,7 +197,7 @@ def plan_play(
             if not np.any(push):
                 break
             p = p + push
-        p = within_reach(p, shoulder(device, head_h)[None, :] + torso(times), MAX_REACH_FRAC * head_h)
+        p = pull_within(p, shoulder(device, head_h)[None, :] + torso(times), MAX_REACH_FRAC * head_h)
         p = limit_track(p, fps, skill.max_hand_speed, skill.max_hand_accel)
         q = limit_rotation(q, fps, skill.max_swing_rate_dps)
         pos[:, device] = p
@@ -209,14 +209,6 @@ def plan_play(
     quat[:, 0] = hq
     motion = Motion3p(pos=pos[k0 : k0 + n_keep], quat=quat[k0 : k0 + n_keep], t0=t0, fps=fps)
     return Performance(motion=motion, hands=(plans[0], plans[1]), head=head_plan, njs=njs, height_m=height, reading=reading)
-
-
-def within_reach(hand: np.ndarray, shoulder_pos: np.ndarray, reach_m: float) -> np.ndarray:
-    """Grip positions ``hand`` ``(N, 3)`` (m) moved radially onto the sphere of ``reach_m`` around
-    ``shoulder_pos`` ``(N, 3)`` where they lie beyond it; the others are returned unchanged."""
-    off = hand - shoulder_pos
-    dist = np.linalg.norm(off, axis=1, keepdims=True)
-    return shoulder_pos + off * np.minimum(1.0, reach_m / np.maximum(dist, 1e-9))
 
 
 def play(

@@ -202,8 +202,8 @@ def test_grips_stay_within_an_arms_reach_of_the_shoulders(monkeypatch):
     right) keep each grip within MAX_REACH_FRAC of the head height from its shoulder (the planner's
     neutral shoulder moved by the torso's lean); without the clamp the expert's grips go beyond."""
     import robosaber.players.player as player
-    from robosaber.players.planner import shoulder
-    from robosaber.players.player import MAX_REACH_FRAC, within_reach
+    from robosaber.players.planner import pull_within, shoulder
+    from robosaber.players.player import MAX_REACH_FRAC
 
     rows = [r for i in range(24) for r in ((2.0 + 0.5 * i, 0, 2, 1, 2), (2.25 + 0.5 * i, 3, 0, 0, 3))]
     d = difficulty_from_rows(rows)
@@ -221,7 +221,7 @@ def test_grips_stay_within_an_arms_reach_of_the_shoulders(monkeypatch):
     # the clamp itself: radial, only beyond the sphere
     sh = np.zeros((3, 3))
     hand = np.array([[0.3, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, -0.6, 0.8]])
-    out = within_reach(hand, sh, 0.5)
+    out = pull_within(hand, sh, 0.5)
     np.testing.assert_allclose(out[0], hand[0])
     np.testing.assert_allclose(out[1], [0.5, 0.0, 0.0])
     np.testing.assert_allclose(out[2], [0.0, -0.3, 0.4])
