@@ -1,0 +1,177 @@
+"""Cut fidelity of the physics tracker: does the tracked body cut the notes its target cut?
+
+For each source, track a 3p motion with the full-body humanoid exactly as the product does (the
+shipped policy, online arm IK and balance feedback: ``robosaber track``'s and the physics agents'
+defaults), score the target and the tracked motion on the same map under the ``game`` rules, and
+compare them note by note (``robosaber.torchsaber.compare.compare_plays``). Sources:
+
+* real replays with their maps (``<real>/metaguard-simsaber/*/replay.bsor`` + ``map/``; held out
+  from the policy's training): the target is the recorded motion (the game rules with the
+  replay's height, jump distance and modifiers; automatic height scored at its median for both);
+* scripted plays (``--scripted MAP:DIFFICULTY:SEED:PRESET``, maps from the same folder): the target
+  is the playtest's kinematic agent (lookahead 1 s), tracked as its physics agent (hands x1).
+
+Printed per source: notes; good / bad / miss of the target and of the tracked motion; notes lost
+(good -> bad or miss) and won (bad or miss -> good); the blade direction error (deg, all frames and
+swing frames, where the target blade turns faster than 600 deg/s); the blade time offset (ms,
+positive: the tracked blade lags); hand error (m), resets and falls of the tracking. Why it exists:
+hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
+
+Usage (CPU, C MuJoCo; about 1 minute per minute of song on one core)::
+
+    python -m benchmarks.tracker_cuts [--real PATH] [--replays NAME,...] [--scripted as-it-was:Hard:0:intermediate]
+        [--seconds S] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from dataclasses import replace
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+os.environ.setdefault("WARP_CACHE_PATH", str(ROOT / ".warp_cache"))
+
+from benchmarks._common import ResultFile, machine_info  # noqa: E402  (after WARP_CACHE_PATH)
+from robosaber.motion.types import Motion3p  # noqa: E402
+
+POLICY = ROOT / "models" / "tracker" / "policy.pt"
+
+
+def _cap(m: Motion3p, seconds: float | None) -> Motion3p:
+    if not seconds:
+        return m
+    n = max(2, int(seconds * m.fps))
+    return Motion3p(m.pos[:n], m.quat[:n], m.t0, m.fps)
+
+
+def _tracked(res, fps: float) -> Motion3p:
+    from robosaber.motion.resample import resample_motion
+
+    return resample_motion(res.motion[0], fps)
+
+
+def _row(name: str, cmp, res, wall_s: float) -> dict:
+    pe = res.pos_err[0]
+    d = cmp.to_dict()
+    lost = sum(v for k, v in cmp.flips.items() if k.startswith("good->"))
+    won = sum(v for k, v in cmp.flips.items() if k.endswith("->good"))
+    return {"source": name, "notes": len(cmp.outcomes_a), "target": d["counts_a"], "tracked": d["counts_b"],
+            "lost": lost, "won": won, "flips": d["flips"], "flipped_notes": d["flipped_notes"],
+            "blade_error_deg": d["blade_error_deg"], "blade_error_swing_deg": d["blade_error_fast_deg"],
+            "blade_offset_ms": 1000.0 * d["blade_offset_s"], "mean_hand_error_m": float(pe[:, 1:3].mean()),
+            "resets": int(res.resets[0]), "falls": int(res.falls[0]), "seconds": len(pe) / res.fps,
+            "wall_s": wall_s}
+
+
+def real_row(folder: Path, seconds: float | None) -> dict:
+    """Track one SimSaber replay (folder with ``replay.bsor`` and ``map/``) and compare its cuts."""
+    from robosaber.formats.maps import read_map
+    from robosaber.formats.recording import read_recording
+    from robosaber.motion.convert import recording_to_motion
+    from robosaber.motion.normalize import from_body_frame, to_body_frame
+    from robosaber.torchsaber import TorchSaberConfig
+    from robosaber.torchsaber.compare import compare_plays
+    from robosaber.torchsaber.validate import config_for
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.track import track
+
+    t0 = time.time()
+    rec = read_recording(folder / "replay.bsor")
+    diff = read_map(folder / "map").difficulty(rec.difficulty, rec.mode)
+    target = _cap(recording_to_motion(rec, fps=60.0), seconds)
+    body_m, centre, scale = to_body_frame(target)
+    res = track(body_m, BodyParams(), policy=POLICY, arm_ik=True, balance=True)
+    tracked = from_body_frame(_tracked(res, target.fps), centre, scale)
+    cmp = compare_plays(target, tracked, diff, config_for(rec, TorchSaberConfig.game()))
+    return _row(f"{folder.name} {rec.difficulty} (replay)", cmp, res, time.time() - t0)
+
+
+def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
+    """Play ``MAP:DIFFICULTY:SEED:PRESET`` with the playtest's kinematic agent, track it as the
+    physics agent does and compare the cuts."""
+    from robosaber.formats.maps import read_map
+    from robosaber.population.agents import build_agents
+    from robosaber.population.config import PopulationConfig
+    from robosaber.population.units import body_for, kinematic_motion
+    from robosaber.torchsaber import TorchSaberConfig
+    from robosaber.torchsaber.compare import compare_plays
+    from robosaber.tracker.track import track
+
+    t0 = time.time()
+    name, diff_name, seed, preset = spec.split(":")
+    cfg = PopulationConfig(scripted_preset=preset, lookaheads=[1.0], seeds=[int(seed)], physics_seeds=[int(seed)],
+                           variants=["kinematic", "physics"])
+    agents, _ = build_agents(cfg)
+    kin = next(a for a in agents if not a.physics)
+    phy = next(a for a in agents if a.physics and a.definition["hand_mass_scale"] == 1.0)
+    diff = read_map(real / "metaguard-simsaber" / name / "map").difficulty(diff_name, "Standard")
+    target, height = kinematic_motion(kin.definition, diff, int(seed), "cpu")
+    target = _cap(target, seconds)
+    t = phy.definition["tracker"]
+    res = track(target, body_for(phy.definition, target), policy=t["path"], arm_ik=bool(t.get("arm_ik")),
+                balance=t.get("balance", False))
+    cmp = compare_plays(target, _tracked(res, target.fps), diff, replace(TorchSaberConfig.game(), player_height=height))
+    return _row(f"{name} {diff_name} ({preset} seed {seed})", cmp, res, time.time() - t0)
+
+
+def table(rows: list[dict]) -> str:
+    head = (f"{'source':44s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
+            f" {'blade deg':>9s} {'swing deg':>9s} {'offset ms':>9s} {'hands m':>7s} {'resets':>6s} {'falls':>5s}")
+    lines = [head]
+    for r in rows:
+        a, b = r["target"], r["tracked"]
+        swing = "-" if r["blade_error_swing_deg"] is None else f"{r['blade_error_swing_deg']:.1f}"
+        lines.append(f"{r['source']:44s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
+                     f"{b['good']:>5d}/{b['bad']}/{b['miss']:<5d} {r['lost']:4d} {r['won']:4d} "
+                     f"{r['blade_error_deg']:9.1f} {swing:>9s} {r['blade_offset_ms']:9.1f} "
+                     f"{r['mean_hand_error_m']:7.3f} {r['resets']:6d} {r['falls']:5d}")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "data" / "real",
+                    help="folder holding metaguard-simsaber/ (replays with maps)")
+    ap.add_argument("--replays", default="all", help="comma-separated SimSaber folder names, 'all' or 'none'")
+    ap.add_argument("--scripted", default="", help="comma-separated MAP:DIFFICULTY:SEED:PRESET plays")
+    ap.add_argument("--seconds", type=float, default=None, help="only the first S seconds of each source")
+    ap.add_argument("--json", type=Path, default=None, help="write the JSON result here (rewritten per row)")
+    a = ap.parse_args(argv)
+    from robosaber.run_support import torch_threads
+
+    sim = a.real / "metaguard-simsaber"
+    if not sim.is_dir():
+        raise SystemExit(f"no replays with maps under {sim} (pass --real)")
+    folders = sorted(p for p in sim.iterdir() if (p / "replay.bsor").is_file() and (p / "map").is_dir())
+    if a.replays == "none":
+        folders = []
+    elif a.replays != "all":
+        wanted = a.replays.split(",")
+        missing = sorted(set(wanted) - {p.name for p in folders})
+        if missing:
+            raise SystemExit(f"no replay with a map named {', '.join(missing)} under {sim}")
+        folders = [p for p in folders if p.name in wanted]
+    out = ResultFile(a.json, "tracker_cuts", machine_info("cpu", "robosaber", "models", "benchmarks"), vars(a) | {"real": str(a.real), "json": str(a.json)})
+    rows: list[dict] = []
+    with torch_threads(1):
+        for f in folders:
+            rows.append(real_row(f, a.seconds))
+            out.add(rows[-1])
+            print(table(rows[-1:]).splitlines()[-1], flush=True)
+        for spec in filter(None, a.scripted.split(",")):
+            rows.append(scripted_row(a.real, spec, a.seconds))
+            out.add(rows[-1])
+            print(table(rows[-1:]).splitlines()[-1], flush=True)
+    m = out.data["machine"]
+    print(f"\nmachine: {m['device']} ({m['cores']} cores), torch {m['versions']['torch']}, "
+          f"mujoco {m['versions']['mujoco']}, commit {m['commit']}\n")
+    print(table(rows))
+    out.finish()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
