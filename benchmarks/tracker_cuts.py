@@ -17,7 +17,27 @@ swing frames, where the target blade turns faster than 600 deg/s); the blade tim
 positive: the tracked blade lags); hand error (m), resets and falls of the tracking. Why it exists:
 hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
 
-Usage (CPU, C MuJoCo; about 1 minute per minute of song on one core)::
+CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 4b3f9ae, the shipped policy;
+``benchmarks/results/tracker_cuts_cpu.json``, 4.1 minutes)::
+
+    source                                  notes  target g/b/m  tracked g/b/m  lost won  blade deg  swing deg  offset ms  hands m  resets
+    as-it-was Normal (replay)                 241     241/0/0       241/0/0       0   0      4.4        9.2       -2.2    0.023       0
+    bang Normal (replay)                      406     406/0/0       405/1/0       1   0      7.2       11.7       -2.8    0.039       1
+    king-for-a-day ExpertPlus (replay)       1330    1316/5/9      1310/8/12     12   6     13.0       18.6       -6.8    0.045       0
+    naughty-little-demon Easy (replay)         21      21/0/0        21/0/0       0   0      5.7       12.2       -2.5    0.025       0
+    as-it-was Hard (intermediate seed 0)      494    475/0/19      463/4/27     16   4      7.3        9.0       -0.4    0.044       0
+    as-it-was Hard (intermediate seed 1)      494    473/0/21      466/2/26      9   2      6.6        8.6       -0.3    0.041       2
+    as-it-was Hard (intermediate seed 2)      494    476/0/18      475/0/19      3   2      7.0        8.1       -0.7    0.040       2
+    bang ExpertPlus (expert seed 0)           735     728/0/7       724/4/7       7   3     12.5       14.0       -2.4    0.065       5
+    naughty-little-demon ExpertPlus (expert)  135     134/0/1       133/0/2       1   0     13.5       18.7       -4.2    0.058       0
+
+No fall anywhere. The tracked body keeps 98.6-100 % of the real replays' note outcomes (King for a Day
+Expert+: 12 of 1316 good cuts lost, 6 mistakes turned good); on the intermediate player's As It Was
+Hard it loses 3-16 cuts a seed (seed 0 then runs out of energy at 156.7 s, see the tracker's model
+card). The blade leads its target by 2-7 ms on average, so the cuts lost are not a lag of the
+whole swing.
+
+Usage (CPU, C MuJoCo; about 12 s per minute of song on one core)::
 
     python -m benchmarks.tracker_cuts [--real PATH] [--replays NAME,...] [--scripted as-it-was:Hard:0:intermediate]
         [--seconds S] [--json out.json]
@@ -118,13 +138,13 @@ def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
 
 
 def table(rows: list[dict]) -> str:
-    head = (f"{'source':44s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
+    head = (f"{'source':48s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
             f" {'blade deg':>9s} {'swing deg':>9s} {'offset ms':>9s} {'hands m':>7s} {'resets':>6s} {'falls':>5s}")
     lines = [head]
     for r in rows:
         a, b = r["target"], r["tracked"]
         swing = "-" if r["blade_error_swing_deg"] is None else f"{r['blade_error_swing_deg']:.1f}"
-        lines.append(f"{r['source']:44s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
+        lines.append(f"{r['source']:48s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
                      f"{b['good']:>5d}/{b['bad']}/{b['miss']:<5d} {r['lost']:4d} {r['won']:4d} "
                      f"{r['blade_error_deg']:9.1f} {swing:>9s} {r['blade_offset_ms']:9.1f} "
                      f"{r['mean_hand_error_m']:7.3f} {r['resets']:6d} {r['falls']:5d}")
