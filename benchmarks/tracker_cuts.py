@@ -5,8 +5,9 @@ shipped policy, online arm IK and balance feedback: ``robosaber track``'s and th
 defaults), score the target and the tracked motion on the same map under the ``game`` rules, and
 compare them note by note (``robosaber.torchsaber.compare.compare_plays``). Sources:
 
-* real replays with their maps (``<real>/metaguard-simsaber/*/replay.bsor`` + ``map/``; held out
-  from the policy's training): the target is the recorded motion (the game rules with the
+* real replays with their maps (``<real>/metaguard-simsaber/*/replay.bsor`` + ``map/``; As It Was
+  and King for a Day are held out from the shipped policy's training, Bang! and Naughty Little
+  Demon were among its training chunks): the target is the recorded motion (the game rules with the
   replay's height, jump distance and modifiers; automatic height scored at its median for both);
 * scripted plays (``--scripted MAP:DIFFICULTY:SEED:PRESET``, maps from the same folder): the target
   is the playtest's kinematic agent (lookahead 1 s), tracked as its physics agent (hands x1).

@@ -103,9 +103,12 @@ def blade_offset_s(a: np.ndarray, b: np.ndarray, fps: float, max_shift: int = MA
 
 def compare_plays(a: Motion3p, b: Motion3p, difficulty: Difficulty, config: TorchSaberConfig) -> PlayComparison:
     """Score motions ``a`` and ``b`` on ``difficulty`` under ``config`` and compare them (see the
-    module docstring). Raises :class:`InputError` when their frame rates or start times differ."""
+    module docstring). Raises :class:`InputError` when their frame rates or start times differ, or
+    their frame rate is not the rules' ``config.fps``."""
     if abs(a.fps - b.fps) > 1e-9:
         raise InputError("compare_plays", f"frame rates differ ({a.fps} vs {b.fps} fps): resample one")
+    if abs(a.fps - config.fps) > 1e-9:
+        raise InputError("compare_plays", f"the motions are at {a.fps} fps but the rules simulate {config.fps} fps")
     if abs(a.t0 - b.t0) > 0.5 / a.fps:
         raise InputError("compare_plays", f"start times differ ({a.t0:.4f} vs {b.t0:.4f} s)")
     n = min(len(a), len(b))

@@ -68,3 +68,5 @@ def test_mismatched_motions_are_refused(real_data):
     slow = Motion3p(pos=m.pos, quat=m.quat, t0=m.t0, fps=30.0)
     with pytest.raises(InputError, match="frame rates differ"):
         compare_plays(m, slow, diff, cfg)
+    with pytest.raises(InputError, match="rules simulate 60.0 fps"):
+        compare_plays(slow, slow, diff, cfg)
