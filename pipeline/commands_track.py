@@ -8,7 +8,10 @@ says. Errors are reported at the control rate against the input resampled to it.
 The player's motion is scaled so the median head height is the body's (1.5044 m) and recentred
 (``robosaber.motion.normalize.to_body_frame``, the paper's height normalisation): the errors are in
 the body's metres, and ``scale`` in the output says by how much the player was scaled. ``--out``
-writes the physical motion mapped back into the recording's own frame and size.
+writes the physical motion mapped back into the recording's own frame and size. ``--map DIR`` (the
+recording's map folder) also scores the recorded and the tracked motion on the recording's
+difficulty under the game rules and reports the cuts the body kept (``cuts_*``, the blade's mean
+direction error and time offset: :mod:`robosaber.torchsaber.compare`).
 """
 
 from __future__ import annotations
@@ -38,6 +41,39 @@ def _motion_from_lake(recording_id: str):
     return motions[recording_id]
 
 
+def _map_difficulty(map_path: Path, rec, recording: str):
+    """The recording's difficulty of the map folder ``map_path``; exits with a clear error when the
+    recording is not a file (a lake id carries no difficulty) or the map lacks that difficulty."""
+    from robosaber.errors import InputError
+    from robosaber.formats.maps import read_map
+
+    if rec is None:
+        console.print(f"[red]error:[/red] --map needs a recording file (.bsor/.xror), not the lake id {esc(repr(recording))}")
+        raise typer.Exit(2)
+    try:
+        return read_map(map_path).difficulty(rec.difficulty, rec.mode)
+    except (InputError, KeyError, ValueError) as exc:
+        console.print(f"[red]error:[/red] --map {esc(map_path)}: {esc(exc)}")
+        raise typer.Exit(2) from None
+
+
+def _cuts(rec, difficulty, recorded, tracked) -> dict:
+    """The recorded and the tracked motion scored on the map (game rules, the recording's height,
+    jump distance and modifiers) and compared note by note (robosaber.torchsaber.compare)."""
+    from robosaber.torchsaber import TorchSaberConfig
+    from robosaber.torchsaber.compare import compare_plays
+    from robosaber.torchsaber.validate import config_for
+
+    c = compare_plays(recorded, tracked, difficulty, config_for(rec, TorchSaberConfig.game()))
+    notes = len(c.outcomes_a)
+    return {"cuts_notes": notes, "cuts_recorded": c.counts_a, "cuts_tracked": c.counts_b,
+            "cuts_kept_fraction": 1.0 - len(c.flipped_notes) / notes if notes else 1.0,
+            "cuts_lost": sum(v for k, v in c.flips.items() if k.startswith("good->")),
+            "cuts_won": sum(v for k, v in c.flips.items() if k.endswith("->good")),
+            "cuts_flips": c.flips, "mean_blade_error_deg": c.blade_error_deg,
+            "blade_offset_ms": 1000.0 * c.blade_offset_s}
+
+
 @app.command()
 def track(
     recording: str = typer.Argument(..., help=".bsor/.xror file, or a recording id in the lake"),
@@ -51,18 +87,21 @@ def track(
     video_seconds: float = typer.Option(6.0, "--video-seconds", help="length of the --video clip (s)"),
     arm_ik: bool = typer.Option(True, "--arm-ik/--no-arm-ik", help="re-solve the arms' PD targets on the simulated body each step (closer hands; see the tracker's model card)"),
     balance: bool = typer.Option(True, "--balance/--no-balance", help="ankle and hip feedback on the centre of mass (fewer falls; see the tracker's model card)"),
+    map_path: Optional[Path] = typer.Option(None, "--map", help="the recording's map folder: also score the recorded and the tracked motion on it (game rules) and report the cuts the body kept"),
 ) -> None:
     """Track a recording with the full-body physics humanoid; report errors, falls and resets."""
     from robosaber.errors import InputError
     from robosaber.formats.recording import read_recording
     from robosaber.motion.convert import recording_to_motion
     from robosaber.motion.normalize import from_body_frame, to_body_frame
+    from robosaber.motion.resample import resample_motion
     from robosaber.motion.types import Motion3p
     from robosaber.tracker.backends import backend_for
     from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track as run_track
 
     path = Path(recording)
+    rec = None
     if path.exists():
         try:
             rec = read_recording(path)
@@ -75,6 +114,8 @@ def track(
     if seconds is not None:
         n = max(2, int(seconds * motion.fps))
         motion = Motion3p(motion.pos[:n], motion.quat[:n], motion.t0, motion.fps)
+    difficulty = _map_difficulty(map_path, rec, recording) if map_path is not None else None
+    recorded = motion
     motion, centre, scale = to_body_frame(motion)
     policy = model or (DEFAULT_POLICY if DEFAULT_POLICY.exists() else None)
     backend = backend_for(device)
@@ -108,6 +149,8 @@ def track(
         # numerical failures of the physics (MuJoCo's bad-acceleration warnings): 0 in a healthy run
         "sim_unstable": int(res.unstable[0]) if res.unstable is not None else 0,
     }
+    if difficulty is not None:
+        result.update(_cuts(rec, difficulty, recorded, from_body_frame(resample_motion(res.motion[0], recorded.fps), centre, scale)))
     if out_file is not None:
         from robosaber.formats.xror import write_xror
         from robosaber.motion.convert import motion_to_recording

@@ -1,8 +1,9 @@
 """Two plays of one map compared note by note: how far a second motion (a physics agent's tracked
 motion, say) keeps the cuts of the motion it follows.
 
-:func:`compare_plays` scores both motions under one rule set and reports, per note, the outcome of
-each (good / bad / miss), the flips between them (counts per ``"good->miss"`` pair, and the notes),
+:func:`compare_plays` scores both motions under one rule set and reports, for every note decided in
+both (not still pending at the end of a cut-short motion), the outcome of each (good / bad / miss),
+the flips between them (counts per ``"good->miss"`` pair, and the notes),
 and two measures of the sabers themselves, where cuts are won or lost:
 
 * the **blade direction error** (degrees between the two blades' axes, frame by frame), over all
@@ -30,11 +31,14 @@ from robosaber.errors import InputError
 from robosaber.game.objects import Difficulty
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.torchsaber.config import TorchSaberConfig
-from robosaber.torchsaber.score import PLAYER_OUTCOMES
+from robosaber.torchsaber.score import BAD, GOOD, MISS, PLAYER_OUTCOMES
 from robosaber.torchsaber.simulate import score_motion
 
 #: Blade angular speed (deg/s, of the first motion) above which a frame counts as part of a swing.
 FAST_BLADE_DPS = 600.0
+#: Outcome codes compared: a note still pending at the motions' end (cut off by a short window) is
+#: left out rather than counted as a miss.
+DECIDED = (GOOD, BAD, MISS)
 #: Largest blade time offset searched, in frames each way.
 MAX_SHIFT_FRAMES = 6
 
@@ -42,7 +46,7 @@ MAX_SHIFT_FRAMES = 6
 @dataclass
 class PlayComparison:
     """What :func:`compare_plays` measured. Outcomes are ``'good' | 'bad' | 'miss'`` per note index
-    of the difficulty (notes outside the motions' window are absent)."""
+    of the difficulty (notes outside the motions' window, or still pending at its end, are absent)."""
 
     outcomes_a: dict[int, str]
     outcomes_b: dict[int, str]
@@ -70,7 +74,8 @@ def _outcomes(motion: Motion3p, difficulty: Difficulty, config: TorchSaberConfig
     t_end = motion.t0 + (len(motion) - 1) / motion.fps
     first = objs.window(motion.t0, t_end).note_slice.start or 0
     out = score_motion(motion, difficulty, config, objects=objs).outcome[0].cpu().numpy()
-    return {first + j: PLAYER_OUTCOMES[int(o)] for j, o in enumerate(out.tolist()) if int(o) in PLAYER_OUTCOMES}
+    # a note still cuttable after the last frame (pending) is undecided here, not a miss
+    return {first + j: PLAYER_OUTCOMES[int(o)] for j, o in enumerate(out.tolist()) if int(o) in DECIDED}
 
 
 def blade_axes(motion: Motion3p) -> np.ndarray:
@@ -117,10 +122,12 @@ def compare_plays(a: Motion3p, b: Motion3p, difficulty: Difficulty, config: Torc
     a = Motion3p(pos=a.pos[:n], quat=a.quat[:n], t0=a.t0, fps=a.fps)
     b = Motion3p(pos=b.pos[:n], quat=b.quat[:n], t0=a.t0, fps=a.fps)
     oa, ob = _outcomes(a, difficulty, config), _outcomes(b, difficulty, config)
+    both = set(oa) & set(ob)  # a note decided in one play and pending at the end of the other: left out
+    oa, ob = {k: oa[k] for k in sorted(both)}, {k: ob[k] for k in sorted(both)}
     times = np.asarray(difficulty.notes.time_s, dtype=np.float64)
     flips: dict[str, int] = {}
     flipped = []
-    for note in sorted(set(oa) & set(ob)):
+    for note in oa:
         if oa[note] != ob[note]:
             key = f"{oa[note]}->{ob[note]}"
             flips[key] = flips.get(key, 0) + 1

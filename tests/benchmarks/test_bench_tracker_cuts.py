@@ -1,4 +1,4 @@
-"""Smoke test of benchmarks/tracker_cuts.py on a few seconds of the smallest replay."""
+"""Smoke test of benchmarks/tracker_cuts.py on the first 10 s (6 notes) of the smallest replay."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from benchmarks import tracker_cuts
 
 def test_tracker_cuts_runs_and_writes_its_rows(real_data, tmp_path, capsys):
     out = tmp_path / "cuts.json"
-    assert tracker_cuts.main(["--real", str(real_data), "--replays", "naughty-little-demon", "--seconds", "4",
+    assert tracker_cuts.main(["--real", str(real_data), "--replays", "naughty-little-demon", "--seconds", "10",
                               "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert data["complete"] and data["benchmark"] == "tracker_cuts" and len(data["rows"]) == 1

@@ -139,6 +139,24 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
     assert res.exit_code == 2 and "no-such-recording" in res.output
 
 
+def test_track_command_compares_cuts_on_the_map(lake, real_data):
+    import pipeline.commands_track  # noqa: F401  (registers `track`)
+
+    folder = real_data / "metaguard-simsaber" / "naughty-little-demon"
+    res = _invoke("track", str(folder / "replay.bsor"), "--seconds", "10", "--json", "--map", str(folder / "map"))
+    assert res.exit_code == 0, res.output
+    got = json.loads(res.output.strip().splitlines()[-1])
+    assert got["cuts_notes"] == sum(got["cuts_recorded"].values()) == sum(got["cuts_tracked"].values()) > 0
+    assert 0.0 <= got["cuts_kept_fraction"] <= 1.0 and got["cuts_lost"] >= 0 and 0.0 < got["mean_blade_error_deg"] < 45.0
+    # the map lacks the recording's difficulty (King for a Day is Expert+; As It Was has up to Hard)
+    kfad = real_data / "metaguard-simsaber" / "king-for-a-day" / "replay.bsor"
+    res = runner.invoke(app, ["track", str(kfad), "--seconds", "1", "--map", str(real_data / "metaguard-simsaber" / "as-it-was" / "map")])
+    assert res.exit_code == 2 and "ExpertPlus" in res.output and "--map" in res.output
+    rid = _json(lake, "SELECT recording_id FROM replay_links WHERE usable LIMIT 1")[0]["recording_id"]
+    res = runner.invoke(app, ["--lake", str(lake), "track", rid, "--seconds", "1", "--map", str(folder / "map")])
+    assert res.exit_code == 2 and "needs a recording file" in res.output
+
+
 def test_track_command_video(tmp_path, real_data):
     import pipeline.commands_track  # noqa: F401  (registers `track`)
 
