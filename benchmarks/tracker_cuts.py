@@ -175,7 +175,8 @@ def main(argv: list[str] | None = None) -> int:
         if missing:
             raise SystemExit(f"no replay with a map named {', '.join(missing)} under {sim}")
         folders = [p for p in folders if p.name in wanted]
-    out = ResultFile(a.json, "tracker_cuts", machine_info("cpu", "robosaber", "models", "benchmarks"), vars(a) | {"real": str(a.real), "json": str(a.json)})
+    out = ResultFile(a.json, "tracker_cuts", machine_info("cpu", "robosaber", "models", "benchmarks"), vars(a) | {"real": os.path.relpath(a.real, ROOT),
+                                                                   "json": os.path.relpath(a.json, ROOT) if a.json else None})
     rows: list[dict] = []
     with torch_threads(1):
         for f in folders:
