@@ -18,8 +18,8 @@ swing frames, where the target blade turns faster than 600 deg/s); the blade tim
 positive: the tracked blade lags); hand error (m), resets and falls of the tracking. Why it exists:
 hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
 
-CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 4b3f9ae, the shipped policy;
-``benchmarks/results/tracker_cuts_cpu.json``, 4.1 minutes)::
+CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 907de74, the shipped policy;
+``benchmarks/results/tracker_cuts_cpu.json``, 2.5 minutes)::
 
     source                                  notes  target g/b/m  tracked g/b/m  lost won  blade deg  swing deg  offset ms  hands m  resets
     as-it-was Normal (replay)                 241     241/0/0       241/0/0       0   0      4.4        9.2       -2.2    0.023       0
