@@ -68,23 +68,13 @@ def _cap(m: Motion3p, seconds: float | None) -> Motion3p:
     return Motion3p(m.pos[:n], m.quat[:n], m.t0, m.fps)
 
 
-def _tracked(res, fps: float) -> Motion3p:
-    from robosaber.motion.resample import resample_motion
-
-    return resample_motion(res.motion[0], fps)
-
-
-def _row(name: str, cmp, res, wall_s: float) -> dict:
-    pe = res.pos_err[0]
+def _row(name: str, cmp, hands_m: float, resets: int, falls: int, seconds: float, wall_s: float) -> dict:
     d = cmp.to_dict()
-    lost = sum(v for k, v in cmp.flips.items() if k.startswith("good->"))
-    won = sum(v for k, v in cmp.flips.items() if k.endswith("->good"))
     return {"source": name, "notes": len(cmp.outcomes_a), "target": d["counts_a"], "tracked": d["counts_b"],
-            "lost": lost, "won": won, "flips": d["flips"], "flipped_notes": d["flipped_notes"],
+            "lost": cmp.lost, "won": cmp.won, "flips": d["flips"], "flipped_notes": d["flipped_notes"],
             "blade_error_deg": d["blade_error_deg"], "blade_error_swing_deg": d["blade_error_fast_deg"],
-            "blade_offset_ms": 1000.0 * d["blade_offset_s"], "mean_hand_error_m": float(pe[:, 1:3].mean()),
-            "resets": int(res.resets[0]), "falls": int(res.falls[0]), "seconds": len(pe) / res.fps,
-            "wall_s": wall_s}
+            "blade_offset_ms": 1000.0 * d["blade_offset_s"], "mean_hand_error_m": hands_m,
+            "resets": resets, "falls": falls, "seconds": seconds, "wall_s": wall_s}
 
 
 def real_row(folder: Path, seconds: float | None) -> dict:
@@ -93,6 +83,7 @@ def real_row(folder: Path, seconds: float | None) -> dict:
     from robosaber.formats.recording import read_recording
     from robosaber.motion.convert import recording_to_motion
     from robosaber.motion.normalize import from_body_frame, to_body_frame
+    from robosaber.motion.resample import resample_motion
     from robosaber.torchsaber import TorchSaberConfig
     from robosaber.torchsaber.compare import compare_plays
     from robosaber.torchsaber.validate import config_for
@@ -105,9 +96,11 @@ def real_row(folder: Path, seconds: float | None) -> dict:
     target = _cap(recording_to_motion(rec, fps=60.0), seconds)
     body_m, centre, scale = to_body_frame(target)
     res = track(body_m, BodyParams(), policy=POLICY, arm_ik=True, balance=True)
-    tracked = from_body_frame(_tracked(res, target.fps), centre, scale)
+    tracked = from_body_frame(resample_motion(res.motion[0], target.fps), centre, scale)
     cmp = compare_plays(target, tracked, diff, config_for(rec, TorchSaberConfig.game()))
-    return _row(f"{folder.name} {rec.difficulty} (replay)", cmp, res, time.time() - t0)
+    pe = res.pos_err[0]
+    return _row(f"{folder.name} {rec.difficulty} (replay)", cmp, float(pe[:, 1:3].mean()), int(res.resets[0]),
+                int(res.falls[0]), len(pe) / res.fps, time.time() - t0)
 
 
 def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
@@ -116,10 +109,9 @@ def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
     from robosaber.formats.maps import read_map
     from robosaber.population.agents import build_agents
     from robosaber.population.config import PopulationConfig
-    from robosaber.population.units import body_for, kinematic_motion
+    from robosaber.population.units import kinematic_motion, track_motions
     from robosaber.torchsaber import TorchSaberConfig
     from robosaber.torchsaber.compare import compare_plays
-    from robosaber.tracker.track import track
 
     t0 = time.time()
     name, diff_name, seed, preset = spec.split(":")
@@ -131,11 +123,10 @@ def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
     diff = read_map(real / "metaguard-simsaber" / name / "map").difficulty(diff_name, "Standard")
     target, height = kinematic_motion(kin.definition, diff, int(seed), "cpu")
     target = _cap(target, seconds)
-    t = phy.definition["tracker"]
-    res = track(target, body_for(phy.definition, target), policy=t["path"], arm_ik=bool(t.get("arm_ik")),
-                balance=t.get("balance", False))
-    cmp = compare_plays(target, _tracked(res, target.fps), diff, replace(TorchSaberConfig.game(), player_height=height))
-    return _row(f"{name} {diff_name} ({preset} seed {seed})", cmp, res, time.time() - t0)
+    tracked = track_motions([phy.definition], [target], "cpu")[0]  # as the playtest's physics agent
+    cmp = compare_plays(target, tracked.motion, diff, replace(TorchSaberConfig.game(), player_height=height))
+    return _row(f"{name} {diff_name} ({preset} seed {seed})", cmp, tracked.mean_hand_error_m, tracked.resets,
+                tracked.falls, len(tracked.motion) / tracked.motion.fps, time.time() - t0)
 
 
 def table(rows: list[dict]) -> str:
@@ -175,8 +166,8 @@ def main(argv: list[str] | None = None) -> int:
         if missing:
             raise SystemExit(f"no replay with a map named {', '.join(missing)} under {sim}")
         folders = [p for p in folders if p.name in wanted]
-    out = ResultFile(a.json, "tracker_cuts", machine_info("cpu", "robosaber", "models", "benchmarks"), vars(a) | {"real": os.path.relpath(a.real, ROOT),
-                                                                   "json": os.path.relpath(a.json, ROOT) if a.json else None})
+    args = vars(a) | {"real": os.path.relpath(a.real, ROOT), "json": os.path.relpath(a.json, ROOT) if a.json else None}
+    out = ResultFile(a.json, "tracker_cuts", machine_info("cpu", "robosaber", "models", "benchmarks"), args)
     rows: list[dict] = []
     with torch_threads(1):
         for f in folders:

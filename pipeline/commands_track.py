@@ -65,11 +65,8 @@ def _cuts(rec, difficulty, recorded, tracked) -> dict:
     from robosaber.torchsaber.validate import config_for
 
     c = compare_plays(recorded, tracked, difficulty, config_for(rec, TorchSaberConfig.game()))
-    notes = len(c.outcomes_a)
-    return {"cuts_notes": notes, "cuts_recorded": c.counts_a, "cuts_tracked": c.counts_b,
-            "cuts_kept_fraction": 1.0 - len(c.flipped_notes) / notes if notes else 1.0,
-            "cuts_lost": sum(v for k, v in c.flips.items() if k.startswith("good->")),
-            "cuts_won": sum(v for k, v in c.flips.items() if k.endswith("->good")),
+    return {"cuts_notes": len(c.outcomes_a), "cuts_recorded": c.counts_a, "cuts_tracked": c.counts_b,
+            "cuts_kept_fraction": c.kept_fraction, "cuts_lost": c.lost, "cuts_won": c.won,
             "cuts_flips": c.flips, "mean_blade_error_deg": c.blade_error_deg,
             "blade_offset_ms": 1000.0 * c.blade_offset_s}
 

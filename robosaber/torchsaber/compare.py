@@ -31,6 +31,7 @@ from robosaber.errors import InputError
 from robosaber.game.objects import Difficulty
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.torchsaber.config import TorchSaberConfig
+from robosaber.torchsaber.objects import SimObjects, prepare_objects
 from robosaber.torchsaber.score import BAD, GOOD, MISS, PLAYER_OUTCOMES
 from robosaber.torchsaber.simulate import score_motion
 
@@ -59,6 +60,22 @@ class PlayComparison:
     counts_a: dict[str, int] = field(default_factory=dict)
     counts_b: dict[str, int] = field(default_factory=dict)
 
+    @property
+    def lost(self) -> int:
+        """Good cuts of ``a`` that are not good in ``b``."""
+        return sum(v for k, v in self.flips.items() if k.startswith("good->"))
+
+    @property
+    def won(self) -> int:
+        """Mistakes of ``a`` (bad cuts, misses) that are good cuts in ``b``."""
+        return sum(v for k, v in self.flips.items() if k.endswith("->good"))
+
+    @property
+    def kept_fraction(self) -> float:
+        """Fraction of the compared notes with the same outcome in both plays (1 with none)."""
+        n = len(self.outcomes_a)
+        return 1.0 - len(self.flipped_notes) / n if n else 1.0
+
     def to_dict(self) -> dict:
         """JSON-ready summary (the per-note outcomes left out; the flipped notes kept)."""
         return {"counts_a": self.counts_a, "counts_b": self.counts_b, "flips": self.flips,
@@ -67,10 +84,7 @@ class PlayComparison:
                 "blade_offset_s": self.blade_offset_s, "n_frames": self.n_frames}
 
 
-def _outcomes(motion: Motion3p, difficulty: Difficulty, config: TorchSaberConfig) -> dict[int, str]:
-    from robosaber.torchsaber.objects import prepare_objects
-
-    objs = prepare_objects(difficulty, config)
+def _outcomes(motion: Motion3p, difficulty: Difficulty, config: TorchSaberConfig, objs: SimObjects) -> dict[int, str]:
     t_end = motion.t0 + (len(motion) - 1) / motion.fps
     first = objs.window(motion.t0, t_end).note_slice.start or 0
     out = score_motion(motion, difficulty, config, objects=objs).outcome[0].cpu().numpy()
@@ -121,7 +135,8 @@ def compare_plays(a: Motion3p, b: Motion3p, difficulty: Difficulty, config: Torc
         raise InputError("compare_plays", "the motions share fewer than two frames")
     a = Motion3p(pos=a.pos[:n], quat=a.quat[:n], t0=a.t0, fps=a.fps)
     b = Motion3p(pos=b.pos[:n], quat=b.quat[:n], t0=a.t0, fps=a.fps)
-    oa, ob = _outcomes(a, difficulty, config), _outcomes(b, difficulty, config)
+    objs = prepare_objects(difficulty, config)  # one placement for both plays
+    oa, ob = _outcomes(a, difficulty, config, objs), _outcomes(b, difficulty, config, objs)
     both = set(oa) & set(ob)  # a note decided in one play and pending at the end of the other: left out
     oa, ob = {k: oa[k] for k in sorted(both)}, {k: ob[k] for k in sorted(both)}
     times = np.asarray(difficulty.notes.time_s, dtype=np.float64)
