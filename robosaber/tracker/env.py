@@ -41,11 +41,14 @@ from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
 from robosaber.tracker.balance import BalanceFeedback
+from robosaber.tracker.batched_ik import BatchedArmIK
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
 from robosaber.tracker.online_ik import OnlineArmIK, arm_targets
 from robosaber.tracker.retarget import reference_poses, resample
 
 OBS_DIM = 430
+#: From this many worlds (or on a GPU) the online arm IK runs batched in torch (see ``__init__``).
+BATCHED_ARM_IK_MIN_WORLDS = 24
 ACT_DIM = 69
 #: Speed limits of a reset state (rad/s for hinges; m/s and rad/s for the root). The IK reference's
 #: finite-difference speeds reach 100 rad/s where its solution jumps (a re-solve from the standing
@@ -375,12 +378,23 @@ class TrackingEnv:
         self._lo = torch.tensor(m0.jnt_range[1:, 0], device=self.device, dtype=torch.float32)
         self._hi = torch.tensor(m0.jnt_range[1:, 1], device=self.device, dtype=torch.float32)
         self._geo_t = torch.as_tensor(self.geo, device=self.device)
-        # one kinematic solver per body geometry (the IK depends on segment lengths, not masses)
-        self._arm_ik = ([OnlineArmIK(g, self.cfg.arm_ik_iters, self.cfg.head_ik, self.sim,
-                                    self.cfg.arm_ik_max_dev_rad) for g in geo_params]
-                        if self.cfg.arm_ik_iters > 0 else None)
-        self._arm_ik_ctrl = (torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
-                             if self._arm_ik is not None else None)
+        # The arm re-solve: C MuJoCo one world at a time for a few CPU worlds (0.4 ms a world and
+        # step), batched torch for more or on a GPU (10 ms for 1 to 16 worlds on one CPU thread,
+        # 25 ms for 256); both solve the same problem (tests/robosaber/tracker/test_batched_ik.py).
+        self._arm_ik: list[OnlineArmIK] | None = None
+        self._arm_ik_batched: BatchedArmIK | None = None
+        if self.cfg.arm_ik_iters > 0:
+            c = self.cfg
+            if self.device.type == "cpu" and self.nworld < BATCHED_ARM_IK_MIN_WORLDS:
+                self._arm_ik = [OnlineArmIK(g, c.arm_ik_iters, c.head_ik, self.sim, c.arm_ik_max_dev_rad) for g in geo_params]
+                ctrl = self._arm_ik[0].ctrl_index
+            else:
+                self._arm_ik_batched = BatchedArmIK([build_model(g, self.sim) for g in geo_params], self.geo,
+                                                    c.arm_ik_iters, c.head_ik, c.arm_ik_max_dev_rad, device=self.device)
+                ctrl = self._arm_ik_batched.ctrl_index.cpu().numpy()
+            self._arm_ik_ctrl = torch.as_tensor(ctrl, device=self.device)
+        else:
+            self._arm_ik_ctrl = None
         self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
                                          self.cfg.balance_max_rad, self.sim.control_hz, self.device,
                                          self.cfg.balance_deadband_m, self.cfg.balance_back_deadband_m,
@@ -486,7 +500,7 @@ class TrackingEnv:
         nxt = self.frame + 1
         f = self._flat(self.motion_id, nxt + self.cfg.ref_lead_frames)
         ref = self.bank.ref_qpos[self._geo_t, f, 7:].float()
-        if self._arm_ik is not None:
+        if self._arm_ik_ctrl is not None:
             ref = self._online_arm_targets(f, ref)
             if not self.cfg.arm_ik_residual:
                 a = a.clone()
@@ -537,8 +551,12 @@ class TrackingEnv:
         """``ref`` ``(W, 69)`` (rad, the reference hinges of flat frame ``f`` ``(W,)``, the lead
         frame) with the arm joints re-solved on each world's current simulated pose for the world
         targets (metres, z up) of that same frame; see :mod:`robosaber.tracker.online_ik`."""
-        # CPU numpy path: C MuJoCo kinematics per world, about 0.5 ms per world and step with 3 iterations
         st = self.backend.state()
+        if self._arm_ik_batched is not None:
+            ik, dt = self._arm_ik_batched, self._arm_ik_batched.dtype
+            out = ik.targets(st["qpos"].to(dt), self.bank.ref_qpos[self._geo_t, f].to(dt), self.bank.pos[f].to(dt),
+                             self.bank.mat[f].to(dt), ref.to(dt), st["qvel"].to(dt), self.cfg.arm_ik_predict_s)
+            return out.to(ref.dtype)
         q_sim = st["qpos"].detach().cpu().double().numpy()
         qvel = st["qvel"].detach().cpu().double().numpy()
         q_ref = self.bank.ref_qpos[self._geo_t, f].detach().cpu().double().numpy()
