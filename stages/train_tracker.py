@@ -182,8 +182,9 @@ class TrainTracker(Stage):
     def _train(cfg, lake_chunks, out: Path, init):
         from robosaber.tracker.backends import backend_for
         from robosaber.tracker.data import player_motions
+        from robosaber.tracker.env import EnvConfig
         from robosaber.tracker.motions import swing_motions
-        from robosaber.tracker.policy import PolicyConfig
+        from robosaber.tracker.policy import ActorCritic, PolicyConfig
         from robosaber.tracker.train import PPOConfig, train
 
         motions = list(lake_chunks)
@@ -193,9 +194,12 @@ class TrainTracker(Stage):
             motions += swing_motions(cfg.swings, duration_s=cfg.play_duration_s, seed=cfg.seed)
         if not motions:
             raise ValueError("train_tracker: no training motion (no usable lake recording, scripted_plays = swings = 0)")
+        # a fine-tune acts in the environment its start was trained in (PD lead, online arm IK,
+        # balance feedback: the shipped weights save them), a new policy in the default one
+        env = (ActorCritic.load(init, device="cpu").env_cfg if init is not None else None) or EnvConfig()
         ppo = PPOConfig(nworld=cfg.nworld, iterations=cfg.iterations, backend=backend_for(cfg.device), device=cfg.device,
                         save_every=max(cfg.save_every, 1), lr=cfg.lr, seed=cfg.seed,
-                        hand_mass_scales=tuple(cfg.hand_mass_scales), policy=PolicyConfig())
+                        hand_mass_scales=tuple(cfg.hand_mass_scales), policy=PolicyConfig(), env=env)
         t0 = time.time()
         res = train(motions, ppo, out, max_seconds=cfg.max_seconds, log=lambda s: None, init_from=init)
         (out / "train_wall_s.txt").write_text(f"{time.time() - t0:.1f}\n")

@@ -69,17 +69,19 @@ def _load_policy(policy, device):
 def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
           device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5,
-          env: EnvConfig | None = None, arm_ik: bool = False, balance: bool | dict = False) -> TrackResult:
+          env: EnvConfig | None = None, arm_ik: bool | None = None, balance: bool | dict | None = None) -> TrackResult:
     """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
     with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
     or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``. ``env``:
     the environment settings (default: those saved with the policy, else ``EnvConfig()``); the
     reset distance and episode length are always ``reset_dist_m`` and unbounded. ``arm_ik``: online
-    arm IK on top of those settings (:func:`robosaber.tracker.env.with_online_arm_ik`; the default
-    of ``robosaber track`` and of the playtest's physics agents). ``balance``: the ankle/hip balance
-    feedback on top of them (:func:`robosaber.tracker.env.with_balance`; also their default): ``True``
-    at its default settings, or a dict of them (what a physics agent's definition records)."""
+    arm IK on top of those settings (``True``: :func:`robosaber.tracker.env.with_online_arm_ik`, the
+    default of ``robosaber track`` and of the playtest's physics agents; ``False``: off; ``None``: as
+    those settings have it). ``balance``: the ankle/hip balance feedback likewise
+    (:func:`robosaber.tracker.env.with_balance`; also their default): ``True`` at its default
+    settings, a dict of them (what a physics agent's definition records), ``False`` off, ``None`` as
+    the settings have it. The shipped policy was trained with both on and saves them so."""
     # A few worlds make tiny matmuls: torch's intra-op threads then only fight the physics threads
     # (measured 10x slower policy steps on 2 cores), so the CPU path runs torch single-threaded.
     from robosaber.run_support import torch_threads
@@ -101,8 +103,8 @@ def _as_motions(motions) -> list[Motion3p]:
     return list(motions)
 
 
-def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None, arm_ik=False,
-           balance=False) -> TrackResult:
+def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None, arm_ik=None,
+           balance=None) -> TrackResult:
     ms = _as_motions(motions)
     if not ms:
         raise InputError("track", "no motions given")
@@ -110,10 +112,10 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env
     sim = sim or SimConfig()
     pol = _load_policy(policy, device)
     base = env_cfg or getattr(pol, "env_cfg", None) or EnvConfig()
-    if arm_ik:
-        base = with_online_arm_ik(base)
-    if balance:
-        base = with_balance(base, None if balance is True else balance)
+    if arm_ik is not None:
+        base = with_online_arm_ik(base) if arm_ik else replace(base, arm_ik_iters=0)
+    if balance is not None:
+        base = with_balance(base, None if balance is True else balance) if balance else replace(base, balance_gain=0.0)
     run_cfg = replace(base, term_dist_m=reset_dist_m, max_episode_steps=10 ** 9)
     groups: dict = {}
     for i, p in enumerate(params):
