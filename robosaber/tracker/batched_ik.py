@@ -79,7 +79,7 @@ class BatchedArmIK:
 
     ``models``: one kinematic model per body geometry (masses do not matter); ``geo`` ``(W,)``:
     each world's geometry index; ``iters``, ``head``, ``max_dev_rad``: as ``OnlineArmIK``.
-    ``dtype``: float64 by default (the reference's precision; float32 drifts by ~1e-5 rad)."""
+    ``dtype``: float64 by default (the precision of the C MuJoCo reference)."""
 
     def __init__(self, models: list[mujoco.MjModel], geo: np.ndarray, iters: int = 3, head: bool = False,
                  max_dev_rad: float = np.inf, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float64):
@@ -119,14 +119,9 @@ class BatchedArmIK:
             bids = [mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_BODY, b) for b in bodies]
             if any(self.parent[b] != a for a, b in zip(bids, bids[1:])) or self.site_body[sites[point]] != bids[-1]:
                 raise ValueError(f"BatchedArmIK: {bodies} is not a chain ending at site {int(sites[point])}")
-            hinges = [h for b in bids for h in self.hinges[b]]
-            if [len(self.hinges[b]) for b in bids] != [3] * len(bids):
-                raise ValueError(f"BatchedArmIK: every body of {bodies} needs three hinges")
-            qadr = torch.tensor([h[0] for h in hinges], device=self.device)
+            qadr = torch.tensor([h[0] for b in bids for h in self.hinges[b]], device=self.device)
             self.chains.append((point, int(sites[point]), qadr))
-            self._chain_tables.append({
-                "root": self.parent[bids[0]], "bodies": bids, "qadr": qadr, "site": int(sites[point]),
-                "axis": torch.stack([h[1] for h in hinges]), "anchor": torch.stack([h[2] for h in hinges])})
+            self._chain_tables.append({"root": self.parent[bids[0]], "bodies": bids})
         # the bodies the chains hang from, and theirs up to the root: solved once per call
         need: set[int] = set()
         for t in self._chain_tables:
@@ -140,9 +135,9 @@ class BatchedArmIK:
         #: Actuator indices of every re-solved joint (hinge qpos address minus the root's 7).
         self.ctrl_index = torch.cat([q for _, _, q in self.chains]) - 7
 
-    def forward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, list[tuple[torch.Tensor, torch.Tensor]]]:
+    def forward(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, dict[int, tuple[torch.Tensor, torch.Tensor]]]:
         """Body positions ``(W, nb, 3)`` and rotations ``(W, nb, 3, 3)`` of poses ``q`` ``(W, nq)``,
-        and the world axis and anchor ``(W, 3)`` of every hinge, by qpos address (dict-like list)."""
+        and the world axis and anchor ``(W, 3)`` of every hinge, keyed by its qpos address."""
         W, nb = q.shape[0], len(self.parent)
         xpos = [torch.zeros(W, 3, device=q.device, dtype=q.dtype)] * nb
         xrot = [torch.eye(3, device=q.device, dtype=q.dtype).expand(W, 3, 3)] * nb
