@@ -19,8 +19,8 @@ positive: the tracked blade lags); hand error (m), resets and falls of the track
 hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
 
 CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 6cb118b, the shipped policy of
-the twelfth session; ``benchmarks/results/tracker_cuts_cpu.json``, 6 minutes; ``--scripted`` the ten
-plays above: ``as-it-was:Hard:{0,1,2}:intermediate``, ``bang:ExpertPlus:0:expert``,
+the twelfth session; ``benchmarks/results/tracker_cuts_cpu.json``, 6 minutes; ``--scripted`` the six
+plays of the table: ``as-it-was:Hard:{0,1,2}:intermediate``, ``bang:ExpertPlus:0:expert``,
 ``naughty-little-demon:ExpertPlus:0:expert``, ``king-for-a-day:ExpertPlus:0:expert``)::
 
     source                                  notes  target g/b/m  tracked g/b/m  lost won  blade deg  swing deg  offset ms  hands m  resets
