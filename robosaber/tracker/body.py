@@ -102,7 +102,8 @@ _GROUPS: dict[str, dict] = {
 }
 
 
-def _group(name: str) -> str:
+def body_group(name: str) -> str:
+    """The joint group (``_GROUPS`` key) of a body name: the name without its ``L_`` / ``R_`` side."""
     return name[2:] if name[:2] in ("L_", "R_") else name
 
 
@@ -141,7 +142,7 @@ class BodyParams:
 
     def mass_of(self, body: str) -> float:
         m = dict(self.masses)[body] * (self.height_m / REFERENCE_HEIGHT_M) ** 3
-        return m * self.hand_mass_scale if _group(body) == "Hand" else m
+        return m * self.hand_mass_scale if body_group(body) == "Hand" else m
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -203,7 +204,7 @@ def _f(v: Iterable[float]) -> str:
 
 def _geom(name: str, s: float, mass: float) -> str:
     """Collision geometry of a body, in its local frame (template lengths times ``s``)."""
-    g = _group(name)
+    g = body_group(name)
     side = 1.0 if name.startswith("L_") else -1.0
     common = f'name="{name}_geom" mass="{mass:.6g}"'
     if g in ("Hip", "Knee"):
@@ -265,7 +266,7 @@ def _body_xml(name: str, p: BodyParams, depth: int) -> str:
     if name == "Pelvis":
         out.append(f'{ind}  <freejoint name="root"/>')
     else:
-        grp = _GROUPS[_group(name)]
+        grp = _GROUPS[body_group(name)]
         for axis, (lo, hi) in zip("xyz", grp["rng"]):
             if name.startswith("R_") and axis != "y":
                 lo, hi = -hi, -lo
@@ -292,7 +293,7 @@ def _body_xml(name: str, p: BodyParams, depth: int) -> str:
 def _actuators_xml() -> str:
     lines = []
     for name in BODY_NAMES[1:]:
-        g = _GROUPS[_group(name)]
+        g = _GROUPS[body_group(name)]
         for axis in "xyz":
             lines.append(f'    <position name="{name}_{axis}" joint="{name}_{axis}" kp="{g["kp"]}" '
                          f'kv="{g["kd"]}" forcerange="{-g["tau"]} {g["tau"]}" inheritrange="1.2"/>')

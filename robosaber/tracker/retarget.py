@@ -20,7 +20,7 @@ import numpy as np
 
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
-from robosaber.tracker.body import BodyParams, SimConfig, build_model, ids
+from robosaber.tracker.body import BodyParams, SimConfig, body_group, build_model, ids
 
 #: Version of the reference this module makes from a 3p motion; physics agents carry it in their
 #: definition (``robosaber.population.agents``), so a changed reference is a new agent whose old
@@ -339,7 +339,7 @@ def jump_thresholds(model: mujoco.MjModel) -> np.ndarray:
     """Per hinge ``(njnt - 1,)`` (rad per control frame): ``TRUNK_JUMP_RAD`` for the hinges of
     ``TRUNK_BODIES``, ``BLEND_JUMP_RAD`` for the arms'."""
     names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(1, model.njnt)]
-    trunk = [n.rsplit("_", 1)[0].removeprefix("L_").removeprefix("R_") in TRUNK_BODIES for n in names]
+    trunk = [body_group(n.rsplit("_", 1)[0]) in TRUNK_BODIES for n in names]
     return np.where(trunk, TRUNK_JUMP_RAD, BLEND_JUMP_RAD)
 
 
