@@ -115,3 +115,30 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
     assert seen[-1].balance_gain == 1.0 and seen[-1].balance_deadband_m == 0.0 and seen[-1].balance_lead_s == 0.3
     with pytest.raises(InputError, match="unknown balance settings"):
         with_balance(EnvConfig(), {"balance_gian": 1.0})
+
+
+def test_arm_ik_and_balance_false_turn_off_what_the_policy_saved(monkeypatch):
+    """A policy trained with the arm IK and the balance feedback saves them on: ``None`` keeps them,
+    ``False`` turns them off (the CLI's ``--no-arm-ik`` / ``--no-balance``)."""
+    import robosaber.tracker.track as T
+    from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
+    from robosaber.tracker.policy import IKBaseline
+
+    seen = []
+    real_env = T.TrackingEnv
+
+    def spy(*args, cfg=None, **kw):
+        seen.append(cfg)
+        return real_env(*args, cfg=cfg, **kw)
+
+    monkeypatch.setattr(T, "TrackingEnv", spy)
+    pol = IKBaseline()
+    pol.env_cfg = with_balance(with_online_arm_ik(EnvConfig(ref_lead_frames=1)))
+    motion = swing_motion(0.5, seed=3)
+    track(motion, policy=pol)
+    track(motion, policy=pol, arm_ik=False)
+    track(motion, policy=pol, balance=False)
+    saved, no_arm, no_balance = seen
+    assert saved.arm_ik_iters == 3 and saved.balance_gain == 2.0
+    assert no_arm.arm_ik_iters == 0 and no_arm.balance_gain == 2.0
+    assert no_balance.balance_gain == 0.0 and no_balance.arm_ik_iters == 3 and no_balance.ref_lead_frames == 1
