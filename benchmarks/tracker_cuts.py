@@ -66,10 +66,7 @@ POLICY = ROOT / "models" / "tracker" / "policy.pt"
 
 
 def _cap(m: Motion3p, seconds: float | None) -> Motion3p:
-    if not seconds:
-        return m
-    n = max(2, int(seconds * m.fps))
-    return Motion3p(m.pos[:n], m.quat[:n], m.t0, m.fps)
+    return m.first_seconds(seconds) if seconds else m
 
 
 def _row(name: str, cmp, hands_m: float, resets: int, falls: int, seconds: float, wall_s: float) -> dict:

@@ -92,7 +92,6 @@ def track(
     from robosaber.motion.convert import recording_to_motion
     from robosaber.motion.normalize import from_body_frame, to_body_frame
     from robosaber.motion.resample import resample_motion
-    from robosaber.motion.types import Motion3p
     from robosaber.tracker.backends import backend_for
     from robosaber.tracker.body import BodyParams
     from robosaber.tracker.track import track as run_track
@@ -109,8 +108,7 @@ def track(
     else:
         motion = _motion_from_lake(recording)
     if seconds is not None:
-        n = max(2, int(seconds * motion.fps))
-        motion = Motion3p(motion.pos[:n], motion.quat[:n], motion.t0, motion.fps)
+        motion = motion.first_seconds(seconds)
     difficulty = _map_difficulty(map_path, rec, recording) if map_path is not None else None
     recorded = motion
     motion, centre, scale = to_body_frame(motion)

@@ -116,6 +116,11 @@ class Motion3p:
     def duration_s(self) -> float:
         return len(self) / self.fps
 
+    def first_seconds(self, seconds: float) -> "Motion3p":
+        """The motion's first ``seconds`` (s; whole frames, at least two), same start and rate."""
+        n = max(2, int(seconds * self.fps))
+        return Motion3p(self.pos[:n], self.quat[:n], self.t0, self.fps)
+
     def to_pose27(self) -> np.ndarray:
         """``(N, 27)`` float32: per device xyz then 6-D rotation (head, left, right)."""
         r6 = matrix_to_6d(quat_to_matrix(self.quat))

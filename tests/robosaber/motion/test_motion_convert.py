@@ -197,3 +197,15 @@ def test_scale_to_height_and_body_frame_round_trip():
     np.testing.assert_allclose(from_body_frame(b, centre, k).pos, m.pos, atol=1e-5)
     with pytest.raises(ValueError):
         scale_to_height(Motion3p(pos=pos * np.array([1, 1, -1]), quat=quat), 1.5)
+
+
+def test_first_seconds_keeps_whole_frames_start_and_rate():
+    from robosaber.motion.types import Motion3p
+
+    n = 120
+    q = np.tile(np.array([0.0, 0.0, 0.0, 1.0], dtype=np.float32), (n, 3, 1))
+    m = Motion3p(pos=np.arange(n * 9, dtype=np.float32).reshape(n, 3, 3), quat=q, t0=1.5, fps=60.0)
+    head = m.first_seconds(0.51)
+    assert len(head) == 30 and head.t0 == 1.5 and head.fps == 60.0
+    np.testing.assert_array_equal(head.pos, m.pos[:30])
+    assert len(m.first_seconds(0.0)) == 2  # never fewer than two frames
