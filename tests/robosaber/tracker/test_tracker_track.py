@@ -85,13 +85,10 @@ def test_leading_the_reference_by_a_frame_cuts_the_lag_of_fast_swings():
     assert hands[1] < 0.9 * hands[0]
 
 
-def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
-    """``track(..., arm_ik=True)`` runs the environment saved with the policy with the online arm IK
-    on top (``with_online_arm_ik``), whatever else it holds; without it, that environment as is."""
+@pytest.fixture
+def env_configs(monkeypatch) -> list:
+    """The ``EnvConfig`` of every ``TrackingEnv`` that ``track`` builds, in order."""
     import robosaber.tracker.track as T
-    from robosaber.errors import InputError
-    from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
-    from robosaber.tracker.policy import IKBaseline
 
     seen = []
     real_env = T.TrackingEnv
@@ -101,44 +98,45 @@ def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(monkeypatch):
         return real_env(*args, cfg=cfg, **kw)
 
     monkeypatch.setattr(T, "TrackingEnv", spy)
+    return seen
+
+
+def test_arm_ik_adds_the_online_arm_ik_to_the_policys_environment(env_configs):
+    """``track(..., arm_ik=True)`` runs the environment saved with the policy with the online arm IK
+    on top (``with_online_arm_ik``), whatever else it holds; without it, that environment as is."""
+    from robosaber.errors import InputError
+    from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
+    from robosaber.tracker.policy import IKBaseline
+
     pol = IKBaseline()
     pol.env_cfg = EnvConfig(ref_lead_frames=1)
     motion = swing_motion(0.5, seed=2)
     track(motion, policy=pol)
     track(motion, policy=pol, arm_ik=True)
     track(motion, policy=pol, arm_ik=True, balance=True)
-    plain, armed, balanced = seen
+    plain, armed, balanced = env_configs
     assert plain.arm_ik_iters == 0 and plain.ref_lead_frames == 1 and plain.balance_gain == 0
     assert armed == with_online_arm_ik(plain) and armed.arm_ik_iters == 3
     assert balanced == with_balance(armed) and balanced.balance_gain == 2.0 and balanced.balance_deadband_m == 0.05
     track(motion, policy=pol, balance={"balance_gain": 1.0, "balance_deadband_m": 0.0})
-    assert seen[-1].balance_gain == 1.0 and seen[-1].balance_deadband_m == 0.0 and seen[-1].balance_lead_s == 0.3
+    assert env_configs[-1].balance_gain == 1.0 and env_configs[-1].balance_deadband_m == 0.0 and env_configs[-1].balance_lead_s == 0.3
     with pytest.raises(InputError, match="unknown balance settings"):
         with_balance(EnvConfig(), {"balance_gian": 1.0})
 
 
-def test_arm_ik_and_balance_false_turn_off_what_the_policy_saved(monkeypatch):
+def test_arm_ik_and_balance_false_turn_off_what_the_policy_saved(env_configs):
     """A policy trained with the arm IK and the balance feedback saves them on: ``None`` keeps them,
     ``False`` turns them off (the CLI's ``--no-arm-ik`` / ``--no-balance``)."""
-    import robosaber.tracker.track as T
     from robosaber.tracker.env import EnvConfig, with_balance, with_online_arm_ik
     from robosaber.tracker.policy import IKBaseline
 
-    seen = []
-    real_env = T.TrackingEnv
-
-    def spy(*args, cfg=None, **kw):
-        seen.append(cfg)
-        return real_env(*args, cfg=cfg, **kw)
-
-    monkeypatch.setattr(T, "TrackingEnv", spy)
     pol = IKBaseline()
     pol.env_cfg = with_balance(with_online_arm_ik(EnvConfig(ref_lead_frames=1)))
     motion = swing_motion(0.5, seed=3)
     track(motion, policy=pol)
     track(motion, policy=pol, arm_ik=False)
     track(motion, policy=pol, balance=False)
-    saved, no_arm, no_balance = seen
+    saved, no_arm, no_balance = env_configs
     assert saved.arm_ik_iters == 3 and saved.balance_gain == 2.0
     assert no_arm.arm_ik_iters == 0 and no_arm.balance_gain == 2.0
     assert no_balance.balance_gain == 0.0 and no_balance.arm_ik_iters == 3 and no_balance.ref_lead_frames == 1
