@@ -387,12 +387,11 @@ class TrackingEnv:
             c = self.cfg
             if self.device.type == "cpu" and self.nworld < BATCHED_ARM_IK_MIN_WORLDS:
                 self._arm_ik = [OnlineArmIK(g, c.arm_ik_iters, c.head_ik, self.sim, c.arm_ik_max_dev_rad) for g in geo_params]
-                ctrl = self._arm_ik[0].ctrl_index
+                self._arm_ik_ctrl = torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
             else:
                 self._arm_ik_batched = BatchedArmIK([build_model(g, self.sim) for g in geo_params], self.geo,
                                                     c.arm_ik_iters, c.head_ik, c.arm_ik_max_dev_rad, device=self.device)
-                ctrl = self._arm_ik_batched.ctrl_index.cpu().numpy()
-            self._arm_ik_ctrl = torch.as_tensor(ctrl, device=self.device)
+                self._arm_ik_ctrl = self._arm_ik_batched.ctrl_index  # on the env's device already
         else:
             self._arm_ik_ctrl = None
         self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
