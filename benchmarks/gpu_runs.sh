@@ -30,7 +30,8 @@
 #   tracker-loop [SECONDS]  the same fine-tune with the deployed controller in the loop: online arm
 #                       IK (batched on the GPU, the policy's arm residual off) and the balance feedback
 #                       at the settings `robosaber track` uses, episodes ending at 0.5 m. Resumes from
-#                       .gpu/tracker_loop_run. Default 420 s.
+#                       .gpu/tracker_loop_run. Default 420 s; REAL_SPEEDS (default 1.0,1.2) sets the
+#                       playback speeds of the real training chunks.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
 #   generator [SECONDS] train the Table-1 generator on a corpus exported beforehand
 #                       (`python -m experiments.generator_gpu_train export --lake ./lake --out
@@ -123,7 +124,7 @@ case "$step" in
     if [ -f .gpu/tracker_loop_run/ckpt_latest.pt ]; then cp .gpu/tracker_loop_run/* "$OUT/run/"; fi
     python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
-      --real-speeds 1.0,1.2 --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
+      --real-speeds "${REAL_SPEEDS:-1.0,1.2}" --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
       --arm-ik-iters 3 --arm-ik-predict-s 0.0667 --arm-ik-max-dev-rad 0.3 --no-arm-ik-residual \
       --balance-gain 2 --balance-deadband-m 0.05 --balance-back-deadband-m 0 --balance-back-gain 4 \
       --term-dist-m 0.5 --eval-motions 0 --eval-players 0 \
