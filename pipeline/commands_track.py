@@ -141,6 +141,9 @@ def track(
         "resets": int(res.resets[0]),
         "falls_per_min": float(res.falls[0] / minutes) if minutes > 0 else 0.0,
         "resets_per_min": float(res.resets[0] / minutes) if minutes > 0 else 0.0,
+        # when (seconds from the motion's start, control frames): where to look in the replay
+        "reset_times_s": [round(float(k) / res.fps, 3) for k in res.reset_frames[0]],
+        "fall_times_s": [round(float(k) / res.fps, 3) for k in (res.fall_frames[0] if res.fall_frames else [])],
         # numerical failures of the physics (MuJoCo's bad-acceleration warnings): 0 in a healthy run
         "sim_unstable": int(res.unstable[0]) if res.unstable is not None else 0,
     }
@@ -172,5 +175,7 @@ def track(
     t.add_column("quantity")
     t.add_column("value")
     for k, v in result.items():
+        if isinstance(v, list):
+            v = ", ".join(f"{x:.2f}" for x in v) or "none"
         t.add_row(k, f"{v:.4f}" if isinstance(v, float) else esc(v))
     out.print(t)

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from robosaber.tracker.body import ids
-from robosaber.tracker.online_ik import ARM_BODIES, HEAD_BODIES
+from robosaber.tracker.online_ik import ARM_BODIES, HEAD_BODIES, SHOULDER_Y_JOINTS, shoulder_y_bounds
 from robosaber.tracker.retarget import DAMPING, W_BLADE_ROLL, W_TRACK_POS, W_TRACK_ROT
 
 
@@ -78,14 +78,19 @@ class BatchedArmIK:
     :class:`~robosaber.tracker.online_ik.OnlineArmIK` for all worlds in one batch.
 
     ``models``: one kinematic model per body geometry (masses do not matter); ``geo`` ``(W,)``:
-    each world's geometry index; ``iters``, ``head``, ``max_dev_rad``: as ``OnlineArmIK``.
+    each world's geometry index; ``iters``, ``head``, ``max_dev_rad``, ``shoulder_y_max_rad``: as
+    ``OnlineArmIK``.
     ``dtype``: float64 by default (the precision of the C MuJoCo reference)."""
 
     def __init__(self, models: list[mujoco.MjModel], geo: np.ndarray, iters: int = 3, head: bool = False,
-                 max_dev_rad: float = np.inf, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float64):
+                 max_dev_rad: float = np.inf, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float64,
+                 shoulder_y_max_rad: float = np.inf):
         m0 = models[0]
         self.device, self.dtype = torch.device(device), dtype
         self.iters, self.max_dev = int(iters), float(max_dev_rad)
+        self.shoulder_y_max = float(shoulder_y_max_rad)
+        self._shoulder_y = torch.tensor([int(m0.jnt_qposadr[mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, j)])
+                                         for j in SHOULDER_Y_JOINTS], device=self.device)
         kw = dict(device=self.device, dtype=dtype)
         g = torch.as_tensor(np.asarray(geo), device=self.device, dtype=torch.long)
         # bodies 1.. in model order (MuJoCo lists a parent before its children)
@@ -214,6 +219,9 @@ class BatchedArmIK:
                 continue
             lo[:, qadr] = torch.maximum(lo[:, qadr], q_ref[:, qadr] - self.max_dev)
             hi[:, qadr] = torch.minimum(hi[:, qadr], q_ref[:, qadr] + self.max_dev)
+        ya = self._shoulder_y
+        b = shoulder_y_bounds(q_ref[:, ya], self.shoulder_y_max)
+        lo[:, ya], hi[:, ya] = torch.maximum(lo[:, ya], -b), torch.minimum(hi[:, ya], b)
         trunk = self._trunk_fk(q)
         eye3 = torch.eye(3, device=q.device, dtype=q.dtype)
         for _ in range(self.iters):

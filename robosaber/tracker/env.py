@@ -92,6 +92,11 @@ class EnvConfig:
     arm_ik_predict_s: float = 0.0
     #: With ``arm_ik_iters``: largest departure (rad) of a re-solved arm joint from the reference angle.
     arm_ik_max_dev_rad: float = float("inf")
+    #: With ``arm_ik_iters``: a shoulder's middle hinge stays within this magnitude (rad; or the
+    #: reference's, where larger), away from the gimbal lock of the shoulder's hinge chain at
+    #: pi/2 (:func:`robosaber.tracker.online_ik.shoulder_y_bounds`). On by default: a setting
+    #: saved before it existed gets it too.
+    arm_ik_shoulder_y_max_rad: float = 1.42
     #: With ``arm_ik_iters``: keep the policy's residual on the re-solved joints. A policy trained on
     #: the reference's arm angles corrects those, not the re-solved ones: off, its residual acts on
     #: the trunk and legs only (the shipped policy: hands 4.7 / 5.2 cm on 6 real chunks, against
@@ -386,11 +391,13 @@ class TrackingEnv:
         if self.cfg.arm_ik_iters > 0:
             c = self.cfg
             if self.device.type == "cpu" and self.nworld < BATCHED_ARM_IK_MIN_WORLDS:
-                self._arm_ik = [OnlineArmIK(g, c.arm_ik_iters, c.head_ik, self.sim, c.arm_ik_max_dev_rad) for g in geo_params]
+                self._arm_ik = [OnlineArmIK(g, c.arm_ik_iters, c.head_ik, self.sim, c.arm_ik_max_dev_rad,
+                                            c.arm_ik_shoulder_y_max_rad) for g in geo_params]
                 self._arm_ik_ctrl = torch.as_tensor(self._arm_ik[0].ctrl_index, device=self.device)
             else:
                 self._arm_ik_batched = BatchedArmIK([build_model(g, self.sim) for g in geo_params], self.geo,
-                                                    c.arm_ik_iters, c.head_ik, c.arm_ik_max_dev_rad, device=self.device)
+                                                    c.arm_ik_iters, c.head_ik, c.arm_ik_max_dev_rad, device=self.device,
+                                                    shoulder_y_max_rad=c.arm_ik_shoulder_y_max_rad)
                 self._arm_ik_ctrl = self._arm_ik_batched.ctrl_index  # on the env's device already
         else:
             self._arm_ik_ctrl = None

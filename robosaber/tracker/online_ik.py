@@ -28,6 +28,22 @@ HEAD_BODIES: tuple[str, ...] = ("Neck", "Head")
 # Residual weights (position rows in metres, rotation rows in radians) and the Levenberg-Marquardt
 # damping are the retargeter's (W_TRACK_POS, W_TRACK_ROT, DAMPING): the damping keeps the few steps
 # small near singular arm poses (a straight elbow), where an undamped step would swing the arm around.
+#: Shoulders whose middle hinge (y) the re-solve keeps within ``shoulder_y_max_rad`` (see
+#: :func:`shoulder_y_bounds`).
+SHOULDER_Y_JOINTS: tuple[str, ...] = ("L_Shoulder_y", "R_Shoulder_y")
+
+
+def shoulder_y_bounds(q_ref_y, bound: float):
+    """Largest magnitude (rad) the re-solve may give each shoulder's middle hinge: ``bound``, or the
+    reference's own magnitude ``|q_ref_y|`` where that is larger (the target window always holds
+    the reference). Why: the shoulder is an x-y-z hinge chain, so at y = +-pi/2 its x and z axes
+    line up (gimbal lock). A re-solve that pushed y across that line sent the simulated shoulder
+    into x/z angles 0.5-1 rad off their targets, where the saturated x and z servos (450 N m)
+    pull about one axis in opposite senses and cancel: the arm stayed locked for 0.4 s, then
+    swung wide and the saber was reset (sample1 at 41.5 s, sample2 at 120 s). Works on numpy
+    arrays and torch tensors alike."""
+    return abs(q_ref_y).clip(min=bound)
+
 
 
 class OnlineArmIK:
@@ -38,7 +54,7 @@ class OnlineArmIK:
     ``6 + j - 1`` and actuator ``j - 1``, so the actuator (ctrl) index is ``qpos address - 7``."""
 
     def __init__(self, params: BodyParams, iters: int = 3, head: bool = False, sim: SimConfig | None = None,
-                 max_dev_rad: float = np.inf):
+                 max_dev_rad: float = np.inf, shoulder_y_max_rad: float = np.inf):
         # Kinematics only (no dynamics): masses do not matter, so one model per body geometry.
         self.model = build_model(params.with_(hand_mass_scale=1.0), sim or SimConfig())
         self.data = mujoco.MjData(self.model)
@@ -47,7 +63,10 @@ class OnlineArmIK:
         # larger departure from the reference is a different IK branch (a wrist or shoulder flip at
         # the end of a fast swing), which the PD loop then chases across the workspace.
         self.max_dev = float(max_dev_rad)
+        self.shoulder_y_max = float(shoulder_y_max_rad)
         m = self.model
+        self._shoulder_y = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
+                                     for j in SHOULDER_Y_JOINTS])
         sites = ids(m)["track_sites"]  # head, left saber, right saber
         groups = [(1, [f"L_{b}" for b in ARM_BODIES]), (2, [f"R_{b}" for b in ARM_BODIES])]
         if head:
@@ -72,7 +91,8 @@ class OnlineArmIK:
         rad); ``q_ref`` ``(nq,)``: the reference pose of the frame the PD targets are for (its
         re-solved joints are the warm start); ``pos`` ``(3, 3)`` m and ``rot`` ``(3, 3, 3)``:
         world targets (head, left saber, right saber) of that frame. Each re-solved joint stays in
-        its range, and an arm joint within ``max_dev_rad`` of the reference. Returns ``q`` ``(nq,)``: the
+        its range, an arm joint within ``max_dev_rad`` of the reference, and a shoulder's middle
+        hinge within :func:`shoulder_y_bounds` of ``shoulder_y_max_rad``. Returns ``q`` ``(nq,)``: the
         simulated pose with the re-solved joints replaced (only those entries are meant to be used).
         """
         m, d = self.model, self.data
@@ -84,6 +104,9 @@ class OnlineArmIK:
                 continue  # the neck/head has no such flips (two short hinge triples): ranges only
             lo[qadr] = np.maximum(lo[qadr], q_ref[qadr] - self.max_dev)
             hi[qadr] = np.minimum(hi[qadr], q_ref[qadr] + self.max_dev)
+        ya = self._shoulder_y
+        b = shoulder_y_bounds(q_ref[ya], self.shoulder_y_max)
+        lo[ya], hi[ya] = np.maximum(lo[ya], -b), np.minimum(hi[ya], b)
         jacp, jacr = self._jacp, self._jacr
         for _ in range(self.iters):
             d.qpos[:] = q

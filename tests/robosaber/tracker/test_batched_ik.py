@@ -79,6 +79,28 @@ def test_batched_targets_match_the_reference_solver(head):
     np.testing.assert_array_equal(ik.ctrl_index.numpy(), solvers[0].ctrl_index)
 
 
+def test_batched_targets_match_the_reference_solver_with_the_shoulder_bound():
+    rng = np.random.default_rng(3)
+    solvers = [OnlineArmIK(p, iters=3, max_dev_rad=0.3, shoulder_y_max_rad=1.42) for p in BODIES]
+    models = [s.model for s in solvers]
+    geo = np.array([0, 1, 0, 1])
+    ik = BatchedArmIK(models, geo, iters=3, max_dev_rad=0.3, shoulder_y_max_rad=1.42)
+    ya = solvers[0]._shoulder_y
+    q = _poses(models, geo, rng)
+    q[:, ya] = [[1.35, -1.38], [1.5, -1.3], [-1.4, 1.6], [1.2, -1.45]]  # near and past the gimbal line
+    q_ref = q + rng.normal(scale=0.1, size=q.shape)
+    q_ref[:, :7] = q[:, :7]
+    spos, srot = ik.sites(*ik.forward(torch.tensor(q))[:2])
+    pos = spos.numpy() + rng.normal(scale=0.08, size=(len(geo), 3, 3))
+    rot = srot.numpy()
+    ctrl = rng.normal(size=(len(geo), models[0].nu))
+    want = arm_targets(solvers, geo, q, q_ref, pos, rot, ctrl)
+    got = ik.targets(*(torch.tensor(x) for x in (q, q_ref, pos, rot, ctrl))).numpy()
+    np.testing.assert_allclose(got, want, atol=1e-10)
+    y = got[:, ya - 7]
+    assert np.all(np.abs(y) <= np.maximum(np.abs(q_ref[:, ya]), 1.42) + 1e-12)
+
+
 def test_integrate_matches_mj_integrate_pos():
     rng = np.random.default_rng(3)
     m = OnlineArmIK(BodyParams()).model

@@ -31,6 +31,29 @@ def test_arm_ik_compensates_a_drifted_pelvis():
     assert np.all(q[7:] >= lo - 1e-9) and np.all(q[7:] <= hi + 1e-9)
 
 
+def test_the_re_solve_keeps_the_shoulders_off_their_gimbal_line():
+    m = resample(swing_motion(1.0, seed=0), 30.0)
+    rt = Retargeter(BodyParams())
+    k = 10
+    q_ref = rt.solve(m).qpos[k]
+    free, bounded = OnlineArmIK(BodyParams(), iters=3), OnlineArmIK(BodyParams(), iters=3, shoulder_y_max_rad=0.2)
+    ya = bounded._shoulder_y
+    want = rt.site_poses(q_ref)[0][1:].copy()
+    q_sim = q_ref.copy()
+    q_sim[:2] += [0.12, 0.1]  # far enough off that the free re-solve turns the shoulders a lot
+    pos, rot = m.pos[k].copy(), quat_to_matrix(m.quat[k])
+    pos[1:] = want
+    q_free = free.solve(q_sim, q_ref, pos, rot)
+    q_b = bounded.solve(q_sim, q_ref, pos, rot)
+    bound = np.maximum(np.abs(q_ref[ya]), 0.2)
+    assert np.any(np.abs(q_free[ya]) > bound + 0.01)  # the bound binds here
+    assert np.all(np.abs(q_b[ya]) <= bound + 1e-12)
+    # a bound below the reference's angle keeps the reference's magnitude as the limit
+    q_zero = OnlineArmIK(BodyParams(), iters=3, shoulder_y_max_rad=0.0).solve(q_sim, q_ref, pos, rot)
+    assert np.all(np.abs(q_zero[ya]) <= np.abs(q_ref[ya]) + 1e-12)
+    assert np.abs(q_zero[ya] - q_ref[ya]).max() < np.abs(q_free[ya] - q_ref[ya]).max()
+
+
 def test_env_with_online_arm_ik_runs_and_is_off_by_default():
     m = swing_motion(1.0, seed=1)
     assert EnvConfig().arm_ik_iters == 0
