@@ -69,13 +69,14 @@ def _cap(m: Motion3p, seconds: float | None) -> Motion3p:
     return m.first_seconds(seconds) if seconds else m
 
 
-def _row(name: str, cmp, hands_m: float, resets: int, falls: int, seconds: float, wall_s: float) -> dict:
+def _row(name: str, cmp, hands_m: float, resets: int, excursions: int, falls: int, seconds: float,
+         wall_s: float) -> dict:
     d = cmp.to_dict()
     return {"source": name, "notes": len(cmp.outcomes_a), "target": d["counts_a"], "tracked": d["counts_b"],
             "lost": cmp.lost, "won": cmp.won, "flips": d["flips"], "flipped_notes": d["flipped_notes"],
             "blade_error_deg": d["blade_error_deg"], "blade_error_swing_deg": d["blade_error_fast_deg"],
             "blade_offset_ms": 1000.0 * d["blade_offset_s"], "mean_hand_error_m": hands_m,
-            "resets": resets, "falls": falls, "seconds": seconds, "wall_s": wall_s}
+            "resets": resets, "hand_excursions": excursions, "falls": falls, "seconds": seconds, "wall_s": wall_s}
 
 
 def real_row(folder: Path, seconds: float | None) -> dict:
@@ -101,7 +102,7 @@ def real_row(folder: Path, seconds: float | None) -> dict:
     cmp = compare_plays(target, tracked, diff, config_for(rec, TorchSaberConfig.game()))
     pe = res.pos_err[0]
     return _row(f"{folder.name} {rec.difficulty} (replay)", cmp, float(pe[:, 1:3].mean()), int(res.resets[0]),
-                int(res.falls[0]), len(pe) / res.fps, time.time() - t0)
+                int(res.hand_excursions[0]), int(res.falls[0]), len(pe) / res.fps, time.time() - t0)
 
 
 def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
@@ -127,12 +128,12 @@ def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
     tracked = track_motions([phy.definition], [target], "cpu")[0]  # as the playtest's physics agent
     cmp = compare_plays(target, tracked.motion, diff, replace(TorchSaberConfig.game(), player_height=height))
     return _row(f"{name} {diff_name} ({preset} seed {seed})", cmp, tracked.mean_hand_error_m, tracked.resets,
-                tracked.falls, len(tracked.motion) / tracked.motion.fps, time.time() - t0)
+                tracked.hand_excursions, tracked.falls, len(tracked.motion) / tracked.motion.fps, time.time() - t0)
 
 
 def table(rows: list[dict]) -> str:
     head = (f"{'source':48s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
-            f" {'blade deg':>9s} {'swing deg':>9s} {'offset ms':>9s} {'hands m':>7s} {'resets':>6s} {'falls':>5s}")
+            f" {'blade deg':>9s} {'swing deg':>9s} {'offset ms':>9s} {'hands m':>7s} {'resets':>6s} {'excurs':>6s} {'falls':>5s}")
     lines = [head]
     for r in rows:
         a, b = r["target"], r["tracked"]
@@ -140,7 +141,7 @@ def table(rows: list[dict]) -> str:
         lines.append(f"{r['source']:48s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
                      f"{b['good']:>5d}/{b['bad']}/{b['miss']:<5d} {r['lost']:4d} {r['won']:4d} "
                      f"{r['blade_error_deg']:9.1f} {swing:>9s} {r['blade_offset_ms']:9.1f} "
-                     f"{r['mean_hand_error_m']:7.3f} {r['resets']:6d} {r['falls']:5d}")
+                     f"{r['mean_hand_error_m']:7.3f} {r['resets']:6d} {r['hand_excursions']:6d} {r['falls']:5d}")
     return "\n".join(lines)
 
 

@@ -304,7 +304,7 @@ def playtest(
     for e in entries:
         state = "passed" if not e["failed"] else f"FAILED at {e['failed_at_s']:.1f} s ({e['fail_reason']})"
         extra = "" if e["kind"] == "kinematic" else (f", hands {e['mean_hand_error_m']:.3f} m off, {e['resets']} reset(s), "
-                                                      f"{e['falls']} fall(s)")
+                                                      f"{e['hand_excursions']} saber excursion(s), {e['falls']} fall(s)")
         t.add_row(f"{e['agent_id']} seed {e['seed']}", f"{e['score']:.4f} {state}{extra}")
     for h in summary["hardest_sections"]:
         t.add_row("hard section", f"{h['start_s']:.0f}-{h['end_s']:.0f} s: miss rate {h['miss_rate']:.3f}")

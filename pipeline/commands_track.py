@@ -144,6 +144,9 @@ def track(
         # when (seconds from the motion's start, control frames): where to look in the replay
         "reset_times_s": [round(float(k) / res.fps, 3) for k in res.reset_frames[0]],
         "fall_times_s": [round(float(k) / res.fps, 3) for k in (res.fall_frames[0] if res.fall_frames else [])],
+        # a saber more than the head's reset distance off, left to the physics (see robosaber.tracker.track)
+        "hand_excursions": int(res.hand_excursions[0]),
+        "hand_excursion_times_s": [round(float(k) / res.fps, 3) for k in res.excursion_frames[0]],
         # numerical failures of the physics (MuJoCo's bad-acceleration warnings): 0 in a healthy run
         "sim_unstable": int(res.unstable[0]) if res.unstable is not None else 0,
     }

@@ -43,8 +43,9 @@ AGENT_SCORES = register(
         name="agent_scores",
         # v2: who played (kind, hand mass, lookahead), the game-rule outcome (score fraction, fail and
         # when, walls hit) and what the physics did (hand / head error, numerical failures); v1 rows
-        # are not read, and the playtest stage replays them on its next run
-        version=2,
+        # are not read, and the playtest stage replays them on its next run; v3: hand_excursions (and
+        # the tracker's reset rule it comes with: sabers reset from 1 m, the head from 0.5 m)
+        version=3,
         key=("map_hash", "characteristic", "difficulty", "agent_id", "seed"),
         description="One Robo-Saber playtest run per (map difficulty, agent, seed): who played, TorchSaber and "
                     "game-rule scores, fail, and for physics agents tracking error, resets and falls.",
@@ -83,6 +84,8 @@ AGENT_SCORES = register(
                 # the kinematic target
                 pa.field("falls", pa.int64()),
                 pa.field("resets", pa.int64()),
+                # a saber more than 0.5 m off its target, left to the physics (no reset)
+                pa.field("hand_excursions", pa.int64()),
                 pa.field("sim_unstable", pa.int64()),
                 pa.field("mean_hand_error_m", pa.float64()),
                 pa.field("mean_head_error_m", pa.float64()),

@@ -67,12 +67,17 @@ def build_agents(cfg: PopulationConfig) -> tuple[list[Agent], list[str]]:
             definition: dict[str, Any] = {"motion": motion, "lookahead_s": la, "physics": physics,
                                           "hand_mass_scale": hand_mass, "scoring": ["torchsaber", "game"]}
             if physics:
+                from robosaber.tracker.env import EnvConfig
                 from robosaber.tracker.retarget import REFERENCE_VERSION
+                from robosaber.tracker.track import HAND_RESET_DIST_M, RESET_DIST_M
 
+                # the reset rule and the controller settings that change what the body does name the agent
                 definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion",
-                                         "reference": REFERENCE_VERSION}
+                                         "reference": REFERENCE_VERSION,
+                                         "reset_m": {"head": RESET_DIST_M, "hands": HAND_RESET_DIST_M}}
                 if cfg.tracker_arm_ik:  # recorded only when on
                     definition["tracker"]["arm_ik"] = True
+                    definition["tracker"]["arm_ik_shoulder_y_max_rad"] = EnvConfig.arm_ik_shoulder_y_max_rad
                 if cfg.tracker_balance:  # recorded only when on, with its settings (they name the agent)
                     from robosaber.tracker.env import BALANCE_SETTINGS
 

@@ -39,8 +39,8 @@ if TYPE_CHECKING:
 #: What a unit's result holds besides ``notes`` (the ``agent_scores`` row; see the module docstring).
 RESULT_FIELDS = ("map_hash", "characteristic", "difficulty", "agent_id", "kind", "hand_mass_scale", "lookahead_s",
                  "seed", "ts_score", "game_score", "max_score", "score", "failed", "failed_at_s", "fail_reason", "n_good", "n_bad",
-                 "n_miss", "walls_hit", "bombs_hit", "wall_time_s", "falls", "resets", "sim_unstable",
-                 "mean_hand_error_m", "mean_head_error_m", "unit_id")
+                 "n_miss", "walls_hit", "bombs_hit", "wall_time_s", "falls", "resets", "hand_excursions",
+                 "sim_unstable", "mean_hand_error_m", "mean_head_error_m", "unit_id")
 
 
 @dataclass(frozen=True, eq=False)
@@ -130,8 +130,9 @@ class Tracked:
     """A physics unit's tracked motion and what the simulation did.
 
     ``motion``: simulated head and saber poses back at the input's frame rate (TorchSaber frame);
-    ``falls``, ``resets`` (teleports back onto the reference after a fall or a point more than
-    0.5 m off: not physics, so counted), ``unstable`` (numerical failures of the physics, 0 in a
+    ``falls``, ``resets`` (teleports back onto the reference after a fall, the head more than
+    0.5 m off or a saber more than 1 m off: not physics, so counted), ``hand_excursions`` (a saber
+    more than 0.5 m off, left to the physics), ``unstable`` (numerical failures of the physics, 0 in a
     healthy run); ``fall_at_s``: song time (s) of the first fall, or None; ``mean_hand_error_m``
     and ``mean_head_error_m``: mean distance (m) of the simulated saber grips (both hands) and head
     from the kinematic targets over every control frame."""
@@ -140,6 +141,7 @@ class Tracked:
     falls: int
     resets: int
     unstable: int
+    hand_excursions: int
     fall_at_s: float | None
     mean_hand_error_m: float
     mean_head_error_m: float
@@ -172,6 +174,7 @@ def track_motions(definitions: list[dict[str, Any]], motions: list["Motion3p"], 
             out[i] = Tracked(
                 motion=resample_motion(res.motion[k], motions[i].fps), falls=int(res.falls[k]),
                 resets=int(res.resets[k]), unstable=int(res.unstable[k]) if res.unstable is not None else 0,
+                hand_excursions=int(res.hand_excursions[k]),
                 fall_at_s=float(res.motion[k].t0 + falls_at[0] / res.fps) if len(falls_at) else None,
                 mean_hand_error_m=float(err[:, 1:].mean()), mean_head_error_m=float(err[:, 0].mean()))
     return out  # type: ignore[return-value]
@@ -325,6 +328,7 @@ def _play_units(batch: list[Unit], height_bin_m: float | None, score_device: str
             # physics agents only (None for kinematic ones)
             "falls": tr.falls if tr else None,
             "resets": tr.resets if tr else None,
+            "hand_excursions": tr.hand_excursions if tr else None,
             "sim_unstable": tr.unstable if tr else None,
             "mean_hand_error_m": tr.mean_hand_error_m if tr else None,
             "mean_head_error_m": tr.mean_head_error_m if tr else None,

@@ -7,7 +7,8 @@ the max score, ``failed``, ``failed_at_s`` in song seconds and ``fail_reason`` (
 fail; ``fall``: the physics body fell), ``good``, ``bad``, ``miss``,
 ``walls_hit``, ``bombs_hit``), the TorchSaber score ``ts_score``, and for physics agents what the
 simulation did: ``mean_hand_error_m`` / ``mean_head_error_m`` (metres from the kinematic target),
-``resets`` (teleports back onto the reference: not physics), ``falls`` (a fall ends the run) and
+``resets`` (teleports back onto the reference: not physics), ``hand_excursions`` (a saber more than
+0.5 m off its target, left to the physics), ``falls`` (a fall ends the run) and
 ``sim_unstable`` (numerical failures; 0 in a healthy run). Kinematic entries hold None there.
 """
 
@@ -24,13 +25,15 @@ _FROM_RESULT = (("agent_id", "agent_id"), ("kind", "kind"), ("hand_mass_scale", 
                 ("failed_at_s", "failed_at_s"), ("fail_reason", "fail_reason"), ("good", "n_good"), ("bad", "n_bad"), ("miss", "n_miss"),
                 ("walls_hit", "walls_hit"), ("bombs_hit", "bombs_hit"), ("ts_score", "ts_score"),
                 ("mean_hand_error_m", "mean_hand_error_m"), ("mean_head_error_m", "mean_head_error_m"),
-                ("resets", "resets"), ("falls", "falls"), ("sim_unstable", "sim_unstable"))
+                ("resets", "resets"), ("hand_excursions", "hand_excursions"), ("falls", "falls"),
+                ("sim_unstable", "sim_unstable"))
 ENTRY_KEYS = tuple(k for k, _ in _FROM_RESULT)
 
 _COLUMNS = (("agent_id", "agent"), ("kind", "kind"), ("hand_mass_scale", "hands x"), ("lookahead_s", "lookahead (s)"),
             ("seed", "seed"), ("score", "score (fraction of max)"), ("outcome", "outcome"), ("good", "good"),
             ("bad", "bad"), ("miss", "miss"), ("walls_hit", "walls hit"), ("bombs_hit", "bombs hit"),
-            ("mean_hand_error_m", "hand error (m)"), ("resets", "resets"), ("falls", "falls"),
+            ("mean_hand_error_m", "hand error (m)"), ("resets", "resets"),
+            ("hand_excursions", "saber excursions"), ("falls", "falls"),
             ("sim_unstable", "sim. failures"))
 
 

@@ -23,8 +23,9 @@ Reward per control step::
     + w_prior * exp(-10 mean|x_body - x_ref|^2)        (24 bodies vs the retargeted body)
     - w_power * sum|tau * qdot| - w_action_rate * sum (a - a_prev)^2
 
-Termination: any tracked point farther than ``term_dist_m`` (0.25 m) from its target, or a fall
-(head below ``fall_head_frac`` of standing head height). Truncation at the end of the motion or
+Termination: the head farther than ``term_dist_m`` (0.25 m) from its target, a saber grip farther
+than ``term_dist_hands_m`` (default the same), or a fall (head below ``fall_head_frac`` of standing
+head height). Truncation at the end of the motion or
 after ``max_episode_steps``. In ``mode='train'`` a finished world restarts at a random frame of a
 random motion; in ``mode='track'`` it resets to the retargeted pose of its current frame and goes
 on (``falls`` and ``resets`` count these), and stops at the motion's end.
@@ -66,6 +67,8 @@ class EnvConfig:
 
     action_scale: float = 0.5
     term_dist_m: float = 0.25
+    #: Termination distance of the two saber grips (m); None: ``term_dist_m``.
+    term_dist_hands_m: float | None = None
     fall_head_frac: float = 0.6
     max_episode_steps: int = 300
     w_track: float = 1.0
@@ -378,6 +381,9 @@ class TrackingEnv:
         self.backend = make_backend(models, self.sim.substeps, backend=backend, device=device)
         self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters)
         self.dt = 1.0 / self.sim.control_hz
+        c = self.cfg
+        hands = c.term_dist_m if c.term_dist_hands_m is None else c.term_dist_hands_m
+        self._term_dist = torch.tensor([c.term_dist_m, hands, hands], device=self.device)  # head, left, right
         m0 = models[0]
         self._head_h = torch.tensor([p.height_m for p in params], device=self.device)
         self._lo = torch.tensor(m0.jnt_range[1:, 0], device=self.device, dtype=torch.float32)
@@ -541,7 +547,7 @@ class TrackingEnv:
         reward = c.w_track * r_track + c.w_prior * r_prior - c.w_power * power - c.w_action_rate * rate
         self.prev_action = a
         fell = spos[:, 0, 2] < c.fall_head_frac * self._head_h
-        lost = (pos_err > c.term_dist_m).any(-1)
+        lost = (pos_err > self._term_dist).any(-1)
         terminated = (fell | lost) & active
         at_end = self.frame >= self.bank.lengths_t[self.motion_id] - 1
         truncated = (~terminated) & active & (at_end | (self.ep_steps >= c.max_episode_steps))

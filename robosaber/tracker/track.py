@@ -1,9 +1,17 @@
 """Public API: physically simulate a humanoid following 3p motions.
 
 ``track`` runs one world per motion in the tracking environment (``mode='track'``): the policy (or,
-with ``policy=None``, the IK baseline) drives the body at the control rate; a world that falls or
-loses a tracked point by more than ``reset_dist_m`` is reset to the retargeted pose of its current
-frame and counted. Outputs are at the control rate (30 Hz by default) in the TorchSaber frame.
+with ``policy=None``, the IK baseline) drives the body at the control rate; a world that falls, whose
+head is more than ``reset_dist_m`` off its target, or whose saber grip is more than
+``hand_reset_dist_m`` off, is reset to the retargeted pose of its current frame and counted. Outputs
+are at the control rate (30 Hz by default) in the TorchSaber frame.
+
+Why the sabers have their own, larger distance: a reset teleports the whole body, which is not
+physics. A saber that trails a fast swing by 0.5-1 m comes back by itself within a few frames
+(the arm servos pull it; the body is standing): tracked without saber resets under 1 m, the
+scripted expert's King for a Day Expert+ play went from 10 resets to none at the same hand error,
+and the As It Was, King for a Day and sample1 replays did not change. Such a saber is still
+counted, as a *hand excursion* (``hand_excursions``), and its error is in the hand errors.
 """
 
 from __future__ import annotations
@@ -32,7 +40,9 @@ class TrackResult:
     point (head, left, right); ``falls[i]``, ``resets[i]`` counts (every fall is also a reset);
     ``reset_frames[i]``: frames at which a reset happened, ``fall_frames[i]`` those of the falls
     among them; ``unstable[i]``: numerical failures of the physics (MuJoCo's bad-acceleration
-    warnings, see :mod:`robosaber.tracker.backends`; 0 in a healthy run)."""
+    warnings, see :mod:`robosaber.tracker.backends`; 0 in a healthy run); ``hand_excursions[i]``:
+    times a saber grip went more than the head's reset distance off its target and was left to the
+    physics (no reset), ``excursion_frames[i]`` the frames each began."""
 
     qpos: list[np.ndarray]
     motion: list[Motion3p]
@@ -45,6 +55,22 @@ class TrackResult:
     fps: float
     fall_frames: list[np.ndarray] | None = None
     unstable: np.ndarray | None = None
+    hand_excursions: np.ndarray | None = None
+    excursion_frames: list[np.ndarray] | None = None
+
+
+#: Reset distance (m) of the head, and of the saber grips (see the module docstring).
+RESET_DIST_M = 0.5
+HAND_RESET_DIST_M = 1.0
+
+
+def excursion_starts(pos_err: np.ndarray, dist_m: float, reset_frames: np.ndarray) -> np.ndarray:
+    """Frames (of ``pos_err`` ``(n, 3)`` m, head / left / right) at which a saber grip went more than
+    ``dist_m`` off its target without a reset at that frame: the start of each such excursion."""
+    over = pos_err[:, 1:].max(axis=-1) > dist_m
+    start = over & ~np.concatenate([[False], over[:-1]])
+    start[np.asarray(reset_frames, dtype=int)] = False
+    return np.nonzero(start)[0]
 
 
 def _params_per_world(body_params, n: int) -> list[BodyParams]:
@@ -68,14 +94,16 @@ def _load_policy(policy, device):
 
 def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_params: BodyParams | list[BodyParams] | None = None,
           policy: ActorCritic | IKBaseline | str | Path | None = None, backend: str = "mujoco",
-          device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = 0.5,
-          env: EnvConfig | None = None, arm_ik: bool | None = None, balance: bool | dict | None = None) -> TrackResult:
+          device: str = "cpu", sim: SimConfig | None = None, reset_dist_m: float = RESET_DIST_M,
+          env: EnvConfig | None = None, arm_ik: bool | None = None, balance: bool | dict | None = None,
+          hand_reset_dist_m: float | None = HAND_RESET_DIST_M) -> TrackResult:
     """Simulate each motion (a ``Motion3p``, a list, or a ``(B, N, 27)`` pose27 batch at 60 fps)
     with its body (``body_params``: one for all or one per motion; worlds are
     grouped by geometry for mujoco_warp). ``policy``: an ``ActorCritic``, a path to ``policy.pt``,
     or ``None`` for the IK baseline. ``backend``: ``'mujoco'`` (CPU) or ``'mujoco_warp'``. ``env``:
     the environment settings (default: those saved with the policy, else ``EnvConfig()``); the
-    reset distance and episode length are always ``reset_dist_m`` and unbounded. ``arm_ik``: online
+    reset distances and episode length are always ``reset_dist_m`` (the head; metres),
+    ``hand_reset_dist_m`` (the saber grips; None: ``reset_dist_m``) and unbounded. ``arm_ik``: online
     arm IK on top of those settings (``True``: :func:`robosaber.tracker.env.with_online_arm_ik`, the
     default of ``robosaber track`` and of the playtest's physics agents; ``False``: off; ``None``: as
     those settings have it). ``balance``: the ankle/hip balance feedback likewise
@@ -87,7 +115,8 @@ def track(motions: list[Motion3p] | Motion3p | np.ndarray | torch.Tensor, body_p
     from robosaber.run_support import torch_threads
 
     with torch_threads(1 if device == "cpu" else None):
-        return _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env, arm_ik, balance)
+        return _track(motions, body_params, policy, backend, device, sim, (reset_dist_m, hand_reset_dist_m), env,
+                      arm_ik, balance)
 
 
 def _as_motions(motions) -> list[Motion3p]:
@@ -103,7 +132,7 @@ def _as_motions(motions) -> list[Motion3p]:
     return list(motions)
 
 
-def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env_cfg=None, arm_ik=None,
+def _track(motions, body_params, policy, backend, device, sim, reset_dist, env_cfg=None, arm_ik=None,
            balance=None) -> TrackResult:
     ms = _as_motions(motions)
     if not ms:
@@ -116,14 +145,15 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env
         base = with_online_arm_ik(base) if arm_ik else replace(base, arm_ik_iters=0)
     if balance is not None:
         base = with_balance(base, None if balance is True else balance) if balance else replace(base, balance_gain=0.0)
-    run_cfg = replace(base, term_dist_m=reset_dist_m, max_episode_steps=10 ** 9)
+    head_m, hands_m = reset_dist
+    run_cfg = replace(base, term_dist_m=head_m, term_dist_hands_m=hands_m, max_episode_steps=10 ** 9)
     groups: dict = {}
     for i, p in enumerate(params):
         key = p.geometry_key() if backend == "mujoco_warp" else 0
         groups.setdefault(key, []).append(i)
     n = len(ms)
     out_q, out_m, out_t = [None] * n, [None] * n, [None] * n
-    out_pe, out_re, out_rf, out_ff = [None] * n, [None] * n, [None] * n, [None] * n
+    out_pe, out_re, out_rf, out_ff, out_xf = [None] * n, [None] * n, [None] * n, [None] * n, [None] * n
     falls, resets, unstable = np.zeros(n, dtype=int), np.zeros(n, dtype=int), np.zeros(n, dtype=int)
     for idx in groups.values():
         env = TrackingEnv([ms[i] for i in idx], len(idx), [params[i] for i in idx], backend=backend,
@@ -162,9 +192,11 @@ def _track(motions, body_params, policy, backend, device, sim, reset_dist_m, env
             out_pe[i], out_re[i] = pe[:nf, j], re[:nf, j]
             out_rf[i] = np.array(resets_at[j], dtype=int)
             out_ff[i] = np.array(falls_at[j], dtype=int)
+            out_xf[i] = excursion_starts(out_pe[i], head_m, out_rf[i])
             falls[i], resets[i] = int(env.falls[j]), int(env.resets[j])
         unstable[idx] = env.backend.unstable
         env.backend.close()
     return TrackResult(qpos=out_q, motion=out_m, target=out_t, pos_err=out_pe, rot_err=out_re,
                        falls=falls, resets=resets, reset_frames=out_rf, fps=sim.control_hz,
-                       fall_frames=out_ff, unstable=unstable)
+                       fall_frames=out_ff, unstable=unstable,
+                       hand_excursions=np.array([len(x) for x in out_xf], dtype=int), excursion_frames=out_xf)

@@ -108,23 +108,25 @@ def test_a_lake_of_the_old_agent_scores_schema_rebuilds_cleanly(played, tmp_path
     import pyarrow.parquet as pq
 
     from pipeline.lake import Lake
+    from schemas.population import AGENT_SCORES
 
     lake_dir = tmp_path / "lake"
     shutil.copytree(played, lake_dir)
     expected = _expected_units(lake_dir)
+    cur = f"/v{AGENT_SCORES.version}/"
     v1 = ["map_hash", "characteristic", "difficulty", "agent_id", "seed", "ts_score", "game_score", "max_score",
           "n_good", "n_bad", "n_miss", "bombs_hit", "wall_time_s", "falls", "resets", "unit_id"]
     # rewrite the committed agent_scores files as v1 files (v1 columns, v1 folder), as an old lake has them
     for log in (lake_dir / "_log").glob("*.json"):
         text = log.read_text()
-        if "tables/agent_scores/v2/" not in text:
+        if f"tables/agent_scores{cur}" not in text:
             continue
         for rel in json.loads(text)["tables"].get("agent_scores", {}).get("files", []):
-            old = lake_dir / rel.replace("/v2/", "/v1/")
+            old = lake_dir / rel.replace(cur, "/v1/")
             old.parent.mkdir(parents=True, exist_ok=True)
             pq.write_table(pq.read_table(lake_dir / rel).select(v1), old)
             (lake_dir / rel).unlink()
-        log.write_text(text.replace("tables/agent_scores/v2/", "tables/agent_scores/v1/"))
+        log.write_text(text.replace(f"tables/agent_scores{cur}", "tables/agent_scores/v1/"))
     lake = Lake(lake_dir)
     assert lake.stale_files("agent_scores") and lake.read("agent_scores").num_rows == 0
     res = _run(lake_dir, "playtest")

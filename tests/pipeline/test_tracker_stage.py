@@ -117,6 +117,7 @@ def test_track_command_file_and_lake_recording(lake, tmp_path, real_data):
         assert key in got
     assert 0.0 < got["mean_hand_error_m"] < 0.5 and 0.7 < got["scale"] < 1.0  # a 1.74 m head, scaled down
     assert len(got["reset_times_s"]) == got["resets"] and len(got["fall_times_s"]) == got["falls"]
+    assert len(got["hand_excursion_times_s"]) == got["hand_excursions"]
     # the physical motion comes back in the recording's own frame and size
     raw = recording_to_motion(read_bsor(bsor.read_bytes()), fps=60.0)
     phys = recording_to_motion(read_xror(out_file.read_bytes()), fps=60.0)

@@ -106,3 +106,7 @@ def test_online_arm_ik_and_the_reference_version_are_part_of_a_physics_agent():
 
     assert ik[1].definition["tracker"]["balance"] == BALANCE_SETTINGS and "balance" not in unbalanced[1].definition["tracker"]
     assert json.loads(plain[1].definition_json)["tracker"]["reference"] == REFERENCE_VERSION
+    from robosaber.tracker.track import HAND_RESET_DIST_M, RESET_DIST_M
+
+    assert ik[1].definition["tracker"]["reset_m"] == {"head": RESET_DIST_M, "hands": HAND_RESET_DIST_M}
+    assert ik[1].definition["tracker"]["arm_ik_shoulder_y_max_rad"] == 1.42

@@ -38,10 +38,16 @@ def test_real_replay_chunk_runs(real_data):
     res = track(chunk)
     assert res.qpos[0].shape == (60, 76) and np.all(np.isfinite(res.qpos[0]))
     assert np.all(np.isfinite(res.pos_err[0])) and res.motion[0].t0 == pytest.approx(chunk.t0)
-    # every frame where a point was lost by more than the reset distance triggered a reset there
-    lost = np.nonzero((res.pos_err[0][1:-1] > 0.5).any(-1))[0] + 1
+    # every frame where the head was more than its reset distance off, or a saber more than its
+    # own, triggered a reset there; a saber between the two began a counted excursion or was in one
+    from robosaber.tracker.track import HAND_RESET_DIST_M, RESET_DIST_M
+
+    e = res.pos_err[0][1:-1]
+    lost = np.nonzero((e[:, 0] > RESET_DIST_M) | (e[:, 1:] > HAND_RESET_DIST_M).any(-1))[0] + 1
     assert set(lost.tolist()) <= set(res.reset_frames[0].tolist())
     assert int(res.resets[0]) == len(res.reset_frames[0])
+    assert int(res.hand_excursions[0]) == len(res.excursion_frames[0])
+    assert all(res.pos_err[0][k, 1:].max() > RESET_DIST_M for k in res.excursion_frames[0])
 
 
 @pytest.mark.skipif(not MODEL.exists(), reason="no trained tracker policy in models/tracker")

@@ -140,3 +140,37 @@ def test_arm_ik_and_balance_false_turn_off_what_the_policy_saved(env_configs):
     assert saved.arm_ik_iters == 3 and saved.balance_gain == 2.0
     assert no_arm.arm_ik_iters == 0 and no_arm.balance_gain == 2.0
     assert no_balance.balance_gain == 0.0 and no_balance.arm_ik_iters == 3 and no_balance.ref_lead_frames == 1
+
+
+def test_a_saber_far_off_is_left_to_the_physics_below_its_reset_distance():
+    """A saber target that jumps 0.7 m away for 0.3 s: the head's 0.5 m would reset the body; the
+    sabers' own distance (1 m by default) leaves the arm to follow by itself and counts the
+    excursion instead; the shipped policy's arm is back on the target once the target is back."""
+    from pathlib import Path
+
+    from robosaber.motion.types import Motion3p
+
+    policy = Path(__file__).resolve().parents[3] / "models" / "tracker" / "policy.pt"
+
+    m = swing_motion(1.5, seed=3, intensity=0.0)
+    pos = m.pos.copy()
+    pos[30:48, 2] += [0.0, -0.7, 0.0]  # the right saber 0.7 m further out to the side
+    m = Motion3p(pos, m.quat, m.t0, m.fps)
+    strict = track(m, policy=policy, hand_reset_dist_m=None)
+    assert strict.resets[0] >= 1 and strict.hand_excursions[0] == 0
+    loose = track(m, policy=policy)
+    assert loose.resets[0] == 0 and loose.hand_excursions[0] == 1
+    k = int(loose.excursion_frames[0][0])
+    assert loose.pos_err[0][k, 2] > 0.5 >= loose.pos_err[0][k - 1, 2] and k == pytest.approx(15, abs=1)
+    assert loose.pos_err[0][-10:, 2].max() < 0.03  # back on its target by physics
+
+
+def test_excursion_starts_counts_each_entry_once_and_not_at_resets():
+    from robosaber.tracker.track import excursion_starts
+
+    e = np.zeros((10, 3))
+    e[2:4, 1] = 0.6  # one excursion of the left saber over two frames
+    e[6, 2] = 0.7  # one of the right saber, at a frame that was reset
+    e[8, 0] = 0.9  # the head does not count
+    np.testing.assert_array_equal(excursion_starts(e, 0.5, np.array([6])), [2])
+    np.testing.assert_array_equal(excursion_starts(e, 0.5, np.array([], dtype=int)), [2, 6])
