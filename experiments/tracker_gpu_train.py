@@ -35,7 +35,7 @@ import torch
 
 from robosaber.motion.resample import resample_motion
 from robosaber.motion.types import Motion3p
-from robosaber.run_support import portable_args
+from robosaber.run_support import git_commit, portable_args
 from robosaber.torchsaber.simulate import play_scores
 from robosaber.tracker.body import BodyParams
 from robosaber.tracker.data import map_play_chunks, player_episodes, recording_chunks, sped_up
@@ -183,6 +183,8 @@ def main() -> None:
             print(f"{k:<14} {np.mean([r[0] for r in rows]):>7.3f} {np.mean([r[1] for r in rows]):>11.3f}")
     report["gpu"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else "cpu"
     report["total_s"] = time.time() - t0
+    # the code the numbers were measured with (the tracking controller lives in robosaber/tracker)
+    report["commit"] = git_commit("robosaber", "experiments")
     (out / "eval.json").write_text(json.dumps(report, indent=1))
 
 
