@@ -40,7 +40,7 @@ sabers reset from 1 m, a saber 0.5-1 m off counted as an excursion, ``excurs``);
 No fall anywhere; one reset in the ten plays (Bang! Expert+, the body spinning on one foot). The
 tracked body keeps 98.6-100 % of the real replays' note outcomes (King for a Day Expert+: 14 of 1316
 good cuts lost, 4 mistakes turned good); on the intermediate player's As It Was Hard it loses 3-7 cuts
-a seed. Bang! Expert+ loses 14 where it lost 4 when a saber 0.5 m off reset the body: the teleport
+a seed. Bang! Expert+ loses 14 where it lost 5 when a saber 0.5 m off reset the body: the teleport
 had hidden a body that turned 95 degrees on one foot during a two-handed swing (see the tracker's
 model card). King for a Day Expert+ is beyond the scripted expert itself (127 misses, it fails by
 energy). The blade leads its target by 1-6 ms on average, so the cuts lost are not a lag of the

@@ -45,7 +45,6 @@ def shoulder_y_bounds(q_ref_y, bound: float):
     return abs(q_ref_y).clip(min=bound)
 
 
-
 class OnlineArmIK:
     """Per-geometry kinematic copy of the humanoid that re-solves arm (and optionally head) angles.
 
