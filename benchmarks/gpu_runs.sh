@@ -29,7 +29,8 @@
 #                       .gpu/tracker_run when a previous run's files are put there. Default 420 s.
 #   tracker-loop [SECONDS]  the same fine-tune with the deployed controller in the loop: online arm
 #                       IK (batched on the GPU, the policy's arm residual off) and the balance feedback
-#                       at the settings `robosaber track` uses, episodes ending at 0.5 m. Resumes from
+#                       at the settings `robosaber track` uses, episodes ending at 0.5 m (head) and 1 m
+#                       (sabers), as `robosaber track` resets. Resumes from
 #                       .gpu/tracker_loop_run. Default 420 s; REAL_SPEEDS (default 1.0,1.2) sets the
 #                       playback speeds of the real training chunks.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
@@ -127,7 +128,7 @@ case "$step" in
       --real-speeds "${REAL_SPEEDS:-1.0,1.2}" --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
       --arm-ik-iters 3 --arm-ik-predict-s 0.0667 --arm-ik-max-dev-rad 0.3 --no-arm-ik-residual \
       --balance-gain 2 --balance-deadband-m 0.05 --balance-back-deadband-m 0 --balance-back-gain 4 \
-      --term-dist-m 0.5 --eval-motions 0 --eval-players 0 \
+      --term-dist-m 0.5 --term-dist-hands-m 1.0 --eval-motions 0 --eval-players 0 \
       2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
     rm -f "$OUT/run/metrics.jsonl.tmp"
     ;;

@@ -92,6 +92,9 @@ def main() -> None:
     ap.add_argument("--term-dist-m", type=float, default=None,
                     help="EnvConfig.term_dist_m: a training episode ends when a tracked point is this far off (m); "
                          "larger lets the policy learn to recover from what tracking would otherwise reset")
+    ap.add_argument("--term-dist-hands-m", type=float, default=None,
+                    help="EnvConfig.term_dist_hands_m: the same for the saber grips (m; default --term-dist-m); "
+                         "robosaber track resets a saber only from 1 m")
     ap.add_argument("--balance-gain", type=float, default=None,
                     help="EnvConfig.balance_gain: ankle/hip balance feedback (rad per m of centre-of-mass error; 0 off)")
     ap.add_argument("--balance-deadband-m", type=float, default=None, help="EnvConfig.balance_deadband_m (m)")
@@ -106,7 +109,8 @@ def main() -> None:
     env_set = {k: v for k, v in (("ref_lead_frames", a.ref_lead_frames), ("arm_ik_iters", a.arm_ik_iters),
                                  ("arm_ik_predict_s", a.arm_ik_predict_s), ("arm_ik_max_dev_rad", a.arm_ik_max_dev_rad),
                                  ("head_ik", a.head_ik), ("arm_ik_residual", a.arm_ik_residual),
-                                 ("term_dist_m", a.term_dist_m), ("balance_gain", a.balance_gain),
+                                 ("term_dist_m", a.term_dist_m), ("term_dist_hands_m", a.term_dist_hands_m),
+                                 ("balance_gain", a.balance_gain),
                                  ("balance_deadband_m", a.balance_deadband_m),
                                  ("balance_back_deadband_m", a.balance_back_deadband_m),
                                  ("balance_back_gain", a.balance_back_gain)) if v is not None}
