@@ -16,6 +16,12 @@ the ankle offsets saturated. The lateral error turns both ankles' roll hinges, a
 roll hinges the other way, so the legs shift the pelvis sideways as a parallelogram. Offsets are
 clipped to ``max_rad``.
 
+Heading: a body that stands on one foot during a fast two-handed swing turns about that foot (the
+scripted expert's Bang! Expert+ play: 95 degrees in 0.6 s while the reference kept its heading),
+after which neither saber can reach its target. Where the pelvis heading is more than
+``heading_deadband_rad`` off the reference's, both hips' yaw hinges get ``heading_gain`` times the
+excess (clipped to ``heading_max_rad``), which turns the pelvis back over the feet.
+
 Frames: world, metres, z up; "ahead" is the pelvis heading (its x axis on the floor). No library
 offers a balance controller for a MuJoCo humanoid driven by a learned residual policy, hence this.
 """
@@ -60,11 +66,14 @@ class BalanceFeedback:
     velocity added to its position; ``max_rad``: largest offset per hinge; ``control_hz``: rate of
     :meth:`offsets` calls (the COM velocity is a finite difference over one control step);
     ``deadband_m``: COM error (per axis) that gets no offset; ``back_deadband_m``, ``back_gain``: the
-    same two for a COM behind its standing place (``None``: as forward)."""
+    same two for a COM behind its standing place (``None``: as forward); ``heading_gain`` (rad of
+    hip yaw per rad of heading error; 0 off), ``heading_deadband_rad``, ``heading_max_rad``: the
+    heading feedback (module docstring)."""
 
     def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
                  control_hz: float, device: torch.device, deadband_m: float = 0.0,
-                 back_deadband_m: float | None = None, back_gain: float | None = None):
+                 back_deadband_m: float | None = None, back_gain: float | None = None,
+                 heading_gain: float = 0.0, heading_deadband_rad: float = 0.0, heading_max_rad: float = 0.4):
         m0 = models[0]
         bodies = ids(m0)["bodies"]
         f32 = dict(device=device, dtype=torch.float32)
@@ -75,6 +84,9 @@ class BalanceFeedback:
         self.pitch = [_actuator(m0, f"{s}_Ankle_y") for s in ("L", "R")]
         self.roll = [_actuator(m0, f"{s}_Ankle_x") for s in ("L", "R")]
         self.hip_roll = [_actuator(m0, f"{s}_Hip_x") for s in ("L", "R")]
+        self.hip_yaw = [_actuator(m0, f"{s}_Hip_z") for s in ("L", "R")]
+        self.heading_gain, self.heading_deadband = float(heading_gain), float(heading_deadband_rad)
+        self.heading_max = float(heading_max_rad)
         self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
         self.deadband_m = float(deadband_m)
         self.back_deadband_m = self.deadband_m if back_deadband_m is None else float(back_deadband_m)
@@ -95,8 +107,10 @@ class BalanceFeedback:
     def _dead(self, e: torch.Tensor) -> torch.Tensor:
         return torch.sign(e) * (e.abs() - self.deadband_m).clamp(min=0.0)
 
-    def offsets(self, xpos: torch.Tensor, xmat: torch.Tensor) -> torch.Tensor:
-        """Target offsets ``(W, nu)`` for the current state; call once per control step."""
+    def offsets(self, xpos: torch.Tensor, xmat: torch.Tensor, ref_heading: torch.Tensor | None = None) -> torch.Tensor:
+        """Target offsets ``(W, nu)`` for the current state; call once per control step.
+        ``ref_heading`` ``(W,)``: the reference pelvis heading (rad about z, from the world x axis;
+        :func:`heading_of_quat`) for the heading feedback, which is off without it."""
         com = self.com(xpos, xmat)
         vel = (com - self.prev_com) / self.dt
         self.prev_com = com
@@ -117,4 +131,17 @@ class BalanceFeedback:
         out[:, self.pitch] = pitch[:, None]
         out[:, self.roll] = roll[:, None]
         out[:, self.hip_roll] = -roll[:, None]
+        if self.heading_gain > 0 and ref_heading is not None:
+            err = torch.atan2(ahead[:, 1], ahead[:, 0]) - ref_heading.to(ahead.dtype)
+            err = torch.remainder(err + torch.pi, 2 * torch.pi) - torch.pi
+            excess = torch.sign(err) * (err.abs() - self.heading_deadband).clamp(min=0.0)
+            # +yaw of the thigh in the pelvis frame turns the pelvis back (-yaw) over a planted foot
+            out[:, self.hip_yaw] = (self.heading_gain * excess).clamp(-self.heading_max, self.heading_max)[:, None]
         return out
+
+
+def heading_of_quat(q: torch.Tensor) -> torch.Tensor:
+    """Heading (rad about z, from the world x axis) of the body x axis of quaternions ``(..., 4)``
+    (w, x, y, z): the angle of that axis projected on the floor."""
+    w, x, y, z = q.unbind(-1)
+    return torch.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z))

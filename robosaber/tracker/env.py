@@ -41,7 +41,7 @@ import torch
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.backends import make_backend
-from robosaber.tracker.balance import BalanceFeedback
+from robosaber.tracker.balance import BalanceFeedback, heading_of_quat
 from robosaber.tracker.batched_ik import BatchedArmIK
 from robosaber.tracker.body import BodyParams, SimConfig, build_model, set_hand_mass_scale
 from robosaber.tracker.online_ik import OnlineArmIK, arm_targets
@@ -120,6 +120,13 @@ class EnvConfig:
     #: 9 cm back is already past the heels, where no ankle torque brings it back.
     balance_back_deadband_m: float | None = None
     balance_back_gain: float | None = None
+    #: With ``balance_gain``: the heading feedback (``robosaber.tracker.balance``), rad of both hips'
+    #: yaw targets per rad of the pelvis heading's departure from the reference's beyond
+    #: ``balance_heading_deadband_rad``, clipped to ``balance_heading_max_rad``. On with the balance
+    #: feedback by default: a setting saved before it existed gets it too; 0 turns it off.
+    balance_heading_gain: float = 0.5
+    balance_heading_deadband_rad: float = 0.2
+    balance_heading_max_rad: float = 0.4
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -135,9 +142,11 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
 
 #: The balance feedback's settings as measured in models/tracker/MODEL_CARD.md: 2 rad per metre beyond
 #: a 5 cm dead band, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad; behind its
-#: standing place no dead band and 4 rad per metre (the falls left were backward, past the heels).
+#: standing place no dead band and 4 rad per metre (the falls left were backward, past the heels);
+#: the hips' yaw 0.5 rad per rad of heading error beyond 0.2 rad, within 0.4 rad.
 BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3,
-                    "balance_back_deadband_m": 0.0, "balance_back_gain": 4.0}
+                    "balance_back_deadband_m": 0.0, "balance_back_gain": 4.0, "balance_heading_gain": 0.5,
+                    "balance_heading_deadband_rad": 0.2, "balance_heading_max_rad": 0.4}
 
 
 def with_balance(cfg: EnvConfig, settings: dict | None = None) -> EnvConfig:
@@ -410,7 +419,8 @@ class TrackingEnv:
         self._balance = (BalanceFeedback(models, self.cfg.balance_gain, self.cfg.balance_lead_s,
                                          self.cfg.balance_max_rad, self.sim.control_hz, self.device,
                                          self.cfg.balance_deadband_m, self.cfg.balance_back_deadband_m,
-                                         self.cfg.balance_back_gain)
+                                         self.cfg.balance_back_gain, self.cfg.balance_heading_gain,
+                                         self.cfg.balance_heading_deadband_rad, self.cfg.balance_heading_max_rad)
                          if self.cfg.balance_gain > 0 else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld
@@ -521,7 +531,9 @@ class TrackingEnv:
         st = self.backend.state()
         xpos0, xmat0 = st["xpos"].float(), st["xmat"].float()
         if self._balance is not None:
-            ctrl = ctrl + self._balance.offsets(xpos0, xmat0)
+            # the heading the PD targets are for: the reference pelvis of the same (lead) frame
+            ref_heading = heading_of_quat(self.bank.ref_qpos[self._geo_t, f, 3:7].float())
+            ctrl = ctrl + self._balance.offsets(xpos0, xmat0, ref_heading)
         ctrl = torch.clamp(ctrl, self._lo, self._hi)
         prev = (xpos0.clone(), xmat0.clone(), st["site_pos"].float().clone(), st["site_mat"].float().clone())
         self.backend.step(ctrl)

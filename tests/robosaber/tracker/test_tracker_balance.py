@@ -154,3 +154,52 @@ def test_a_centre_of_mass_behind_the_ankles_gets_its_own_dead_band_and_gain():
     assert pitch_for(sym, 0.04) == pytest.approx([0.0, 0.0], abs=1e-9)  # inside the 5 cm dead band
     assert pitch_for(asym, -0.04) == pytest.approx([0.0, 0.0], abs=1e-9)  # ahead: the forward dead band
     assert pitch_for(asym, -0.08) == pytest.approx([2.0 * (0.08 * (1 - feet) - 0.05)] * 2, abs=1e-3)
+
+
+def test_heading_of_quat_is_the_body_x_axis_on_the_floor():
+    from robosaber.tracker.balance import heading_of_quat
+
+    for yaw in (0.0, 0.7, -2.5, 3.1):
+        q = torch.tensor([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)], dtype=torch.float64)
+        assert float(heading_of_quat(q)) == pytest.approx(yaw, abs=1e-9)
+    # pitched 0.4 rad after the yaw: the x axis on the floor still points along the yaw
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    r = np.empty(4)
+    mujoco.mju_mulQuat(r, np.array([np.cos(0.35), 0, 0, np.sin(0.35)]), np.array([np.cos(0.2), 0, np.sin(0.2), 0]))
+    d.qpos[3:7] = r
+    mujoco.mj_kinematics(m, d)
+    x = d.xmat[1].reshape(3, 3)[:, 0]
+    assert float(heading_of_quat(torch.tensor(r))) == pytest.approx(np.arctan2(x[1], x[0]), abs=1e-9)
+
+
+def test_heading_feedback_turns_both_hips_by_the_excess_over_the_dead_band():
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    hips = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{s}_Hip_z") for s in "LR"]
+    bal = BalanceFeedback([m], 2.0, 0.3, 0.3, 30.0, CPU, heading_gain=0.5, heading_deadband_rad=0.2, heading_max_rad=0.4)
+    plain = BalanceFeedback([m], 2.0, 0.3, 0.3, 30.0, CPU)
+    for yaw, ref, want in ((0.5, 0.0, 0.15), (0.1, 0.0, 0.0), (-0.6, 0.0, -0.2), (3.1, -3.1, 0.0), (2.0, 0.0, 0.4)):
+        d.qpos[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]
+        mujoco.mj_kinematics(m, d)
+        xpos, xmat = _state(m, d)
+        bal.reset(torch.tensor([0]), xpos, xmat)
+        plain.reset(torch.tensor([0]), xpos, xmat)
+        ref_t = torch.tensor([ref])
+        out = bal.offsets(xpos, xmat, ref_t)
+        np.testing.assert_allclose(out[0, hips].numpy(), [want, want], atol=1e-5)
+        # the rest of the feedback is unchanged, and without a reference heading there is no yaw term
+        others = [i for i in range(m.nu) if i not in hips]
+        np.testing.assert_allclose(out[0, others].numpy(), plain.offsets(xpos, xmat, ref_t)[0, others].numpy(), atol=1e-6)
+        bal.reset(torch.tensor([0]), xpos, xmat)
+        assert float(bal.offsets(xpos, xmat)[0, hips].abs().max()) == 0.0
+
+
+def test_heading_feedback_is_part_of_the_balance_settings_and_off_with_them():
+    from robosaber.tracker.env import BALANCE_SETTINGS
+
+    assert BALANCE_SETTINGS["balance_heading_gain"] > 0
+    on = TrackingEnv([swing_motion(0.5, seed=1)], 1, mode="track", cfg=with_balance(EnvConfig()))
+    assert on._balance is not None and on._balance.heading_gain == BALANCE_SETTINGS["balance_heading_gain"]
+    off = TrackingEnv([swing_motion(0.5, seed=1)], 1, mode="track", cfg=EnvConfig())
+    assert off._balance is None  # no balance feedback, no heading feedback
