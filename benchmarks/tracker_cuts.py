@@ -18,33 +18,31 @@ swing frames, where the target blade turns faster than 600 deg/s); the blade tim
 positive: the tracked blade lags); hand error (m), resets and falls of the tracking. Why it exists:
 hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
 
-CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 89a7c7b, the shipped policy of
+CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 886d657, the shipped policy of
 the twelfth session with the thirteenth session's controller (shoulders kept off their gimbal line;
-sabers reset from 1 m, a saber 0.5-1 m off counted as an excursion, ``excurs``);
-``benchmarks/results/tracker_cuts_cpu.json``, 6 minutes; ``--scripted`` the six plays of the table:
-``as-it-was:Hard:{0,1,2}:intermediate``, ``bang:ExpertPlus:0:expert``,
+sabers reset from 1 m, a saber 0.5-1 m off counted as an excursion, ``excurs``; the heading
+feedback); ``benchmarks/results/tracker_cuts_cpu.json``, 6 minutes; ``--scripted`` the six plays of
+the table: ``as-it-was:Hard:{0,1,2}:intermediate``, ``bang:ExpertPlus:0:expert``,
 ``naughty-little-demon:ExpertPlus:0:expert``, ``king-for-a-day:ExpertPlus:0:expert``)::
 
     source                                  notes  target g/b/m  tracked g/b/m  lost won  blade deg  swing deg  offset ms  hands m  resets excurs
-    as-it-was Normal (replay)                 241     241/0/0       241/0/0       0   0      4.2        9.0       -1.6    0.022       0      0
-    bang Normal (replay)                      406     406/0/0       404/1/1       2   0      6.3       11.4       -2.0    0.033       0      0
-    king-for-a-day ExpertPlus (replay)       1330    1316/5/9      1306/9/15     14   4     12.8       18.3       -6.4    0.046       0      0
+    as-it-was Normal (replay)                 241     241/0/0       239/2/0       2   0      4.2        9.1       -1.6    0.021       0      0
+    bang Normal (replay)                      406     406/0/0       404/1/1       2   0      6.3       11.3       -2.1    0.032       0      0
+    king-for-a-day ExpertPlus (replay)       1330    1316/5/9      1310/7/13     12   6     12.7       18.3       -6.5    0.045       0      0
     naughty-little-demon Easy (replay)         21      21/0/0        21/0/0       0   0      3.0       11.6       -2.3    0.016       0      0
-    as-it-was Hard (intermediate seed 0)      494    475/0/19      471/0/23      7   3      7.3        8.8       -1.1    0.040       0      1
-    as-it-was Hard (intermediate seed 1)      494    473/0/21      470/1/23      6   3      6.9        8.3       -0.8    0.037       0      2
-    as-it-was Hard (intermediate seed 2)      494    476/0/18      475/0/19      3   2      7.2        8.1       -1.0    0.038       0      1
-    bang ExpertPlus (expert seed 0)           735     728/0/7      716/4/15     14   2     12.7       14.1       -2.2    0.060       1      3
-    naughty-little-demon ExpertPlus (expert)  135     134/0/1       132/1/2       2   0     13.2       19.2       -4.5    0.056       0      0
-    king-for-a-day ExpertPlus (expert)       1330  1185/18/127   1158/21/151    43  16     14.4       17.9       -4.6    0.059       0      7
+    as-it-was Hard (intermediate seed 0)      494    475/0/19      470/0/24      7   2      7.3        8.8       -1.1    0.041       0      0
+    as-it-was Hard (intermediate seed 1)      494    473/0/21      467/3/24      9   3      7.2        8.7       -0.9    0.039       0      1
+    as-it-was Hard (intermediate seed 2)      494    476/0/18      474/1/19      3   1      7.2        8.3       -0.8    0.039       0      1
+    bang ExpertPlus (expert seed 0)           735     728/0/7       723/6/6       8   3     12.3       13.6       -2.4    0.056       1      1
+    naughty-little-demon ExpertPlus (expert)  135     134/0/1       132/1/2       2   0     12.9       18.8       -4.5    0.055       0      0
+    king-for-a-day ExpertPlus (expert)       1330  1185/18/127   1158/20/152    41  14     14.2       17.8       -4.4    0.058       1      4
 
-No fall anywhere; one reset in the ten plays (Bang! Expert+, the body spinning on one foot). The
-tracked body keeps 98.6-100 % of the real replays' note outcomes (King for a Day Expert+: 14 of 1316
-good cuts lost, 4 mistakes turned good); on the intermediate player's As It Was Hard it loses 3-7 cuts
-a seed. Bang! Expert+ loses 14 where it lost 5 when a saber 0.5 m off reset the body: the teleport
-had hidden a body that turned 95 degrees on one foot during a two-handed swing (see the tracker's
-model card). King for a Day Expert+ is beyond the scripted expert itself (127 misses, it fails by
-energy). The blade leads its target by 1-6 ms on average, so the cuts lost are not a lag of the
-whole swing.
+No fall anywhere; two resets in the ten plays (Bang! and King for a Day Expert+, a body stepping on
+one foot). The tracked body keeps 98.6-100 % of the real replays' note outcomes (King for a Day
+Expert+: 12 of 1316 good cuts lost, 6 mistakes turned good); on the intermediate player's As It Was
+Hard it loses 3-9 cuts a seed. King for a Day Expert+ is beyond the scripted expert itself (127
+misses, it fails by energy). The blade leads its target by 1-7 ms on average, so the cuts lost are
+not a lag of the whole swing.
 
 Usage (CPU, C MuJoCo; about 12 s per minute of song on one core)::
 
