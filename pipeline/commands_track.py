@@ -122,6 +122,10 @@ def track(
         raise typer.Exit(2) from None
     pe = res.pos_err[0]
     hands = pe[:, 1:3].reshape(-1)
+
+    def times_s(frames) -> list[float]:  # control frames -> seconds from the motion's start
+        return [round(float(k) / res.fps, 3) for k in frames]
+
     minutes = len(pe) / res.fps / 60.0
     result = {
         "recording": recording,
@@ -141,12 +145,12 @@ def track(
         "resets": int(res.resets[0]),
         "falls_per_min": float(res.falls[0] / minutes) if minutes > 0 else 0.0,
         "resets_per_min": float(res.resets[0] / minutes) if minutes > 0 else 0.0,
-        # when (seconds from the motion's start, control frames): where to look in the replay
-        "reset_times_s": [round(float(k) / res.fps, 3) for k in res.reset_frames[0]],
-        "fall_times_s": [round(float(k) / res.fps, 3) for k in (res.fall_frames[0] if res.fall_frames else [])],
+        # when: where to look in the replay
+        "reset_times_s": times_s(res.reset_frames[0]),
+        "fall_times_s": times_s(res.fall_frames[0] if res.fall_frames else []),
         # a saber more than the head's reset distance off, left to the physics (see robosaber.tracker.track)
         "hand_excursions": int(res.hand_excursions[0]),
-        "hand_excursion_times_s": [round(float(k) / res.fps, 3) for k in res.excursion_frames[0]],
+        "hand_excursion_times_s": times_s(res.excursion_frames[0]),
         # numerical failures of the physics (MuJoCo's bad-acceleration warnings): 0 in a healthy run
         "sim_unstable": int(res.unstable[0]) if res.unstable is not None else 0,
     }

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 
 from robosaber.tracker.body import ids
-from robosaber.tracker.online_ik import ARM_BODIES, HEAD_BODIES, SHOULDER_Y_JOINTS, shoulder_y_bounds
+from robosaber.tracker.online_ik import ARM_BODIES, HEAD_BODIES, shoulder_y_addresses, shoulder_y_bounds
 from robosaber.tracker.retarget import DAMPING, W_BLADE_ROLL, W_TRACK_POS, W_TRACK_ROT
 
 
@@ -89,8 +89,7 @@ class BatchedArmIK:
         self.device, self.dtype = torch.device(device), dtype
         self.iters, self.max_dev = int(iters), float(max_dev_rad)
         self.shoulder_y_max = float(shoulder_y_max_rad)
-        self._shoulder_y = torch.tensor([int(m0.jnt_qposadr[mujoco.mj_name2id(m0, mujoco.mjtObj.mjOBJ_JOINT, j)])
-                                         for j in SHOULDER_Y_JOINTS], device=self.device)
+        self._shoulder_y = torch.tensor(shoulder_y_addresses(m0), device=self.device)
         kw = dict(device=self.device, dtype=dtype)
         g = torch.as_tensor(np.asarray(geo), device=self.device, dtype=torch.long)
         # bodies 1.. in model order (MuJoCo lists a parent before its children)

@@ -404,7 +404,6 @@ class TrackingEnv:
         self._arm_ik: list[OnlineArmIK] | None = None
         self._arm_ik_batched: BatchedArmIK | None = None
         if self.cfg.arm_ik_iters > 0:
-            c = self.cfg
             if self.device.type == "cpu" and self.nworld < BATCHED_ARM_IK_MIN_WORLDS:
                 self._arm_ik = [OnlineArmIK(g, c.arm_ik_iters, c.head_ik, self.sim, c.arm_ik_max_dev_rad,
                                             c.arm_ik_shoulder_y_max_rad) for g in geo_params]
@@ -532,7 +531,8 @@ class TrackingEnv:
         xpos0, xmat0 = st["xpos"].float(), st["xmat"].float()
         if self._balance is not None:
             # the heading the PD targets are for: the reference pelvis of the same (lead) frame
-            ref_heading = heading_of_quat(self.bank.ref_qpos[self._geo_t, f, 3:7].float())
+            ref_heading = (heading_of_quat(self.bank.ref_qpos[self._geo_t, f, 3:7].float())
+                           if self._balance.heading_gain > 0 else None)
             ctrl = ctrl + self._balance.offsets(xpos0, xmat0, ref_heading)
         ctrl = torch.clamp(ctrl, self._lo, self._hi)
         prev = (xpos0.clone(), xmat0.clone(), st["site_pos"].float().clone(), st["site_mat"].float().clone())

@@ -45,6 +45,11 @@ def shoulder_y_bounds(q_ref_y, bound: float):
     return abs(q_ref_y).clip(min=bound)
 
 
+def shoulder_y_addresses(model: mujoco.MjModel) -> list[int]:
+    """qpos addresses of the :data:`SHOULDER_Y_JOINTS` in ``model``."""
+    return [int(model.jnt_qposadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, j)]) for j in SHOULDER_Y_JOINTS]
+
+
 class OnlineArmIK:
     """Per-geometry kinematic copy of the humanoid that re-solves arm (and optionally head) angles.
 
@@ -64,8 +69,7 @@ class OnlineArmIK:
         self.max_dev = float(max_dev_rad)
         self.shoulder_y_max = float(shoulder_y_max_rad)
         m = self.model
-        self._shoulder_y = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j)]
-                                     for j in SHOULDER_Y_JOINTS])
+        self._shoulder_y = np.array(shoulder_y_addresses(m))
         sites = ids(m)["track_sites"]  # head, left saber, right saber
         groups = [(1, [f"L_{b}" for b in ARM_BODIES]), (2, [f"R_{b}" for b in ARM_BODIES])]
         if head:

@@ -11,9 +11,10 @@ physics. A saber that trails a fast swing by 0.5-1 m comes back by itself within
 (the arm servos pull it; the body is standing): tracked without saber resets under 1 m, the
 scripted expert's King for a Day Expert+ play went from 10 resets to none (hands 0.056 -> 0.059 m),
 and the As It Was, King for a Day and sample1 replays did not change. The cost: what a teleport
-hid now costs notes (Bang! Expert+: a body turning on one foot lost 14 cuts instead of 5, 8 with the
-heading feedback of :mod:`robosaber.tracker.balance`; see the tracker's model card). Such a saber is still counted, as a *hand excursion*
-(``hand_excursions``), and its error is in the hand errors.
+hid now costs notes (Bang! Expert+: a body turning on one foot lost 14 cuts instead of 5, 8 with
+the heading feedback of :mod:`robosaber.tracker.balance`; see the tracker's model card). Such a
+saber is still counted, as a *hand excursion* (``hand_excursions``), and its error is in the hand
+errors.
 """
 
 from __future__ import annotations
