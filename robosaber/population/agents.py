@@ -74,7 +74,9 @@ def build_agents(cfg: PopulationConfig) -> tuple[list[Agent], list[str]]:
                 # the reset rule and the controller settings that change what the body does name the agent
                 definition["tracker"] = {"sha256": pol_version, "body_height": "head height of the motion",
                                          "reference": REFERENCE_VERSION,
-                                         "reset_m": {"head": RESET_DIST_M, "hands": HAND_RESET_DIST_M}}
+                                         "reset_m": {"head": RESET_DIST_M, "hands": HAND_RESET_DIST_M},
+                                         "fall": {"head_frac": EnvConfig.fall_head_frac,
+                                                  "below_target_m": EnvConfig.fall_below_target_m}}
                 if cfg.tracker_arm_ik:  # recorded only when on
                     definition["tracker"]["arm_ik"] = True
                     definition["tracker"]["arm_ik_shoulder_y_max_rad"] = EnvConfig.arm_ik_shoulder_y_max_rad

@@ -25,7 +25,8 @@ Reward per control step::
 
 Termination: the head farther than ``term_dist_m`` (0.25 m) from its target, a saber grip farther
 than ``term_dist_hands_m`` (default the same), or a fall (head below ``fall_head_frac`` of standing
-head height). Truncation at the end of the motion or
+head height and more than ``fall_below_target_m`` below its target: a player ducking that low is
+not a fall). Truncation at the end of the motion or
 after ``max_episode_steps``. In ``mode='train'`` a finished world restarts at a random frame of a
 random motion; in ``mode='track'`` it resets to the retargeted pose of its current frame and goes
 on (``falls`` and ``resets`` count these), and stops at the motion's end.
@@ -70,6 +71,13 @@ class EnvConfig:
     #: Termination distance of the two saber grips (m); None: ``term_dist_m``.
     term_dist_hands_m: float | None = None
     fall_head_frac: float = 0.6
+    #: A head below ``fall_head_frac`` of standing height is a fall only when it is also this far
+    #: (m) below its target. Why: the scripted players duck as low as 0.85 m under walls and a real
+    #: player may squat lower still; counted as falls, a body that followed such a duck was reset
+    #: on every control frame (a 0.6 m duck of a 1.5 m player: 43 falls in 2 s). With a standing
+    #: target (head at standing height) this adds nothing: 0.6 of standing height is already 0.4
+    #: of it below the target.
+    fall_below_target_m: float = 0.3
     max_episode_steps: int = 300
     w_track: float = 1.0
     w_prior: float = 0.2
@@ -105,6 +113,11 @@ class EnvConfig:
     #: the trunk and legs only (the shipped policy: hands 4.7 / 5.2 cm on 6 real chunks, against
     #: 5.9 / 6.1 cm with it on).
     arm_ik_residual: bool = True
+    #: The reference's feet stand where they were put until they step
+    #: (``robosaber.tracker.footsteps``) instead of sliding along under its pelvis. For policies
+    #: trained on such references: the shipped one, trained on sliding feet, is reset far more
+    #: often on them (models/tracker/MODEL_CARD.md).
+    ref_planted_feet: bool = False
     #: Balance feedback (``robosaber.tracker.balance``): rad of ankle PD target per metre of the
     #: centre of mass's departure from above the feet; 0 = off (the policies were trained without).
     balance_gain: float = 0.0
@@ -197,7 +210,8 @@ class MotionBank:
     geometry (``geo`` index) because the IK depends on segment lengths, not on masses."""
 
     def __init__(self, motions: list[Motion3p], geometries: list[BodyParams], control_hz: float,
-                 device: torch.device, ik_iters: int = 6, workers: int | None = None):
+                 device: torch.device, ik_iters: int = 6, workers: int | None = None,
+                 planted_feet: bool = False):
         if not motions:
             raise InputError("MotionBank", "no motions given")
         ms = [resample(m, control_hz) for m in motions]
@@ -223,7 +237,7 @@ class MotionBank:
         self.vel, self.ang = torch.tensor(vel, **f32), torch.tensor(ang, **f32)
         ref_q, ref_v, ref_x = [], [], []
         for g in geometries:
-            refs = _retarget_all(g, ms, ik_iters, workers)
+            refs = _retarget_all(g, ms, ik_iters, workers, planted_feet)
             ref_q.append(np.concatenate([r[0] for r in refs]))
             ref_v.append(np.concatenate([r[1] for r in refs]))
             ref_x.append(np.concatenate([r[2] for r in refs]))
@@ -252,7 +266,8 @@ def _refs(args: tuple):
 
 
 class _ReferenceCache:
-    """Process-wide LRU of IK references, keyed by (body geometry, motion content, IK iterations).
+    """Process-wide LRU of IK references, keyed by (body geometry, motion content, IK iterations,
+    planted feet).
 
     The references depend on segment lengths only, so the heavy-hands variant of a motion, or the
     IK baseline and the policy evaluated on the same motions, reuse one solve instead of repeating
@@ -274,7 +289,7 @@ class _ReferenceCache:
         return int(float(os.environ.get("ROBOSABER_IK_CACHE_MB", "512")) * 2**20)
 
     @staticmethod
-    def key(geometry: BodyParams, motion: Motion3p, iters: int) -> tuple:
+    def key(geometry: BodyParams, motion: Motion3p, iters: int, planted_feet: bool = False) -> tuple:
         import hashlib
 
         h = hashlib.blake2b(digest_size=16)
@@ -283,7 +298,7 @@ class _ReferenceCache:
             h.update(str((a.dtype.str, a.shape)).encode())
             h.update(a.tobytes())
         h.update(repr((float(motion.fps), float(motion.t0))).encode())
-        return geometry.geometry_key(), h.hexdigest(), int(iters)
+        return geometry.geometry_key(), h.hexdigest(), int(iters), bool(planted_feet)
 
     def get(self, key: tuple):
         hit = self.items.get(key)
@@ -314,24 +329,26 @@ class _ReferenceCache:
 REFERENCE_CACHE = _ReferenceCache()
 
 
-def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
+def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None,
+                  planted_feet: bool = False):
     """IK references ``(qpos, qvel, body xpos)`` of every motion, in order: from
     :data:`REFERENCE_CACHE` where solved before, the rest on ``ik_workers`` processes."""
-    keys = [REFERENCE_CACHE.key(geometry, m, iters) for m in motions]
+    keys = [REFERENCE_CACHE.key(geometry, m, iters, planted_feet) for m in motions]
     out = [REFERENCE_CACHE.get(k) for k in keys]
     todo = [i for i, r in enumerate(out) if r is None]
     if todo:
-        solved = _solve_all(geometry, [motions[i] for i in todo], iters, workers)
+        solved = _solve_all(geometry, [motions[i] for i in todo], iters, workers, planted_feet)
         for i, r in zip(todo, solved):
             out[i] = r
             REFERENCE_CACHE.put(keys[i], r)
     return out
 
 
-def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
+def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None,
+               planted_feet: bool = False):
     """IK references of every motion, in order, on ``ik_workers`` processes."""
     n = ik_workers(len(motions), workers)
-    jobs = [(geometry, m, iters) for m in motions]
+    jobs = [(geometry, m, iters, planted_feet) for m in motions]
     if n == 1:
         return [_refs(j) for j in jobs]
     import multiprocessing as mp
@@ -388,7 +405,8 @@ class TrackingEnv:
             models.append(cache[key])
         self.device = torch.device(device)
         self.backend = make_backend(models, self.sim.substeps, backend=backend, device=device)
-        self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters)
+        self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters,
+                               planted_feet=self.cfg.ref_planted_feet)
         self.dt = 1.0 / self.sim.control_hz
         c = self.cfg
         hands = c.term_dist_m if c.term_dist_hands_m is None else c.term_dist_hands_m
@@ -558,7 +576,8 @@ class TrackingEnv:
         rate = ((a - self.prev_action) ** 2).sum(-1)
         reward = c.w_track * r_track + c.w_prior * r_prior - c.w_power * power - c.w_action_rate * rate
         self.prev_action = a
-        fell = spos[:, 0, 2] < c.fall_head_frac * self._head_h
+        fell = ((spos[:, 0, 2] < c.fall_head_frac * self._head_h)
+                & (spos[:, 0, 2] < tpos[:, 0, 2] - c.fall_below_target_m))
         lost = (pos_err > self._term_dist).any(-1)
         terminated = (fell | lost) & active
         at_end = self.frame >= self.bank.lengths_t[self.motion_id] - 1

@@ -110,3 +110,4 @@ def test_online_arm_ik_and_the_reference_version_are_part_of_a_physics_agent():
 
     assert ik[1].definition["tracker"]["reset_m"] == {"head": RESET_DIST_M, "hands": HAND_RESET_DIST_M}
     assert ik[1].definition["tracker"]["arm_ik_shoulder_y_max_rad"] == 1.42
+    assert ik[1].definition["tracker"]["fall"] == {"head_frac": 0.6, "below_target_m": 0.3}

@@ -55,6 +55,18 @@ def test_track_mode_stops_at_motion_end():
     assert bool(env.finished[0]) and int(env.frame[0]) == n - 1
 
 
+def test_planted_feet_setting_reaches_the_reference():
+    from robosaber.tracker.body import BodyParams
+    from robosaber.tracker.retarget import reference_poses, resample
+
+    m = swing_motion(1.0, seed=4)
+    env = TrackingEnv([m], 1, body_params=BodyParams(), mode="track", cfg=EnvConfig(ref_planted_feet=True))
+    planted = reference_poses(BodyParams(), resample(m, env.sim.control_hz), env.cfg.ik_iters, planted_feet=True)
+    np.testing.assert_array_equal(env.bank.ref_qpos[0].numpy(), planted[0])
+    sliding = reference_poses(BodyParams(), resample(m, env.sim.control_hz), env.cfg.ik_iters)
+    assert not np.array_equal(sliding[0], planted[0])
+
+
 def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatch):
     from robosaber.tracker import env as env_mod
     from robosaber.tracker.body import BodyParams
@@ -77,7 +89,8 @@ def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatc
     env_mod._retarget_all(BodyParams(height_m=1.7), motions[:1], 2, 1)
     env_mod._retarget_all(light, [resample(motions[0], 30.0)], 2, 1)
     env_mod._retarget_all(light, motions[:1], 3, 1)
-    assert cache.misses == 5
+    planted = env_mod._retarget_all(light, motions[:1], 2, 1, planted_feet=True)
+    assert cache.misses == 6 and not np.array_equal(planted[0][0], first[0][0])
     # the bound evicts the oldest entries; 0 turns the cache off
     one = sum(a.nbytes for a in first[0])
     monkeypatch.setenv("ROBOSABER_IK_CACHE_MB", str(1.5 * one / 2**20))
@@ -128,3 +141,24 @@ def test_resets_from_jumping_ik_references_are_stable():
             for _ in range(3):
                 env.step(torch.zeros(2, ACT_DIM))
         assert env.backend.unstable.tolist() == [0, 0]
+
+
+def test_a_deep_duck_is_not_a_fall_but_a_collapse_is():
+    """A head below ``fall_head_frac`` of standing height is a fall only when it is also well
+    below its target: a body following a player's deep duck is not reset as fallen."""
+    m = swing_motion(1.5, seed=0, intensity=0.0)
+    pos = m.pos.copy()
+    pos[15:, :, 2] -= 0.65  # from 0.25 s on, the whole player 0.65 m lower (head 1.5 -> 0.85 m)
+    env = TrackingEnv([Motion3p(pos=pos, quat=m.quat)], 1, mode="track")
+    frame = torch.tensor([20])
+    env._reset_to(torch.tensor([0]), frame)
+    head = float(env.backend.state()["site_pos"][0, 0, 2])
+    assert head < env.cfg.fall_head_frac * float(env._head_h[0])  # below the old fall height
+    _, _, term, _, info = env.step(torch.zeros(1, ACT_DIM))
+    assert not bool(info["fell"][0]) and not bool(term[0])
+    st = env.backend.state()
+    q = st["qpos"].clone()
+    q[:, 2] -= 0.6  # the body sunk 0.6 m further, far below its ducking target
+    env.backend.set_state(torch.tensor([0]), q, torch.zeros_like(st["qvel"]))
+    _, _, term, _, info = env.step(torch.zeros(1, ACT_DIM))
+    assert bool(info["fell"][0]) and int(env.falls[0]) == 1
