@@ -32,7 +32,11 @@
 #                       at the settings `robosaber track` uses, episodes ending at 0.5 m (head) and 1 m
 #                       (sabers), as `robosaber track` resets. Resumes from
 #                       .gpu/tracker_loop_run. Default 420 s; REAL_SPEEDS (default 1.0,1.2) sets the
-#                       playback speeds of the real training chunks.
+#                       playback speeds of the real training chunks; CROUCH_EVERY_S (unset: none) adds
+#                       plays of the training maps with a crouch wall every that many seconds.
+#   tracker-steps [SECONDS]  tracker-loop on references whose feet stand until they step
+#                       (--ref-planted-feet, robosaber.tracker.footsteps): the shipped weights, trained
+#                       on sliding feet, as the start; resumes from .gpu/tracker_steps_run.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
 #   generator [SECONDS] train the Table-1 generator on a corpus exported beforehand
 #                       (`python -m experiments.generator_gpu_train export --lake ./lake --out
@@ -120,12 +124,15 @@ case "$step" in
       2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
     rm -f "$OUT/run/metrics.jsonl.tmp"
     ;;
-  tracker-loop)
+  tracker-loop|tracker-steps)
     mkdir -p "$OUT/run"
-    if [ -f .gpu/tracker_loop_run/ckpt_latest.pt ]; then cp .gpu/tracker_loop_run/* "$OUT/run/"; fi
-    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
+    resume=.gpu/tracker_loop_run; feet=--no-ref-planted-feet
+    if [ "$1" = tracker-steps ]; then resume=.gpu/tracker_steps_run; feet=--ref-planted-feet; fi
+    if [ -f "$resume/ckpt_latest.pt" ]; then cp "$resume"/* "$OUT/run/"; fi
+    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 "$feet" \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
       --real-speeds "${REAL_SPEEDS:-1.0,1.2}" --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
+      ${CROUCH_EVERY_S:+--map-train-crouch-every-s "$CROUCH_EVERY_S"} \
       --arm-ik-iters 3 --arm-ik-predict-s 0.0667 --arm-ik-max-dev-rad 0.3 --no-arm-ik-residual \
       --balance-gain 2 --balance-deadband-m 0.05 --balance-back-deadband-m 0 --balance-back-gain 4 \
       --term-dist-m 0.5 --term-dist-hands-m 1.0 --eval-motions 0 --eval-players 0 \

@@ -108,8 +108,9 @@ def real_row(folder: Path, seconds: float | None) -> dict:
 
 
 def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
-    """Play ``MAP:DIFFICULTY:SEED:PRESET`` with the playtest's kinematic agent, track it as the
-    physics agent does and compare the cuts."""
+    """Play ``MAP:DIFFICULTY:SEED:PRESET[:crouchS]`` with the playtest's kinematic agent, track it
+    as the physics agent does and compare the cuts; ``crouchS`` adds a 1 s crouch wall every ``S``
+    seconds to the map (:func:`robosaber.synthetic.augment.with_crouch_walls`)."""
     from robosaber.formats.maps import read_map
     from robosaber.population.agents import build_agents
     from robosaber.population.config import PopulationConfig
@@ -118,29 +119,39 @@ def scripted_row(real: Path, spec: str, seconds: float | None) -> dict:
     from robosaber.torchsaber.compare import compare_plays
 
     t0 = time.time()
-    name, diff_name, seed, preset = spec.split(":")
+    name, diff_name, seed, preset, *extra = spec.split(":")
+    crouch = None
+    for e in extra:
+        if not e.startswith("crouch"):
+            raise SystemExit(f"--scripted {spec}: unknown field {e!r} (known: crouchS)")
+        crouch = float(e[len("crouch"):])
     cfg = PopulationConfig(scripted_preset=preset, lookaheads=[1.0], seeds=[int(seed)], physics_seeds=[int(seed)],
                            variants=["kinematic", "physics"])
     agents, _ = build_agents(cfg)
     kin = next(a for a in agents if not a.physics)
     phy = next(a for a in agents if a.physics and a.definition["hand_mass_scale"] == 1.0)
     diff = read_map(real / "metaguard-simsaber" / name / "map").difficulty(diff_name, "Standard")
+    if crouch is not None:
+        from robosaber.synthetic.augment import with_crouch_walls
+
+        diff = with_crouch_walls(diff, crouch)
     target, height = kinematic_motion(kin.definition, diff, int(seed), "cpu")
     target = _cap(target, seconds)
     tracked = track_motions([phy.definition], [target], "cpu")[0]  # as the playtest's physics agent
     cmp = compare_plays(target, tracked.motion, diff, replace(TorchSaberConfig.game(), player_height=height))
-    return _row(f"{name} {diff_name} ({preset} seed {seed})", cmp, tracked.mean_hand_error_m, tracked.resets,
+    walls = f" +crouch {crouch:g}s" if crouch is not None else ""
+    return _row(f"{name} {diff_name} ({preset} seed {seed}{walls})", cmp, tracked.mean_hand_error_m, tracked.resets,
                 tracked.hand_excursions, tracked.falls, len(tracked.motion) / tracked.motion.fps, time.time() - t0)
 
 
 def table(rows: list[dict]) -> str:
-    head = (f"{'source':48s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
+    head = (f"{'source':58s} {'notes':>5s} {'target g/b/m':>13s} {'tracked g/b/m':>13s} {'lost':>4s} {'won':>4s}"
             f" {'blade deg':>9s} {'swing deg':>9s} {'offset ms':>9s} {'hands m':>7s} {'resets':>6s} {'excurs':>6s} {'falls':>5s}")
     lines = [head]
     for r in rows:
         a, b = r["target"], r["tracked"]
         swing = "-" if r["blade_error_swing_deg"] is None else f"{r['blade_error_swing_deg']:.1f}"
-        lines.append(f"{r['source']:48s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
+        lines.append(f"{r['source']:58s} {r['notes']:5d} {a['good']:>5d}/{a['bad']}/{a['miss']:<5d} "
                      f"{b['good']:>5d}/{b['bad']}/{b['miss']:<5d} {r['lost']:4d} {r['won']:4d} "
                      f"{r['blade_error_deg']:9.1f} {swing:>9s} {r['blade_offset_ms']:9.1f} "
                      f"{r['mean_hand_error_m']:7.3f} {r['resets']:6d} {r['hand_excursions']:6d} {r['falls']:5d}")
@@ -152,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--real", type=Path, default=ROOT.parent / "shared" / "data" / "real",
                     help="folder holding metaguard-simsaber/ (replays with maps)")
     ap.add_argument("--replays", default="all", help="comma-separated SimSaber folder names, 'all' or 'none'")
-    ap.add_argument("--scripted", default="", help="comma-separated MAP:DIFFICULTY:SEED:PRESET plays")
+    ap.add_argument("--scripted", default="",
+                    help="comma-separated MAP:DIFFICULTY:SEED:PRESET[:crouchS] plays (crouchS: a crouch wall every S s)")
     ap.add_argument("--seconds", type=float, default=None, help="only the first S seconds of each source")
     ap.add_argument("--json", type=Path, default=None, help="write the JSON result here (rewritten per row)")
     a = ap.parse_args(argv)

@@ -63,6 +63,9 @@ def main() -> None:
     ap.add_argument("--chunk", type=float, default=10.0, help="seconds per real training chunk")
     ap.add_argument("--real-speeds", default="1.0",
                     help="comma-separated playback speeds of the real training chunks (1.2: 20%% faster hands)")
+    ap.add_argument("--map-train-crouch-every-s", type=float, default=None,
+                    help="also play each --map-train map with a 1 s crouch wall every this many seconds "
+                         "(robosaber.synthetic.augment): the scripted players duck under them")
     ap.add_argument("--map-train", default="",
                     help="comma-separated map folders whose --map-difficulty the scripted expert and intermediate play")
     ap.add_argument("--map-difficulty", default="ExpertPlus")
@@ -100,6 +103,9 @@ def main() -> None:
     ap.add_argument("--balance-deadband-m", type=float, default=None, help="EnvConfig.balance_deadband_m (m)")
     ap.add_argument("--balance-back-deadband-m", type=float, default=None, help="EnvConfig.balance_back_deadband_m (m)")
     ap.add_argument("--balance-back-gain", type=float, default=None, help="EnvConfig.balance_back_gain (rad per m)")
+    ap.add_argument("--ref-planted-feet", action=argparse.BooleanOptionalAction, default=None,
+                    help="EnvConfig.ref_planted_feet: the reference's feet stand until they step "
+                         "(robosaber.tracker.footsteps) instead of sliding under its pelvis")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -113,7 +119,8 @@ def main() -> None:
                                  ("balance_gain", a.balance_gain),
                                  ("balance_deadband_m", a.balance_deadband_m),
                                  ("balance_back_deadband_m", a.balance_back_deadband_m),
-                                 ("balance_back_gain", a.balance_back_gain)) if v is not None}
+                                 ("balance_back_gain", a.balance_back_gain),
+                                 ("ref_planted_feet", a.ref_planted_feet)) if v is not None}
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),
@@ -130,7 +137,8 @@ def main() -> None:
             n_real = len(real)
             motions += real
         if a.map_train:
-            plays = map_play_chunks(_paths(a.map_train), a.map_difficulty, chunk_s=a.chunk)
+            plays = map_play_chunks(_paths(a.map_train), a.map_difficulty, chunk_s=a.chunk,
+                                    crouch_every_s=a.map_train_crouch_every_s)
             n_maps = len(plays)
             motions += plays
         report["train_motions"] = {"swings": a.motions, "players": a.players, "real_chunks": n_real,

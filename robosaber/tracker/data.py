@@ -109,13 +109,16 @@ def sped_up(motion: Motion3p, factor: float, fps: float = 60.0) -> Motion3p:
 
 def map_play_chunks(map_dirs: list, difficulty: str = "ExpertPlus", skills: tuple[str, ...] = ("expert", "intermediate"),
                     chunk_s: float = 10.0, seed: int = 0, head_height_m: float = REFERENCE_HEIGHT_M,
-                    characteristic: str = "Standard") -> list[Motion3p]:
+                    characteristic: str = "Standard", crouch_every_s: float | None = None) -> list[Motion3p]:
     """Scripted plays of real maps (``map_dirs``: folders or zips), ``difficulty`` of each, by each
     skill preset sized to the body (as :func:`player_episodes`), cut into ``chunk_s`` chunks
-    (:func:`motion_chunks`, after the players' 2 s lead-in). Maps without that difficulty are skipped."""
+    (:func:`motion_chunks`, after the players' 2 s lead-in). Maps without that difficulty are skipped.
+    With ``crouch_every_s``, each map is also played with a 1 s crouch wall every that many seconds
+    (:func:`robosaber.synthetic.augment.with_crouch_walls`): the players duck under them."""
     from robosaber.formats.maps import read_map
     from robosaber.players.player import play
     from robosaber.players.skill import PRESETS
+    from robosaber.synthetic.augment import with_crouch_walls
 
     out: list[Motion3p] = []
     for k, path in enumerate(map_dirs):
@@ -124,8 +127,10 @@ def map_play_chunks(map_dirs: list, difficulty: str = "ExpertPlus", skills: tupl
             diff = bm.difficulty(difficulty, characteristic)
         except KeyError:
             continue
-        for j, name in enumerate(skills):
-            skill = PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
-            motion = play(diff, skill, seed=seed + 100 * k + j)
-            out += motion_chunks(motion, chunk_s, skip_s=2.0, head_height_m=head_height_m)
+        variants = [diff] + ([with_crouch_walls(diff, crouch_every_s)] if crouch_every_s else [])
+        for v, variant in enumerate(variants):
+            for j, name in enumerate(skills):
+                skill = PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
+                motion = play(variant, skill, seed=seed + 100 * k + j + 10 * v)
+                out += motion_chunks(motion, chunk_s, skip_s=2.0, head_height_m=head_height_m)
     return out
