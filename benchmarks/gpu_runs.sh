@@ -34,9 +34,6 @@
 #                       .gpu/tracker_loop_run. Default 420 s; REAL_SPEEDS (default 1.0,1.2) sets the
 #                       playback speeds of the real training chunks; CROUCH_EVERY_S (unset: none) adds
 #                       plays of the training maps with a crouch wall every that many seconds.
-#   tracker-steps [SECONDS]  tracker-loop on references whose feet stand until they step
-#                       (--ref-planted-feet, robosaber.tracker.footsteps): the shipped weights, trained
-#                       on sliding feet, as the start; resumes from .gpu/tracker_steps_run.
 #   tracker-eval        evaluate .gpu/tracker_run/policy.pt (or the shipped policy) only.
 #   generator [SECONDS] train the Table-1 generator on a corpus exported beforehand
 #                       (`python -m experiments.generator_gpu_train export --lake ./lake --out
@@ -124,12 +121,10 @@ case "$step" in
       2>&1 | tee "$OUT/run/log.txt" | grep -v "^iteration="
     rm -f "$OUT/run/metrics.jsonl.tmp"
     ;;
-  tracker-loop|tracker-steps)
+  tracker-loop)
     mkdir -p "$OUT/run"
-    resume=.gpu/tracker_loop_run; feet=--no-ref-planted-feet
-    if [ "$1" = tracker-steps ]; then resume=.gpu/tracker_steps_run; feet=--ref-planted-feet; fi
-    if [ -f "$resume/ckpt_latest.pt" ]; then cp "$resume"/* "$OUT/run/"; fi
-    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 "$feet" \
+    if [ -f .gpu/tracker_loop_run/ckpt_latest.pt ]; then cp .gpu/tracker_loop_run/* "$OUT/run/"; fi
+    python3 -m experiments.tracker_gpu_train --out "$OUT/run" --seconds "${2:-420}" --nworld 4096 \
       --init models/tracker/policy.pt --motions 32 --players 96 --real-train "$TRAIN_REAL" --chunk 10 \
       --real-speeds "${REAL_SPEEDS:-1.0,1.2}" --map-train "$TRAIN_MAPS" --ref-lead-frames 1 \
       ${CROUCH_EVERY_S:+--map-train-crouch-every-s "$CROUCH_EVERY_S"} \

@@ -103,9 +103,6 @@ def main() -> None:
     ap.add_argument("--balance-deadband-m", type=float, default=None, help="EnvConfig.balance_deadband_m (m)")
     ap.add_argument("--balance-back-deadband-m", type=float, default=None, help="EnvConfig.balance_back_deadband_m (m)")
     ap.add_argument("--balance-back-gain", type=float, default=None, help="EnvConfig.balance_back_gain (rad per m)")
-    ap.add_argument("--ref-planted-feet", action=argparse.BooleanOptionalAction, default=None,
-                    help="EnvConfig.ref_planted_feet: the reference's feet stand until they step "
-                         "(robosaber.tracker.footsteps) instead of sliding under its pelvis")
     ap.add_argument("--save-every", type=int, default=20)
     ap.add_argument("--init", default=None, help="policy.pt to start from when --out has no checkpoint")
     a = ap.parse_args()
@@ -119,8 +116,7 @@ def main() -> None:
                                  ("balance_gain", a.balance_gain),
                                  ("balance_deadband_m", a.balance_deadband_m),
                                  ("balance_back_deadband_m", a.balance_back_deadband_m),
-                                 ("balance_back_gain", a.balance_back_gain),
-                                 ("ref_planted_feet", a.ref_planted_feet)) if v is not None}
+                                 ("balance_back_gain", a.balance_back_gain)) if v is not None}
     cfg = PPOConfig(nworld=a.nworld, iterations=a.iterations, backend=a.backend, device=a.device,
                     save_every=a.save_every, lr=a.lr,
                     hand_mass_scales=tuple(float(x) for x in a.hand_mass_scales.split(",")),

@@ -113,11 +113,6 @@ class EnvConfig:
     #: the trunk and legs only (the shipped policy: hands 4.7 / 5.2 cm on 6 real chunks, against
     #: 5.9 / 6.1 cm with it on).
     arm_ik_residual: bool = True
-    #: The reference's feet stand where they were put until they step
-    #: (``robosaber.tracker.footsteps``) instead of sliding along under its pelvis. For policies
-    #: trained on such references: the shipped one, trained on sliding feet, is reset far more
-    #: often on them (models/tracker/MODEL_CARD.md).
-    ref_planted_feet: bool = False
     #: Balance feedback (``robosaber.tracker.balance``): rad of ankle PD target per metre of the
     #: centre of mass's departure from above the feet; 0 = off (the policies were trained without).
     balance_gain: float = 0.0
@@ -210,8 +205,7 @@ class MotionBank:
     geometry (``geo`` index) because the IK depends on segment lengths, not on masses."""
 
     def __init__(self, motions: list[Motion3p], geometries: list[BodyParams], control_hz: float,
-                 device: torch.device, ik_iters: int = 6, workers: int | None = None,
-                 planted_feet: bool = False):
+                 device: torch.device, ik_iters: int = 6, workers: int | None = None):
         if not motions:
             raise InputError("MotionBank", "no motions given")
         ms = [resample(m, control_hz) for m in motions]
@@ -237,7 +231,7 @@ class MotionBank:
         self.vel, self.ang = torch.tensor(vel, **f32), torch.tensor(ang, **f32)
         ref_q, ref_v, ref_x = [], [], []
         for g in geometries:
-            refs = _retarget_all(g, ms, ik_iters, workers, planted_feet)
+            refs = _retarget_all(g, ms, ik_iters, workers)
             ref_q.append(np.concatenate([r[0] for r in refs]))
             ref_v.append(np.concatenate([r[1] for r in refs]))
             ref_x.append(np.concatenate([r[2] for r in refs]))
@@ -266,8 +260,7 @@ def _refs(args: tuple):
 
 
 class _ReferenceCache:
-    """Process-wide LRU of IK references, keyed by (body geometry, motion content, IK iterations,
-    planted feet).
+    """Process-wide LRU of IK references, keyed by (body geometry, motion content, IK iterations).
 
     The references depend on segment lengths only, so the heavy-hands variant of a motion, or the
     IK baseline and the policy evaluated on the same motions, reuse one solve instead of repeating
@@ -289,7 +282,7 @@ class _ReferenceCache:
         return int(float(os.environ.get("ROBOSABER_IK_CACHE_MB", "512")) * 2**20)
 
     @staticmethod
-    def key(geometry: BodyParams, motion: Motion3p, iters: int, planted_feet: bool = False) -> tuple:
+    def key(geometry: BodyParams, motion: Motion3p, iters: int) -> tuple:
         import hashlib
 
         h = hashlib.blake2b(digest_size=16)
@@ -298,7 +291,7 @@ class _ReferenceCache:
             h.update(str((a.dtype.str, a.shape)).encode())
             h.update(a.tobytes())
         h.update(repr((float(motion.fps), float(motion.t0))).encode())
-        return geometry.geometry_key(), h.hexdigest(), int(iters), bool(planted_feet)
+        return geometry.geometry_key(), h.hexdigest(), int(iters)
 
     def get(self, key: tuple):
         hit = self.items.get(key)
@@ -329,26 +322,24 @@ class _ReferenceCache:
 REFERENCE_CACHE = _ReferenceCache()
 
 
-def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None,
-                  planted_feet: bool = False):
+def _retarget_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
     """IK references ``(qpos, qvel, body xpos)`` of every motion, in order: from
     :data:`REFERENCE_CACHE` where solved before, the rest on ``ik_workers`` processes."""
-    keys = [REFERENCE_CACHE.key(geometry, m, iters, planted_feet) for m in motions]
+    keys = [REFERENCE_CACHE.key(geometry, m, iters) for m in motions]
     out = [REFERENCE_CACHE.get(k) for k in keys]
     todo = [i for i, r in enumerate(out) if r is None]
     if todo:
-        solved = _solve_all(geometry, [motions[i] for i in todo], iters, workers, planted_feet)
+        solved = _solve_all(geometry, [motions[i] for i in todo], iters, workers)
         for i, r in zip(todo, solved):
             out[i] = r
             REFERENCE_CACHE.put(keys[i], r)
     return out
 
 
-def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None,
-               planted_feet: bool = False):
+def _solve_all(geometry: BodyParams, motions: list[Motion3p], iters: int, workers: int | None):
     """IK references of every motion, in order, on ``ik_workers`` processes."""
     n = ik_workers(len(motions), workers)
-    jobs = [(geometry, m, iters, planted_feet) for m in motions]
+    jobs = [(geometry, m, iters) for m in motions]
     if n == 1:
         return [_refs(j) for j in jobs]
     import multiprocessing as mp
@@ -405,8 +396,7 @@ class TrackingEnv:
             models.append(cache[key])
         self.device = torch.device(device)
         self.backend = make_backend(models, self.sim.substeps, backend=backend, device=device)
-        self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters,
-                               planted_feet=self.cfg.ref_planted_feet)
+        self.bank = MotionBank(motions, geo_params, self.sim.control_hz, self.device, self.cfg.ik_iters)
         self.dt = 1.0 / self.sim.control_hz
         c = self.cfg
         hands = c.term_dist_m if c.term_dist_hands_m is None else c.term_dist_hands_m

@@ -21,15 +21,12 @@ import numpy as np
 from robosaber.errors import InputError
 from robosaber.motion.types import Motion3p, quat_to_matrix
 from robosaber.tracker.body import BodyParams, SimConfig, body_group, build_model, ids
-from robosaber.tracker.footsteps import FootPlan, plan_footsteps
 
 #: Version of the reference this module makes from a 3p motion; physics agents carry it in their
 #: definition (``robosaber.population.agents``), so a changed reference is a new agent whose old
 #: results an incremental run does not reuse. 2: branch switches moved, saber roll left to the IK.
 #: 3: hinge jumps that no moved switch softens are blended over 0.2 s (``blend_jumps``).
 #: 4: trunk, leg, neck and head hinges count as jumps from 0.3 rad; blended frames pulled back to the targets.
-#: Planted feet (``robosaber.tracker.footsteps``) are an option of the solve, not a new version: a
-#: policy that tracks them records the option in its environment settings.
 REFERENCE_VERSION = 4
 
 #: Weights of the IK residuals (position rows are metres, rotation rows radians).
@@ -113,12 +110,6 @@ def tracked_rotation_error(point: int, r_target: np.ndarray, r_cur: np.ndarray) 
     return float(np.linalg.norm(blade_roll_projection(r_cur) @ e if point > 0 else e))
 
 
-def _yaw_matrix(angle: float) -> np.ndarray:
-    """Rotation matrix of ``angle`` (rad) about +z."""
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
 def _heading(r_head: np.ndarray) -> np.ndarray:
     """Unit forward direction in the floor plane of a head rotation (falls back to +x)."""
     f = r_head[:, 0].copy()
@@ -157,12 +148,9 @@ class Retargeter:
     def _clip(self, q: np.ndarray) -> None:
         q[7:] = np.clip(q[7:], self._lo, self._hi)
 
-    def solve_frame(self, pos: np.ndarray, rot: np.ndarray, q_init: np.ndarray, iters: int = 8,
-                    feet: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+    def solve_frame(self, pos: np.ndarray, rot: np.ndarray, q_init: np.ndarray, iters: int = 8) -> np.ndarray:
         """One frame: ``pos`` ``(3, 3)`` and rotation matrices ``rot`` ``(3, 3, 3)`` of head, left,
-        right; returns the pose ``qpos`` warm-started from ``q_init``. ``feet``: the ankles' world
-        positions ``(2, 3)`` and yaws ``(2,)`` (rad) of a :class:`~robosaber.tracker.footsteps.
-        FootPlan` frame; without it the feet stand at their rest offsets under the pelvis."""
+        right; returns the pose ``qpos`` warm-started from ``q_init``."""
         m, d = self.model, self.data
         q = q_init.copy()
         fwd = _heading(rot[0])
@@ -187,17 +175,13 @@ class Retargeter:
             rows += [W_PELVIS_XY * jacp[:2].copy(), W_PELVIS_Z * jacp[2:3].copy()]
             errs += [W_PELVIS_XY * e[:2], W_PELVIS_Z * e[2:3]]
             pel_xy = np.array([d.xpos[self._pelvis][0], d.xpos[self._pelvis][1], 0.0])
-            for f, (b, rest) in enumerate(zip(self._feet, foot_t)):
+            for b, rest in zip(self._feet, foot_t):
                 mujoco.mj_jacBody(m, d, jacp, jacr, b)
-                if feet is None:
-                    target = pel_xy + np.array([rest[0], rest[1], 0.0])
-                    target[2] = self._foot_z
-                    foot_r = yaw
-                else:
-                    target, foot_r = feet[0][f], _yaw_matrix(feet[1][f])
+                target = pel_xy + np.array([rest[0], rest[1], 0.0])
+                target[2] = self._foot_z
                 rows += [W_FOOT_POS * jacp.copy(), W_FOOT_ROT * jacr.copy()]
                 errs += [W_FOOT_POS * (target - d.xpos[b]),
-                         W_FOOT_ROT * rotation_error(foot_r, d.xmat[b].reshape(3, 3))]
+                         W_FOOT_ROT * rotation_error(yaw, d.xmat[b].reshape(3, 3))]
             chest_r = d.xmat[self._chest].reshape(3, 3)
             mujoco.mj_jacBody(m, d, jacp, jacr, self._chest)
             rows.append(W_CHEST_ROT * jacr.copy())
@@ -221,15 +205,14 @@ class Retargeter:
             self._clip(q)
         return q
 
-    def _pull_blended(self, qpos: np.ndarray, i: int, pos: np.ndarray, rot: np.ndarray, iters: int,
-                      feet: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+    def _pull_blended(self, qpos: np.ndarray, i: int, pos: np.ndarray, rot: np.ndarray, iters: int) -> None:
         """Blended frame ``i`` of ``qpos`` re-solved for its targets ``pos``/``rot`` from the blended
         pose, each hinge then kept within :attr:`jump_rad` of both neighbours (frames are visited in
         order, so ``i - 1`` is final and ``i + 1`` still blended, itself within those bounds of the
         blended frame): the pull goes as far toward the targets as it can without a new jump."""
         if iters <= 0 or i == 0:
             return
-        q = self.solve_frame(pos, rot, qpos[i], iters=iters, feet=feet)
+        q = self.solve_frame(pos, rot, qpos[i], iters=iters)
         lo, hi = qpos[i - 1, 7:] - self.jump_rad, qpos[i - 1, 7:] + self.jump_rad
         if i + 1 < len(qpos):
             lo = np.maximum(lo, qpos[i + 1, 7:] - self.jump_rad)
@@ -257,21 +240,8 @@ class Retargeter:
             q[self.model.jnt_qposadr[jz]] = -0.6 * sgn
         return q
 
-    def foot_plan(self, pos: np.ndarray, rot: np.ndarray, fps: float) -> FootPlan:
-        """Planted feet (:func:`~robosaber.tracker.footsteps.plan_footsteps`) for head positions
-        ``pos`` ``(N, 3)`` and rotations ``rot`` ``(N, 3, 3)``: the pelvis targets are the head's
-        position less the standing head-above-pelvis offset turned to the head's heading."""
-        fwd = np.stack([_heading(r) for r in rot])
-        yaw = np.arctan2(fwd[:, 1], fwd[:, 0])
-        c, s = np.cos(yaw), np.sin(yaw)
-        off = self._head_above_pelvis
-        pelvis_xy = pos[:, :2] - np.stack([c * off[0] - s * off[1], s * off[0] + c * off[1]], axis=-1)
-        rest_xy = np.array([r[:2] for r in self._foot_rest])
-        return plan_footsteps(pelvis_xy, yaw, fps, rest_xy, self._foot_z)
-
     def _move_switch(self, pos: np.ndarray, rot: np.ndarray, qpos: np.ndarray, err_p: np.ndarray,
-                     err_r: np.ndarray, i: int, q_new: np.ndarray, iters: int, window: int,
-                     feet: FootPlan | None = None) -> None:
+                     err_r: np.ndarray, i: int, q_new: np.ndarray, iters: int, window: int) -> None:
         """Move a branch switch at frame ``i`` (``q_new``, the restart's pose) to where it costs least.
 
         Why: a restart lands on another IK branch (a three-hinge shoulder or wrist wound the other
@@ -290,7 +260,7 @@ class Retargeter:
         back: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         qb = q_new
         for k in range(i - 1, max(-1, i - 1 - window), -1):
-            qb = self.solve_frame(pos[k], rot[k], qb, iters=iters, feet=_frame(feet, k))
+            qb = self.solve_frame(pos[k], rot[k], qb, iters=iters)
             e_p, e_r = self.frame_errors(qb, pos[k], rot[k])
             if e_p.max() > RESTART_ERR_M:
                 break
@@ -318,8 +288,7 @@ class Retargeter:
     def solve(self, motion: Motion3p, iters: int = 6, first_iters: int = 60,
               q_init: np.ndarray | None = None, restart_iters: int = 40,
               switch_window_s: float | None = None, blend_s: float | None = None,
-              resolve_iters: int = RESOLVE_BLENDED_ITERS,
-              planted_feet: bool = False) -> RetargetResult:
+              resolve_iters: int = RESOLVE_BLENDED_ITERS) -> RetargetResult:
         """Retarget every frame of ``motion`` (warm-started frame to frame; a frame left farther than
         ``RESTART_ERR_M`` off is re-solved from the standing pose with ``restart_iters`` iterations,
         and a restart that jumps to another IK branch has its switch moved back by up to
@@ -327,8 +296,7 @@ class Retargeter:
         Jumps left are spread over ``blend_s`` seconds (:func:`blend_jumps`; default ``BLEND_S``,
         0 off), and each blended frame is pulled back toward its targets by ``resolve_iters`` IK
         iterations as far as that brings back no jump (:meth:`_pull_blended`); the errors returned are
-        those of the final poses. ``planted_feet``: the feet follow :meth:`foot_plan` (they stand
-        until they step) instead of standing under the pelvis in every frame."""
+        those of the final poses."""
         if len(motion) == 0:
             raise InputError("retarget", "motion has no frames")
         if not np.all(np.isfinite(motion.pos)) or not np.all(np.isfinite(motion.quat)):
@@ -341,27 +309,23 @@ class Retargeter:
         err_p, err_r = np.empty((n, 3)), np.empty((n, 3))
         window = SWITCH_WINDOW_S if switch_window_s is None else switch_window_s
         switch_frames = int(round(window * motion.fps))
-        plan = self.foot_plan(pos[:, 0], rot[:, 0], motion.fps) if planted_feet else None
         for i in range(n):
-            feet = _frame(plan, i)
-            q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters,
-                                 feet=feet)
+            q = self.solve_frame(pos[i], rot[i], q, iters=first_iters if (i == 0 and q_init is None) else iters)
             e_p, e_r = self.frame_errors(q, pos[i], rot[i])
             if e_p.max() > RESTART_ERR_M:
                 # Warm starts can wind a three-hinge shoulder into a limit-bound local minimum (seen
                 # on fast expert swings: 0.25 m left with the target in reach); a fresh solve from
                 # the standing pose escapes it. Keep whichever fits better.
-                q2 = self.solve_frame(pos[i], rot[i], self.standing_pose(pos[i], rot[i]), iters=restart_iters,
-                                      feet=feet)
+                q2 = self.solve_frame(pos[i], rot[i], self.standing_pose(pos[i], rot[i]), iters=restart_iters)
                 e2_p, e2_r = self.frame_errors(q2, pos[i], rot[i])
                 if e2_p.sum() < e_p.sum():
                     q, e_p, e_r = q2, e2_p, e2_r
                     if i > 0 and switch_frames > 0:
-                        self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames, plan)
+                        self._move_switch(pos, rot, qpos, err_p, err_r, i, q, iters, switch_frames)
             qpos[i], err_p[i], err_r[i] = q, e_p, e_r
         for i in blend_jumps(qpos, motion.fps, jump_rad=self.jump_rad, blend_s=blend_s):
             self._clip(qpos[i])
-            self._pull_blended(qpos, i, pos[i], rot[i], resolve_iters, _frame(plan, i))
+            self._pull_blended(qpos, i, pos[i], rot[i], resolve_iters)
             err_p[i], err_r[i] = self.frame_errors(qpos[i], pos[i], rot[i])
         qvel = np.zeros((n, self.model.nv))
         for i in range(1, n):
@@ -369,11 +333,6 @@ class Retargeter:
         if n > 1:
             qvel[0] = qvel[1]
         return RetargetResult(qpos=qpos, qvel=qvel, err_pos=err_p, err_rot=err_r, fps=motion.fps)
-
-
-def _frame(plan: FootPlan | None, i: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """Frame ``i`` of a foot plan as :meth:`Retargeter.solve_frame` takes it (``None`` stays)."""
-    return None if plan is None else (plan.pos[i], plan.yaw[i])
 
 
 def jump_thresholds(model: mujoco.MjModel) -> np.ndarray:
@@ -454,14 +413,12 @@ def retarget(motion: Motion3p, params: BodyParams | None = None, iters: int = 6)
     return Retargeter(params).solve(motion, iters=iters)
 
 
-def reference_poses(params: BodyParams, motion: Motion3p, iters: int = 6,
-                    planted_feet: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def reference_poses(params: BodyParams, motion: Motion3p, iters: int = 6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """IK reference of ``motion`` for the tracking environment: ``qpos`` ``(N, nq)``, ``qvel``
-    ``(N, nv)`` and the 24 body positions ``(N, 24, 3)`` (metres, world frame) of each frame;
-    ``planted_feet`` as in :meth:`Retargeter.solve`. Module-level and torch-free so worker
-    processes can run it cheaply."""
+    ``(N, nv)`` and the 24 body positions ``(N, 24, 3)`` (metres, world frame) of each frame.
+    Module-level and torch-free so worker processes can run it cheaply."""
     rt = Retargeter(params)
-    r = rt.solve(motion, iters=iters, planted_feet=planted_feet)
+    r = rt.solve(motion, iters=iters)
     xpos = np.empty((len(r.qpos), 24, 3))
     b = rt.ids["bodies"]
     for i, q in enumerate(r.qpos):

@@ -55,18 +55,6 @@ def test_track_mode_stops_at_motion_end():
     assert bool(env.finished[0]) and int(env.frame[0]) == n - 1
 
 
-def test_planted_feet_setting_reaches_the_reference():
-    from robosaber.tracker.body import BodyParams
-    from robosaber.tracker.retarget import reference_poses, resample
-
-    m = swing_motion(1.0, seed=4)
-    env = TrackingEnv([m], 1, body_params=BodyParams(), mode="track", cfg=EnvConfig(ref_planted_feet=True))
-    planted = reference_poses(BodyParams(), resample(m, env.sim.control_hz), env.cfg.ik_iters, planted_feet=True)
-    np.testing.assert_array_equal(env.bank.ref_qpos[0].numpy(), planted[0])
-    sliding = reference_poses(BodyParams(), resample(m, env.sim.control_hz), env.cfg.ik_iters)
-    assert not np.array_equal(sliding[0], planted[0])
-
-
 def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatch):
     from robosaber.tracker import env as env_mod
     from robosaber.tracker.body import BodyParams
@@ -89,8 +77,7 @@ def test_ik_references_are_cached_across_hand_mass_and_reused_exactly(monkeypatc
     env_mod._retarget_all(BodyParams(height_m=1.7), motions[:1], 2, 1)
     env_mod._retarget_all(light, [resample(motions[0], 30.0)], 2, 1)
     env_mod._retarget_all(light, motions[:1], 3, 1)
-    planted = env_mod._retarget_all(light, motions[:1], 2, 1, planted_feet=True)
-    assert cache.misses == 6 and not np.array_equal(planted[0][0], first[0][0])
+    assert cache.misses == 5
     # the bound evicts the oldest entries; 0 turns the cache off
     one = sum(a.nbytes for a in first[0])
     monkeypatch.setenv("ROBOSABER_IK_CACHE_MB", str(1.5 * one / 2**20))
