@@ -9,8 +9,13 @@ compare them note by note (``robosaber.torchsaber.compare.compare_plays``). Sour
   and King for a Day are held out from the shipped policy's training, Bang! and Naughty Little
   Demon were among its training chunks): the target is the recorded motion (the game rules with the
   replay's height, jump distance and modifiers; automatic height scored at its median for both);
-* scripted plays (``--scripted MAP:DIFFICULTY:SEED:PRESET``, maps from the same folder): the target
-  is the playtest's kinematic agent (lookahead 1 s), tracked as its physics agent (hands x1).
+* scripted plays (``--scripted MAP:DIFFICULTY:SEED:PRESET[:crouchS]``, maps from the same folder):
+  the target is the playtest's kinematic agent (lookahead 1 s), tracked as its physics agent (hands
+  x1); ``crouchS`` adds a 1 s crouch wall every S seconds (``robosaber.synthetic.augment``; none of
+  the shared maps has one). With crouch walls (commit a228473,
+  ``benchmarks/results/tracker_cuts_crouch_cpu.json``): Naughty Little Demon Expert+ every 8 s 4
+  cuts lost, 5 resets; Bang! Expert+ every 10 s 17 lost, 12 resets; As It Was Hard every 10 s 16
+  lost, 4 resets (the model card has the table and the diagnosis).
 
 Printed per source: notes; good / bad / miss of the target and of the tracked motion; notes lost
 (good -> bad or miss) and won (bad or miss -> good); the blade direction error (deg, all frames and
