@@ -57,19 +57,10 @@ def test_beats_follow_bpm_changes(tmp_path):
     np.testing.assert_allclose(w.duration_s[w.width == 4], 1.0, atol=0.05)
 
 
-def test_overlapping_or_empty_settings_are_refused():
+def test_overlapping_or_empty_settings_are_refused(tmp_path):
     files = generate_map(1, difficulties=("Expert",), version="3", duration_s=20.0)
+    diff = read_map(_write(tmp_path, files, "m")).difficulty("Expert", "Standard")
     with pytest.raises(InputError):
-        with_crouch_walls_of(files, every_s=1.0, duration_s=1.0)
+        with_crouch_walls(diff, every_s=1.0, duration_s=1.0)
     with pytest.raises(InputError):
-        with_crouch_walls_of(files, every_s=0.0)
-
-
-def with_crouch_walls_of(files, **kw):
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as t:
-        for k, v in files.items():
-            (Path(t) / k).write_bytes(v)
-        return with_crouch_walls(read_map(Path(t)).difficulty("Expert", "Standard"), **kw)
+        with_crouch_walls(diff, every_s=0.0)
