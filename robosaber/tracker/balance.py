@@ -20,7 +20,13 @@ Heading: a body that stands on one foot during a fast two-handed swing turns abo
 scripted expert's Bang! Expert+ play: 95 degrees in 0.6 s while the reference kept its heading),
 after which neither saber can reach its target. Where the pelvis heading is more than
 ``heading_deadband_rad`` off the reference's, both hips' yaw hinges get ``heading_gain`` times the
-excess (clipped to ``heading_max_rad``), which turns the pelvis back over the feet.
+excess (clipped to ``heading_max_rad``), which turns the pelvis back over the feet. The offset fades
+out as the pelvis drops: in full with the pelvis above ``heading_full_frac`` of its standing height,
+none below ``heading_off_frac``. In a squat the thighs point forward, so a hip's yaw hinge turns the
+thigh about its own length instead of the pelvis about the vertical; measured on two scripted
+Expert+ plays with crouch walls (Naughty Little Demon every 8 s, Bang! every 10 s): 5 + 12 resets
+with the feedback at every height, 4 + 10 with it off, 3 + 8 faded; without crouch walls the fade
+never acts (the same plays to the digit).
 
 Frames: world, metres, z up; "ahead" is the pelvis heading (its x axis on the floor). No library
 offers a balance controller for a MuJoCo humanoid driven by a learned residual policy, hence this.
@@ -67,13 +73,15 @@ class BalanceFeedback:
     :meth:`offsets` calls (the COM velocity is a finite difference over one control step);
     ``deadband_m``: COM error (per axis) that gets no offset; ``back_deadband_m``, ``back_gain``: the
     same two for a COM behind its standing place (``None``: as forward); ``heading_gain`` (rad of
-    hip yaw per rad of heading error; 0 off), ``heading_deadband_rad``, ``heading_max_rad``: the
-    heading feedback (module docstring)."""
+    hip yaw per rad of heading error; 0 off), ``heading_deadband_rad``, ``heading_max_rad``,
+    ``heading_full_frac``, ``heading_off_frac`` (fractions of the standing pelvis height): the heading
+    feedback (module docstring)."""
 
     def __init__(self, models: list[mujoco.MjModel], gain: float, lead_s: float, max_rad: float,
                  control_hz: float, device: torch.device, deadband_m: float = 0.0,
                  back_deadband_m: float | None = None, back_gain: float | None = None,
-                 heading_gain: float = 0.0, heading_deadband_rad: float = 0.0, heading_max_rad: float = 0.4):
+                 heading_gain: float = 0.0, heading_deadband_rad: float = 0.0, heading_max_rad: float = 0.4,
+                 heading_full_frac: float = 0.0, heading_off_frac: float = 0.0):
         m0 = models[0]
         bodies = ids(m0)["bodies"]
         f32 = dict(device=device, dtype=torch.float32)
@@ -87,6 +95,10 @@ class BalanceFeedback:
         self.hip_yaw = [_actuator(m0, f"{s}_Hip_z") for s in ("L", "R")]
         self.heading_gain, self.heading_deadband = float(heading_gain), float(heading_deadband_rad)
         self.heading_max = float(heading_max_rad)
+        if heading_full_frac < heading_off_frac:
+            raise ValueError(f"heading_full_frac {heading_full_frac} below heading_off_frac {heading_off_frac}")
+        self.heading_full, self.heading_off = float(heading_full_frac), float(heading_off_frac)
+        self.pelvis_z0 = torch.tensor([_standing_pelvis_z(m) for m in models], **f32)
         self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
         self.deadband_m = float(deadband_m)
         self.back_deadband_m = self.deadband_m if back_deadband_m is None else float(back_deadband_m)
@@ -103,6 +115,14 @@ class BalanceFeedback:
     def reset(self, worlds: torch.Tensor, xpos: torch.Tensor, xmat: torch.Tensor) -> None:
         """Forget the COM velocity of ``worlds`` (their state was just set)."""
         self.prev_com[worlds] = self.com(xpos, xmat)[worlds]
+
+    def heading_weight(self, pelvis_z: torch.Tensor) -> torch.Tensor:
+        """Share ``(W,)`` of the heading offset given at pelvis heights ``pelvis_z`` ``(W,)`` (m):
+        1 above ``heading_full_frac`` of standing, 0 below ``heading_off_frac``, linear between."""
+        frac = pelvis_z / self.pelvis_z0
+        if self.heading_full <= self.heading_off:
+            return (frac >= self.heading_off).to(frac.dtype) if self.heading_off > 0 else torch.ones_like(frac)
+        return ((frac - self.heading_off) / (self.heading_full - self.heading_off)).clamp(0.0, 1.0)
 
     def _dead(self, e: torch.Tensor) -> torch.Tensor:
         return torch.sign(e) * (e.abs() - self.deadband_m).clamp(min=0.0)
@@ -136,8 +156,16 @@ class BalanceFeedback:
             err = torch.remainder(err + torch.pi, 2 * torch.pi) - torch.pi
             excess = torch.sign(err) * (err.abs() - self.heading_deadband).clamp(min=0.0)
             # +yaw of the thigh in the pelvis frame turns the pelvis back (-yaw) over a planted foot
-            out[:, self.hip_yaw] = (self.heading_gain * excess).clamp(-self.heading_max, self.heading_max)[:, None]
+            yaw = (self.heading_gain * excess).clamp(-self.heading_max, self.heading_max)
+            out[:, self.hip_yaw] = (yaw * self.heading_weight(xpos[:, 0, 2]))[:, None]
         return out
+
+
+def _standing_pelvis_z(m: mujoco.MjModel) -> float:
+    """Height (m) of the pelvis origin in the model's standing pose."""
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return float(d.xpos[_body(m, "Pelvis")][2])
 
 
 def heading_of_quat(q: torch.Tensor) -> torch.Tensor:

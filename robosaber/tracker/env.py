@@ -135,6 +135,11 @@ class EnvConfig:
     balance_heading_gain: float = 0.5
     balance_heading_deadband_rad: float = 0.2
     balance_heading_max_rad: float = 0.4
+    #: With the heading feedback: it fades out as the pelvis drops, in full above
+    #: ``balance_heading_full_frac`` of the standing pelvis height, off below
+    #: ``balance_heading_off_frac`` (in a squat a hip's yaw turns the thigh, not the pelvis).
+    balance_heading_full_frac: float = 0.9
+    balance_heading_off_frac: float = 0.75
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -151,10 +156,12 @@ def with_online_arm_ik(cfg: EnvConfig) -> EnvConfig:
 #: The balance feedback's settings as measured in models/tracker/MODEL_CARD.md: 2 rad per metre beyond
 #: a 5 cm dead band, the centre of mass extrapolated 0.3 s, offsets within 0.3 rad; behind its
 #: standing place no dead band and 4 rad per metre (the falls left were backward, past the heels);
-#: the hips' yaw 0.5 rad per rad of heading error beyond 0.2 rad, within 0.4 rad.
+#: the hips' yaw 0.5 rad per rad of heading error beyond 0.2 rad, within 0.4 rad, fading out between
+#: 0.9 and 0.75 of the standing pelvis height.
 BALANCE_SETTINGS = {"balance_gain": 2.0, "balance_deadband_m": 0.05, "balance_lead_s": 0.3, "balance_max_rad": 0.3,
                     "balance_back_deadband_m": 0.0, "balance_back_gain": 4.0, "balance_heading_gain": 0.5,
-                    "balance_heading_deadband_rad": 0.2, "balance_heading_max_rad": 0.4}
+                    "balance_heading_deadband_rad": 0.2, "balance_heading_max_rad": 0.4,
+                    "balance_heading_full_frac": 0.9, "balance_heading_off_frac": 0.75}
 
 
 def with_balance(cfg: EnvConfig, settings: dict | None = None) -> EnvConfig:
@@ -427,7 +434,8 @@ class TrackingEnv:
                                          self.cfg.balance_max_rad, self.sim.control_hz, self.device,
                                          self.cfg.balance_deadband_m, self.cfg.balance_back_deadband_m,
                                          self.cfg.balance_back_gain, self.cfg.balance_heading_gain,
-                                         self.cfg.balance_heading_deadband_rad, self.cfg.balance_heading_max_rad)
+                                         self.cfg.balance_heading_deadband_rad, self.cfg.balance_heading_max_rad,
+                                         self.cfg.balance_heading_full_frac, self.cfg.balance_heading_off_frac)
                          if self.cfg.balance_gain > 0 else None)
         self.gen = torch.Generator(device="cpu").manual_seed(seed)
         W = self.nworld

@@ -203,3 +203,26 @@ def test_heading_feedback_is_part_of_the_balance_settings_and_off_with_them():
     assert on._balance is not None and on._balance.heading_gain == BALANCE_SETTINGS["balance_heading_gain"]
     off = TrackingEnv([swing_motion(0.5, seed=1)], 1, mode="track", cfg=EnvConfig())
     assert off._balance is None  # no balance feedback, no heading feedback
+
+
+def test_heading_feedback_fades_out_as_the_pelvis_drops():
+    """In a squat a hip's yaw hinge turns the thigh, not the pelvis: the heading offset is in full
+    above 0.9 of the standing pelvis height, a third of it at 0.8, none at 0.75 and below."""
+    m = build_model(BodyParams(), SimConfig())
+    d = mujoco.MjData(m)
+    hips = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{s}_Hip_z") for s in "LR"]
+    bal = BalanceFeedback([m], 2.0, 0.3, 0.3, 30.0, CPU, heading_gain=0.5, heading_deadband_rad=0.2,
+                          heading_max_rad=0.4, heading_full_frac=0.9, heading_off_frac=0.75)
+    mujoco.mj_kinematics(m, d)
+    z0 = float(d.body("Pelvis").xpos[2])
+    for frac, share in ((1.0, 1.0), (0.95, 1.0), (0.8, 1.0 / 3.0), (0.75, 0.0), (0.5, 0.0)):
+        d.qpos[:] = m.qpos0
+        d.qpos[2] = m.qpos0[2] - (1.0 - frac) * z0
+        d.qpos[3:7] = [np.cos(0.25), 0.0, 0.0, np.sin(0.25)]  # heading 0.5 rad off a reference at 0
+        mujoco.mj_kinematics(m, d)
+        xpos, xmat = _state(m, d)
+        bal.reset(torch.tensor([0]), xpos, xmat)
+        out = bal.offsets(xpos, xmat, torch.tensor([0.0]))
+        np.testing.assert_allclose(out[0, hips].numpy(), [0.15 * share] * 2, atol=1e-5)
+    with pytest.raises(ValueError):
+        BalanceFeedback([m], 2.0, 0.3, 0.3, 30.0, CPU, heading_full_frac=0.7, heading_off_frac=0.8)
