@@ -12,10 +12,10 @@ compare them note by note (``robosaber.torchsaber.compare.compare_plays``). Sour
 * scripted plays (``--scripted MAP:DIFFICULTY:SEED:PRESET[:crouchS]``, maps from the same folder):
   the target is the playtest's kinematic agent (lookahead 1 s), tracked as its physics agent (hands
   x1); ``crouchS`` adds a 1 s crouch wall every S seconds (``robosaber.synthetic.augment``; none of
-  the shared maps has one). With crouch walls (commit a228473,
-  ``benchmarks/results/tracker_cuts_crouch_cpu.json``): Naughty Little Demon Expert+ every 8 s 4
-  cuts lost, 5 resets; Bang! Expert+ every 10 s 17 lost, 12 resets; As It Was Hard every 10 s 16
-  lost, 4 resets (the model card has the table and the diagnosis).
+  the shared maps has one). With crouch walls (commit e2e6552,
+  ``benchmarks/results/tracker_cuts_crouch_cpu.json``): Naughty Little Demon Expert+ every 8 s 3
+  cuts lost, 3 resets; Bang! Expert+ every 10 s 17 lost, 8 resets; As It Was Hard every 10 s 18
+  lost, 1 reset (the model card has the table and the diagnosis).
 
 Printed per source: notes; good / bad / miss of the target and of the tracked motion; notes lost
 (good -> bad or miss) and won (bad or miss -> good); the blade direction error (deg, all frames and
@@ -23,7 +23,8 @@ swing frames, where the target blade turns faster than 600 deg/s); the blade tim
 positive: the tracked blade lags); hand error (m), resets and falls of the tracking. Why it exists:
 hands within 5 cm do not say that the sabers cut: a blade 10-20 degrees late in a swing misses.
 
-CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 886d657, the shipped policy of
+CPU result (AMD EPYC, 2 cores, torch 2.13.0, C MuJoCo 4.0.1, commit 886d657 and again, the same to
+the digit, at e2e6552 with the fourteenth session's fall rule and heading fade; the shipped policy of
 the twelfth session with the thirteenth session's controller (shoulders kept off their gimbal line;
 sabers reset from 1 m, a saber 0.5-1 m off counted as an excursion, ``excurs``; the heading
 feedback); ``benchmarks/results/tracker_cuts_cpu.json``, 6 minutes; ``--scripted`` the six plays of

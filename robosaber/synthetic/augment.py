@@ -3,8 +3,8 @@
 Why: real Expert+ maps often have crouch (top) walls, full-width walls the player ducks under, and
 none of the maps the physics tracker was trained and measured on has one. A scripted player ducks
 about 0.5 m under them (the wall's bottom is at 1.15 m), which the tracker had never seen (the
-physics agents' score on Naughty Little Demon Expert+ with three crouch walls added: 0.80 against
-the kinematic 0.93, three resets, none without the walls). Adding them to maps that exist keeps
+physics agent's score on Naughty Little Demon Expert+ with three crouch walls added: 0.74-0.80
+against the kinematic 0.93, 3-4 resets, none without the walls; models/tracker/MODEL_CARD.md). Adding them to maps that exist keeps
 the notes and their timing real while giving the tracker ducks to learn and to be measured on.
 
 Units as in :mod:`robosaber.game.objects`: seconds of song time, beats as written, lanes and layers.
