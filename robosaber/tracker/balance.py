@@ -87,7 +87,12 @@ class BalanceFeedback:
         f32 = dict(device=device, dtype=torch.float32)
         self.mass = torch.tensor(np.stack([m.body_mass[bodies] for m in models]), **f32)
         self.ipos = torch.tensor(np.stack([m.body_ipos[bodies] for m in models]), **f32)
-        self.rest = torch.tensor([standing_com_offset(m) for m in models], **f32)
+        # per distinct model (worlds share them: thousands of worlds, a few masses), then per world
+        distinct = {id(m): m for m in models}
+        rest = {k: standing_com_offset(m) for k, m in distinct.items()}
+        pelvis_z = {k: _standing_pelvis_z(m) for k, m in distinct.items()}
+        self.rest = torch.tensor([rest[id(m)] for m in models], **f32)
+        self.pelvis_z0 = torch.tensor([pelvis_z[id(m)] for m in models], **f32)
         self.ankles = [BODY_NAMES.index("L_Ankle"), BODY_NAMES.index("R_Ankle")]
         self.pitch = [_actuator(m0, f"{s}_Ankle_y") for s in ("L", "R")]
         self.roll = [_actuator(m0, f"{s}_Ankle_x") for s in ("L", "R")]
@@ -98,7 +103,6 @@ class BalanceFeedback:
         if heading_full_frac < heading_off_frac:
             raise ValueError(f"heading_full_frac {heading_full_frac} below heading_off_frac {heading_off_frac}")
         self.heading_full, self.heading_off = float(heading_full_frac), float(heading_off_frac)
-        self.pelvis_z0 = torch.tensor([_standing_pelvis_z(m) for m in models], **f32)
         self.gain, self.lead_s, self.max_rad = float(gain), float(lead_s), float(max_rad)
         self.deadband_m = float(deadband_m)
         self.back_deadband_m = self.deadband_m if back_deadband_m is None else float(back_deadband_m)
@@ -120,8 +124,8 @@ class BalanceFeedback:
         """Share ``(W,)`` of the heading offset given at pelvis heights ``pelvis_z`` ``(W,)`` (m):
         1 above ``heading_full_frac`` of standing, 0 below ``heading_off_frac``, linear between."""
         frac = pelvis_z / self.pelvis_z0
-        if self.heading_full <= self.heading_off:
-            return (frac >= self.heading_off).to(frac.dtype) if self.heading_off > 0 else torch.ones_like(frac)
+        if self.heading_full <= self.heading_off:  # no fade band (the defaults 0, 0: always in full)
+            return (frac >= self.heading_off).to(frac.dtype)
         return ((frac - self.heading_off) / (self.heading_full - self.heading_off)).clamp(0.0, 1.0)
 
     def _dead(self, e: torch.Tensor) -> torch.Tensor:

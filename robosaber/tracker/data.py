@@ -120,6 +120,7 @@ def map_play_chunks(map_dirs: list, difficulty: str = "ExpertPlus", skills: tupl
     from robosaber.players.skill import PRESETS
     from robosaber.synthetic.augment import with_crouch_walls
 
+    players = [PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M) for name in skills]
     out: list[Motion3p] = []
     for k, path in enumerate(map_dirs):
         bm = read_map(Path(path))
@@ -129,8 +130,7 @@ def map_play_chunks(map_dirs: list, difficulty: str = "ExpertPlus", skills: tupl
             continue
         variants = [diff] + ([with_crouch_walls(diff, crouch_every_s)] if crouch_every_s else [])
         for v, variant in enumerate(variants):
-            for j, name in enumerate(skills):
-                skill = PRESETS[name](height_m=head_height_m + HMD_BELOW_HEIGHT_M)
+            for j, skill in enumerate(players):
                 motion = play(variant, skill, seed=seed + 100 * k + j + 10 * v)
                 out += motion_chunks(motion, chunk_s, skip_s=2.0, head_height_m=head_height_m)
     return out
